@@ -1,14 +1,13 @@
-pub fn add(left: u64, right: u64) -> u64 {
-    left + right
-}
+//! penumbra: recovers the 4-D light field of a hidden scene from the shadows that a known occluder
+//! casts on a white wall (after "Inferring Light Fields from Shadows", Baradad et al., CVPR 2018).
+//!
+//! The data's path reads left to right: [`rig`] (geometry and occluders) → [`transport`]
+//! (visibility and weights) → [`prior`] (the dimensionality-gap spectrum and the kept components)
+//! → [`basis`] (the FFT-structured matrix B) → [`solve`] (the MAP estimate) → [`views`] (light
+//! field synthesis and pictures). [`sim`] makes ground truth; [`io`] holds file formats.
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+pub mod error;
+pub mod rig;
+pub mod transport;
 
-    #[test]
-    fn it_works() {
-        let result = add(2, 2);
-        assert_eq!(result, 4);
-    }
-}
+pub use error::{Error, Result};

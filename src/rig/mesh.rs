@@ -1,0 +1,144 @@
+//! Triangles as occluder primitives: shadow rasterisation onto the wall grid, polygon
+//! triangulation and Wavefront OBJ loading.
+//!
+//! The shadow of a triangle seen from a scene point is the triangle of its three vertices
+//! centrally projected onto the wall (every vertex lies strictly between the planes), so the
+//! visibility test per wall cell is an exact point-in-triangle test at the cell centre.
+
+use std::path::Path;
+
+use super::occluder::{for_cells_in_rect, project_to_wall};
+use super::Grid;
+
+/// A triangle in rig coordinates (x, y, z).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Triangle(pub [[f64; 3]; 3]);
+
+impl Triangle {
+    /// Range of heights the triangle spans.
+    pub fn z_span(&self) -> (f64, f64) {
+        let z = self.0.map(|p| p[2]);
+        (z[0].min(z[1]).min(z[2]), z[0].max(z[1]).max(z[2]))
+    }
+
+    /// Marks the wall cells whose centres fall inside the triangle's shadow from scene point `x`.
+    pub fn cast_shadow(&self, x: [f64; 2], d: f64, wall: &Grid, mask: &mut [bool]) {
+        let [a, b, c] = self.0.map(|p| project_to_wall(x, d, p));
+        let area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
+        if area2 == 0.0 || !area2.is_finite() {
+            return; // seen edge-on: no area
+        }
+        let s = area2.signum();
+        let edge = |p: [f64; 2], q: [f64; 2], u: [f64; 2]| s * ((q[0] - p[0]) * (u[1] - p[1]) - (q[1] - p[1]) * (u[0] - p[0]));
+        let rect = [a[0].min(b[0]).min(c[0]), a[0].max(b[0]).max(c[0]), a[1].min(b[1]).min(c[1]), a[1].max(b[1]).max(c[1])];
+        for_cells_in_rect(wall, rect, mask, |u| edge(a, b, u) >= 0.0 && edge(b, c, u) >= 0.0 && edge(c, a, u) >= 0.0);
+    }
+}
+
+/// Splits a planar polygon (convex or not, vertices in order) into triangles by ear clipping.
+pub fn triangulate_polygon(vertices: &[[f64; 3]]) -> Result<Vec<Triangle>, String> {
+    if vertices.len() < 3 {
+        return Err(format!("a polygon needs at least 3 vertices, got {}", vertices.len()));
+    }
+    if vertices.iter().flatten().any(|v| !v.is_finite()) {
+        return Err("polygon vertices must be finite".into());
+    }
+    // Newell's normal, then drop the axis it points along most.
+    let mut n = [0.0f64; 3];
+    for (i, p) in vertices.iter().enumerate() {
+        let q = vertices[(i + 1) % vertices.len()];
+        n[0] += (p[1] - q[1]) * (p[2] + q[2]);
+        n[1] += (p[2] - q[2]) * (p[0] + q[0]);
+        n[2] += (p[0] - q[0]) * (p[1] + q[1]);
+    }
+    let norm = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+    if norm == 0.0 {
+        return Err("polygon has zero area (collinear vertices)".into());
+    }
+    let unit = n.map(|c| c / norm);
+    let offset = unit[0] * vertices[0][0] + unit[1] * vertices[0][1] + unit[2] * vertices[0][2];
+    let scale = vertices.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+    if let Some(p) = vertices.iter().find(|p| (unit[0] * p[0] + unit[1] * p[1] + unit[2] * p[2] - offset).abs() > 1e-6 * scale) {
+        return Err(format!("polygon is not planar: vertex {p:?} lies off the plane of the first vertices"));
+    }
+    let drop = (0..3).max_by(|&i, &j| unit[i].abs().total_cmp(&unit[j].abs())).unwrap_or(2);
+    let keep: Vec<usize> = (0..3).filter(|&k| k != drop).collect();
+    let flat: Vec<f64> = vertices.iter().flat_map(|p| [p[keep[0]], p[keep[1]]]).collect();
+    let idx = earcutr::earcut(&flat, &[], 2).map_err(|e| format!("polygon could not be triangulated: {e:?}"))?;
+    if idx.is_empty() {
+        return Err("polygon could not be triangulated (self-intersecting?)".into());
+    }
+    Ok(idx.chunks(3).map(|t| Triangle([vertices[t[0]], vertices[t[1]], vertices[t[2]]])).collect())
+}
+
+/// Reads the triangles of every model in an OBJ file, scaled by `scale` about the origin and then
+/// translated by `translate` (rig units).
+pub fn load_obj(path: &Path, scale: f64, translate: [f64; 3]) -> Result<Vec<Triangle>, String> {
+    let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
+    let (models, _) = tobj::load_obj(path, &opts).map_err(|e| format!("{}: cannot read the OBJ mesh: {e}", path.display()))?;
+    let mut tris = Vec::new();
+    for m in &models {
+        let pos = &m.mesh.positions;
+        let vertex = |i: u32| -> Result<[f64; 3], String> {
+            let i = i as usize * 3;
+            pos.get(i..i + 3)
+                .map(|p| std::array::from_fn(|k| p[k] as f64 * scale + translate[k]))
+                .ok_or_else(|| format!("{}: face refers to a missing vertex", path.display()))
+        };
+        for f in m.mesh.indices.chunks_exact(3) {
+            tris.push(Triangle([vertex(f[0])?, vertex(f[1])?, vertex(f[2])?]));
+        }
+    }
+    if tris.is_empty() {
+        return Err(format!("{}: the OBJ file holds no triangles", path.display()));
+    }
+    Ok(tris)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::PlaneSpec;
+
+    fn shadow_area(tris: &[Triangle], x: [f64; 2], d: f64) -> f64 {
+        let w = Grid::from_spec(&PlaneSpec { width: 8.0, height: 8.0, center: [0.0, 0.0], cells: [160, 160] });
+        let mut mask = vec![false; w.len()];
+        for t in tris {
+            t.cast_shadow(x, d, &w, &mut mask);
+        }
+        mask.iter().filter(|&&m| m).count() as f64 * w.cell_area()
+    }
+
+    #[test]
+    fn non_convex_polygon_shadow_has_the_projected_area() {
+        // An L-shape of area 3 at half height: its shadow is magnified 2x per axis (area 12).
+        let l = [[0.0, 0.0, 5.0], [2.0, 0.0, 5.0], [2.0, 1.0, 5.0], [1.0, 1.0, 5.0], [1.0, 2.0, 5.0], [0.0, 2.0, 5.0]];
+        let tris = triangulate_polygon(&l).unwrap();
+        assert_eq!(tris.len(), 4);
+        let area = shadow_area(&tris, [0.0, 0.0], 10.0);
+        assert!((area - 12.0).abs() < 0.25, "area {area}");
+    }
+
+    #[test]
+    fn bad_polygons_are_refused() {
+        assert!(triangulate_polygon(&[[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]]).is_err());
+        assert!(triangulate_polygon(&[[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [2.0, 0.0, 1.0]]).is_err());
+        let warped = [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [1.0, 1.0, 2.0], [0.0, 1.0, 1.0]];
+        assert!(triangulate_polygon(&warped).unwrap_err().contains("not planar"));
+    }
+
+    #[test]
+    fn obj_tetrahedron_loads_and_casts_a_shadow() {
+        let dir = std::env::temp_dir().join(format!("penumbra-obj-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("square.obj");
+        std::fs::write(&path, "v -1 -1 0\nv 1 -1 0\nv 1 1 0\nv -1 1 0\nf 1 2 3 4\n").unwrap();
+        let tris = load_obj(&path, 0.5, [0.0, 0.0, 5.0]).unwrap();
+        assert_eq!(tris.len(), 2);
+        // A 1 x 1 square at half height casts a 2 x 2 shadow.
+        let area = shadow_area(&tris, [0.3, 0.0], 10.0);
+        assert!((area - 4.0).abs() < 0.1, "area {area}");
+        assert!(load_obj(&dir.join("missing.obj"), 1.0, [0.0; 3]).unwrap_err().contains("missing.obj"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

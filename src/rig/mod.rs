@@ -1,0 +1,261 @@
+//! The rig: the wall (observation plane, z = 0) and the scene plane (z = D) as parallel sampled
+//! rectangles, the depth range of the hidden scene and the occluders between them.
+//!
+//! Coordinates: lateral (x, y) shared by both planes, z the height above the wall, all in the
+//! rig's `units` (inches or metres). The wall is sampled on Nu x Nv cell centres, the scene plane on
+//! Mx x My; cell (i, j) of a grid has centre `origin + ((i + 0.5) dx, (j + 0.5) dy)`.
+
+pub mod occluder;
+pub mod mesh;
+pub mod plant;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+pub use occluder::Occluder;
+
+/// Length units of every number in a rig or scene file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Units {
+    /// Inches (the paper's lab rig).
+    Inches,
+    /// Metres.
+    Metres,
+}
+
+/// A sampled rectangle parallel to the wall: its size, lateral centre and number of cells.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlaneSpec {
+    /// Extent along x (columns), in the rig's units.
+    pub width: f64,
+    /// Extent along y (rows), in the rig's units.
+    pub height: f64,
+    /// Lateral centre (x, y), in the rig's units.
+    #[serde(default)]
+    pub center: [f64; 2],
+    /// Number of cells [columns, rows].
+    pub cells: [usize; 2],
+}
+
+/// A regular grid of cell centres on a plane parallel to the wall.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Grid {
+    /// Cells along x (columns).
+    pub nx: usize,
+    /// Cells along y (rows).
+    pub ny: usize,
+    /// Cell pitch along x, rig units.
+    pub dx: f64,
+    /// Cell pitch along y, rig units.
+    pub dy: f64,
+    /// x of the centre of cell column 0, rig units.
+    pub x0: f64,
+    /// y of the centre of cell row 0, rig units.
+    pub y0: f64,
+}
+
+impl Grid {
+    /// The grid of a plane description.
+    pub fn from_spec(spec: &PlaneSpec) -> Grid {
+        let (nx, ny) = (spec.cells[0], spec.cells[1]);
+        let dx = spec.width / nx as f64;
+        let dy = spec.height / ny as f64;
+        Grid {
+            nx,
+            ny,
+            dx,
+            dy,
+            x0: spec.center[0] - spec.width / 2.0 + dx / 2.0,
+            y0: spec.center[1] - spec.height / 2.0 + dy / 2.0,
+        }
+    }
+
+    /// Number of cells.
+    pub fn len(&self) -> usize {
+        self.nx * self.ny
+    }
+
+    /// True for a grid of zero cells (refused by validation).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Centre of cell (column i, row j).
+    pub fn center(&self, i: usize, j: usize) -> [f64; 2] {
+        [self.x0 + i as f64 * self.dx, self.y0 + j as f64 * self.dy]
+    }
+
+    /// Area of one cell, rig units squared.
+    pub fn cell_area(&self) -> f64 {
+        self.dx * self.dy
+    }
+
+    /// Index range of cell columns whose centres lie in [lo, hi] (empty when none).
+    pub fn cols_within(&self, lo: f64, hi: f64) -> std::ops::Range<usize> {
+        span(self.x0, self.dx, self.nx, lo, hi)
+    }
+
+    /// Index range of cell rows whose centres lie in [lo, hi] (empty when none).
+    pub fn rows_within(&self, lo: f64, hi: f64) -> std::ops::Range<usize> {
+        span(self.y0, self.dy, self.ny, lo, hi)
+    }
+}
+
+fn span(origin: f64, pitch: f64, n: usize, lo: f64, hi: f64) -> std::ops::Range<usize> {
+    if !(lo <= hi) {
+        return 0..0;
+    }
+    let a = ((lo - origin) / pitch).ceil().max(0.0);
+    let b = ((hi - origin) / pitch).floor() + 1.0;
+    let b = b.min(n as f64);
+    if b <= a { 0..0 } else { a as usize..b as usize }
+}
+
+/// A complete rig description (the JSON files under `calibration/`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Rig {
+    /// A short name for reports.
+    #[serde(default)]
+    pub name: String,
+    /// Units of every length in this file.
+    pub units: Units,
+    /// Distance D from the wall (z = 0) to the scene plane, rig units.
+    pub distance: f64,
+    /// The wall: the observation plane, photographed by the camera.
+    pub wall: PlaneSpec,
+    /// The scene plane at z = D where the light field's spatial coordinate lives.
+    pub scene: PlaneSpec,
+    /// Depth range [a0, a1] of the hidden scene: textures at z = (1 + a) D.
+    pub depth_range: [f64; 2],
+    /// Occluders strictly between the planes (0 < z < D). Empty: an open rig.
+    #[serde(default)]
+    pub occluders: Vec<Occluder>,
+    /// Emitter directivity exponent p: weights gain a factor cos^p(theta) (0 = Lambertian).
+    #[serde(default)]
+    pub emitter_directivity: f64,
+    /// Sub-samples per scene-cell axis for fractional (penumbra) visibility; 1 = cell centres.
+    #[serde(default = "one")]
+    pub visibility_supersample: usize,
+    /// Folder that relative paths inside the rig (mesh files) are resolved against; not serialised.
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+fn one() -> usize {
+    1
+}
+
+impl Rig {
+    /// Reads and validates a rig file.
+    pub fn load(path: &Path) -> Result<Rig> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading the rig", e))?;
+        let mut rig: Rig = serde_json::from_str(&text)
+            .map_err(|e| Error::Json { path: path.into(), what: "rig", message: e.to_string() })?;
+        rig.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        rig.validate(path)?;
+        Ok(rig)
+    }
+
+    /// Parses and validates a rig from JSON text; `origin` names it in error messages.
+    pub fn from_json(text: &str, origin: &Path) -> Result<Rig> {
+        let rig: Rig = serde_json::from_str(text)
+            .map_err(|e| Error::Json { path: origin.into(), what: "rig", message: e.to_string() })?;
+        rig.validate(origin)?;
+        Ok(rig)
+    }
+
+    /// Refuses rigs that cannot describe a real set-up: non-positive sizes, zero-cell grids,
+    /// a bad depth range, occluders not strictly between the planes.
+    pub fn validate(&self, path: &Path) -> Result<()> {
+        let bad = |field: &str, msg: String| Err(Error::invalid(path, field, msg));
+        if !(self.distance.is_finite() && self.distance > 0.0) {
+            return bad("distance", format!("must be a positive length, got {}", self.distance));
+        }
+        for (name, p) in [("wall", &self.wall), ("scene", &self.scene)] {
+            if !(p.width.is_finite() && p.width > 0.0 && p.height.is_finite() && p.height > 0.0) {
+                return bad(&format!("{name}.width/height"), format!("sizes must be positive, got {} x {}", p.width, p.height));
+            }
+            if p.cells[0] == 0 || p.cells[1] == 0 {
+                return bad(&format!("{name}.cells"), format!("grid of zero cells ({} x {}); give at least 1 x 1", p.cells[0], p.cells[1]));
+            }
+            if p.cells[0].saturating_mul(p.cells[1]) > 4_000_000 {
+                return bad(&format!("{name}.cells"), format!("{} x {} cells is more than 4 million", p.cells[0], p.cells[1]));
+            }
+            if !(p.center[0].is_finite() && p.center[1].is_finite()) {
+                return bad(&format!("{name}.center"), "must be finite".into());
+            }
+        }
+        let [a0, a1] = self.depth_range;
+        if !(a0.is_finite() && a1.is_finite() && a0 >= 0.0 && a1 >= a0) {
+            return bad("depth_range", format!("need 0 <= a0 <= a1 (depth z = (1 + a) D), got [{a0}, {a1}]"));
+        }
+        if !(self.emitter_directivity.is_finite() && self.emitter_directivity >= 0.0) {
+            return bad("emitter_directivity", "must be a finite exponent >= 0".into());
+        }
+        if self.visibility_supersample == 0 || self.visibility_supersample > 16 {
+            return bad("visibility_supersample", "must be between 1 and 16".into());
+        }
+        for (i, occ) in self.occluders.iter().enumerate() {
+            occ.validate(self.distance, &self.base_dir)
+                .map_err(|msg| Error::invalid(path, format!("occluders[{i}]"), msg))?;
+        }
+        Ok(())
+    }
+
+    /// The wall's sampling grid (u, v).
+    pub fn wall_grid(&self) -> Grid {
+        Grid::from_spec(&self.wall)
+    }
+
+    /// The scene plane's sampling grid (x, y).
+    pub fn scene_grid(&self) -> Grid {
+        Grid::from_spec(&self.scene)
+    }
+
+    /// True when the scene lies at one known depth (a0 = a1): a 2-D reconstruction.
+    pub fn single_depth(&self) -> bool {
+        self.depth_range[0] == self.depth_range[1]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_centres_and_spans() {
+        let g = Grid::from_spec(&PlaneSpec { width: 4.0, height: 2.0, center: [1.0, 0.0], cells: [4, 2] });
+        assert_eq!(g.center(0, 0), [-0.5, -0.5]);
+        assert_eq!(g.center(3, 1), [2.5, 0.5]);
+        assert_eq!(g.cols_within(0.0, 1.6), 1..3);
+        assert_eq!(g.cols_within(-10.0, 10.0), 0..4);
+        assert_eq!(g.cols_within(3.0, 4.0), 0..0);
+        assert_eq!(g.rows_within(0.0, 0.0), 0..0);
+        assert_eq!(g.rows_within(f64::NAN, 1.0), 0..0);
+    }
+
+    #[test]
+    fn refuses_bad_rigs() {
+        let good = r#"{"units":"inches","distance":10,"wall":{"width":4,"height":4,"cells":[4,4]},
+            "scene":{"width":2,"height":2,"cells":[2,2]},"depth_range":[0,0.5],
+            "occluders":[{"type":"sphere","center":[0,0,5],"radius":1}]}"#;
+        assert!(Rig::from_json(good, Path::new("r.json")).is_ok());
+        for (from, to, field) in [
+            ("\"distance\":10", "\"distance\":-1", "distance"),
+            ("\"cells\":[4,4]", "\"cells\":[0,4]", "wall.cells"),
+            ("\"width\":2", "\"width\":0", "scene.width"),
+            ("[0,0,5]", "[0,0,12]", "occluders[0]"),
+            ("[0,0.5]", "[0.5,0.1]", "depth_range"),
+        ] {
+            let err = Rig::from_json(&good.replace(from, to), Path::new("r.json")).unwrap_err().to_string();
+            assert!(err.contains(field) && err.starts_with("r.json"), "{err}");
+        }
+        let err = Rig::from_json(&good.replace("inches", "furlongs"), Path::new("r.json")).unwrap_err().to_string();
+        assert!(err.contains("unknown variant"), "{err}");
+    }
+}

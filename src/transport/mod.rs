@@ -1,0 +1,190 @@
+//! Light transport from the scene plane to the wall: visibility v(x, u) through the occluders and
+//! the weights W(x, u) = v * cos^2(theta) / r^2 * dA_x (times an optional emitter directivity
+//! cos^p). The N x MN transfer matrix A is never built: W is stored as an N x M array, one row of
+//! M scene cells per wall cell, and `y(u) = sum_x W(x, u) l(x, u)`.
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::rig::occluder::Shape;
+use crate::rig::{Grid, Rig};
+
+/// The transport weights of a rig: wall-major, `weights[n * M + m]` for wall cell n = j * Nu + i and
+/// scene cell m = l * Mx + k. Units: 1 / (rig unit)^2 times the scene cell area (dimensionless).
+#[derive(Debug, Clone)]
+pub struct Transport {
+    /// The wall grid (u, v).
+    pub wall: Grid,
+    /// The scene grid (x, y).
+    pub scene: Grid,
+    /// Distance D between the planes, rig units.
+    pub distance: f64,
+    /// W(x, u), wall-major.
+    pub weights: Vec<f64>,
+    /// False when the rig has no occluder (only the mean of the light field is recoverable).
+    pub occluded: bool,
+}
+
+impl Transport {
+    /// Number of wall cells N.
+    pub fn n_wall(&self) -> usize {
+        self.wall.len()
+    }
+
+    /// Number of scene cells M.
+    pub fn n_scene(&self) -> usize {
+        self.scene.len()
+    }
+
+    /// The weights seen by wall cell `n`: one value per scene cell.
+    pub fn row(&self, n: usize) -> &[f64] {
+        let m = self.n_scene();
+        &self.weights[n * m..(n + 1) * m]
+    }
+
+    /// Fraction of (scene cell, wall cell) pairs that are at least partly visible.
+    pub fn visible_fraction(&self) -> f64 {
+        self.weights.iter().filter(|&&w| w > 0.0).count() as f64 / self.weights.len() as f64
+    }
+
+    /// The forward model A: the wall image of one colour channel of a light field stored
+    /// wall-major like the weights (`lf[n * M + m]` = radiance of the ray from scene cell m to wall cell n).
+    pub fn apply(&self, lf: &[f64]) -> Vec<f64> {
+        let m = self.n_scene();
+        assert_eq!(lf.len(), self.weights.len(), "light field does not match the transport");
+        self.weights.par_chunks(m).zip(lf.par_chunks(m)).map(|(w, l)| w.iter().zip(l).map(|(a, b)| a * b).sum()).collect()
+    }
+
+    /// Builds the transport from a measured visibility (from calibration), `visibility[n * M + m]`
+    /// in [0, 1], with the weights taken from geometry.
+    pub fn from_visibility(rig: &Rig, visibility: &[f64]) -> Result<Transport> {
+        let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
+        if visibility.len() != wall.len() * scene.len() {
+            return Err(Error::Refused(format!(
+                "visibility has {} entries, the rig needs {} (wall {} x {} by scene {} x {})",
+                visibility.len(), wall.len() * scene.len(), wall.nx, wall.ny, scene.nx, scene.ny
+            )));
+        }
+        let geometry = geometric_weights(rig, &wall, &scene);
+        let weights = geometry.iter().zip(visibility).map(|(g, v)| g * v.clamp(0.0, 1.0)).collect();
+        let occluded = visibility.iter().any(|&v| v < 1.0);
+        Ok(Transport { wall, scene, distance: rig.distance, weights, occluded })
+    }
+}
+
+/// cos^2(theta)/r^2 * dA_x * cos^p(theta) for every pair, wall-major, ignoring occlusion.
+fn geometric_weights(rig: &Rig, wall: &Grid, scene: &Grid) -> Vec<f64> {
+    let (d, p, da) = (rig.distance, rig.emitter_directivity, scene.cell_area());
+    let m = scene.len();
+    let mut out = vec![0.0; wall.len() * m];
+    out.par_chunks_mut(m).enumerate().for_each(|(n, row)| {
+        let u = wall.center(n % wall.nx, n / wall.nx);
+        for (k, w) in row.iter_mut().enumerate() {
+            let x = scene.center(k % scene.nx, k / scene.nx);
+            let r2 = (x[0] - u[0]).powi(2) + (x[1] - u[1]).powi(2) + d * d;
+            let cos = d / r2.sqrt();
+            *w = cos * cos / r2 * da * if p == 0.0 { 1.0 } else { cos.powf(p) };
+        }
+    });
+    out
+}
+
+/// Computes visibility by casting every occluder's shadow from every scene cell (sub-sampled
+/// `rig.visibility_supersample` times per axis for fractional penumbra visibility), then the weights.
+pub fn compute(rig: &Rig) -> Result<Transport> {
+    let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
+    let mut shapes: Vec<Shape> = Vec::new();
+    for (i, occ) in rig.occluders.iter().enumerate() {
+        shapes.extend(occ.shapes(&rig.base_dir).map_err(|m| Error::invalid("<rig>", format!("occluders[{i}]"), m))?);
+    }
+    let (n, m) = (wall.len(), scene.len());
+    let s = rig.visibility_supersample.max(1);
+    let share = 1.0 / (s * s) as f64;
+    // Scene-major visibility, one scene cell per task.
+    let mut vis_scene_major = vec![0.0f32; m * n];
+    vis_scene_major.par_chunks_mut(n).enumerate().for_each(|(k, vis)| {
+        let c = scene.center(k % scene.nx, k / scene.nx);
+        let mut mask = vec![false; n];
+        for a in 0..s {
+            for b in 0..s {
+                let x = [c[0] + scene.dx * ((a as f64 + 0.5) / s as f64 - 0.5), c[1] + scene.dy * ((b as f64 + 0.5) / s as f64 - 0.5)];
+                mask.fill(false);
+                for sh in &shapes {
+                    sh.cast_shadow(x, rig.distance, &wall, &mut mask);
+                }
+                for (v, &hidden) in vis.iter_mut().zip(&mask) {
+                    if !hidden {
+                        *v += share as f32;
+                    }
+                }
+            }
+        }
+    });
+    let mut weights = geometric_weights(rig, &wall, &scene);
+    weights.par_chunks_mut(m).enumerate().for_each(|(nn, row)| {
+        for (k, w) in row.iter_mut().enumerate() {
+            *w *= (vis_scene_major[k * n + nn] as f64).min(1.0);
+        }
+    });
+    if let Some(bad) = weights.iter().position(|w| !w.is_finite()) {
+        return Err(Error::numerical("transport", format!("non-finite weight at pair {bad}")));
+    }
+    let occluded = !shapes.is_empty();
+    Ok(Transport { wall, scene, distance: rig.distance, weights, occluded })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::Rig;
+    use std::path::Path;
+
+    fn rig(occluders: &str) -> Rig {
+        let text = format!(
+            r#"{{"units":"inches","distance":10,"wall":{{"width":8,"height":6,"cells":[16,12]}},
+            "scene":{{"width":4,"height":4,"cells":[4,4]}},"depth_range":[0,0.5],"occluders":[{occluders}]}}"#
+        );
+        Rig::from_json(&text, Path::new("t.json")).unwrap()
+    }
+
+    #[test]
+    fn open_rig_weights_are_cos2_over_r2() {
+        let t = compute(&rig("")).unwrap();
+        assert!(!t.occluded);
+        // Wall cell (0,0) centre (-3.75, -2.75); scene cell (0,0) centre (-1.5, -1.5).
+        let r2: f64 = 2.25f64.powi(2) + 1.25f64.powi(2) + 100.0;
+        let expect = 100.0 / (r2 * r2) * 1.0;
+        assert!((t.row(0)[0] - expect).abs() < 1e-15 * expect.max(1.0), "{} vs {expect}", t.row(0)[0]);
+        assert_eq!(t.visible_fraction(), 1.0);
+    }
+
+    #[test]
+    fn occluder_removes_pairs_and_supersampling_gives_penumbra() {
+        let occ = r#"{"type":"sphere","center":[0,0,5],"radius":1}"#;
+        let hard = compute(&rig(occ)).unwrap();
+        let f = hard.visible_fraction();
+        assert!(f > 0.5 && f < 0.99, "visible fraction {f}");
+        let mut soft_rig = rig(occ);
+        soft_rig.visibility_supersample = 4;
+        let soft = compute(&soft_rig).unwrap();
+        let open = compute(&rig("")).unwrap();
+        let fractional = soft.weights.iter().zip(&open.weights).filter(|(s, o)| **s > 1e-3 * **o && **s < 0.999 * **o).count();
+        assert!(fractional > 10, "{fractional} fractional pairs");
+        // Mean visibility agrees between the hard and soft estimates to within a few percent.
+        let mean = |t: &Transport| t.weights.iter().sum::<f64>();
+        assert!((mean(&soft) / mean(&hard) - 1.0).abs() < 0.05);
+    }
+
+    #[test]
+    fn forward_model_sums_weighted_radiance() {
+        let t = compute(&rig(r#"{"type":"pinspeck","center":[0,0,5],"radius":1}"#)).unwrap();
+        let ones = vec![1.0; t.weights.len()];
+        let y = t.apply(&ones);
+        for (n, yn) in y.iter().enumerate() {
+            assert!((yn - t.row(n).iter().sum::<f64>()).abs() < 1e-15);
+        }
+        let vis: Vec<f64> = t.weights.iter().map(|&w| if w > 0.0 { 1.0 } else { 0.0 }).collect();
+        let again = Transport::from_visibility(&rig(""), &vis).unwrap();
+        assert!(again.weights.iter().zip(&t.weights).all(|(a, b)| (a - b).abs() <= 1e-18));
+    }
+}
