@@ -11,3 +11,7 @@ pub mod rig;
 pub mod transport;
 
 pub use error::{Error, Result};
+pub mod prior;
+pub mod basis;
+pub mod solve;
+pub mod sim;

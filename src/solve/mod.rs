@@ -1,0 +1,246 @@
+//! The MAP estimate f = (B^T B / s^2 + C^-1)^-1 B^T y / s^2 for every colour channel with one
+//! factorisation, and the choice of the noise level s and prior scale from the data.
+//!
+//! With the prior covariance C = sigma_p^2 D (D the relative variances of the basis), the system in
+//! standardised unknowns g = D^-1/2 f is (M + lambda I) g = D^1/2 B^T y with M = D^1/2 B^T B D^1/2 and
+//! lambda = s^2 / sigma_p^2. `--noise auto` picks lambda by maximising the marginal likelihood
+//! (type-II ML), with s^2 profiled out per channel: s_c^2 = (|y_c - B f_c|^2 + lambda |g_c|^2) / N.
+//! Truncating to K components is model error; the evidence counts it as noise, which is what keeps
+//! the reconstruction from getting worse as the observation gets cleaner.
+
+use faer::linalg::solvers::Solve;
+use faer::{Accum, Mat, Par, Side};
+use serde::Serialize;
+
+use crate::basis::Operator;
+use crate::error::{Error, Result};
+
+/// How the noise level is set.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum NoiseSpec {
+    /// Estimated with the prior scale from the data (marginal likelihood).
+    Auto,
+    /// Given by the user: the standard deviation of the observation noise, observation units.
+    Sigma(f64),
+}
+
+/// The normal equations of one problem: B^T B, B^T y per channel, y^T y per channel.
+pub struct Normal {
+    /// B^T B (K x K).
+    pub btb: Mat<f64>,
+    /// B^T y (K x C), one column per colour channel.
+    pub bty: Mat<f64>,
+    /// y_c^T y_c per channel.
+    pub yty: Vec<f64>,
+    /// Number of observations N (wall cells).
+    pub n_obs: usize,
+}
+
+/// Rows of B built at a time while forming B^T B.
+const ROW_BLOCK: usize = 512;
+
+/// Forms B^T B and B^T y block by block (B itself is never held whole).
+/// `channels[c][n]` is the observation of colour channel c at wall cell n.
+pub fn normal_equations(op: &Operator<'_>, channels: &[Vec<f64>]) -> Result<Normal> {
+    let (n, k) = (op.rows(), op.cols());
+    let c = channels.len();
+    let mut btb = Mat::<f64>::zeros(k, k);
+    let mut bty = Mat::<f64>::zeros(k, c);
+    let mut block = Mat::<f64>::zeros(ROW_BLOCK.min(n), k);
+    let mut yb = Mat::<f64>::zeros(ROW_BLOCK.min(n), c);
+    let mut n0 = 0;
+    while n0 < n {
+        let rows = ROW_BLOCK.min(n - n0);
+        let mut bb = block.as_mut().subrows_mut(0, rows);
+        op.fill_rows(n0, bb.as_mut());
+        let mut yy = yb.as_mut().subrows_mut(0, rows);
+        for (ch, y) in channels.iter().enumerate() {
+            for r in 0..rows {
+                yy[(r, ch)] = y[n0 + r];
+            }
+        }
+        faer::linalg::matmul::matmul(btb.as_mut(), Accum::Add, bb.as_ref().transpose(), bb.as_ref(), 1.0, Par::rayon(0));
+        faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.as_ref().transpose(), yy.as_ref(), 1.0, Par::rayon(0));
+        n0 += rows;
+    }
+    let yty = channels.iter().map(|y| y.iter().map(|v| v * v).sum()).collect();
+    let normal = Normal { btb, bty, yty, n_obs: n };
+    if !(0..k).all(|i| (0..k).all(|j| normal.btb[(i, j)].is_finite())) {
+        return Err(Error::numerical("basis", "B^T B has non-finite entries (check the observation and the rig)"));
+    }
+    Ok(normal)
+}
+
+/// What the solve found, with the figures that report.json carries.
+#[derive(Debug, Clone, Serialize)]
+pub struct Solution {
+    /// Real coefficients per channel, in the basis's column order.
+    #[serde(skip)]
+    pub coef: Vec<Vec<f64>>,
+    /// lambda = s^2 / sigma_p^2 in standardised units (relative to trace(M)/K).
+    pub lambda_relative: f64,
+    /// Noise standard deviation per channel, observation units (estimated or as given).
+    pub noise_sigma: Vec<f64>,
+    /// Prior scale sigma_p per channel (multiplies the basis's relative standard deviations).
+    pub prior_scale: Vec<f64>,
+    /// Condition estimate of the factorised system, (max L_ii / min L_ii)^2.
+    pub condition_estimate: f64,
+    /// How the noise level was set: "auto (marginal likelihood)", "given", "noise-free".
+    pub noise_mode: String,
+    /// Number of factorisations tried while choosing lambda.
+    pub factorisations: usize,
+    /// A fallback that was needed, if any (jitter added to a factorisation that failed).
+    pub fallback: Option<String>,
+    /// Warnings the user should read (e.g. a zero observation).
+    pub warnings: Vec<String>,
+}
+
+struct Eval {
+    g: Mat<f64>,
+    logdet: f64,
+    q: Vec<f64>,
+    cond: f64,
+}
+
+struct Standardised {
+    m: Mat<f64>,
+    rhs: Mat<f64>,
+    sd: Vec<f64>,
+    tau: f64,
+}
+
+fn standardise(normal: &Normal, variances: &[f64]) -> Standardised {
+    let k = variances.len();
+    let sd: Vec<f64> = variances.iter().map(|v| v.sqrt()).collect();
+    let m = Mat::from_fn(k, k, |i, j| sd[i] * normal.btb[(i, j)] * sd[j]);
+    let rhs = Mat::from_fn(k, normal.bty.ncols(), |i, c| sd[i] * normal.bty[(i, c)]);
+    let tau = (0..k).map(|i| m[(i, i)]).sum::<f64>() / k as f64;
+    Standardised { m, rhs, sd, tau }
+}
+
+fn factor_and_solve(s: &Standardised, normal: &Normal, lambda: f64) -> Option<Eval> {
+    let k = s.sd.len();
+    let mut a = s.m.clone();
+    for i in 0..k {
+        a[(i, i)] += lambda;
+    }
+    let llt = a.llt(Side::Lower).ok()?;
+    let l = llt.L();
+    let (mut logdet, mut dmax, mut dmin) = (0.0, 0.0f64, f64::INFINITY);
+    for i in 0..k {
+        let d = l[(i, i)];
+        logdet += 2.0 * d.ln();
+        dmax = dmax.max(d);
+        dmin = dmin.min(d);
+    }
+    let g = llt.solve(s.rhs.as_ref());
+    let q = (0..s.rhs.ncols())
+        .map(|c| {
+            let fit: f64 = (0..k).map(|i| g[(i, c)] * s.rhs[(i, c)]).sum();
+            (normal.yty[c] - fit).max(normal.yty[c] * 1e-15).max(f64::MIN_POSITIVE)
+        })
+        .collect();
+    if !logdet.is_finite() || !(0..k).all(|i| (0..s.rhs.ncols()).all(|c| g[(i, c)].is_finite())) {
+        return None;
+    }
+    Some(Eval { g, logdet, q, cond: (dmax / dmin).powi(2) })
+}
+
+/// Solves for every channel with the noise level as specified.
+pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solution> {
+    let k = variances.len();
+    let channels = normal.bty.ncols();
+    let s = standardise(normal, variances);
+    let mut warnings = Vec::new();
+    if !(s.tau > 0.0) || !s.tau.is_finite() {
+        warnings.push("the transfer is zero (fully opaque occluder?): returning the prior mean".to_string());
+        return Ok(Solution {
+            coef: vec![vec![0.0; k]; channels],
+            lambda_relative: f64::INFINITY,
+            noise_sigma: normal.yty.iter().map(|y| (y / normal.n_obs as f64).sqrt()).collect(),
+            prior_scale: vec![0.0; channels],
+            condition_estimate: 1.0,
+            noise_mode: "none: zero transfer".into(),
+            factorisations: 0,
+            fallback: None,
+            warnings,
+        });
+    }
+    if normal.yty.iter().all(|&y| y == 0.0) {
+        warnings.push("the observation is zero everywhere: the estimate is the prior mean".to_string());
+    }
+    let (n, cf, kf) = (normal.n_obs as f64, channels as f64, k as f64);
+    let mut tries = 0usize;
+    let mut eval = |lam_rel: f64| {
+        tries += 1;
+        factor_and_solve(&s, normal, lam_rel * s.tau)
+    };
+    let (lam_rel, mode) = match noise {
+        NoiseSpec::Sigma(sig) if sig == 0.0 => (1e-12, "noise-free (s = 0 given): minimal regularisation".to_string()),
+        _ => {
+            let objective = |e: &Eval, lam_rel: f64| -> f64 {
+                let ld = cf * (e.logdet - kf * (lam_rel * s.tau).ln());
+                match noise {
+                    NoiseSpec::Sigma(sig) => e.q.iter().map(|q| q / (sig * sig)).sum::<f64>() + ld,
+                    NoiseSpec::Auto => e.q.iter().map(|q| n * (q / n).ln()).sum::<f64>() + ld,
+                }
+            };
+            let mut score = |log_l: f64| eval(10f64.powf(log_l)).map(|e| objective(&e, 10f64.powf(log_l))).unwrap_or(f64::INFINITY);
+            let grid: Vec<f64> = (-12..=4).map(|e| e as f64).collect();
+            let scores: Vec<f64> = grid.iter().map(|&g| score(g)).collect();
+            let best = (0..grid.len()).min_by(|&a, &b| scores[a].total_cmp(&scores[b])).unwrap_or(0);
+            if !scores[best].is_finite() {
+                return Err(Error::numerical("solve", "no regularisation level gave a positive definite system"));
+            }
+            // Golden-section refinement inside the neighbouring decades.
+            let (mut a, mut b) = (grid[best] - 1.0, grid[best] + 1.0);
+            let phi = 0.618_033_988_75;
+            let (mut x1, mut x2) = (b - phi * (b - a), a + phi * (b - a));
+            let (mut f1, mut f2) = (score(x1), score(x2));
+            for _ in 0..10 {
+                if f1 <= f2 {
+                    b = x2;
+                    (x2, f2) = (x1, f1);
+                    x1 = b - phi * (b - a);
+                    f1 = score(x1);
+                } else {
+                    a = x1;
+                    (x1, f1) = (x2, f2);
+                    x2 = a + phi * (b - a);
+                    f2 = score(x2);
+                }
+            }
+            let x = if f1.min(f2) <= scores[best] { if f1 <= f2 { x1 } else { x2 } } else { grid[best] };
+            let label = match noise {
+                NoiseSpec::Auto => "auto (marginal likelihood)".to_string(),
+                NoiseSpec::Sigma(_) => "given; prior scale by marginal likelihood".to_string(),
+            };
+            (10f64.powf(x), label)
+        }
+    };
+    // Final factorisation, with jitter if it is not positive definite.
+    let mut lam = lam_rel;
+    let mut fallback = None;
+    let mut found = eval(lam);
+    let mut jitters = 0;
+    while found.is_none() && jitters < 16 {
+        lam = (lam * 10.0).max(1e-12);
+        jitters += 1;
+        found = eval(lam);
+    }
+    let Some(e) = found else {
+        return Err(Error::numerical("solve", "the system stayed singular after adding jitter up to 1e4 x trace/K"));
+    };
+    if jitters > 0 {
+        fallback = Some(format!("Cholesky failed at lambda = {lam_rel:.3e}; succeeded with jitter, lambda = {lam:.3e} (relative)"));
+    }
+    let coef: Vec<Vec<f64>> = (0..channels).map(|c| (0..k).map(|i| s.sd[i] * e.g[(i, c)]).collect()).collect();
+    let noise_sigma: Vec<f64> = match noise {
+        NoiseSpec::Sigma(sig) => vec![sig; channels],
+        NoiseSpec::Auto => e.q.iter().map(|q| (q / n).sqrt()).collect(),
+    };
+    let prior_scale = noise_sigma.iter().zip(&e.q).map(|(sig, q)| {
+        if *sig > 0.0 { sig / (lam * s.tau).sqrt() } else { (q / n).sqrt() / (lam * s.tau).sqrt() }
+    }).collect();
+    Ok(Solution { coef, lambda_relative: lam, noise_sigma, prior_scale, condition_estimate: e.cond, noise_mode: mode, factorisations: tries, fallback, warnings })
+}
