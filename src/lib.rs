@@ -15,3 +15,7 @@ pub mod prior;
 pub mod basis;
 pub mod solve;
 pub mod sim;
+pub mod io;
+pub mod views;
+pub mod pipeline;
+pub mod app;

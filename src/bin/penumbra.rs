@@ -1,1 +1,125 @@
-fn main() {}
+//! The `penumbra` command line: a thin layer over `penumbra::app` that parses arguments, runs one
+//! command and turns any error into one line on standard error and a non-zero exit.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use penumbra::app;
+use penumbra::solve::NoiseSpec;
+
+#[derive(Parser)]
+#[command(name = "penumbra", version, about = "Recover the light field of a hidden scene from the shadows a known occluder casts on a wall")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate and reconstruct the paper's two-squares scene behind a plant occluder (built in).
+    Demo {
+        /// Output folder.
+        #[arg(long, default_value = "penumbra-demo")]
+        out: PathBuf,
+        /// Replace the output folder if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Render a scene's ground-truth light field and its (noisy) observation through a rig.
+    Simulate {
+        /// Rig description (JSON).
+        #[arg(long)]
+        rig: PathBuf,
+        /// Scene description (JSON).
+        #[arg(long)]
+        scene: PathBuf,
+        /// Observation PSNR in dB, 20 log10((max - min) / s); "inf" for no noise.
+        #[arg(long = "obs-psnr", default_value = "20")]
+        obs_psnr: f64,
+        /// Noise seed.
+        #[arg(long, default_value = "1")]
+        seed: u64,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Replace the output folder if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Reconstruct the light field from an observation (.npy, shape (Nv, Nu[, 3])).
+    Reconstruct {
+        /// Rig description (JSON).
+        #[arg(long)]
+        rig: PathBuf,
+        /// Observation (.npy).
+        #[arg(long)]
+        observation: PathBuf,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Real unknowns K (the K highest-variance components).
+        #[arg(long, default_value_t = app::reconstruct::DEFAULT_COMPONENTS)]
+        components: usize,
+        /// Depth range a0,a1 of the prior (a0 = a1: one known depth, a 2-D reconstruction).
+        #[arg(long = "depth-range", value_delimiter = ',', num_args = 2)]
+        depth_range: Option<Vec<f64>>,
+        /// Noise standard deviation in observation units, or "auto" to estimate it.
+        #[arg(long, default_value = "auto")]
+        noise: String,
+        /// Texture exponent gamma of the prior (power ~ 1/f^gamma).
+        #[arg(long, default_value = "2")]
+        gamma: f64,
+        /// Ground-truth light field (.npy, (Nv, Nu, My, Mx, C)) for the view PSNR.
+        #[arg(long = "ground-truth")]
+        ground_truth: Option<PathBuf>,
+        /// Replace the output folder if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+fn parse_noise(s: &str) -> Result<NoiseSpec, String> {
+    if s == "auto" {
+        return Ok(NoiseSpec::Auto);
+    }
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(NoiseSpec::Sigma(v)),
+        _ => Err(format!("--noise: expected \"auto\" or a standard deviation >= 0, got {s:?}")),
+    }
+}
+
+fn run(cli: Cli) -> Result<PathBuf, String> {
+    match cli.command {
+        Command::Demo { out, force } => app::demo::run(&out, force).map_err(|e| e.to_string()),
+        Command::Simulate { rig, scene, obs_psnr, seed, out, force } => {
+            if obs_psnr.is_nan() {
+                return Err("--obs-psnr: expected a number of dB or inf".into());
+            }
+            app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, out, force }).map_err(|e| e.to_string())
+        }
+        Command::Reconstruct { rig, observation, out, components, depth_range, noise, gamma, ground_truth, force } => {
+            let noise = parse_noise(&noise)?;
+            if components == 0 {
+                return Err("--components: K must be at least 1".into());
+            }
+            if !(gamma.is_finite() && gamma >= 0.0) {
+                return Err("--gamma: expected a finite exponent >= 0".into());
+            }
+            let depth_range = depth_range.map(|v| [v[0], v[1]]);
+            let args = app::reconstruct::ReconstructArgs { rig, observation, out, components, depth_range, noise, gamma, ground_truth, force };
+            app::reconstruct::run(&args).map_err(|e| e.to_string())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(_) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,29 @@
+//! The commands behind the `penumbra` binary, as library functions the binary calls with parsed
+//! arguments: `simulate`, `reconstruct` and `demo`.
+
+pub mod arrays;
+pub mod demo;
+pub mod reconstruct;
+pub mod simulate;
+
+use std::path::Path;
+
+use crate::error::Result;
+use crate::pipeline::report::Report;
+use crate::io::output::{write_atomic, OutputDir};
+
+/// Prints one progress line to standard error, prefixed with the command.
+pub fn progress(command: &str) -> impl Fn(&str) + '_ {
+    move |line: &str| eprintln!("[{command}] {line}")
+}
+
+/// Writes `report.json` into an output folder.
+pub fn write_report(out: &OutputDir, report: &Report) -> Result<()> {
+    let text = serde_json::to_string_pretty(report).expect("report serialises");
+    write_atomic(&out.file("report.json"), text.as_bytes())
+}
+
+/// A display name for a file argument.
+pub fn shown(path: &Path) -> String {
+    path.display().to_string()
+}

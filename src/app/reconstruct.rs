@@ -1,0 +1,123 @@
+//! `penumbra reconstruct`: the light field from an observation and a rig, with the figures in
+//! `report.json` (and the view PSNR when a ground truth is given).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use crate::error::{Error, Result};
+use crate::io::output::OutputDir;
+use crate::pipeline::report::{peak_rss_bytes, Report};
+use crate::pipeline::{self, white_of, write_lightfield_products, ReconstructOptions, Reconstruction, MONTAGE_VIEWS};
+use crate::rig::Rig;
+use crate::sim::LightField;
+use crate::solve::NoiseSpec;
+use crate::transport::{self, Transport};
+use crate::views;
+
+/// Arguments of `reconstruct`.
+#[derive(Debug, Clone)]
+pub struct ReconstructArgs {
+    /// Rig file.
+    pub rig: PathBuf,
+    /// Observation .npy.
+    pub observation: PathBuf,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Real components K.
+    pub components: usize,
+    /// Depth range override.
+    pub depth_range: Option<[f64; 2]>,
+    /// Noise level.
+    pub noise: NoiseSpec,
+    /// Prior texture exponent.
+    pub gamma: f64,
+    /// Ground-truth light field .npy, for PSNR.
+    pub ground_truth: Option<PathBuf>,
+    /// Replace an existing output folder.
+    pub force: bool,
+}
+
+/// Default number of real components.
+pub const DEFAULT_COMPONENTS: usize = 2000;
+
+/// Checks a depth range given on the command line.
+pub fn check_depth_range(r: [f64; 2]) -> Result<[f64; 2]> {
+    if r.iter().all(|v| v.is_finite()) && r[0] >= 0.0 && r[1] >= r[0] {
+        Ok(r)
+    } else {
+        Err(Error::invalid("<command line>", "--depth-range", format!("need 0 <= a0 <= a1, got {},{}", r[0], r[1])))
+    }
+}
+
+/// Fills a report from a reconstruction (and a ground truth, when known).
+pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, rec: &Reconstruction, truth: Option<&LightField>) -> Report {
+    let cells = views::view_cells(&rec.lightfield.wall, MONTAGE_VIEWS);
+    let views_psnr = truth.map(|t| views::views_psnr_db(&rec.lightfield, t, &cells)).unwrap_or_default();
+    let s = &rec.solution;
+    Report {
+        command: command.into(),
+        rig: rig_label,
+        psnr_db: (!views_psnr.is_empty()).then(|| views_psnr.iter().sum::<f64>() / views_psnr.len() as f64),
+        views_psnr_db: views_psnr,
+        view_cells: cells,
+        components: rec.basis.n_real,
+        components_angular: rec.basis.free_angular,
+        depth_range: opts.depth_range,
+        solver: "dense Cholesky (faer), one factorisation for all channels".into(),
+        noise_sigma: s.noise_sigma.clone(),
+        noise_mode: s.noise_mode.clone(),
+        prior_scale: s.prior_scale.clone(),
+        lambda_relative: s.lambda_relative,
+        condition_estimate: s.condition_estimate,
+        fallback: s.fallback.clone(),
+        timings_s: rec.timings.clone(),
+        peak_rss_bytes: peak_rss_bytes(),
+        warnings: rec.warnings.clone(),
+        ..Default::default()
+    }
+}
+
+/// Reconstructs and writes the products and the report into `out`. Returns the report.
+pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, transport: &Transport, t_transport: f64, observation: &[Vec<f64>], opts: &ReconstructOptions, truth: Option<&LightField>, progress: &dyn Fn(&str)) -> Result<Report> {
+    let t0 = Instant::now();
+    let mut rec = pipeline::reconstruct(transport, observation, opts, progress)?;
+    for w in &rec.warnings {
+        eprintln!("warning: {w}");
+    }
+    let t_write = Instant::now();
+    let white = truth.map(white_of).unwrap_or_else(|| white_of(&rec.lightfield));
+    write_lightfield_products(out, "", &rec.lightfield, white)?;
+    rec.timings.synthesis += t_write.elapsed().as_secs_f64();
+    rec.timings.transport = t_transport;
+    rec.timings.total = t_transport + t0.elapsed().as_secs_f64();
+    let report = report_of(command, rig_label, opts, &rec, truth);
+    super::write_report(out, &report)?;
+    if let Some(p) = report.psnr_db {
+        progress(&format!("view PSNR {p:.2} dB (mean of {} views)", report.views_psnr_db.len()));
+    }
+    progress(&format!("K = {}, noise sigma {:.3e} ({}), total {:.2} s, peak RSS {:.0} MB", report.components, report.noise_sigma[0], report.noise_mode, report.timings_s.total, report.peak_rss_bytes as f64 / 1e6));
+    Ok(report)
+}
+
+/// Runs `reconstruct`.
+pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
+    let p = super::progress("reconstruct");
+    let rig = Rig::load(&args.rig)?;
+    let depth_range = check_depth_range(args.depth_range.unwrap_or(rig.depth_range))?;
+    let observation = super::arrays::read_observation(&args.observation, &rig.wall_grid())?;
+    let truth = match &args.ground_truth {
+        Some(g) => Some(super::arrays::read_lightfield(g, &rig.wall_grid(), &rig.scene_grid())?),
+        None => None,
+    };
+    let out = OutputDir::create(&args.out, args.force)?;
+    let t0 = Instant::now();
+    p("transport: visibility and weights");
+    let transport = transport::compute(&rig)?;
+    let t_transport = t0.elapsed().as_secs_f64();
+    let opts = ReconstructOptions { components: args.components, depth_range, noise: args.noise, gamma: args.gamma };
+    let label = format!("{} ({})", rig.name, args.rig.display());
+    reconstruct_into(&out, "reconstruct", label, &transport, t_transport, &observation, &opts, truth.as_ref(), &p)?;
+    let dir = out.commit()?;
+    p(&format!("wrote {}", dir.display()));
+    Ok(dir)
+}

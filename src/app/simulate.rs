@@ -1,0 +1,103 @@
+//! `penumbra simulate`: the ground-truth light field of a scene behind a rig's occluders, and the
+//! noise-free and noisy observations at a target observation PSNR.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use crate::error::Result;
+use crate::io::output::OutputDir;
+use crate::io::{npy, picture};
+use crate::pipeline::report::{peak_rss_bytes, Report};
+use crate::pipeline::{white_of, write_lightfield_products, Timings};
+use crate::rig::Rig;
+use crate::sim::{self, LightField, Observation, Scene};
+use crate::transport::{self, Transport};
+
+/// Arguments of `simulate`.
+#[derive(Debug, Clone)]
+pub struct SimulateArgs {
+    /// Rig file.
+    pub rig: PathBuf,
+    /// Scene file.
+    pub scene: PathBuf,
+    /// Observation PSNR, dB (infinite: noise-free).
+    pub obs_psnr_db: f64,
+    /// Noise seed.
+    pub seed: u64,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Replace an existing output folder.
+    pub force: bool,
+}
+
+/// Sub-samples per scene-cell axis for the ground truth's anti-aliasing.
+pub const TRUTH_SUPERSAMPLE: usize = 3;
+
+/// A simulated capture held in memory.
+pub struct Simulated {
+    /// Transport of the rig.
+    pub transport: Transport,
+    /// Ground truth.
+    pub truth: LightField,
+    /// Observations.
+    pub observation: Observation,
+    /// Seconds for transport and rendering.
+    pub timings: Timings,
+}
+
+/// Simulates in memory: transport, ground truth, observation.
+pub fn simulate_in_memory(rig: &Rig, scene: &Scene, obs_psnr_db: f64, seed: u64, progress: &dyn Fn(&str)) -> Result<Simulated> {
+    let t0 = Instant::now();
+    progress(&format!("transport: visibility of {} scene cells x {} wall cells", rig.scene_grid().len(), rig.wall_grid().len()));
+    let transport = transport::compute(rig)?;
+    let t_transport = t0.elapsed().as_secs_f64();
+    progress(&format!("rendering the ground truth ({:.2} s so far)", t_transport));
+    let truth = sim::render(scene, &transport.wall, &transport.scene, TRUTH_SUPERSAMPLE);
+    let observation = sim::observe(&transport, &truth, obs_psnr_db, seed);
+    let timings = Timings { transport: t_transport, total: t0.elapsed().as_secs_f64(), ..Default::default() };
+    Ok(Simulated { transport, truth, observation, timings })
+}
+
+/// Interleaves per-channel rows into (Nv, Nu, C) order.
+pub fn interleave(channels: &[Vec<f64>]) -> Vec<f64> {
+    let n = channels[0].len();
+    (0..n).flat_map(|i| channels.iter().map(move |c| c[i])).collect()
+}
+
+/// Writes the observation arrays and picture.
+pub fn write_observation(out: &OutputDir, s: &Simulated) -> Result<()> {
+    let w = s.transport.wall;
+    npy::write_f64(&out.file("observation.npy"), &[w.ny, w.nx, 3], &interleave(&s.observation.noisy))?;
+    npy::write_f64(&out.file("observation-clean.npy"), &[w.ny, w.nx, 3], &interleave(&s.observation.clean))?;
+    let refs: Vec<&[f64]> = s.observation.noisy.iter().map(|c| c.as_slice()).collect();
+    let pic = picture::Picture::from_channels(w.nx, w.ny, &refs);
+    let white = picture::white_level(s.observation.clean.iter().flatten().copied(), 0.999);
+    pic.save_png(&out.file("observation.png"), white, (480 / w.nx.max(w.ny)).clamp(1, 8))
+}
+
+/// Runs `simulate`.
+pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
+    let p = super::progress("simulate");
+    let rig = Rig::load(&args.rig)?;
+    let scene = Scene::load(&args.scene)?;
+    let out = OutputDir::create(&args.out, args.force)?;
+    let s = simulate_in_memory(&rig, &scene, args.obs_psnr_db, args.seed, &p)?;
+    write_observation(&out, &s)?;
+    write_lightfield_products(&out, "", &s.truth, white_of(&s.truth))?;
+    let report = Report {
+        command: "simulate".into(),
+        rig: format!("{} ({})", rig.name, args.rig.display()),
+        scene: Some(scene.name.clone()),
+        depth_range: rig.depth_range,
+        observation_psnr_db: Some(args.obs_psnr_db),
+        simulated_noise_sigma: Some(s.observation.sigma),
+        timings_s: s.timings.clone(),
+        peak_rss_bytes: peak_rss_bytes(),
+        solver: "none".into(),
+        ..Default::default()
+    };
+    super::write_report(&out, &report)?;
+    let dir = out.commit()?;
+    p(&format!("wrote {}", dir.display()));
+    Ok(dir)
+}

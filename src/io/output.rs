@@ -1,0 +1,107 @@
+//! Output folders that never look complete when they are not: files are written into a staging
+//! folder beside the target and the folder is renamed into place only when the run succeeds. An
+//! existing non-empty folder is replaced only with `--force`.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+
+/// A staging folder that becomes `target` on [`OutputDir::commit`], and is removed otherwise.
+pub struct OutputDir {
+    target: PathBuf,
+    staging: PathBuf,
+    force: bool,
+    committed: bool,
+}
+
+impl OutputDir {
+    /// Checks that `target` may be written (absent, empty, or `force`) and makes the staging folder.
+    pub fn create(target: &Path, force: bool) -> Result<OutputDir> {
+        if target.exists() {
+            let non_empty = std::fs::read_dir(target).map(|mut d| d.next().is_some()).unwrap_or(true);
+            if !target.is_dir() {
+                return Err(Error::invalid(target, "--out", "exists and is not a folder; choose another --out"));
+            }
+            if non_empty && !force {
+                return Err(Error::OutputExists { path: target.into() });
+            }
+        }
+        let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+        let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, "creating the output's parent folder", e))?;
+        let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
+        if staging.exists() {
+            std::fs::remove_dir_all(&staging).map_err(|e| Error::io(&staging, "clearing an old staging folder", e))?;
+        }
+        std::fs::create_dir(&staging).map_err(|e| Error::io(&staging, "creating the staging folder", e))?;
+        Ok(OutputDir { target: target.into(), staging, force, committed: false })
+    }
+
+    /// Path of a file inside the (staging) output folder.
+    pub fn file(&self, name: &str) -> PathBuf {
+        self.staging.join(name)
+    }
+
+    /// The final folder.
+    pub fn target(&self) -> &Path {
+        &self.target
+    }
+
+    /// Moves the staging folder into place, replacing the old folder when forced.
+    pub fn commit(mut self) -> Result<PathBuf> {
+        if self.target.exists() {
+            if !self.force && std::fs::read_dir(&self.target).map(|mut d| d.next().is_some()).unwrap_or(true) {
+                return Err(Error::OutputExists { path: self.target.clone() });
+            }
+            std::fs::remove_dir_all(&self.target).map_err(|e| Error::io(&self.target, "replacing the old output folder", e))?;
+        }
+        std::fs::rename(&self.staging, &self.target).map_err(|e| Error::io(&self.target, "moving the finished output into place", e))?;
+        self.committed = true;
+        Ok(self.target.clone())
+    }
+}
+
+impl Drop for OutputDir {
+    fn drop(&mut self) {
+        if !self.committed {
+            let _ = std::fs::remove_dir_all(&self.staging);
+        }
+    }
+}
+
+/// Writes `bytes` to `path` atomically (temporary file in the same folder, then rename).
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, "writing", e))?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::io(path, "renaming into place", e)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn staging_is_removed_on_failure_and_force_is_needed_to_replace() {
+        let root = std::env::temp_dir().join(format!("penumbra-out-{}", std::process::id()));
+        let target = root.join("run");
+        {
+            let out = OutputDir::create(&target, false).unwrap();
+            std::fs::write(out.file("a.txt"), "x").unwrap();
+            // dropped without commit: nothing appears
+        }
+        assert!(!target.exists());
+        assert_eq!(std::fs::read_dir(&root).unwrap().count(), 0);
+        let out = OutputDir::create(&target, false).unwrap();
+        std::fs::write(out.file("a.txt"), "x").unwrap();
+        out.commit().unwrap();
+        assert!(matches!(OutputDir::create(&target, false), Err(Error::OutputExists { .. })));
+        let out = OutputDir::create(&target, true).unwrap();
+        std::fs::write(out.file("b.txt"), "y").unwrap();
+        out.commit().unwrap();
+        assert!(target.join("b.txt").exists() && !target.join("a.txt").exists());
+        std::fs::remove_dir_all(&root).unwrap();
+    }
+}

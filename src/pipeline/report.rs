@@ -1,0 +1,64 @@
+//! `report.json`: what every run writes beside its outputs (figures, timings, memory, warnings).
+
+use serde::Serialize;
+
+use crate::pipeline::Timings;
+
+/// Peak resident memory of this process so far, bytes (VmHWM; 0 where /proc is absent).
+pub fn peak_rss_bytes() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|k| k.parse::<u64>().ok()))
+        .map(|kb| kb * 1024)
+        .unwrap_or(0)
+}
+
+/// The run report.
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct Report {
+    /// The subcommand that ran.
+    pub command: String,
+    /// Rig name and file.
+    pub rig: String,
+    /// Scene name (simulations).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scene: Option<String>,
+    /// Mean PSNR over the output views, dB (ground truth known).
+    pub psnr_db: Option<f64>,
+    /// PSNR of each view of the montage grid, dB.
+    pub views_psnr_db: Vec<f64>,
+    /// Wall cells (n = row * Nu + col) of those views.
+    pub view_cells: Vec<usize>,
+    /// Real unknowns K kept.
+    pub components: usize,
+    /// Kept components with a free angular frequency (0 in 2-D mode).
+    pub components_angular: usize,
+    /// Depth range of the prior.
+    pub depth_range: [f64; 2],
+    /// Solver path taken.
+    pub solver: String,
+    /// Noise standard deviation per channel, observation units.
+    pub noise_sigma: Vec<f64>,
+    /// How the noise level was set.
+    pub noise_mode: String,
+    /// Prior scale sigma_p per channel.
+    pub prior_scale: Vec<f64>,
+    /// lambda = s^2 / sigma_p^2 relative to trace(M) / K.
+    pub lambda_relative: f64,
+    /// Condition estimate of the factorised system.
+    pub condition_estimate: f64,
+    /// Fallback taken by the solver, if any.
+    pub fallback: Option<String>,
+    /// Observation PSNR of a simulated observation, dB.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub observation_psnr_db: Option<f64>,
+    /// Noise level used by the simulator.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub simulated_noise_sigma: Option<f64>,
+    /// Seconds per stage.
+    pub timings_s: Timings,
+    /// Peak resident memory, bytes.
+    pub peak_rss_bytes: u64,
+    /// Things to read.
+    pub warnings: Vec<String>,
+}

@@ -1,0 +1,72 @@
+//! From coefficients to pictures: the light field synthesised at every wall cell, the views of a
+//! grid of wall positions, the centre view, an epipolar-plane image and a parallax sweep, plus the
+//! PSNR of views against a ground truth.
+
+use rayon::prelude::*;
+use rustfft::num_complex::Complex64;
+
+use crate::basis::Operator;
+use crate::io::picture::Picture;
+use crate::rig::Grid;
+use crate::sim::{psnr_db, LightField};
+
+/// The light field the coefficients stand for, at every wall cell (`coef[c]` per channel).
+pub fn synthesize(op: &Operator<'_>, coef: &[Vec<f64>]) -> LightField {
+    let complex: Vec<Vec<Complex64>> = coef.iter().map(|c| op.complex_coefficients(c)).collect();
+    let (wall, scene) = (op.transport.wall, op.transport.scene);
+    let m = scene.len();
+    let views: Vec<Vec<Vec<f64>>> = (0..wall.len())
+        .into_par_iter()
+        .map_init(|| (Vec::new(), Vec::new()), |(buf, scratch), n| op.view(n, &complex, buf, scratch))
+        .collect();
+    let mut channels = vec![Vec::with_capacity(wall.len() * m); coef.len()];
+    for v in views {
+        for (c, ch) in v.into_iter().enumerate() {
+            channels[c].extend(ch);
+        }
+    }
+    LightField { wall, scene, channels }
+}
+
+/// Wall cells of a `per_axis` x `per_axis` grid of views, spaced evenly inside the wall, in
+/// row-major order from the smallest (u, v). With 1, the centre cell.
+pub fn view_cells(wall: &Grid, per_axis: usize) -> Vec<usize> {
+    let pick = |n: usize, k: usize| if per_axis == 1 { n / 2 } else { ((2 * k + 1) * n) / (2 * per_axis) };
+    (0..per_axis).flat_map(|b| (0..per_axis).map(move |a| pick(wall.ny, b) * wall.nx + pick(wall.nx, a))).collect()
+}
+
+/// The view from wall cell n as a picture (scene grid, y up).
+pub fn view_picture(lf: &LightField, n: usize) -> Picture {
+    let views: Vec<&[f64]> = (0..lf.channels.len()).map(|c| lf.view(c, n)).collect();
+    Picture::from_channels(lf.scene.nx, lf.scene.ny, &views)
+}
+
+/// The epipolar-plane image at the middle scene row and middle wall row: x across, u up.
+pub fn epi_picture(lf: &LightField) -> Picture {
+    let (s, w) = (lf.scene, lf.wall);
+    let (y, v) = (s.ny / 2, w.ny / 2);
+    let rgb = (0..w.nx)
+        .flat_map(|i| (0..s.nx).map(move |x| (i, x)))
+        .map(|(i, x)| {
+            let n = v * w.nx + i;
+            std::array::from_fn(|c| lf.view(c.min(lf.channels.len() - 1), n)[y * s.nx + x])
+        })
+        .collect();
+    Picture { width: s.nx, height: w.nx, rgb }
+}
+
+/// Views along the middle wall row, `frames` of them, for a parallax animation.
+pub fn parallax_cells(wall: &Grid, frames: usize) -> Vec<usize> {
+    let f = frames.clamp(1, wall.nx);
+    let row = wall.ny / 2;
+    (0..f).map(|k| row * wall.nx + if f == 1 { wall.nx / 2 } else { k * (wall.nx - 1) / (f - 1) }).collect()
+}
+
+/// PSNR (dB) of each listed view against the ground truth, the peak being the truth's range
+/// (max - min) over all of those views and channels.
+pub fn views_psnr_db(est: &LightField, truth: &LightField, cells: &[usize]) -> Vec<f64> {
+    let collect = |lf: &LightField, n: usize| -> Vec<f64> { (0..truth.channels.len()).flat_map(|c| lf.view(c, n).to_vec()).collect() };
+    let (lo, hi) = cells.iter().flat_map(|&n| collect(truth, n)).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    let peak = if hi > lo { hi - lo } else { hi.abs().max(1e-300) };
+    cells.iter().map(|&n| psnr_db(&collect(est, n), &collect(truth, n), peak)).collect()
+}
