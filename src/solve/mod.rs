@@ -12,7 +12,10 @@ use faer::linalg::solvers::Solve;
 use faer::{Accum, Mat, Par, Side};
 use serde::Serialize;
 
+pub mod spectral;
+
 use crate::basis::Operator;
+use spectral::Spectral;
 use crate::error::{Error, Result};
 
 /// How the noise level is set.
@@ -22,6 +25,8 @@ pub enum NoiseSpec {
     Auto,
     /// Given by the user: the standard deviation of the observation noise, observation units.
     Sigma(f64),
+    /// A fixed regularisation lambda = s^2 / sigma_p^2 relative to trace(M) / K (no search).
+    Lambda(f64),
 }
 
 /// The normal equations of one problem: B^T B, B^T y per channel, y^T y per channel.
@@ -146,6 +151,14 @@ fn factor_and_solve(s: &Standardised, normal: &Normal, lambda: f64) -> Option<Ev
     Some(Eval { g, logdet, q, cond: (dmax / dmin).powi(2) })
 }
 
+/// Scores of regularisation levels (relative to trace(M)/K): (lambda, -2 log evidence, GCV) each,
+/// for diagnostics and the error-against-regularisation studies.
+pub fn scan(normal: &Normal, variances: &[f64], lambdas_relative: &[f64]) -> Option<Vec<(f64, f64, f64)>> {
+    let s = standardise(normal, variances);
+    let sp = Spectral::new(&s.m, &s.rhs, &normal.yty, normal.n_obs)?;
+    Some(lambdas_relative.iter().map(|&l| (l, sp.neg_log_evidence(l * s.tau), sp.gcv(l * s.tau))).collect())
+}
+
 /// Solves for every channel with the noise level as specified.
 pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solution> {
     let k = variances.len();
@@ -177,12 +190,13 @@ pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Sol
     };
     let (lam_rel, mode) = match noise {
         NoiseSpec::Sigma(sig) if sig == 0.0 => (1e-12, "noise-free (s = 0 given): minimal regularisation".to_string()),
+        NoiseSpec::Lambda(l) => (l, "fixed regularisation".to_string()),
         _ => {
             let objective = |e: &Eval, lam_rel: f64| -> f64 {
                 let ld = cf * (e.logdet - kf * (lam_rel * s.tau).ln());
                 match noise {
                     NoiseSpec::Sigma(sig) => e.q.iter().map(|q| q / (sig * sig)).sum::<f64>() + ld,
-                    NoiseSpec::Auto => e.q.iter().map(|q| n * (q / n).ln()).sum::<f64>() + ld,
+                    NoiseSpec::Auto | NoiseSpec::Lambda(_) => e.q.iter().map(|q| n * (q / n).ln()).sum::<f64>() + ld,
                 }
             };
             let mut score = |log_l: f64| eval(10f64.powf(log_l)).map(|e| objective(&e, 10f64.powf(log_l))).unwrap_or(f64::INFINITY);
@@ -213,7 +227,7 @@ pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Sol
             let x = if f1.min(f2) <= scores[best] { if f1 <= f2 { x1 } else { x2 } } else { grid[best] };
             let label = match noise {
                 NoiseSpec::Auto => "auto (marginal likelihood)".to_string(),
-                NoiseSpec::Sigma(_) => "given; prior scale by marginal likelihood".to_string(),
+                NoiseSpec::Sigma(_) | NoiseSpec::Lambda(_) => "given; prior scale by marginal likelihood".to_string(),
             };
             (10f64.powf(x), label)
         }
@@ -237,7 +251,7 @@ pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Sol
     let coef: Vec<Vec<f64>> = (0..channels).map(|c| (0..k).map(|i| s.sd[i] * e.g[(i, c)]).collect()).collect();
     let noise_sigma: Vec<f64> = match noise {
         NoiseSpec::Sigma(sig) => vec![sig; channels],
-        NoiseSpec::Auto => e.q.iter().map(|q| (q / n).sqrt()).collect(),
+        NoiseSpec::Auto | NoiseSpec::Lambda(_) => e.q.iter().map(|q| (q / n).sqrt()).collect(),
     };
     let prior_scale = noise_sigma.iter().zip(&e.q).map(|(sig, q)| {
         if *sig > 0.0 { sig / (lam * s.tau).sqrt() } else { (q / n).sqrt() / (lam * s.tau).sqrt() }
