@@ -19,3 +19,4 @@ pub mod io;
 pub mod views;
 pub mod pipeline;
 pub mod app;
+pub mod formats;

@@ -1,0 +1,4 @@
+//! File formats: camera RAW input (`raw`) and minimal DNG output (`dng`).
+
+pub mod raw;
+pub mod dng;
