@@ -4,7 +4,8 @@
 //! The data's path reads left to right: [`rig`] (geometry and occluders) → [`transport`]
 //! (visibility and weights) → [`prior`] (the dimensionality-gap spectrum and the kept components)
 //! → [`basis`] (the FFT-structured matrix B) → [`solve`] (the MAP estimate) → [`views`] (light
-//! field synthesis and pictures). [`sim`] makes ground truth; [`io`] holds file formats.
+//! field synthesis and pictures). [`sim`] makes ground truth; [`io`] and [`formats`] (camera RAW,
+//! DNG) are the file adapters; [`pipeline`] runs the stages and [`app`] holds the commands.
 
 pub mod error;
 pub mod rig;

@@ -77,3 +77,28 @@ fn single_depth_scene_is_a_2d_reconstruction() {
     // Knowing the depth can only help: fewer unknowns for the same data.
     assert!(p2d > p4d + 1.0, "2-D {p2d:.2} vs 4-D {p4d:.2}");
 }
+
+#[test]
+fn padding_the_periodic_basis_beats_no_padding() {
+    use penumbra::basis::Operator;
+    use penumbra::prior::{select, PriorParams};
+    use penumbra::solve::{normal_equations, solve};
+    let scene = demo_scene().unwrap();
+    let rig = rig_with("built-in");
+    let s = simulate_in_memory(&rig, &scene, 30.0, 1, &|_| {}).unwrap();
+    let cells = views::view_cells(&s.transport.wall, MONTAGE_VIEWS);
+    let psnr = |scene_pad: f64, wall_pad: f64| {
+        let mut p = PriorParams::for_depths(rig.depth_range);
+        (p.scene_pad, p.wall_pad) = (scene_pad, wall_pad);
+        let basis = select(&s.transport.scene, &s.transport.wall, &p, K);
+        let op = Operator::new(&s.transport, &basis);
+        let normal = normal_equations(&op, &s.observation.noisy).unwrap();
+        let sol = solve(&normal, &basis.column_variances(), NoiseSpec::Auto).unwrap();
+        let lf = views::synthesize(&op, &sol.coef);
+        let v = views::views_psnr_db(&lf, &s.truth, &cells);
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let (none, padded) = (psnr(1.0, 1.0), psnr(2.0, 2.0));
+    eprintln!("view PSNR without padding {none:.2} dB, with 2x padding {padded:.2} dB");
+    assert!(padded > none + 0.3, "padding {padded:.2} vs none {none:.2}");
+}

@@ -62,7 +62,7 @@ enum Command {
         #[arg(long, default_value_t = app::reconstruct::DEFAULT_COMPONENTS)]
         components: usize,
         /// Depth range a0,a1 of the prior (a0 = a1: one known depth, a 2-D reconstruction).
-        #[arg(long = "depth-range", value_delimiter = ',', num_args = 2)]
+        #[arg(long = "depth-range", value_delimiter = ',', allow_hyphen_values = true)]
         depth_range: Option<Vec<f64>>,
         /// Noise standard deviation in observation units, or "auto" to estimate it.
         #[arg(long, default_value = "auto")]
@@ -106,7 +106,11 @@ fn run(cli: Cli) -> Result<PathBuf, String> {
             if !(gamma.is_finite() && gamma >= 0.0) {
                 return Err("--gamma: expected a finite exponent >= 0".into());
             }
-            let depth_range = depth_range.map(|v| [v[0], v[1]]);
+            let depth_range = match depth_range.as_deref() {
+                None => None,
+                Some([a0, a1]) => Some([*a0, *a1]),
+                Some(v) => return Err(format!("--depth-range: expected two numbers a0,a1, got {} values", v.len())),
+            };
             let args = app::reconstruct::ReconstructArgs { rig, observation, out, components, depth_range, noise, gamma, ground_truth, force };
             app::reconstruct::run(&args).map_err(|e| e.to_string())
         }

@@ -41,6 +41,19 @@ pub struct Normal {
     pub n_obs: usize,
 }
 
+impl Normal {
+    /// The normal equations of an explicit dense B (N x K) and observations `channels[c][n]`.
+    pub fn from_dense(b: faer::MatRef<'_, f64>, channels: &[Vec<f64>]) -> Normal {
+        let y = Mat::from_fn(b.nrows(), channels.len(), |n, c| channels[c][n]);
+        Normal {
+            btb: b.transpose() * b,
+            bty: b.transpose() * &y,
+            yty: channels.iter().map(|y| y.iter().map(|v| v * v).sum()).collect(),
+            n_obs: b.nrows(),
+        }
+    }
+}
+
 /// Rows of B built at a time while forming B^T B.
 const ROW_BLOCK: usize = 512;
 
@@ -200,18 +213,33 @@ pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Sol
                 }
             };
             let mut score = |log_l: f64| eval(10f64.powf(log_l)).map(|e| objective(&e, 10f64.powf(log_l))).unwrap_or(f64::INFINITY);
-            let grid: Vec<f64> = (-12..=4).map(|e| e as f64).collect();
-            let scores: Vec<f64> = grid.iter().map(|&g| score(g)).collect();
-            let best = (0..grid.len()).min_by(|&a, &b| scores[a].total_cmp(&scores[b])).unwrap_or(0);
-            if !scores[best].is_finite() {
+            // Walk downhill by decades from lambda = 1e-2 trace/K (the evidence is unimodal in
+            // log lambda in practice), within [1e-12, 1e4].
+            let mut seen: Vec<(f64, f64)> = [-2.0, -3.0, -1.0].iter().map(|&x| (x, score(x))).collect();
+            let step = if seen[1].1 < seen[0].1 { -1.0 } else if seen[2].1 < seen[0].1 || !seen[0].1.is_finite() { 1.0 } else { 0.0 };
+            if step != 0.0 {
+                let mut x = if step < 0.0 { -3.0 } else { -1.0 };
+                let mut last = if step < 0.0 { seen[1].1 } else { seen[2].1 };
+                while (-12.0..=4.0).contains(&(x + step)) {
+                    let f = score(x + step);
+                    seen.push((x + step, f));
+                    if f.is_finite() && last.is_finite() && f >= last {
+                        break;
+                    }
+                    x += step;
+                    last = f;
+                }
+            }
+            let (best_x, best_f) = seen.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((-2.0, f64::INFINITY));
+            if !best_f.is_finite() {
                 return Err(Error::numerical("solve", "no regularisation level gave a positive definite system"));
             }
             // Golden-section refinement inside the neighbouring decades.
-            let (mut a, mut b) = (grid[best] - 1.0, grid[best] + 1.0);
+            let (mut a, mut b) = (best_x - 1.0, best_x + 1.0);
             let phi = 0.618_033_988_75;
             let (mut x1, mut x2) = (b - phi * (b - a), a + phi * (b - a));
             let (mut f1, mut f2) = (score(x1), score(x2));
-            for _ in 0..10 {
+            for _ in 0..7 {
                 if f1 <= f2 {
                     b = x2;
                     (x2, f2) = (x1, f1);
@@ -224,7 +252,7 @@ pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Sol
                     f2 = score(x2);
                 }
             }
-            let x = if f1.min(f2) <= scores[best] { if f1 <= f2 { x1 } else { x2 } } else { grid[best] };
+            let x = if f1.min(f2) <= best_f { if f1 <= f2 { x1 } else { x2 } } else { best_x };
             let label = match noise {
                 NoiseSpec::Auto => "auto (marginal likelihood)".to_string(),
                 NoiseSpec::Sigma(_) | NoiseSpec::Lambda(_) => "given; prior scale by marginal likelihood".to_string(),
@@ -257,4 +285,67 @@ pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Sol
         if *sig > 0.0 { sig / (lam * s.tau).sqrt() } else { (q / n).sqrt() / (lam * s.tau).sqrt() }
     }).collect();
     Ok(Solution { coef, lambda_relative: lam, noise_sigma, prior_scale, condition_estimate: e.cond, noise_mode: mode, factorisations: tries, fallback, warnings })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    fn gaussian(rng: &mut ChaCha8Rng) -> f64 {
+        StandardNormal.sample(rng)
+    }
+
+    /// A problem drawn from the model itself: f ~ N(0, sp^2 D), y = B f + s e.
+    fn drawn(n: usize, k: usize, s: f64, sp: f64, seed: u64) -> (Mat<f64>, Vec<f64>, Vec<Vec<f64>>) {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let b = Mat::from_fn(n, k, |_, _| gaussian(&mut rng));
+        let d: Vec<f64> = (0..k).map(|i| 1.0 / (1.0 + i as f64)).collect();
+        let ys = (0..3)
+            .map(|_| {
+                let f: Vec<f64> = d.iter().map(|v| sp * v.sqrt() * gaussian(&mut rng)).collect();
+                (0..n).map(|r| (0..k).map(|c| b[(r, c)] * f[c]).sum::<f64>() + s * gaussian(&mut rng)).collect()
+            })
+            .collect();
+        (b, d, ys)
+    }
+
+    #[test]
+    fn marginal_likelihood_recovers_the_noise_level_and_prior_scale() {
+        let (b, d, ys) = drawn(600, 60, 0.3, 2.0, 1);
+        let sol = solve(&Normal::from_dense(b.as_ref(), &ys), &d, NoiseSpec::Auto).unwrap();
+        for c in 0..3 {
+            assert!((sol.noise_sigma[c] / 0.3 - 1.0).abs() < 0.12, "sigma {:?}", sol.noise_sigma);
+            assert!((sol.prior_scale[c] / 2.0 - 1.0).abs() < 0.35, "prior scale {:?}", sol.prior_scale);
+        }
+        // Given the true noise, the prior scale estimate is of the same quality.
+        let given = solve(&Normal::from_dense(b.as_ref(), &ys), &d, NoiseSpec::Sigma(0.3)).unwrap();
+        assert_eq!(given.noise_sigma, vec![0.3; 3]);
+        assert!((given.prior_scale[0] / 2.0 - 1.0).abs() < 0.35);
+    }
+
+    #[test]
+    fn singular_systems_get_jitter_and_stay_finite() {
+        // Two identical columns and more unknowns than observations.
+        let (mut b, d, _) = drawn(20, 40, 0.0, 1.0, 2);
+        for r in 0..20 {
+            b[(r, 1)] = b[(r, 0)];
+        }
+        let y = vec![(0..20).map(|r| b[(r, 0)]).collect::<Vec<f64>>()];
+        let sol = solve(&Normal::from_dense(b.as_ref(), &y), &d, NoiseSpec::Sigma(0.0)).unwrap();
+        assert!(sol.coef[0].iter().all(|v| v.is_finite()));
+        // The data are fitted: B f reproduces y closely.
+        let fit: f64 = (0..20).map(|r| ((0..40).map(|c| b[(r, c)] * sol.coef[0][c]).sum::<f64>() - y[0][r]).powi(2)).sum();
+        assert!(fit < 1e-6 * y[0].iter().map(|v| v * v).sum::<f64>(), "residual {fit}");
+    }
+
+    #[test]
+    fn zero_transfer_returns_the_prior_mean_with_a_warning() {
+        let b = Mat::<f64>::zeros(10, 5);
+        let sol = solve(&Normal::from_dense(b.as_ref(), &[vec![1.0; 10]]), &[1.0; 5], NoiseSpec::Auto).unwrap();
+        assert!(sol.coef[0].iter().all(|&v| v == 0.0));
+        assert!(!sol.warnings.is_empty());
+    }
 }

@@ -1,3 +1,9 @@
+//! View PSNR against the regularisation level lambda on the built-in rig and scene, beside the
+//! marginal-likelihood and GCV scores, to study how well `--noise auto` chooses.
+//!
+//! `cargo run --release --example regularisation_sweep -- OBS_PSNR_DB OCCLUDERS_JSON|plant`
+//! (env GAMMA sets the prior's texture exponent).
+
 use penumbra::app::demo::{demo_rig, demo_scene};
 use penumbra::app::simulate::simulate_in_memory;
 use penumbra::basis::Operator;

@@ -1,0 +1,158 @@
+//! End-to-end tests of the `penumbra` binary: simulate → reconstruct on a tiny rig, the demo, and
+//! bad inputs that must end in one clear error line, a non-zero exit and no panic.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_penumbra"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("penumbra-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(cmd: &mut Command) -> Output {
+    cmd.output().expect("binary runs")
+}
+
+const TINY_RIG: &str = r#"{"name":"tiny","units":"inches","distance":45,
+  "wall":{"width":36,"height":24,"cells":[30,20]},"scene":{"width":14,"height":14,"cells":[8,8]},
+  "depth_range":[0,0.5],
+  "occluders":[{"type":"sphere_cloud","count":12,"radius":1.2,"min":[-8,-6,15],"max":[8,6,30],"seed":2}]}"#;
+
+fn tiny_inputs(dir: &Path) -> (PathBuf, PathBuf) {
+    let rig = dir.join("rig.json");
+    std::fs::write(&rig, TINY_RIG).unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/two-squares.scene.json");
+    (rig, scene)
+}
+
+fn report(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+}
+
+/// Asserts a failed run: non-zero exit, no panic, the last stderr line is one "error:" line
+/// containing every `needle`.
+fn assert_clean_error(out: &Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "expected failure, stderr: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(errors.len(), 1, "want one error line: {err}");
+    assert_eq!(err.lines().last(), Some(errors[0]), "the error line comes last: {err}");
+    for n in needles {
+        assert!(errors[0].contains(n), "error line lacks {n:?}: {}", errors[0]);
+    }
+}
+
+#[test]
+fn simulate_then_reconstruct_reports_every_figure() {
+    let dir = tmp("pipeline");
+    let (rig, scene) = tiny_inputs(&dir);
+    let sim = dir.join("sim");
+    let o = run(bin().args(["simulate", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--obs-psnr", "30", "--seed", "4", "--out"]).arg(&sim));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["observation.npy", "observation-clean.npy", "observation.png", "lightfield.npy", "views.png", "report.json"] {
+        assert!(sim.join(f).exists(), "{f} missing");
+    }
+    let sigma = report(&sim)["simulated_noise_sigma"].as_f64().unwrap();
+    assert!(sigma > 0.0);
+
+    let rec = dir.join("rec");
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).arg("--ground-truth").arg(sim.join("lightfield.npy")).args(["--components", "600", "--out"]).arg(&rec));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = report(&rec);
+    for key in ["psnr_db", "views_psnr_db", "components", "noise_sigma", "prior_scale", "timings_s", "peak_rss_bytes", "condition_estimate"] {
+        assert!(!r[key].is_null(), "report lacks {key}: {r}");
+    }
+    for stage in ["transport", "basis", "solve", "synthesis", "total"] {
+        assert!(r["timings_s"][stage].as_f64().unwrap() >= 0.0);
+    }
+    let psnr = r["psnr_db"].as_f64().unwrap();
+    assert!(psnr > 14.0 && psnr < 60.0, "view PSNR {psnr}");
+    assert_eq!(r["views_psnr_db"].as_array().unwrap().len(), 9);
+    assert!(r["components"].as_u64().unwrap() <= 600 && r["components"].as_u64().unwrap() >= 599);
+    // The estimated noise level is the right order of magnitude (model error adds to it).
+    let est = r["noise_sigma"][0].as_f64().unwrap();
+    assert!(est > 0.5 * sigma && est < 20.0 * sigma, "estimated {est} vs true {sigma}");
+    // lightfield.npy is (Nv, Nu, My, Mx, 3).
+    let lf = penumbra::io::npy::read(&rec.join("lightfield.npy")).unwrap();
+    assert_eq!(lf.shape, vec![20, 30, 8, 8, 3]);
+
+    // The output is not overwritten without --force, and is with it.
+    let again = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).arg("--out").arg(&rec));
+    assert_clean_error(&again, &["--force", "rec"]);
+    let forced = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).args(["--components", "200", "--depth-range", "0,0", "--force", "--out"]).arg(&rec));
+    assert!(forced.status.success(), "{}", String::from_utf8_lossy(&forced.stderr));
+    let r2 = report(&rec);
+    assert_eq!(r2["components_angular"].as_u64(), Some(0), "one depth: a 2-D reconstruction");
+    assert!(r2["psnr_db"].is_null(), "no ground truth given this time");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn demo_runs_and_recovers_the_two_squares() {
+    let dir = tmp("demo");
+    let out = dir.join("demo");
+    let o = run(bin().args(["demo", "--out"]).arg(&out));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = report(&out);
+    let psnr = r["psnr_db"].as_f64().unwrap();
+    assert!(psnr > 17.5, "demo view PSNR {psnr}");
+    assert!(r["timings_s"]["total"].as_f64().unwrap() < 60.0);
+    for f in ["views.png", "truth-views.png", "center-view.png", "epi.png", "parallax.gif", "lightfield.npy"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    // No staging folder is left behind.
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 1);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_inputs_end_in_one_clear_error() {
+    let dir = tmp("bad");
+    let (rig, scene) = tiny_inputs(&dir);
+    let out = dir.join("out");
+    // Missing rig file.
+    let o = run(bin().args(["simulate", "--rig", "/nonexistent/rig.json", "--scene"]).arg(&scene).arg("--out").arg(&out));
+    assert_clean_error(&o, &["/nonexistent/rig.json"]);
+    // Occluder behind the wall, malformed JSON, unknown units.
+    for (bad, field) in [
+        (TINY_RIG.replace("\"min\":[-8,-6,15]", "\"min\":[-8,-6,-5]"), "occluders[0]"),
+        (TINY_RIG.replace("\"distance\":45,", "\"distance\":45"), "rig"),
+        (TINY_RIG.replace("inches", "cubits"), "cubits"),
+        (TINY_RIG.replace("\"cells\":[8,8]", "\"cells\":[0,8]"), "scene.cells"),
+    ] {
+        let p = dir.join("bad-rig.json");
+        std::fs::write(&p, bad).unwrap();
+        let o = run(bin().args(["simulate", "--rig"]).arg(&p).arg("--scene").arg(&scene).arg("--out").arg(&out));
+        assert_clean_error(&o, &["bad-rig.json", field]);
+    }
+    // Observations of the wrong shape, with NaN, and not .npy at all.
+    let obs = dir.join("obs.npy");
+    penumbra::io::npy::write_f64(&obs, &[5, 7, 3], &vec![0.0; 105]).unwrap();
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).arg("--out").arg(&out));
+    assert_clean_error(&o, &["obs.npy", "shape", "(20, 30, 3)"]);
+    let mut v = vec![0.5; 20 * 30 * 3];
+    v[7] = f64::NAN;
+    penumbra::io::npy::write_f64(&obs, &[20, 30, 3], &v).unwrap();
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).arg("--out").arg(&out));
+    assert_clean_error(&o, &["obs.npy", "NaN"]);
+    std::fs::write(&obs, b"garbage").unwrap();
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).arg("--out").arg(&out));
+    assert_clean_error(&o, &["obs.npy"]);
+    // Bad option values.
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--noise", "loud", "--out"]).arg(&out));
+    assert_clean_error(&o, &["--noise"]);
+    // Unwritable output path.
+    penumbra::io::npy::write_f64(&obs, &[20, 30, 3], &vec![0.5; 1800]).unwrap();
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--out", "/proc/penumbra-cannot-write/out"]));
+    assert_clean_error(&o, &["/proc"]);
+    // Nothing half-written was left anywhere.
+    assert!(!out.exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
