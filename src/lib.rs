@@ -21,3 +21,4 @@ pub mod views;
 pub mod pipeline;
 pub mod app;
 pub mod formats;
+pub mod stability;

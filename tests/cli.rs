@@ -156,3 +156,18 @@ fn bad_inputs_end_in_one_clear_error() {
     assert!(!out.exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn check_stability_prints_a_table_and_writes_json() {
+    let dir = tmp("stability");
+    let out = dir.join("stab");
+    let o = run(bin().args(["check-stability", "--out"]).arg(&out));
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.lines().next().unwrap().starts_with("case"));
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("stability.json")).unwrap()).unwrap();
+    let cases = v.as_array().unwrap();
+    assert_eq!(cases.len(), 20);
+    assert!(cases.iter().all(|c| c["finite"] == true));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -69,6 +69,7 @@ pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, re
         prior_scale: s.prior_scale.clone(),
         lambda_relative: s.lambda_relative,
         condition_estimate: s.condition_estimate,
+        factorisations: s.factorisations,
         fallback: s.fallback.clone(),
         timings_s: rec.timings.clone(),
         peak_rss_bytes: peak_rss_bytes(),

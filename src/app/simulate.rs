@@ -72,7 +72,7 @@ pub fn write_observation(out: &OutputDir, s: &Simulated) -> Result<()> {
     let refs: Vec<&[f64]> = s.observation.noisy.iter().map(|c| c.as_slice()).collect();
     let pic = picture::Picture::from_channels(w.nx, w.ny, &refs);
     let white = picture::white_level(s.observation.clean.iter().flatten().copied(), 0.999);
-    pic.save_png(&out.file("observation.png"), white, (480 / w.nx.max(w.ny)).clamp(1, 8))
+    pic.save_png(&out.file("observation.png"), white, picture::zoom_for(w.nx, w.ny, w.dx, w.dy, 480))
 }
 
 /// Runs `simulate`.

@@ -26,6 +26,15 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Run the stiff and extreme numerical cases and print a table (stability.json in --out).
+    CheckStability {
+        /// Output folder.
+        #[arg(long, default_value = "penumbra-stability")]
+        out: PathBuf,
+        /// Replace the output folder if it exists.
+        #[arg(long)]
+        force: bool,
+    },
     /// Render a scene's ground-truth light field and its (noisy) observation through a rig.
     Simulate {
         /// Rig description (JSON).
@@ -92,6 +101,7 @@ fn parse_noise(s: &str) -> Result<NoiseSpec, String> {
 fn run(cli: Cli) -> Result<PathBuf, String> {
     match cli.command {
         Command::Demo { out, force } => app::demo::run(&out, force).map_err(|e| e.to_string()),
+        Command::CheckStability { out, force } => penumbra::stability::run(&out, force).map(|_| out).map_err(|e| e.to_string()),
         Command::Simulate { rig, scene, obs_psnr, seed, out, force } => {
             if obs_psnr.is_nan() {
                 return Err("--obs-psnr: expected a number of dB or inf".into());

@@ -8,6 +8,17 @@ use image::{Delay, Frame, Rgb, RgbImage, RgbaImage};
 
 use crate::error::{Error, Result};
 
+/// Screen pixels per picture pixel, [across, up].
+pub type Zoom = [usize; 2];
+
+/// The zoom that shows a `width` x `height` picture of cells `dx` x `dy` at about `target`
+/// screen pixels along its longer side, with the cells' true aspect ratio.
+pub fn zoom_for(width: usize, height: usize, dx: f64, dy: f64, target: usize) -> Zoom {
+    let (sx, sy) = (width as f64 * dx, height as f64 * dy);
+    let per_unit = target as f64 / sx.max(sy);
+    [((per_unit * dx).round() as usize).clamp(1, 32), ((per_unit * dy).round() as usize).clamp(1, 32)]
+}
+
 /// A linear-radiance RGB image: `width` x `height`, row 0 at the smallest y.
 #[derive(Debug, Clone)]
 pub struct Picture {
@@ -26,27 +37,28 @@ impl Picture {
         Picture { width, height, rgb }
     }
 
-    /// 8-bit image with `white` mapped to 255, each pixel enlarged `zoom` times, y pointing up.
-    pub fn to_rgb8(&self, white: f64, zoom: usize) -> RgbImage {
-        let z = zoom.max(1);
+    /// 8-bit image with `white` mapped to 255, each pixel enlarged to `zoom` = [zx, zy] screen
+    /// pixels (unequal for non-square cells), y pointing up.
+    pub fn to_rgb8(&self, white: f64, zoom: Zoom) -> RgbImage {
+        let (zx, zy) = (zoom[0].max(1), zoom[1].max(1));
         let scale = if white > 0.0 && white.is_finite() { 255.0 / white } else { 255.0 };
-        RgbImage::from_fn((self.width * z) as u32, (self.height * z) as u32, |x, y| {
-            let (i, j) = (x as usize / z, self.height - 1 - y as usize / z);
+        RgbImage::from_fn((self.width * zx) as u32, (self.height * zy) as u32, |x, y| {
+            let (i, j) = (x as usize / zx, self.height - 1 - y as usize / zy);
             let p = self.rgb[j * self.width + i];
             Rgb(p.map(|v| if v.is_finite() { (v * scale).round().clamp(0.0, 255.0) as u8 } else { 0 }))
         })
     }
 
     /// Writes the picture as PNG.
-    pub fn save_png(&self, path: &Path, white: f64, zoom: usize) -> Result<()> {
+    pub fn save_png(&self, path: &Path, white: f64, zoom: Zoom) -> Result<()> {
         save(path, &self.to_rgb8(white, zoom))
     }
 }
 
 /// Tiles pictures of one size into a `cols` x `rows` montage with a gap of `gap` pixels; the
 /// first picture goes to the bottom-left (smallest wall u, v), like the wall positions it shows.
-pub fn montage(pictures: &[Picture], cols: usize, white: f64, zoom: usize, gap: usize) -> RgbImage {
-    let (w, h) = (pictures[0].width * zoom, pictures[0].height * zoom);
+pub fn montage(pictures: &[Picture], cols: usize, white: f64, zoom: Zoom, gap: usize) -> RgbImage {
+    let (w, h) = (pictures[0].width * zoom[0].max(1), pictures[0].height * zoom[1].max(1));
     let rows = pictures.len().div_ceil(cols);
     let mut out = RgbImage::from_pixel(((w + gap) * cols + gap) as u32, ((h + gap) * rows + gap) as u32, Rgb([40, 40, 40]));
     for (k, p) in pictures.iter().enumerate() {
@@ -64,7 +76,7 @@ pub fn save(path: &Path, img: &RgbImage) -> Result<()> {
 }
 
 /// Writes an animated GIF that loops through `frames` (a parallax sweep), `delay_ms` per frame.
-pub fn save_gif(path: &Path, frames: &[Picture], white: f64, zoom: usize, delay_ms: u32) -> Result<()> {
+pub fn save_gif(path: &Path, frames: &[Picture], white: f64, zoom: Zoom, delay_ms: u32) -> Result<()> {
     let mut bytes = Vec::new();
     {
         let mut enc = GifEncoder::new_with_speed(&mut bytes, 10);

@@ -130,13 +130,14 @@ pub fn write_lightfield_products(out: &OutputDir, prefix: &str, lf: &LightField,
     let m = s.len();
     let data = (0..w.len()).flat_map(|n| (0..m).flat_map(move |k| (0..c).map(move |ch| (n, k, ch)))).map(|(n, k, ch)| lf.channels[ch][n * m + k] as f32);
     npy::write_f32(&out.file(&format!("{prefix}lightfield.npy")), &[w.ny, w.nx, s.ny, s.nx, c], data)?;
-    let zoom = (192 / s.nx.max(s.ny)).clamp(1, 16);
+    let zoom = picture::zoom_for(s.nx, s.ny, s.dx, s.dy, 192);
     let cells = views::view_cells(&w, MONTAGE_VIEWS);
     let pics: Vec<_> = cells.iter().map(|&n| views::view_picture(lf, n)).collect();
     picture::save(&out.file(&format!("{prefix}views.png")), &picture::montage(&pics, MONTAGE_VIEWS, white, zoom, 4))?;
     views::view_picture(lf, views::view_cells(&w, 1)[0]).save_png(&out.file(&format!("{prefix}center-view.png")), white, zoom)?;
     let epi = views::epi_picture(lf);
-    let epi_zoom = (256 / epi.width.max(epi.height)).clamp(1, 16);
+    // x across (scene cells), u up (wall cells): each axis stretched to a readable size.
+    let epi_zoom = [(256 / epi.width).clamp(1, 32), (256 / epi.height).clamp(1, 32)];
     epi.save_png(&out.file(&format!("{prefix}epi.png")), white, epi_zoom)?;
     let frames: Vec<_> = views::parallax_cells(&w, 16).iter().map(|&n| views::view_picture(lf, n)).collect();
     picture::save_gif(&out.file(&format!("{prefix}parallax.gif")), &frames, white, zoom, 120)?;

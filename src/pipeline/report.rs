@@ -47,6 +47,8 @@ pub struct Report {
     pub lambda_relative: f64,
     /// Condition estimate of the factorised system.
     pub condition_estimate: f64,
+    /// Factorisations of the K x K system spent choosing lambda and solving.
+    pub factorisations: usize,
     /// Fallback taken by the solver, if any.
     pub fallback: Option<String>,
     /// Observation PSNR of a simulated observation, dB.

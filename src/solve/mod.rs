@@ -172,6 +172,66 @@ pub fn scan(normal: &Normal, variances: &[f64], lambdas_relative: &[f64]) -> Opt
     Some(lambdas_relative.iter().map(|&l| (l, sp.neg_log_evidence(l * s.tau), sp.gcv(l * s.tau))).collect())
 }
 
+/// Chooses lambda (relative to trace(M)/K) by the marginal likelihood: with s profiled out per
+/// channel (`Auto`) or with s fixed (`Sigma`). Returns log10 of it.
+fn choose_lambda(s: &Standardised, normal: &Normal, noise: NoiseSpec, tries: &mut usize) -> Result<f64> {
+    let (n, cf, kf) = (normal.n_obs as f64, normal.bty.ncols() as f64, s.sd.len() as f64);
+    let mut eval = |lam_rel: f64| {
+        *tries += 1;
+        factor_and_solve(s, normal, lam_rel * s.tau)
+    };
+    let objective = |e: &Eval, lam_rel: f64| -> f64 {
+        let ld = cf * (e.logdet - kf * (lam_rel * s.tau).ln());
+        match noise {
+            NoiseSpec::Sigma(sig) => e.q.iter().map(|q| q / (sig * sig)).sum::<f64>() + ld,
+            NoiseSpec::Auto | NoiseSpec::Lambda(_) => e.q.iter().map(|q| n * (q / n).ln()).sum::<f64>() + ld,
+        }
+    };
+    let mut score = |log_l: f64| eval(10f64.powf(log_l)).map(|e| objective(&e, 10f64.powf(log_l))).unwrap_or(f64::INFINITY);
+    // Walk downhill by decades from lambda = 1e-2 trace/K (the evidence is unimodal in
+    // log lambda in practice), within [1e-12, 1e4].
+    let mut seen: Vec<(f64, f64)> = [-2.0, -3.0, -1.0].iter().map(|&x| (x, score(x))).collect();
+    let step = if seen[1].1 < seen[0].1 { -1.0 } else if seen[2].1 < seen[0].1 || !seen[0].1.is_finite() { 1.0 } else { 0.0 };
+    if step != 0.0 {
+        let mut x = if step < 0.0 { -3.0 } else { -1.0 };
+        let mut last = if step < 0.0 { seen[1].1 } else { seen[2].1 };
+        while (-12.0..=4.0).contains(&(x + step)) {
+            let f = score(x + step);
+            seen.push((x + step, f));
+            // Stop once it gets worse (or the system stops being positive definite).
+            if last.is_finite() && !(f < last) {
+                break;
+            }
+            x += step;
+            last = f;
+        }
+    }
+    let (best_x, best_f) = seen.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((-2.0, f64::INFINITY));
+    if !best_f.is_finite() {
+        return Err(Error::numerical("solve", "no regularisation level gave a positive definite system"));
+    }
+    // Golden-section refinement inside the neighbouring decades.
+    let (mut a, mut b) = (best_x - 1.0, best_x + 1.0);
+    let phi = 0.618_033_988_75;
+    let (mut x1, mut x2) = (b - phi * (b - a), a + phi * (b - a));
+    let (mut f1, mut f2) = (score(x1), score(x2));
+    for _ in 0..7 {
+        if f1 <= f2 {
+            b = x2;
+            (x2, f2) = (x1, f1);
+            x1 = b - phi * (b - a);
+            f1 = score(x1);
+        } else {
+            a = x1;
+            (x1, f1) = (x2, f2);
+            x2 = a + phi * (b - a);
+            f2 = score(x2);
+        }
+    }
+    let x = if f1.min(f2) <= best_f { if f1 <= f2 { x1 } else { x2 } } else { best_x };
+    Ok(x)
+}
+
 /// Solves for every channel with the noise level as specified.
 pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solution> {
     let k = variances.len();
@@ -195,70 +255,27 @@ pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Sol
     if normal.yty.iter().all(|&y| y == 0.0) {
         warnings.push("the observation is zero everywhere: the estimate is the prior mean".to_string());
     }
-    let (n, cf, kf) = (normal.n_obs as f64, channels as f64, k as f64);
+    let n = normal.n_obs as f64;
     let mut tries = 0usize;
+    let (lam_rel, mode) = match noise {
+        NoiseSpec::Lambda(l) => (l, "fixed regularisation".to_string()),
+        NoiseSpec::Auto => (10f64.powf(choose_lambda(&s, normal, NoiseSpec::Auto, &mut tries)?), "auto (marginal likelihood)".to_string()),
+        NoiseSpec::Sigma(sig) => {
+            // Truncation to K components is model error that acts as noise: a given s below the
+            // floor the data show would overfit (and s = 0 would interpolate), so the floor wins.
+            let auto = 10f64.powf(choose_lambda(&s, normal, NoiseSpec::Auto, &mut tries)?);
+            let floor = factor_and_solve(&s, normal, auto * s.tau).map(|e| e.q.iter().map(|q| (q / n).sqrt()).fold(0.0, f64::max)).unwrap_or(0.0);
+            if sig < floor {
+                warnings.push(format!("the given noise s = {sig:.3e} is below the data's noise floor {floor:.3e} (model error of the K-component fit); using the floor"));
+                (auto, format!("given s = {sig:.3e} below the noise floor: marginal likelihood"))
+            } else {
+                (10f64.powf(choose_lambda(&s, normal, noise, &mut tries)?), "given; prior scale by marginal likelihood".to_string())
+            }
+        }
+    };
     let mut eval = |lam_rel: f64| {
         tries += 1;
         factor_and_solve(&s, normal, lam_rel * s.tau)
-    };
-    let (lam_rel, mode) = match noise {
-        NoiseSpec::Sigma(sig) if sig == 0.0 => (1e-12, "noise-free (s = 0 given): minimal regularisation".to_string()),
-        NoiseSpec::Lambda(l) => (l, "fixed regularisation".to_string()),
-        _ => {
-            let objective = |e: &Eval, lam_rel: f64| -> f64 {
-                let ld = cf * (e.logdet - kf * (lam_rel * s.tau).ln());
-                match noise {
-                    NoiseSpec::Sigma(sig) => e.q.iter().map(|q| q / (sig * sig)).sum::<f64>() + ld,
-                    NoiseSpec::Auto | NoiseSpec::Lambda(_) => e.q.iter().map(|q| n * (q / n).ln()).sum::<f64>() + ld,
-                }
-            };
-            let mut score = |log_l: f64| eval(10f64.powf(log_l)).map(|e| objective(&e, 10f64.powf(log_l))).unwrap_or(f64::INFINITY);
-            // Walk downhill by decades from lambda = 1e-2 trace/K (the evidence is unimodal in
-            // log lambda in practice), within [1e-12, 1e4].
-            let mut seen: Vec<(f64, f64)> = [-2.0, -3.0, -1.0].iter().map(|&x| (x, score(x))).collect();
-            let step = if seen[1].1 < seen[0].1 { -1.0 } else if seen[2].1 < seen[0].1 || !seen[0].1.is_finite() { 1.0 } else { 0.0 };
-            if step != 0.0 {
-                let mut x = if step < 0.0 { -3.0 } else { -1.0 };
-                let mut last = if step < 0.0 { seen[1].1 } else { seen[2].1 };
-                while (-12.0..=4.0).contains(&(x + step)) {
-                    let f = score(x + step);
-                    seen.push((x + step, f));
-                    if f.is_finite() && last.is_finite() && f >= last {
-                        break;
-                    }
-                    x += step;
-                    last = f;
-                }
-            }
-            let (best_x, best_f) = seen.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((-2.0, f64::INFINITY));
-            if !best_f.is_finite() {
-                return Err(Error::numerical("solve", "no regularisation level gave a positive definite system"));
-            }
-            // Golden-section refinement inside the neighbouring decades.
-            let (mut a, mut b) = (best_x - 1.0, best_x + 1.0);
-            let phi = 0.618_033_988_75;
-            let (mut x1, mut x2) = (b - phi * (b - a), a + phi * (b - a));
-            let (mut f1, mut f2) = (score(x1), score(x2));
-            for _ in 0..7 {
-                if f1 <= f2 {
-                    b = x2;
-                    (x2, f2) = (x1, f1);
-                    x1 = b - phi * (b - a);
-                    f1 = score(x1);
-                } else {
-                    a = x1;
-                    (x1, f1) = (x2, f2);
-                    x2 = a + phi * (b - a);
-                    f2 = score(x2);
-                }
-            }
-            let x = if f1.min(f2) <= best_f { if f1 <= f2 { x1 } else { x2 } } else { best_x };
-            let label = match noise {
-                NoiseSpec::Auto => "auto (marginal likelihood)".to_string(),
-                NoiseSpec::Sigma(_) | NoiseSpec::Lambda(_) => "given; prior scale by marginal likelihood".to_string(),
-            };
-            (10f64.powf(x), label)
-        }
     };
     // Final factorisation, with jitter if it is not positive definite.
     let mut lam = lam_rel;
