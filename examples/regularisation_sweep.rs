@@ -27,7 +27,7 @@ fn main() {
     let op = Operator::new(&s.transport, &basis);
     let normal = normal_equations(&op, &s.observation.noisy).unwrap();
     let lams: Vec<f64> = (-16..=2).map(|e| 10f64.powf(e as f64 / 2.0)).collect();
-    let sc = scan(&normal, &basis.column_variances(), &lams).unwrap();
+    let sc = scan(normal, &basis.column_variances(), &lams).unwrap();
     for (l, ml, gcv) in sc {
         let opts = ReconstructOptions { components: 1000, depth_range: rig.depth_range, noise: NoiseSpec::Lambda(l), gamma };
         let rec = reconstruct(&s.transport, &s.observation.noisy, &opts, &|_| {}).unwrap();

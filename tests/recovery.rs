@@ -93,7 +93,7 @@ fn padding_the_periodic_basis_beats_no_padding() {
         let basis = select(&s.transport.scene, &s.transport.wall, &p, K);
         let op = Operator::new(&s.transport, &basis);
         let normal = normal_equations(&op, &s.observation.noisy).unwrap();
-        let sol = solve(&normal, &basis.column_variances(), NoiseSpec::Auto).unwrap();
+        let sol = solve(normal, &basis.column_variances(), NoiseSpec::Auto).unwrap();
         let lf = views::synthesize(&op, &sol.coef);
         let v = views::views_psnr_db(&lf, &s.truth, &cells);
         v.iter().sum::<f64>() / v.len() as f64

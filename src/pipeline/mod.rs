@@ -103,7 +103,7 @@ pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &Recon
     let t_basis = t0.elapsed().as_secs_f64();
     progress(&format!("solve: choosing the noise level and factorising ({:.2} s so far)", t_basis));
     let t1 = Instant::now();
-    let solution = solve::solve(&normal, &basis.column_variances(), opts.noise)?;
+    let solution = solve::solve(normal, &basis.column_variances(), opts.noise)?;
     for c in &solution.coef {
         check_finite("solve", "the coefficients", c)?;
     }

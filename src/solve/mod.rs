@@ -8,8 +8,8 @@
 //! Truncating to K components is model error; the evidence counts it as noise, which is what keeps
 //! the reconstruction from getting worse as the observation gets cleaner.
 
-use faer::linalg::solvers::Solve;
-use faer::{Accum, Mat, Par, Side};
+use faer::linalg::matmul::triangular::BlockStructure;
+use faer::{Accum, Mat, Par};
 use serde::Serialize;
 
 pub mod spectral;
@@ -77,7 +77,8 @@ pub fn normal_equations(op: &Operator<'_>, channels: &[Vec<f64>]) -> Result<Norm
                 yy[(r, ch)] = y[n0 + r];
             }
         }
-        faer::linalg::matmul::matmul(btb.as_mut(), Accum::Add, bb.as_ref().transpose(), bb.as_ref(), 1.0, Par::rayon(0));
+        // B^T B is symmetric: only its lower triangle is formed (half the work).
+        faer::linalg::matmul::triangular::matmul(btb.as_mut(), BlockStructure::TriangularLower, Accum::Add, bb.as_ref().transpose(), BlockStructure::Rectangular, bb.as_ref(), BlockStructure::Rectangular, 1.0, Par::rayon(0));
         faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.as_ref().transpose(), yy.as_ref(), 1.0, Par::rayon(0));
         n0 += rows;
     }
@@ -121,41 +122,61 @@ struct Eval {
 }
 
 struct Standardised {
+    /// M = D^1/2 B^T B D^1/2, lower triangle (the upper one is not read).
     m: Mat<f64>,
+    /// The one K x K buffer every factorisation reuses.
+    work: std::cell::RefCell<Mat<f64>>,
     rhs: Mat<f64>,
     sd: Vec<f64>,
     tau: f64,
+    yty: Vec<f64>,
+    n_obs: usize,
 }
 
-fn standardise(normal: &Normal, variances: &[f64]) -> Standardised {
+/// Standardises the normal equations in place (B^T B becomes M, lower triangle).
+fn standardise(normal: Normal, variances: &[f64]) -> Standardised {
     let k = variances.len();
     let sd: Vec<f64> = variances.iter().map(|v| v.sqrt()).collect();
-    let m = Mat::from_fn(k, k, |i, j| sd[i] * normal.btb[(i, j)] * sd[j]);
+    let mut m = normal.btb;
+    for j in 0..k {
+        for i in j..k {
+            m[(i, j)] *= sd[i] * sd[j];
+        }
+    }
     let rhs = Mat::from_fn(k, normal.bty.ncols(), |i, c| sd[i] * normal.bty[(i, c)]);
     let tau = (0..k).map(|i| m[(i, i)]).sum::<f64>() / k as f64;
-    Standardised { m, rhs, sd, tau }
+    Standardised { m, work: std::cell::RefCell::new(Mat::zeros(k, k)), rhs, sd, tau, yty: normal.yty, n_obs: normal.n_obs }
 }
 
-fn factor_and_solve(s: &Standardised, normal: &Normal, lambda: f64) -> Option<Eval> {
+/// Factorises M + lambda I in the work buffer (Cholesky, in place) and solves for every channel.
+fn factor_and_solve(s: &Standardised, lambda: f64) -> Option<Eval> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::cholesky::llt;
     let k = s.sd.len();
-    let mut a = s.m.clone();
-    for i in 0..k {
-        a[(i, i)] += lambda;
+    let par = Par::rayon(0);
+    let mut a = s.work.borrow_mut();
+    for j in 0..k {
+        for i in j..k {
+            a[(i, j)] = s.m[(i, j)];
+        }
+        a[(j, j)] += lambda;
     }
-    let llt = a.llt(Side::Lower).ok()?;
-    let l = llt.L();
+    let mut buf = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(k, par, Default::default()));
+    llt::factor::cholesky_in_place(a.as_mut(), Default::default(), par, MemStack::new(&mut buf), Default::default()).ok()?;
     let (mut logdet, mut dmax, mut dmin) = (0.0, 0.0f64, f64::INFINITY);
     for i in 0..k {
-        let d = l[(i, i)];
+        let d = a[(i, i)];
         logdet += 2.0 * d.ln();
         dmax = dmax.max(d);
         dmin = dmin.min(d);
     }
-    let g = llt.solve(s.rhs.as_ref());
+    let mut g = s.rhs.clone();
+    let mut buf = MemBuffer::new(llt::solve::solve_in_place_scratch::<f64>(k, g.ncols(), par));
+    llt::solve::solve_in_place_with_conj(a.as_ref(), faer::Conj::No, g.as_mut(), par, MemStack::new(&mut buf));
     let q = (0..s.rhs.ncols())
         .map(|c| {
             let fit: f64 = (0..k).map(|i| g[(i, c)] * s.rhs[(i, c)]).sum();
-            (normal.yty[c] - fit).max(normal.yty[c] * 1e-15).max(f64::MIN_POSITIVE)
+            (s.yty[c] - fit).max(s.yty[c] * 1e-15).max(f64::MIN_POSITIVE)
         })
         .collect();
     if !logdet.is_finite() || !(0..k).all(|i| (0..s.rhs.ncols()).all(|c| g[(i, c)].is_finite())) {
@@ -164,21 +185,13 @@ fn factor_and_solve(s: &Standardised, normal: &Normal, lambda: f64) -> Option<Ev
     Some(Eval { g, logdet, q, cond: (dmax / dmin).powi(2) })
 }
 
-/// Scores of regularisation levels (relative to trace(M)/K): (lambda, -2 log evidence, GCV) each,
-/// for diagnostics and the error-against-regularisation studies.
-pub fn scan(normal: &Normal, variances: &[f64], lambdas_relative: &[f64]) -> Option<Vec<(f64, f64, f64)>> {
-    let s = standardise(normal, variances);
-    let sp = Spectral::new(&s.m, &s.rhs, &normal.yty, normal.n_obs)?;
-    Some(lambdas_relative.iter().map(|&l| (l, sp.neg_log_evidence(l * s.tau), sp.gcv(l * s.tau))).collect())
-}
-
 /// Chooses lambda (relative to trace(M)/K) by the marginal likelihood: with s profiled out per
 /// channel (`Auto`) or with s fixed (`Sigma`). Returns log10 of it.
-fn choose_lambda(s: &Standardised, normal: &Normal, noise: NoiseSpec, tries: &mut usize) -> Result<f64> {
-    let (n, cf, kf) = (normal.n_obs as f64, normal.bty.ncols() as f64, s.sd.len() as f64);
+fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Result<f64> {
+    let (n, cf, kf) = (s.n_obs as f64, s.rhs.ncols() as f64, s.sd.len() as f64);
     let mut eval = |lam_rel: f64| {
         *tries += 1;
-        factor_and_solve(s, normal, lam_rel * s.tau)
+        factor_and_solve(s, lam_rel * s.tau)
     };
     let objective = |e: &Eval, lam_rel: f64| -> f64 {
         let ld = cf * (e.logdet - kf * (lam_rel * s.tau).ln());
@@ -232,8 +245,16 @@ fn choose_lambda(s: &Standardised, normal: &Normal, noise: NoiseSpec, tries: &mu
     Ok(x)
 }
 
+/// Scores of regularisation levels (relative to trace(M)/K): (lambda, -2 log evidence, GCV) each,
+/// for diagnostics and the error-against-regularisation studies.
+pub fn scan(normal: Normal, variances: &[f64], lambdas_relative: &[f64]) -> Option<Vec<(f64, f64, f64)>> {
+    let s = standardise(normal, variances);
+    let sp = Spectral::new(&s.m, &s.rhs, &s.yty, s.n_obs)?;
+    Some(lambdas_relative.iter().map(|&l| (l, sp.neg_log_evidence(l * s.tau), sp.gcv(l * s.tau))).collect())
+}
+
 /// Solves for every channel with the noise level as specified.
-pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solution> {
+pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solution> {
     let k = variances.len();
     let channels = normal.bty.ncols();
     let s = standardise(normal, variances);
@@ -243,7 +264,7 @@ pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Sol
         return Ok(Solution {
             coef: vec![vec![0.0; k]; channels],
             lambda_relative: f64::INFINITY,
-            noise_sigma: normal.yty.iter().map(|y| (y / normal.n_obs as f64).sqrt()).collect(),
+            noise_sigma: s.yty.iter().map(|y| (y / s.n_obs as f64).sqrt()).collect(),
             prior_scale: vec![0.0; channels],
             condition_estimate: 1.0,
             noise_mode: "none: zero transfer".into(),
@@ -252,30 +273,30 @@ pub fn solve(normal: &Normal, variances: &[f64], noise: NoiseSpec) -> Result<Sol
             warnings,
         });
     }
-    if normal.yty.iter().all(|&y| y == 0.0) {
+    if s.yty.iter().all(|&y| y == 0.0) {
         warnings.push("the observation is zero everywhere: the estimate is the prior mean".to_string());
     }
-    let n = normal.n_obs as f64;
+    let n = s.n_obs as f64;
     let mut tries = 0usize;
     let (lam_rel, mode) = match noise {
         NoiseSpec::Lambda(l) => (l, "fixed regularisation".to_string()),
-        NoiseSpec::Auto => (10f64.powf(choose_lambda(&s, normal, NoiseSpec::Auto, &mut tries)?), "auto (marginal likelihood)".to_string()),
+        NoiseSpec::Auto => (10f64.powf(choose_lambda(&s, NoiseSpec::Auto, &mut tries)?), "auto (marginal likelihood)".to_string()),
         NoiseSpec::Sigma(sig) => {
             // Truncation to K components is model error that acts as noise: a given s below the
             // floor the data show would overfit (and s = 0 would interpolate), so the floor wins.
-            let auto = 10f64.powf(choose_lambda(&s, normal, NoiseSpec::Auto, &mut tries)?);
-            let floor = factor_and_solve(&s, normal, auto * s.tau).map(|e| e.q.iter().map(|q| (q / n).sqrt()).fold(0.0, f64::max)).unwrap_or(0.0);
+            let auto = 10f64.powf(choose_lambda(&s, NoiseSpec::Auto, &mut tries)?);
+            let floor = factor_and_solve(&s, auto * s.tau).map(|e| e.q.iter().map(|q| (q / n).sqrt()).fold(0.0, f64::max)).unwrap_or(0.0);
             if sig < floor {
                 warnings.push(format!("the given noise s = {sig:.3e} is below the data's noise floor {floor:.3e} (model error of the K-component fit); using the floor"));
                 (auto, format!("given s = {sig:.3e} below the noise floor: marginal likelihood"))
             } else {
-                (10f64.powf(choose_lambda(&s, normal, noise, &mut tries)?), "given; prior scale by marginal likelihood".to_string())
+                (10f64.powf(choose_lambda(&s, noise, &mut tries)?), "given; prior scale by marginal likelihood".to_string())
             }
         }
     };
     let mut eval = |lam_rel: f64| {
         tries += 1;
-        factor_and_solve(&s, normal, lam_rel * s.tau)
+        factor_and_solve(&s, lam_rel * s.tau)
     };
     // Final factorisation, with jitter if it is not positive definite.
     let mut lam = lam_rel;
@@ -332,13 +353,13 @@ mod tests {
     #[test]
     fn marginal_likelihood_recovers_the_noise_level_and_prior_scale() {
         let (b, d, ys) = drawn(600, 60, 0.3, 2.0, 1);
-        let sol = solve(&Normal::from_dense(b.as_ref(), &ys), &d, NoiseSpec::Auto).unwrap();
+        let sol = solve(Normal::from_dense(b.as_ref(), &ys), &d, NoiseSpec::Auto).unwrap();
         for c in 0..3 {
             assert!((sol.noise_sigma[c] / 0.3 - 1.0).abs() < 0.12, "sigma {:?}", sol.noise_sigma);
             assert!((sol.prior_scale[c] / 2.0 - 1.0).abs() < 0.35, "prior scale {:?}", sol.prior_scale);
         }
         // Given the true noise, the prior scale estimate is of the same quality.
-        let given = solve(&Normal::from_dense(b.as_ref(), &ys), &d, NoiseSpec::Sigma(0.3)).unwrap();
+        let given = solve(Normal::from_dense(b.as_ref(), &ys), &d, NoiseSpec::Sigma(0.3)).unwrap();
         assert_eq!(given.noise_sigma, vec![0.3; 3]);
         assert!((given.prior_scale[0] / 2.0 - 1.0).abs() < 0.35);
     }
@@ -351,7 +372,7 @@ mod tests {
             b[(r, 1)] = b[(r, 0)];
         }
         let y = vec![(0..20).map(|r| b[(r, 0)]).collect::<Vec<f64>>()];
-        let sol = solve(&Normal::from_dense(b.as_ref(), &y), &d, NoiseSpec::Sigma(0.0)).unwrap();
+        let sol = solve(Normal::from_dense(b.as_ref(), &y), &d, NoiseSpec::Sigma(0.0)).unwrap();
         assert!(sol.coef[0].iter().all(|v| v.is_finite()));
         // The data are fitted: B f reproduces y closely.
         let fit: f64 = (0..20).map(|r| ((0..40).map(|c| b[(r, c)] * sol.coef[0][c]).sum::<f64>() - y[0][r]).powi(2)).sum();
@@ -361,7 +382,7 @@ mod tests {
     #[test]
     fn zero_transfer_returns_the_prior_mean_with_a_warning() {
         let b = Mat::<f64>::zeros(10, 5);
-        let sol = solve(&Normal::from_dense(b.as_ref(), &[vec![1.0; 10]]), &[1.0; 5], NoiseSpec::Auto).unwrap();
+        let sol = solve(Normal::from_dense(b.as_ref(), &[vec![1.0; 10]]), &[1.0; 5], NoiseSpec::Auto).unwrap();
         assert!(sol.coef[0].iter().all(|&v| v == 0.0));
         assert!(!sol.warnings.is_empty());
     }
