@@ -79,7 +79,7 @@ fn occluders(json: &str) -> Vec<Occluder> {
     serde_json::from_str(json).expect("built-in occluders parse")
 }
 
-/// The case list (issue 5's twelve kinds).
+/// The case list: the twelve kinds of stiff and extreme input, in 20 cases.
 pub fn cases() -> Vec<Case> {
     let c = |name, about, rig: Rig, obs_psnr_db, noise, components: usize| {
         let depth_range = rig.depth_range;
@@ -212,7 +212,7 @@ pub fn table(outcomes: &[Outcome]) -> String {
 }
 
 /// Runs every case on the built-in two-squares scene, prints the table, writes
-/// `stability.json` and `report.json` into `out`. Fails when any output is not finite.
+/// `stability.json` into `out`. Fails when any output is not finite.
 pub fn run(out_dir: &std::path::Path, force: bool) -> Result<Vec<Outcome>> {
     let out = crate::io::output::OutputDir::create(out_dir, force)?;
     let scene = crate::app::demo::demo_scene()?;

@@ -152,6 +152,29 @@ fn bad_inputs_end_in_one_clear_error() {
     penumbra::io::npy::write_f64(&obs, &[20, 30, 3], &vec![0.5; 1800]).unwrap();
     let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--out", "/proc/penumbra-cannot-write/out"]));
     assert_clean_error(&o, &["/proc"]);
+    // A ground truth whose channels do not match the observation's.
+    let mono = dir.join("mono.npy");
+    penumbra::io::npy::write_f64(&mono, &[20, 30], &vec![0.5; 600]).unwrap();
+    let truth = dir.join("truth.npy");
+    penumbra::io::npy::write_f64(&truth, &[20, 30, 8, 8, 3], &vec![0.5; 20 * 30 * 64 * 3]).unwrap();
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&mono).arg("--ground-truth").arg(&truth).arg("--out").arg(&out));
+    assert_clean_error(&o, &["truth.npy", "channels"]);
+    // A header that claims far more values than the file holds.
+    let mut bytes = std::fs::read(&mono).unwrap();
+    let text = String::from_utf8_lossy(&bytes).replace("(20, 30)", "(99999, 99)");
+    bytes = text.into_bytes();
+    std::fs::write(&mono, &bytes).unwrap();
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&mono).arg("--out").arg(&out));
+    assert_clean_error(&o, &["mono.npy"]);
+    // A rig far too large for memory is refused up front with the estimate.
+    let huge = dir.join("huge.json");
+    std::fs::write(&huge, TINY_RIG.replace("[30,20]", "[2000,2000]").replace("[8,8]", "[100,100]")).unwrap();
+    let o = run(bin().args(["simulate", "--rig"]).arg(&huge).arg("--scene").arg(&scene).arg("--out").arg(&out));
+    assert_clean_error(&o, &["GB"]);
+    // The working folder is never an output folder, even with --force.
+    let o = run(bin().current_dir(&dir).args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--force", "--out", "."]));
+    assert_clean_error(&o, &["--out"]);
+    assert!(rig.exists() && obs.exists(), "inputs survive");
     // Nothing half-written was left anywhere.
     assert!(!out.exists());
     std::fs::remove_dir_all(&dir).ok();

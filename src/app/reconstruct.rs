@@ -107,9 +107,19 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
     let depth_range = check_depth_range(args.depth_range.unwrap_or(rig.depth_range))?;
     let observation = super::arrays::read_observation(&args.observation, &rig.wall_grid())?;
     let truth = match &args.ground_truth {
-        Some(g) => Some(super::arrays::read_lightfield(g, &rig.wall_grid(), &rig.scene_grid())?),
+        Some(g) => {
+            let t = super::arrays::read_lightfield(g, &rig.wall_grid(), &rig.scene_grid())?;
+            if t.channels.len() != observation.len() {
+                return Err(Error::bad_array(g, format!(
+                    "ground truth has {} channels but the observation {} has {}; give matching files",
+                    t.channels.len(), args.observation.display(), observation.len()
+                )));
+            }
+            Some(t)
+        }
         None => None,
     };
+    crate::pipeline::check_memory(&rig, args.components)?;
     let out = OutputDir::create(&args.out, args.force)?;
     let t0 = Instant::now();
     p("transport: visibility and weights");

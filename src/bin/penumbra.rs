@@ -103,8 +103,8 @@ fn run(cli: Cli) -> Result<PathBuf, String> {
         Command::Demo { out, force } => app::demo::run(&out, force).map_err(|e| e.to_string()),
         Command::CheckStability { out, force } => penumbra::stability::run(&out, force).map(|_| out).map_err(|e| e.to_string()),
         Command::Simulate { rig, scene, obs_psnr, seed, out, force } => {
-            if obs_psnr.is_nan() {
-                return Err("--obs-psnr: expected a number of dB or inf".into());
+            if obs_psnr.is_nan() || obs_psnr == f64::NEG_INFINITY {
+                return Err("--obs-psnr: expected a number of dB, or inf for no noise".into());
             }
             app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, out, force }).map_err(|e| e.to_string())
         }
@@ -113,8 +113,8 @@ fn run(cli: Cli) -> Result<PathBuf, String> {
             if components == 0 {
                 return Err("--components: K must be at least 1".into());
             }
-            if !(gamma.is_finite() && gamma >= 0.0) {
-                return Err("--gamma: expected a finite exponent >= 0".into());
+            if !(gamma.is_finite() && (0.0..=8.0).contains(&gamma)) {
+                return Err("--gamma: expected an exponent between 0 and 8 (natural images: about 2)".into());
             }
             let depth_range = match depth_range.as_deref() {
                 None => None,

@@ -48,6 +48,9 @@ pub fn read(path: &Path) -> Result<Array> {
     let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
     let dtype = npy.dtype().descr();
     let total = shape.iter().try_fold(1usize, |a, &b| a.checked_mul(b)).ok_or_else(|| Error::bad_array(path, "shape overflows"))?;
+    if total > bytes.len() {
+        return Err(Error::bad_array(path, format!("shape {shape:?} needs {total} values but the file has only {} bytes; it is truncated or its header is wrong", bytes.len())));
+    }
     let bad = |e: std::io::Error| Error::bad_array(path, format!("cannot read the values ({dtype}): {e}; the file may be truncated"));
     macro_rules! as_f64 {
         ($($t:ty),*) => {{
@@ -56,7 +59,7 @@ pub fn read(path: &Path) -> Result<Array> {
                 if out.is_none() {
                     let f = npyz::NpyFile::new(&bytes[..]).map_err(|e| Error::bad_array(path, e.to_string()))?;
                     if let Ok(reader) = f.data::<$t>() {
-                        let mut v = Vec::with_capacity(total);
+                        let mut v = Vec::with_capacity(total.min(bytes.len()));
                         for x in reader {
                             v.push(x.map_err(bad)? as f64);
                         }

@@ -17,6 +17,17 @@ pub struct OutputDir {
 impl OutputDir {
     /// Checks that `target` may be written (absent, empty, or `force`) and makes the staging folder.
     pub fn create(target: &Path, force: bool) -> Result<OutputDir> {
+        // A folder named by `.`, `..` or `/` (no last component) could be the working folder or
+        // hold the inputs: never replace it.
+        let named = target.components().next_back().is_some_and(|c| matches!(c, std::path::Component::Normal(_)));
+        if !named {
+            return Err(Error::invalid(target, "--out", "name a new folder (not ., .. or /)"));
+        }
+        if let (Ok(t), Ok(cwd)) = (target.canonicalize(), std::env::current_dir()) {
+            if cwd.starts_with(&t) {
+                return Err(Error::invalid(target, "--out", "is the current folder or one above it; name a new folder"));
+            }
+        }
         if target.exists() {
             let non_empty = std::fs::read_dir(target).map(|mut d| d.next().is_some()).unwrap_or(true);
             if !target.is_dir() {
@@ -27,6 +38,7 @@ impl OutputDir {
             }
         }
         let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
+        // (`named` above guarantees a file name, so the staging folder sits beside the target.)
         let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, "creating the output's parent folder", e))?;
         let staging = parent.join(format!(".{name}.partial-{}", std::process::id()));
@@ -102,6 +114,10 @@ mod tests {
         std::fs::write(out.file("b.txt"), "y").unwrap();
         out.commit().unwrap();
         assert!(target.join("b.txt").exists() && !target.join("a.txt").exists());
+        // Folders without a name of their own are refused, never replaced.
+        for bad in [".", "..", "/", "x/.."] {
+            assert!(OutputDir::create(Path::new(bad), true).is_err(), "{bad}");
+        }
         std::fs::remove_dir_all(&root).unwrap();
     }
 }

@@ -58,6 +58,37 @@ pub struct Reconstruction {
     pub warnings: Vec<String>,
 }
 
+/// Memory this machine may give a run before it is refused up front, bytes.
+pub fn memory_budget_bytes() -> u64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("MemAvailable:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|k| k.parse::<u64>().ok()))
+        .map(|kb| kb * 1024 * 9 / 10)
+        .unwrap_or(16 << 30)
+}
+
+/// Estimated peak memory of simulating or reconstructing on `rig` with K = `components`: the
+/// transport (W and the visibility pass, 12 bytes a pair), a light field of 3 channels (24 bytes a
+/// pair, twice when a ground truth is held) and the two K x K matrices of the dense solve.
+pub fn estimated_bytes(rig: &crate::rig::Rig, components: usize) -> u128 {
+    let pairs = rig.wall_grid().len() as u128 * rig.scene_grid().len() as u128;
+    let k = components.min(4 * pairs as usize + 1) as u128;
+    pairs * (12 + 48) + 16 * k * k
+}
+
+/// Refuses, with the estimate, a configuration that would not fit in memory.
+pub fn check_memory(rig: &crate::rig::Rig, components: usize) -> Result<()> {
+    let need = estimated_bytes(rig, components);
+    let have = memory_budget_bytes() as u128;
+    if need > have {
+        return Err(Error::Refused(format!(
+            "this run would need about {:.1} GB (wall {} x {}, scene {} x {}, K = {components}) but {:.1} GB is available; use a coarser grid or a smaller --components",
+            need as f64 / 1e9, rig.wall.cells[0], rig.wall.cells[1], rig.scene.cells[0], rig.scene.cells[1], have as f64 / 1e9
+        )));
+    }
+    Ok(())
+}
+
 /// Checks that every value of a stage's data is finite.
 pub fn check_finite(stage: &'static str, what: &str, values: &[f64]) -> Result<()> {
     match values.iter().position(|v| !v.is_finite()) {

@@ -11,7 +11,7 @@
 //!
 //! Padding: the basis is periodic on the padded grids and the light field is its crop to the
 //! scene and wall windows, so the wrap-around falls outside what is observed (an equivalent of the
-//! paper's zero/mirror padding that keeps the manifold's sign, tested in `tests/prior.rs`).
+//! paper's zero/mirror padding that keeps the manifold's sign, tested in `tests/recovery.rs` and `tests/manifold.rs`).
 
 use serde::{Deserialize, Serialize};
 

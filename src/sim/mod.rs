@@ -97,7 +97,7 @@ pub fn observe(transport: &Transport, lf: &LightField, obs_psnr_db: f64, seed: u
     Observation { clean, noisy, sigma }
 }
 
-/// PSNR in dB of `est` against `truth` with the peak taken as the range (max - min) of `peak_of`.
+/// PSNR in dB of `est` against `truth` for a given peak (the truth's range, max - min).
 pub fn psnr_db(est: &[f64], truth: &[f64], peak: f64) -> f64 {
     let mse = est.iter().zip(truth).map(|(a, b)| (a - b) * (a - b)).sum::<f64>() / truth.len().max(1) as f64;
     if mse == 0.0 { f64::INFINITY } else { 10.0 * (peak * peak / mse).log10() }

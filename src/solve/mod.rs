@@ -31,7 +31,7 @@ pub enum NoiseSpec {
 
 /// The normal equations of one problem: B^T B, B^T y per channel, y^T y per channel.
 pub struct Normal {
-    /// B^T B (K x K).
+    /// B^T B (K x K); only the lower triangle is read (normal_equations forms only that).
     pub btb: Mat<f64>,
     /// B^T y (K x C), one column per colour channel.
     pub bty: Mat<f64>,
@@ -278,6 +278,7 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
     }
     let n = s.n_obs as f64;
     let mut tries = 0usize;
+    let mut used_floor = false;
     let (lam_rel, mode) = match noise {
         NoiseSpec::Lambda(l) => (l, "fixed regularisation".to_string()),
         NoiseSpec::Auto => (10f64.powf(choose_lambda(&s, NoiseSpec::Auto, &mut tries)?), "auto (marginal likelihood)".to_string()),
@@ -287,6 +288,7 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
             let auto = 10f64.powf(choose_lambda(&s, NoiseSpec::Auto, &mut tries)?);
             let floor = factor_and_solve(&s, auto * s.tau).map(|e| e.q.iter().map(|q| (q / n).sqrt()).fold(0.0, f64::max)).unwrap_or(0.0);
             if sig < floor {
+                used_floor = true;
                 warnings.push(format!("the given noise s = {sig:.3e} is below the data's noise floor {floor:.3e} (model error of the K-component fit); using the floor"));
                 (auto, format!("given s = {sig:.3e} below the noise floor: marginal likelihood"))
             } else {
@@ -309,14 +311,15 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
         found = eval(lam);
     }
     let Some(e) = found else {
-        return Err(Error::numerical("solve", "the system stayed singular after adding jitter up to 1e4 x trace/K"));
+        return Err(Error::numerical("solve", "the system stayed singular after 16 decades of added jitter"));
     };
     if jitters > 0 {
         fallback = Some(format!("Cholesky failed at lambda = {lam_rel:.3e}; succeeded with jitter, lambda = {lam:.3e} (relative)"));
     }
     let coef: Vec<Vec<f64>> = (0..channels).map(|c| (0..k).map(|i| s.sd[i] * e.g[(i, c)]).collect()).collect();
     let noise_sigma: Vec<f64> = match noise {
-        NoiseSpec::Sigma(sig) => vec![sig; channels],
+        NoiseSpec::Sigma(sig) if !used_floor => vec![sig; channels],
+        NoiseSpec::Sigma(_) => e.q.iter().map(|q| (q / n).sqrt()).collect(),
         NoiseSpec::Auto | NoiseSpec::Lambda(_) => e.q.iter().map(|q| (q / n).sqrt()).collect(),
     };
     let prior_scale = noise_sigma.iter().zip(&e.q).map(|(sig, q)| {
