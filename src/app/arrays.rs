@@ -25,7 +25,12 @@ pub fn read_observation(path: &Path, wall: &Grid) -> Result<Vec<Vec<f64>>> {
         let n = i / channels;
         return Err(Error::bad_array(path, format!("non-finite value (NaN or Inf) at row {}, column {}; mask or repair the frame", n / wall.nx, n % wall.nx)));
     }
-    Ok((0..channels).map(|c| a.data.iter().skip(c).step_by(channels).copied().collect()).collect())
+    Ok(deinterleave(&a.data, channels))
+}
+
+/// Splits channel-last interleaved values into one row per channel.
+fn deinterleave(data: &[f64], channels: usize) -> Vec<Vec<f64>> {
+    (0..channels).map(|c| data.iter().skip(c).step_by(channels).copied().collect()).collect()
 }
 
 /// Reads a ground-truth light field .npy of shape (Nv, Nu, My, Mx, C).
@@ -43,6 +48,5 @@ pub fn read_lightfield(path: &Path, wall: &Grid, scene: &Grid) -> Result<LightFi
     if a.data.iter().any(|v| !v.is_finite()) {
         return Err(Error::bad_array(path, "light field holds NaN or Inf"));
     }
-    let channels = (0..c).map(|ch| a.data.iter().skip(ch).step_by(c).copied().collect()).collect();
-    Ok(LightField { wall: *wall, scene: *scene, channels })
+    Ok(LightField { wall: *wall, scene: *scene, channels: deinterleave(&a.data, c) })
 }

@@ -89,6 +89,12 @@ impl Grid {
         [self.x0 + i as f64 * self.dx, self.y0 + j as f64 * self.dy]
     }
 
+    /// Sub-sample (a, b) of an s x s grid inside the cell centred at `c` (for supersampling).
+    pub fn sub_sample(&self, c: [f64; 2], a: usize, b: usize, s: usize) -> [f64; 2] {
+        let f = |k: usize| (k as f64 + 0.5) / s as f64 - 0.5;
+        [c[0] + self.dx * f(a), c[1] + self.dy * f(b)]
+    }
+
     /// Area of one cell, rig units squared.
     pub fn cell_area(&self) -> f64 {
         self.dx * self.dy

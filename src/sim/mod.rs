@@ -51,7 +51,7 @@ pub fn render(scene: &Scene, wall: &Grid, grid: &Grid, supersample: usize) -> Li
                     let mut acc = 0.0;
                     for a in 0..s {
                         for b in 0..s {
-                            let xs = [x[0] + grid.dx * ((a as f64 + 0.5) / s as f64 - 0.5), x[1] + grid.dy * ((b as f64 + 0.5) / s as f64 - 0.5)];
+                            let xs = grid.sub_sample(x, a, b, s);
                             acc += scene.radiance(xs, u)[c];
                         }
                     }

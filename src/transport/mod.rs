@@ -107,7 +107,7 @@ pub fn compute(rig: &Rig) -> Result<Transport> {
         let mut mask = vec![false; n];
         for a in 0..s {
             for b in 0..s {
-                let x = [c[0] + scene.dx * ((a as f64 + 0.5) / s as f64 - 0.5), c[1] + scene.dy * ((b as f64 + 0.5) / s as f64 - 0.5)];
+                let x = scene.sub_sample(c, a, b, s);
                 mask.fill(false);
                 for sh in &shapes {
                     sh.cast_shadow(x, rig.distance, &wall, &mut mask);
