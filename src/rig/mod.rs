@@ -160,17 +160,15 @@ impl Rig {
     /// Reads and validates a rig file.
     pub fn load(path: &Path) -> Result<Rig> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading the rig", e))?;
-        let mut rig: Rig = serde_json::from_str(&text)
-            .map_err(|e| Error::Json { path: path.into(), what: "rig", message: e.to_string() })?;
-        rig.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        rig.validate(path)?;
-        Ok(rig)
+        Rig::from_json(&text, path)
     }
 
-    /// Parses and validates a rig from JSON text; `origin` names it in error messages.
+    /// Parses and validates a rig from JSON text; `origin` names it in error messages and its
+    /// folder resolves relative mesh paths.
     pub fn from_json(text: &str, origin: &Path) -> Result<Rig> {
-        let rig: Rig = serde_json::from_str(text)
+        let mut rig: Rig = serde_json::from_str(text)
             .map_err(|e| Error::Json { path: origin.into(), what: "rig", message: e.to_string() })?;
+        rig.base_dir = origin.parent().map(Path::to_path_buf).unwrap_or_default();
         rig.validate(origin)?;
         Ok(rig)
     }

@@ -65,6 +65,9 @@ impl Transport {
                 visibility.len(), wall.len() * scene.len(), wall.nx, wall.ny, scene.nx, scene.ny
             )));
         }
+        if let Some(i) = visibility.iter().position(|v| !v.is_finite()) {
+            return Err(Error::numerical("transport", format!("visibility holds a non-finite value at pair {i} (wall cell {}, scene cell {})", i / scene.len(), i % scene.len())));
+        }
         let geometry = geometric_weights(rig, &wall, &scene);
         let weights = geometry.iter().zip(visibility).map(|(g, v)| g * v.clamp(0.0, 1.0)).collect();
         let occluded = visibility.iter().any(|&v| v < 1.0);
@@ -185,6 +188,9 @@ mod tests {
         }
         let vis: Vec<f64> = t.weights.iter().map(|&w| if w > 0.0 { 1.0 } else { 0.0 }).collect();
         let again = Transport::from_visibility(&rig(""), &vis).unwrap();
+        let mut bad = vis.clone();
+        bad[3] = f64::NAN;
+        assert!(Transport::from_visibility(&rig(""), &bad).is_err());
         assert!(again.weights.iter().zip(&t.weights).all(|(a, b)| (a - b).abs() <= 1e-18));
     }
 }
