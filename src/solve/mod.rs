@@ -186,13 +186,10 @@ fn factor_and_solve(s: &Standardised, lambda: f64) -> Option<Eval> {
 }
 
 /// Chooses lambda (relative to trace(M)/K) by the marginal likelihood: with s profiled out per
-/// channel (`Auto`) or with s fixed (`Sigma`). Returns log10 of it.
-fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Result<f64> {
+/// channel (`Auto`) or with s fixed (`Sigma`). Returns log10 of it with the factorisation made
+/// there, so that the caller need not factorise again.
+fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Result<(f64, Eval)> {
     let (n, cf, kf) = (s.n_obs as f64, s.rhs.ncols() as f64, s.sd.len() as f64);
-    let mut eval = |lam_rel: f64| {
-        *tries += 1;
-        factor_and_solve(s, lam_rel * s.tau)
-    };
     let objective = |e: &Eval, lam_rel: f64| -> f64 {
         let ld = cf * (e.logdet - kf * (lam_rel * s.tau).ln());
         match noise {
@@ -200,7 +197,18 @@ fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Resul
             NoiseSpec::Auto | NoiseSpec::Lambda(_) => e.q.iter().map(|q| n * (q / n).ln()).sum::<f64>() + ld,
         }
     };
-    let mut score = |log_l: f64| eval(10f64.powf(log_l)).map(|e| objective(&e, 10f64.powf(log_l))).unwrap_or(f64::INFINITY);
+    // The lowest score seen, at which log10 lambda, with its factorisation.
+    let mut best: Option<(f64, f64, Eval)> = None;
+    let mut score = |log_l: f64| {
+        *tries += 1;
+        let lam = 10f64.powf(log_l);
+        let Some(e) = factor_and_solve(s, lam * s.tau) else { return f64::INFINITY };
+        let f = objective(&e, lam);
+        if best.as_ref().is_none_or(|b| f < b.0) {
+            best = Some((f, log_l, e));
+        }
+        f
+    };
     // Walk downhill by decades from lambda = 1e-2 trace/K (the evidence is unimodal in
     // log lambda in practice), within [1e-12, 1e4].
     let mut seen: Vec<(f64, f64)> = [-2.0, -3.0, -1.0].iter().map(|&x| (x, score(x))).collect();
@@ -241,8 +249,8 @@ fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Resul
             f2 = score(x2);
         }
     }
-    let x = if f1.min(f2) <= best_f { if f1 <= f2 { x1 } else { x2 } } else { best_x };
-    Ok(x)
+    let (_, x, e) = best.expect("a finite score was seen");
+    Ok((x, e))
 }
 
 /// Scores of regularisation levels (relative to trace(M)/K): (lambda, -2 log evidence, GCV) each,
@@ -279,20 +287,25 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
     let n = s.n_obs as f64;
     let mut tries = 0usize;
     let mut used_floor = false;
-    let (lam_rel, mode) = match noise {
-        NoiseSpec::Lambda(l) => (l, "fixed regularisation".to_string()),
-        NoiseSpec::Auto => (10f64.powf(choose_lambda(&s, NoiseSpec::Auto, &mut tries)?), "auto (marginal likelihood)".to_string()),
+    // The chosen lambda, how it was chosen, and the factorisation already made there (if any).
+    let (lam_rel, mode, chosen) = match noise {
+        NoiseSpec::Lambda(l) => (l, "fixed regularisation".to_string(), None),
+        NoiseSpec::Auto => {
+            let (x, e) = choose_lambda(&s, NoiseSpec::Auto, &mut tries)?;
+            (10f64.powf(x), "auto (marginal likelihood)".to_string(), Some(e))
+        }
         NoiseSpec::Sigma(sig) => {
             // Truncation to K components is model error that acts as noise: a given s below the
             // floor the data show would overfit (and s = 0 would interpolate), so the floor wins.
-            let auto = 10f64.powf(choose_lambda(&s, NoiseSpec::Auto, &mut tries)?);
-            let floor = factor_and_solve(&s, auto * s.tau).map(|e| e.q.iter().map(|q| (q / n).sqrt()).fold(0.0, f64::max)).unwrap_or(0.0);
+            let (x, e) = choose_lambda(&s, NoiseSpec::Auto, &mut tries)?;
+            let floor = e.q.iter().map(|q| (q / n).sqrt()).fold(0.0, f64::max);
             if sig < floor {
                 used_floor = true;
                 warnings.push(format!("the given noise s = {sig:.3e} is below the data's noise floor {floor:.3e} (model error of the K-component fit); using the floor"));
-                (auto, format!("given s = {sig:.3e} below the noise floor: marginal likelihood"))
+                (10f64.powf(x), format!("given s = {sig:.3e} below the noise floor: marginal likelihood"), Some(e))
             } else {
-                (10f64.powf(choose_lambda(&s, noise, &mut tries)?), "given; prior scale by marginal likelihood".to_string())
+                let (x, e) = choose_lambda(&s, noise, &mut tries)?;
+                (10f64.powf(x), "given; prior scale by marginal likelihood".to_string(), Some(e))
             }
         }
     };
@@ -303,7 +316,7 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
     // Final factorisation, with jitter if it is not positive definite.
     let mut lam = lam_rel;
     let mut fallback = None;
-    let mut found = eval(lam);
+    let mut found = chosen.or_else(|| eval(lam));
     let mut jitters = 0;
     while found.is_none() && jitters < 16 {
         lam = (lam * 10.0).max(1e-12);
@@ -319,8 +332,7 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
     let coef: Vec<Vec<f64>> = (0..channels).map(|c| (0..k).map(|i| s.sd[i] * e.g[(i, c)]).collect()).collect();
     let noise_sigma: Vec<f64> = match noise {
         NoiseSpec::Sigma(sig) if !used_floor => vec![sig; channels],
-        NoiseSpec::Sigma(_) => e.q.iter().map(|q| (q / n).sqrt()).collect(),
-        NoiseSpec::Auto | NoiseSpec::Lambda(_) => e.q.iter().map(|q| (q / n).sqrt()).collect(),
+        _ => e.q.iter().map(|q| (q / n).sqrt()).collect(),
     };
     let prior_scale = noise_sigma.iter().zip(&e.q).map(|(sig, q)| {
         if *sig > 0.0 { sig / (lam * s.tau).sqrt() } else { (q / n).sqrt() / (lam * s.tau).sqrt() }
