@@ -193,30 +193,23 @@ impl<'a> Operator<'a> {
         acc
     }
 
-    /// The light field seen from wall cell n (one value per scene cell) that coefficient vectors
-    /// `coefs` (one per colour channel, as complex coefficients) stand for: the crop of an inverse
-    /// scene FFT of the frequencies' wall-phased coefficients.
-    pub fn view(&self, n: usize, coefs: &[Vec<Complex64>], buf: &mut Vec<Complex64>, scratch: &mut Vec<Complex64>) -> Vec<Vec<f64>> {
+    /// The light field of one colour channel seen from wall cell n, written into `out` (one value
+    /// per scene cell), that the complex coefficients `c` stand for: the crop of an inverse scene
+    /// FFT of the frequencies' wall-phased coefficients.
+    pub fn view_into(&self, n: usize, c: &[Complex64], buf: &mut Vec<Complex64>, scratch: &mut Vec<Complex64>, out: &mut [f64]) {
         let (s, [px, py], wall) = (self.transport.scene, self.basis.scene_pad, self.transport.wall);
         let (iu, jv) = (n % wall.nx, n / wall.nx);
-        coefs
-            .iter()
-            .map(|c| {
-                buf.clear();
-                buf.resize(px * py, Complex64::default());
-                for k in 0..c.len() {
-                    buf[self.bins[k]] += c[k] * self.phase_u[k * wall.nx + iu] * self.phase_v[k * wall.ny + jv];
-                }
-                self.fft.inverse(buf, scratch);
-                let mut v = Vec::with_capacity(s.len());
-                for j in 0..s.ny {
-                    for i in 0..s.nx {
-                        v.push(buf[j * px + i].re);
-                    }
-                }
-                v
-            })
-            .collect()
+        buf.clear();
+        buf.resize(px * py, Complex64::default());
+        for k in 0..c.len() {
+            buf[self.bins[k]] += c[k] * self.phase_u[k * wall.nx + iu] * self.phase_v[k * wall.ny + jv];
+        }
+        self.fft.inverse(buf, scratch);
+        for j in 0..s.ny {
+            for i in 0..s.nx {
+                out[j * s.nx + i] = buf[j * px + i].re;
+            }
+        }
     }
 }
 
@@ -251,9 +244,10 @@ mod tests {
             let f = coefficients(op.cols(), 7);
             let c = op.complex_coefficients(&f);
             let (mut buf, mut scratch) = (Vec::new(), Vec::new());
-            let mut lf = Vec::new();
+            let m = t.n_scene();
+            let mut lf = vec![0.0; t.n_wall() * m];
             for n in 0..t.n_wall() {
-                lf.extend(op.view(n, std::slice::from_ref(&c), &mut buf, &mut scratch).remove(0));
+                op.view_into(n, &c, &mut buf, &mut scratch, &mut lf[n * m..(n + 1) * m]);
             }
             let via_a = t.apply(&lf);
             let via_b = op.apply(&f);
@@ -286,7 +280,8 @@ mod tests {
         let c = op.complex_coefficients(&f);
         let (mut buf, mut scratch) = (Vec::new(), Vec::new());
         let n = 17;
-        let view = op.view(n, std::slice::from_ref(&c), &mut buf, &mut scratch).remove(0);
+        let mut view = vec![0.0; t.n_scene()];
+        op.view_into(n, &c, &mut buf, &mut scratch, &mut view);
         let [px, py] = b.scene_pad;
         let (iu, jv) = ((n % t.wall.nx) as f64, (n / t.wall.nx) as f64);
         let offs = b.column_offsets();

@@ -12,19 +12,20 @@ use crate::sim::{psnr_db, LightField};
 
 /// The light field the coefficients stand for, at every wall cell (`coef[c]` per channel).
 pub fn synthesize(op: &Operator<'_>, coef: &[Vec<f64>]) -> LightField {
-    let complex: Vec<Vec<Complex64>> = coef.iter().map(|c| op.complex_coefficients(c)).collect();
     let (wall, scene) = (op.transport.wall, op.transport.scene);
     let m = scene.len();
-    let views: Vec<Vec<Vec<f64>>> = (0..wall.len())
-        .into_par_iter()
-        .map_init(|| (Vec::new(), Vec::new()), |(buf, scratch), n| op.view(n, &complex, buf, scratch))
+    // Each channel is written in place, one wall cell's view per task: no intermediate copy.
+    let channels = coef
+        .iter()
+        .map(|c| {
+            let complex: Vec<Complex64> = op.complex_coefficients(c);
+            let mut out = vec![0.0; wall.len() * m];
+            out.par_chunks_mut(m).enumerate().for_each_init(|| (Vec::new(), Vec::new()), |(buf, scratch), (n, view)| {
+                op.view_into(n, &complex, buf, scratch, view)
+            });
+            out
+        })
         .collect();
-    let mut channels = vec![Vec::with_capacity(wall.len() * m); coef.len()];
-    for v in views {
-        for (c, ch) in v.into_iter().enumerate() {
-            channels[c].extend(ch);
-        }
-    }
     LightField { wall, scene, channels }
 }
 
