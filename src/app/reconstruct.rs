@@ -42,11 +42,7 @@ pub const DEFAULT_COMPONENTS: usize = 2000;
 
 /// Checks a depth range given on the command line.
 pub fn check_depth_range(r: [f64; 2]) -> Result<[f64; 2]> {
-    if r.iter().all(|v| v.is_finite()) && r[0] >= 0.0 && r[1] >= r[0] {
-        Ok(r)
-    } else {
-        Err(Error::invalid("<command line>", "--depth-range", format!("need 0 <= a0 <= a1, got {},{}", r[0], r[1])))
-    }
+    crate::rig::check_depth_range(r).map(|()| r).map_err(|m| Error::invalid("<command line>", "--depth-range", m))
 }
 
 /// Fills a report from a reconstruction (and a ground truth, when known).

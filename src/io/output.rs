@@ -29,11 +29,10 @@ impl OutputDir {
             }
         }
         if target.exists() {
-            let non_empty = std::fs::read_dir(target).map(|mut d| d.next().is_some()).unwrap_or(true);
             if !target.is_dir() {
                 return Err(Error::invalid(target, "--out", "exists and is not a folder; choose another --out"));
             }
-            if non_empty && !force {
+            if non_empty(target) && !force {
                 return Err(Error::OutputExists { path: target.into() });
             }
         }
@@ -62,7 +61,7 @@ impl OutputDir {
     /// Moves the staging folder into place, replacing the old folder when forced.
     pub fn commit(mut self) -> Result<PathBuf> {
         if self.target.exists() {
-            if !self.force && std::fs::read_dir(&self.target).map(|mut d| d.next().is_some()).unwrap_or(true) {
+            if !self.force && non_empty(&self.target) {
                 return Err(Error::OutputExists { path: self.target.clone() });
             }
             std::fs::remove_dir_all(&self.target).map_err(|e| Error::io(&self.target, "replacing the old output folder", e))?;
@@ -79,6 +78,11 @@ impl Drop for OutputDir {
             let _ = std::fs::remove_dir_all(&self.staging);
         }
     }
+}
+
+/// True when `dir` holds anything (or cannot be listed, which counts as holding something).
+fn non_empty(dir: &Path) -> bool {
+    std::fs::read_dir(dir).map(|mut d| d.next().is_some()).unwrap_or(true)
 }
 
 /// Writes `bytes` to `path` atomically (temporary file in the same folder, then rename).

@@ -121,6 +121,15 @@ fn span(origin: f64, pitch: f64, n: usize, lo: f64, hi: f64) -> std::ops::Range<
     if b <= a { 0..0 } else { a as usize..b as usize }
 }
 
+/// Checks a depth range [a0, a1]: 0 <= a0 <= a1, finite. Returns what is wrong otherwise.
+pub fn check_depth_range([a0, a1]: [f64; 2]) -> Result<(), String> {
+    if a0.is_finite() && a1.is_finite() && a0 >= 0.0 && a1 >= a0 {
+        Ok(())
+    } else {
+        Err(format!("need 0 <= a0 <= a1 (depth z = (1 + a) D), got [{a0}, {a1}]"))
+    }
+}
+
 /// A complete rig description (the JSON files under `calibration/`).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -194,9 +203,8 @@ impl Rig {
                 return bad(&format!("{name}.center"), "must be finite".into());
             }
         }
-        let [a0, a1] = self.depth_range;
-        if !(a0.is_finite() && a1.is_finite() && a0 >= 0.0 && a1 >= a0) {
-            return bad("depth_range", format!("need 0 <= a0 <= a1 (depth z = (1 + a) D), got [{a0}, {a1}]"));
+        if let Err(msg) = check_depth_range(self.depth_range) {
+            return bad("depth_range", msg);
         }
         if !(self.emitter_directivity.is_finite() && self.emitter_directivity >= 0.0) {
             return bad("emitter_directivity", "must be a finite exponent >= 0".into());
