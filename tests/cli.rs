@@ -19,6 +19,13 @@ fn run(cmd: &mut Command) -> Output {
     cmd.output().expect("binary runs")
 }
 
+/// Runs and asserts success, showing standard error otherwise.
+fn run_ok(cmd: &mut Command) -> Output {
+    let o = run(cmd);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
 const TINY_RIG: &str = r#"{"name":"tiny","units":"inches","distance":45,
   "wall":{"width":36,"height":24,"cells":[30,20]},"scene":{"width":14,"height":14,"cells":[8,8]},
   "depth_range":[0,0.5],
@@ -54,8 +61,7 @@ fn simulate_then_reconstruct_reports_every_figure() {
     let dir = tmp("pipeline");
     let (rig, scene) = tiny_inputs(&dir);
     let sim = dir.join("sim");
-    let o = run(bin().args(["simulate", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--obs-psnr", "30", "--seed", "4", "--out"]).arg(&sim));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(bin().args(["simulate", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--obs-psnr", "30", "--seed", "4", "--out"]).arg(&sim));
     for f in ["observation.npy", "observation-clean.npy", "observation.png", "lightfield.npy", "views.png", "report.json"] {
         assert!(sim.join(f).exists(), "{f} missing");
     }
@@ -63,8 +69,7 @@ fn simulate_then_reconstruct_reports_every_figure() {
     assert!(sigma > 0.0);
 
     let rec = dir.join("rec");
-    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).arg("--ground-truth").arg(sim.join("lightfield.npy")).args(["--components", "600", "--out"]).arg(&rec));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).arg("--ground-truth").arg(sim.join("lightfield.npy")).args(["--components", "600", "--out"]).arg(&rec));
     let r = report(&rec);
     for key in ["psnr_db", "views_psnr_db", "components", "noise_sigma", "prior_scale", "timings_s", "peak_rss_bytes", "condition_estimate"] {
         assert!(!r[key].is_null(), "report lacks {key}: {r}");
@@ -86,8 +91,7 @@ fn simulate_then_reconstruct_reports_every_figure() {
     // The output is not overwritten without --force, and is with it.
     let again = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).arg("--out").arg(&rec));
     assert_clean_error(&again, &["--force", "rec"]);
-    let forced = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).args(["--components", "200", "--depth-range", "0,0", "--force", "--out"]).arg(&rec));
-    assert!(forced.status.success(), "{}", String::from_utf8_lossy(&forced.stderr));
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).args(["--components", "200", "--depth-range", "0,0", "--force", "--out"]).arg(&rec));
     let r2 = report(&rec);
     assert_eq!(r2["components_angular"].as_u64(), Some(0), "one depth: a 2-D reconstruction");
     assert!(r2["psnr_db"].is_null(), "no ground truth given this time");
@@ -98,8 +102,7 @@ fn simulate_then_reconstruct_reports_every_figure() {
 fn demo_runs_and_recovers_the_two_squares() {
     let dir = tmp("demo");
     let out = dir.join("demo");
-    let o = run(bin().args(["demo", "--out"]).arg(&out));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    run_ok(bin().args(["demo", "--out"]).arg(&out));
     let r = report(&out);
     let psnr = r["psnr_db"].as_f64().unwrap();
     assert!(psnr > 17.5, "demo view PSNR {psnr}");
@@ -184,8 +187,7 @@ fn bad_inputs_end_in_one_clear_error() {
 fn check_stability_prints_a_table_and_writes_json() {
     let dir = tmp("stability");
     let out = dir.join("stab");
-    let o = run(bin().args(["check-stability", "--out"]).arg(&out));
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run_ok(bin().args(["check-stability", "--out"]).arg(&out));
     let table = String::from_utf8_lossy(&o.stdout);
     assert!(table.lines().next().unwrap().starts_with("case"));
     let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("stability.json")).unwrap()).unwrap();
