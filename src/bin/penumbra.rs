@@ -4,6 +4,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 use penumbra::app;
 use penumbra::solve::NoiseSpec;
@@ -88,41 +89,44 @@ enum Command {
     },
 }
 
-fn parse_noise(s: &str) -> Result<NoiseSpec, String> {
+fn parse_noise(s: &str) -> Result<NoiseSpec> {
     if s == "auto" {
         return Ok(NoiseSpec::Auto);
     }
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() && v >= 0.0 => Ok(NoiseSpec::Sigma(v)),
-        _ => Err(format!("--noise: expected \"auto\" or a standard deviation >= 0, got {s:?}")),
+        _ => bail!("--noise: expected \"auto\" or a standard deviation >= 0, got {s:?}"),
     }
 }
 
-fn run(cli: Cli) -> Result<PathBuf, String> {
+fn run(cli: Cli) -> Result<PathBuf> {
     match cli.command {
-        Command::Demo { out, force } => app::demo::run(&out, force).map_err(|e| e.to_string()),
-        Command::CheckStability { out, force } => penumbra::stability::run(&out, force).map(|_| out).map_err(|e| e.to_string()),
+        Command::Demo { out, force } => Ok(app::demo::run(&out, force)?),
+        Command::CheckStability { out, force } => {
+            penumbra::stability::run(&out, force)?;
+            Ok(out)
+        }
         Command::Simulate { rig, scene, obs_psnr, seed, out, force } => {
             if obs_psnr.is_nan() || obs_psnr == f64::NEG_INFINITY {
-                return Err("--obs-psnr: expected a number of dB, or inf for no noise".into());
+                bail!("--obs-psnr: expected a number of dB, or inf for no noise");
             }
-            app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, out, force }).map_err(|e| e.to_string())
+            Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, out, force })?)
         }
         Command::Reconstruct { rig, observation, out, components, depth_range, noise, gamma, ground_truth, force } => {
             let noise = parse_noise(&noise)?;
             if components == 0 {
-                return Err("--components: K must be at least 1".into());
+                bail!("--components: K must be at least 1");
             }
             if !(gamma.is_finite() && (0.0..=8.0).contains(&gamma)) {
-                return Err("--gamma: expected an exponent between 0 and 8 (natural images: about 2)".into());
+                bail!("--gamma: expected an exponent between 0 and 8 (natural images: about 2)");
             }
             let depth_range = match depth_range.as_deref() {
                 None => None,
                 Some([a0, a1]) => Some([*a0, *a1]),
-                Some(v) => return Err(format!("--depth-range: expected two numbers a0,a1, got {} values", v.len())),
+                Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
             };
             let args = app::reconstruct::ReconstructArgs { rig, observation, out, components, depth_range, noise, gamma, ground_truth, force };
-            app::reconstruct::run(&args).map_err(|e| e.to_string())
+            Ok(app::reconstruct::run(&args)?)
         }
     }
 }
@@ -132,7 +136,7 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(_) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
     }
