@@ -29,7 +29,7 @@ fn main() {
     let lams: Vec<f64> = (-16..=2).map(|e| 10f64.powf(e as f64 / 2.0)).collect();
     let sc = scan(normal, &basis.column_variances(), &lams).unwrap();
     for (l, ml, gcv) in sc {
-        let opts = ReconstructOptions { components: 1000, depth_range: rig.depth_range, noise: NoiseSpec::Lambda(l), gamma };
+        let opts = ReconstructOptions::new(1000, rig.depth_range, NoiseSpec::Lambda(l), gamma);
         let rec = reconstruct(&s.transport, &s.observation.noisy, &opts, &|_| {}).unwrap();
         let p = views::views_psnr_db(&rec.lightfield, &s.truth, &cells);
         println!("lam {l:.2e} ml {ml:.1} gcv {gcv:.4e} psnr {:.2}", p.iter().sum::<f64>() / p.len() as f64);

@@ -164,7 +164,7 @@ pub fn run_case(case: &Case, scene: &Scene) -> Outcome {
         for ch in s.observation.noisy.iter_mut().chain(s.truth.channels.iter_mut()) {
             ch.iter_mut().for_each(|v| *v *= scale);
         }
-        let opts = ReconstructOptions { components: case.components, depth_range: case.depth_range, noise: case.noise, gamma: case.gamma };
+        let opts = ReconstructOptions::new(case.components, case.depth_range, case.noise, case.gamma);
         let rec = reconstruct(&s.transport, &s.observation.noisy, &opts, &|_| {})?;
         let (mut num, mut den) = (0.0, 0.0);
         for (lf, y) in rec.lightfield.channels.iter().zip(&s.observation.noisy) {

@@ -24,7 +24,7 @@ fn rig_with(occluders: &str) -> Rig {
 
 fn view_psnr(rig: &Rig, scene: &Scene, obs_psnr: f64, depth_range: [f64; 2]) -> (f64, usize) {
     let s = simulate_in_memory(rig, scene, obs_psnr, 1, &|_| {}).unwrap();
-    let opts = ReconstructOptions { components: K, depth_range, noise: NoiseSpec::Auto, gamma: 2.0 };
+    let opts = ReconstructOptions::new(K, depth_range, NoiseSpec::Auto, 2.0);
     let rec = reconstruct(&s.transport, &s.observation.noisy, &opts, &|_| {}).unwrap();
     let p = views::views_psnr_db(&rec.lightfield, &s.truth, &views::view_cells(&s.transport.wall, MONTAGE_VIEWS));
     (p.iter().sum::<f64>() / p.len() as f64, rec.basis.free_angular)

@@ -37,8 +37,8 @@ pub fn run(out_dir: &Path, force: bool) -> Result<PathBuf> {
     let s = super::simulate::simulate_in_memory(&rig, &scene, 20.0, 1, &p)?;
     super::simulate::write_observation(&out, &s)?;
     write_lightfield_products(&out, "truth-", &s.truth, white_of(&s.truth))?;
-    let opts = ReconstructOptions { components: super::reconstruct::DEFAULT_COMPONENTS, depth_range: rig.depth_range, noise: NoiseSpec::Auto, gamma: 2.0 };
-    super::reconstruct::reconstruct_into(&out, "demo", format!("{} (built in)", rig.name), &s.transport, s.timings.transport, &s.observation.noisy, &opts, Some(&s.truth), &p)?;
+    let opts = ReconstructOptions::new(super::reconstruct::DEFAULT_COMPONENTS, rig.depth_range, NoiseSpec::Auto, 2.0);
+    super::reconstruct::reconstruct_into(&out, "demo", format!("{} (built in)", rig.name), &s.transport, s.timings.transport, &s.observation.noisy, &opts, Some(&crate::views::ReferenceViews::montage_of(&s.truth)), &p)?;
     let dir = out.commit()?;
     p(&format!("wrote {} (views.png: reconstruction, truth-views.png: ground truth)", dir.display()));
     Ok(dir)

@@ -2,6 +2,8 @@
 //! arguments: `simulate`, `reconstruct` and `demo`.
 
 pub mod arrays;
+pub mod baseline;
+pub mod bench;
 pub mod demo;
 pub mod reconstruct;
 pub mod simulate;

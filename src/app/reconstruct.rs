@@ -7,9 +7,10 @@ use std::time::Instant;
 use crate::error::{Error, Result};
 use crate::io::output::OutputDir;
 use crate::pipeline::report::{peak_rss_bytes, Report};
-use crate::pipeline::{self, white_of, write_lightfield_products, ReconstructOptions, Reconstruction, MONTAGE_VIEWS};
+use crate::pipeline::{self, write_lightfield_products, ReconstructOptions, Reconstruction, SolverChoice, MONTAGE_VIEWS};
+use crate::solve::cg::CgOptions;
+use crate::views::ReferenceViews;
 use crate::rig::Rig;
-use crate::sim::LightField;
 use crate::solve::NoiseSpec;
 use crate::transport::{self, Transport};
 use crate::views;
@@ -33,6 +34,10 @@ pub struct ReconstructArgs {
     pub gamma: f64,
     /// Ground-truth light field .npy, for PSNR.
     pub ground_truth: Option<PathBuf>,
+    /// Solver choice.
+    pub solver: SolverChoice,
+    /// Stopping rule of the iterative solver.
+    pub cg: CgOptions,
     /// Replace an existing output folder.
     pub force: bool,
 }
@@ -46,9 +51,9 @@ pub fn check_depth_range(r: [f64; 2]) -> Result<[f64; 2]> {
 }
 
 /// Fills a report from a reconstruction (and a ground truth, when known).
-pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, rec: &Reconstruction, truth: Option<&LightField>) -> Report {
-    let cells = views::view_cells(&rec.lightfield.wall, MONTAGE_VIEWS);
-    let views_psnr = truth.map(|t| views::views_psnr_db(&rec.lightfield, t, &cells)).unwrap_or_default();
+pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, rec: &Reconstruction, truth: Option<&ReferenceViews>) -> Report {
+    let cells = truth.map(|t| t.cells.clone()).unwrap_or_else(|| views::view_cells(&rec.lightfield.wall, MONTAGE_VIEWS));
+    let views_psnr = truth.map(|t| t.psnr_db(&rec.lightfield)).unwrap_or_default();
     let s = &rec.solution;
     Report {
         command: command.into(),
@@ -59,7 +64,8 @@ pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, re
         components: rec.basis.n_real,
         components_angular: rec.basis.free_angular,
         depth_range: opts.depth_range,
-        solver: "dense Cholesky (faer), one factorisation for all channels".into(),
+        solver: s.solver.clone(),
+        iterative: s.iterative.clone(),
         noise_sigma: s.noise_sigma.clone(),
         noise_mode: s.noise_mode.clone(),
         prior_scale: s.prior_scale.clone(),
@@ -75,14 +81,14 @@ pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, re
 }
 
 /// Reconstructs and writes the products and the report into `out`. Returns the report.
-pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, transport: &Transport, t_transport: f64, observation: &[Vec<f64>], opts: &ReconstructOptions, truth: Option<&LightField>, progress: &dyn Fn(&str)) -> Result<Report> {
+pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, transport: &Transport, t_transport: f64, observation: &[Vec<f64>], opts: &ReconstructOptions, truth: Option<&ReferenceViews>, progress: &dyn Fn(&str)) -> Result<Report> {
     let t0 = Instant::now();
     let mut rec = pipeline::reconstruct(transport, observation, opts, progress)?;
     for w in &rec.warnings {
         eprintln!("warning: {w}");
     }
     let t_write = Instant::now();
-    let white = truth.map(white_of).unwrap_or_else(|| white_of(&rec.lightfield));
+    let white = truth.map(ReferenceViews::white).unwrap_or_else(|| pipeline::white_of(&rec.lightfield));
     write_lightfield_products(out, "", &rec.lightfield, white)?;
     rec.timings.synthesis += t_write.elapsed().as_secs_f64();
     rec.timings.transport = t_transport;
@@ -111,17 +117,18 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
                     t.channels.len(), args.observation.display(), observation.len()
                 )));
             }
-            Some(t)
+            // Only the montage views are kept: the whole truth need not be held while solving.
+            Some(ReferenceViews::montage_of(&t))
         }
         None => None,
     };
-    crate::pipeline::check_memory(&rig, args.components)?;
+    crate::pipeline::check_memory(&rig, args.components, args.solver)?;
     let out = OutputDir::create(&args.out, args.force)?;
     let t0 = Instant::now();
     p("transport: visibility and weights");
     let transport = transport::compute(&rig)?;
     let t_transport = t0.elapsed().as_secs_f64();
-    let opts = ReconstructOptions { components: args.components, depth_range, noise: args.noise, gamma: args.gamma };
+    let opts = ReconstructOptions { solver: args.solver, cg: args.cg, ..ReconstructOptions::new(args.components, depth_range, args.noise, args.gamma) };
     let label = format!("{} ({})", rig.name, args.rig.display());
     reconstruct_into(&out, "reconstruct", label, &transport, t_transport, &observation, &opts, truth.as_ref(), &p)?;
     let dir = out.commit()?;

@@ -80,7 +80,7 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
     let p = super::progress("simulate");
     let rig = Rig::load(&args.rig)?;
     let scene = Scene::load(&args.scene)?;
-    crate::pipeline::check_memory(&rig, 0)?;
+    crate::pipeline::check_memory(&rig, 0, crate::pipeline::SolverChoice::Dense)?;
     let out = OutputDir::create(&args.out, args.force)?;
     let s = simulate_in_memory(&rig, &scene, args.obs_psnr_db, args.seed, &p)?;
     write_observation(&out, &s)?;

@@ -16,6 +16,8 @@ use rustfft::{Fft, FftPlanner};
 use crate::prior::Basis;
 use crate::transport::Transport;
 
+pub mod explicit;
+
 /// A 2-D inverse (e^{+i}) FFT over the padded scene grid, planned once.
 #[derive(Clone)]
 pub struct SceneFft {
@@ -34,9 +36,19 @@ impl SceneFft {
 
     /// In-place unnormalised inverse 2-D FFT of `buf` (row-major, py rows of px); `scratch` holds py values.
     pub fn inverse(&self, buf: &mut [Complex64], scratch: &mut Vec<Complex64>) {
-        self.row.process(buf);
+        self.inverse_cropped(buf, scratch, self.px, None);
+    }
+
+    /// The inverse 2-D FFT where only columns 0..cols of the result are wanted and only the
+    /// listed rows of the input can be non-zero (`rows`: None for all): the other rows' transforms
+    /// are skipped (they stay zero) and the column pass stops at `cols`.
+    pub fn inverse_cropped(&self, buf: &mut [Complex64], scratch: &mut Vec<Complex64>, cols: usize, rows: Option<&[usize]>) {
+        match rows {
+            None => self.row.process(buf),
+            Some(rows) => rows.iter().for_each(|&j| self.row.process(&mut buf[j * self.px..(j + 1) * self.px])),
+        }
         scratch.resize(self.py, Complex64::default());
-        for i in 0..self.px {
+        for i in 0..cols.min(self.px) {
             for j in 0..self.py {
                 scratch[j] = buf[j * self.px + i];
             }
@@ -48,6 +60,13 @@ impl SceneFft {
     }
 }
 
+/// Per-thread scratch of `Operator::rows_into`.
+#[derive(Default)]
+pub struct RowWorkspace {
+    buf: Vec<Complex64>,
+    scratch: Vec<Complex64>,
+}
+
 /// The FFT-structured B of a transport and a basis (matrix-free: rows are made on demand).
 pub struct Operator<'a> {
     /// The transport weights W.
@@ -57,6 +76,10 @@ pub struct Operator<'a> {
     fft: SceneFft,
     /// Flat index into the padded scene spectrum of each frequency.
     bins: Vec<usize>,
+    /// Flat index of the mirrored bin (-k_x, -k_y) of each frequency.
+    neg_bins: Vec<usize>,
+    /// Rows of the padded spectrum that hold a kept bin or its mirror.
+    spectrum_rows: Vec<usize>,
     /// Per frequency, e^{2 pi i f_u (u_i - u_0)} for each wall column i.
     phase_u: Vec<Complex64>,
     /// Per frequency, e^{2 pi i f_v (v_j - v_0)} for each wall row j.
@@ -73,14 +96,19 @@ impl<'a> Operator<'a> {
     pub fn new(transport: &'a Transport, basis: &'a Basis) -> Operator<'a> {
         let [px, py] = basis.scene_pad;
         let (w, nf) = (transport.wall, basis.freqs.len());
-        let bins = basis.freqs.iter().map(|f| f.ky.rem_euclid(py as i32) as usize * px + f.kx.rem_euclid(px as i32) as usize).collect();
+        let bin = |kx: i32, ky: i32| ky.rem_euclid(py as i32) as usize * px + kx.rem_euclid(px as i32) as usize;
+        let bins: Vec<usize> = basis.freqs.iter().map(|f| bin(f.kx, f.ky)).collect();
+        let neg_bins: Vec<usize> = basis.freqs.iter().map(|f| bin(-f.kx, -f.ky)).collect();
+        let mut spectrum_rows: Vec<usize> = bins.iter().chain(&neg_bins).map(|b| b / px).collect();
+        spectrum_rows.sort_unstable();
+        spectrum_rows.dedup();
         let mut phase_u = Vec::with_capacity(nf * w.nx);
         let mut phase_v = Vec::with_capacity(nf * w.ny);
         for f in &basis.freqs {
             phase_u.extend(phases(f.fu, w.dx, w.nx));
             phase_v.extend(phases(f.fv, w.dy, w.ny));
         }
-        Operator { transport, basis, fft: SceneFft::new(px, py), bins, phase_u, phase_v, offsets: basis.column_offsets() }
+        Operator { transport, basis, fft: SceneFft::new(px, py), bins, neg_bins, spectrum_rows, phase_u, phase_v, offsets: basis.column_offsets() }
     }
 
     /// Number of rows (wall cells N).
@@ -109,6 +137,50 @@ impl<'a> Operator<'a> {
         let (iu, jv) = (n % wall.nx, n / wall.nx);
         for k in 0..nf {
             g[k] = buf[self.bins[k]] * self.phase_u[k * wall.nx + iu] * self.phase_v[k * wall.ny + jv];
+        }
+    }
+
+    /// Scratch space for `rows_into` (one per thread).
+    pub fn row_workspace(&self) -> RowWorkspace {
+        RowWorkspace::default()
+    }
+
+    /// Writes row `n` of B into `first` and, when given, row `second.0` into `second.1` (f32,
+    /// K values each). Both rows come from one complex FFT: their weights are real, so packing
+    /// them as w1 + i w2 and splitting by Hermitian symmetry halves the transforms.
+    pub fn rows_into(&self, n: usize, first: &mut [f32], second: Option<(usize, &mut [f32])>, ws: &mut RowWorkspace) {
+        let (s, [px, py]) = (self.transport.scene, self.basis.scene_pad);
+        let buf = &mut ws.buf;
+        buf.clear();
+        buf.resize(px * py, Complex64::default());
+        let w1 = self.transport.row(n);
+        let w2 = second.as_ref().map(|(n2, _)| self.transport.row(*n2));
+        for j in 0..s.ny {
+            for i in 0..s.nx {
+                let m = j * s.nx + i;
+                buf[j * px + i] = Complex64::new(w1[m], w2.map_or(0.0, |w| w[m]));
+            }
+        }
+        self.fft.inverse(buf, &mut ws.scratch);
+        let wall = self.transport.wall;
+        let write = |n: usize, out: &mut [f32], g_of: &dyn Fn(usize) -> Complex64| {
+            let (iu, jv) = (n % wall.nx, n / wall.nx);
+            for (k, f) in self.basis.freqs.iter().enumerate() {
+                let g = g_of(k) * self.phase_u[k * wall.nx + iu] * self.phase_v[k * wall.ny + jv];
+                out[self.offsets[k]] = g.re as f32;
+                if f.with_sin {
+                    out[self.offsets[k] + 1] = g.im as f32;
+                }
+            }
+        };
+        match second {
+            None => write(n, first, &|k| buf[self.bins[k]]),
+            Some((n2, out2)) => {
+                // Z = G1 + i G2 with G1, G2 Hermitian: G1 = (Z(k) + conj Z(-k)) / 2, G2 = (Z(k) - conj Z(-k)) / 2i.
+                let half = Complex64::new(0.5, 0.0);
+                write(n, first, &|k| (buf[self.bins[k]] + buf[self.neg_bins[k]].conj()) * half);
+                write(n2, out2, &|k| (buf[self.bins[k]] - buf[self.neg_bins[k]].conj()) * Complex64::new(0.0, -0.5));
+            }
         }
     }
 
@@ -193,6 +265,39 @@ impl<'a> Operator<'a> {
         acc
     }
 
+    /// The light fields of two colour channels seen from wall cell n, from one complex FFT: each
+    /// channel's spectrum is made Hermitian (half at k, the conjugate half at -k), so its inverse
+    /// transform is real and the two ride on the real and imaginary parts. With `c1` None, only
+    /// `out0` is written. Only the scene window's columns are transformed in the second pass.
+    pub fn view_pair_into(&self, n: usize, c0: &[Complex64], c1: Option<&[Complex64]>, buf: &mut Vec<Complex64>, scratch: &mut Vec<Complex64>, out0: &mut [f64], out1: Option<&mut [f64]>) {
+        let (s, [px, py], wall) = (self.transport.scene, self.basis.scene_pad, self.transport.wall);
+        let (iu, jv) = (n % wall.nx, n / wall.nx);
+        buf.clear();
+        buf.resize(px * py, Complex64::default());
+        let i_unit = Complex64::new(0.0, 1.0);
+        for k in 0..c0.len() {
+            let phase = self.phase_u[k * wall.nx + iu] * self.phase_v[k * wall.ny + jv] * 0.5;
+            let a = c0[k] * phase;
+            let b = c1.map_or(Complex64::default(), |c1| c1[k] * phase);
+            // sym(a) + i sym(b): a/2 + i b/2 at k, conj(a)/2 + i conj(b)/2 at -k.
+            buf[self.bins[k]] += a + i_unit * b;
+            buf[self.neg_bins[k]] += a.conj() + i_unit * b.conj();
+        }
+        self.fft.inverse_cropped(buf, scratch, s.nx, Some(&self.spectrum_rows));
+        for j in 0..s.ny {
+            for i in 0..s.nx {
+                out0[j * s.nx + i] = buf[j * px + i].re;
+            }
+        }
+        if let Some(out1) = out1 {
+            for j in 0..s.ny {
+                for i in 0..s.nx {
+                    out1[j * s.nx + i] = buf[j * px + i].im;
+                }
+            }
+        }
+    }
+
     /// The light field of one colour channel seen from wall cell n, written into `out` (one value
     /// per scene cell), that the complex coefficients `c` stand for: the crop of an inverse scene
     /// FFT of the frequencies' wall-phased coefficients.
@@ -258,6 +363,64 @@ mod tests {
                 let row: f64 = (0..op.cols()).map(|k| dense[(n, k)] * f[k]).sum();
                 assert!((row - via_b[n]).abs() <= 1e-12 * scale);
             }
+        }
+    }
+
+    #[test]
+    fn paired_views_match_single_channel_views() {
+        for depths in ["[0, 0.5]", "[0.3, 0.3]"] {
+            let (t, b) = setup(depths);
+            let op = Operator::new(&t, &b);
+            let c0 = op.complex_coefficients(&coefficients(op.cols(), 1));
+            let c1 = op.complex_coefficients(&coefficients(op.cols(), 2));
+            let (mut buf, mut scratch) = (Vec::new(), Vec::new());
+            let m = t.n_scene();
+            for n in [0, 17, t.n_wall() - 1] {
+                let (mut s0, mut s1, mut p0, mut p1, mut q0) = (vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+                op.view_into(n, &c0, &mut buf, &mut scratch, &mut s0);
+                op.view_into(n, &c1, &mut buf, &mut scratch, &mut s1);
+                op.view_pair_into(n, &c0, Some(&c1), &mut buf, &mut scratch, &mut p0, Some(&mut p1));
+                op.view_pair_into(n, &c0, None, &mut buf, &mut scratch, &mut q0, None);
+                for i in 0..m {
+                    assert!((s0[i] - p0[i]).abs() < 1e-12 && (s1[i] - p1[i]).abs() < 1e-12 && (s0[i] - q0[i]).abs() < 1e-12, "{depths} wall {n} cell {i}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn explicit_f32_rows_match_the_dense_rows() {
+        let (t, b) = setup("[0, 0.5]");
+        let op = Operator::new(&t, &b);
+        let dense = op.dense();
+        let e = explicit::ExplicitB::build(&op);
+        let bt = e.transposed();
+        let scale = (0..op.rows()).flat_map(|n| (0..op.cols()).map(move |k| (n, k))).fold(0.0f64, |m, (n, k)| m.max(dense[(n, k)].abs()));
+        for n in 0..op.rows() {
+            for k in 0..op.cols() {
+                assert!((bt[(k, n)] as f64 - dense[(n, k)]).abs() <= 1e-6 * scale, "B[{n},{k}]: {} vs {}", bt[(k, n)], dense[(n, k)]);
+            }
+        }
+        // A row on its own (the last of an odd count) matches too.
+        let mut row = vec![0f32; op.cols()];
+        op.rows_into(5, &mut row, None, &mut op.row_workspace());
+        for k in 0..op.cols() {
+            assert!((row[k] as f64 - dense[(5, k)]).abs() <= 1e-6 * scale);
+        }
+        // The fused normal product is B^T (B x).
+        let x = faer::Mat::<f32>::from_fn(op.cols(), 2, |i, c| ((i * 7 + c * 3) % 11) as f32 / 11.0 - 0.5);
+        let (btbx, bx) = e.apply_normal(x.as_ref());
+        let xd = faer::Mat::<f64>::from_fn(op.cols(), 2, |i, c| x[(i, c)] as f64);
+        let bxd = &dense * &xd;
+        let btbxd = dense.transpose() * &bxd;
+        let sc = (0..op.cols()).fold(0.0f64, |m, i| m.max(btbxd[(i, 0)].abs()));
+        for i in 0..op.cols() {
+            for c in 0..2 {
+                assert!((btbx[(i, c)] as f64 - btbxd[(i, c)]).abs() <= 1e-4 * sc);
+            }
+        }
+        for n in 0..op.rows() {
+            assert!((bx[(n, 0)] as f64 - bxd[(n, 0)]).abs() <= 1e-4 * sc.max(1.0));
         }
     }
 

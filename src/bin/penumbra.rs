@@ -7,6 +7,8 @@ use std::process::ExitCode;
 use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 use penumbra::app;
+use penumbra::pipeline::SolverChoice;
+use penumbra::solve::cg::CgOptions;
 use penumbra::solve::NoiseSpec;
 
 #[derive(Parser)]
@@ -35,6 +37,41 @@ enum Command {
         /// Replace the output folder if it exists.
         #[arg(long)]
         force: bool,
+    },
+    /// Error against run time: a sweep of K and solvers on one simulated scene (bench.json, error_vs_time.png).
+    Bench {
+        /// Problem size: small (the demo's rig), paper (wall 225 x 150, scene 30 x 30) or 4x.
+        #[arg(long, default_value = "small", value_parser = ["small", "paper", "4x"])]
+        scale: String,
+        /// K values to sweep (default: the scale's).
+        #[arg(long, value_delimiter = ',')]
+        components: Option<Vec<usize>>,
+        /// Conjugate-gradient tolerances (default: 1e-2,1e-3,1e-4).
+        #[arg(long, value_delimiter = ',')]
+        tolerances: Option<Vec<f64>>,
+        /// Largest K also solved densely (default: the scale's).
+        #[arg(long = "dense-max")]
+        dense_max: Option<usize>,
+        /// Runs per configuration; medians are reported.
+        #[arg(long)]
+        repeats: Option<usize>,
+        /// Also run the NumPy baseline (benches/baseline_numpy.py) on the largest dense K.
+        #[arg(long)]
+        baseline: bool,
+        /// Output folder.
+        #[arg(long, default_value = "penumbra-bench")]
+        out: PathBuf,
+        /// Replace the output folder if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+    /// One benchmark run (used by `bench`, which runs each in its own process).
+    #[command(hide = true)]
+    BenchRun {
+        /// The run's configuration (JSON).
+        config: String,
+        /// Folder to export the problem into for the NumPy baseline.
+        export: Option<PathBuf>,
     },
     /// Render a scene's ground-truth light field and its (noisy) observation through a rig.
     Simulate {
@@ -83,6 +120,15 @@ enum Command {
         /// Ground-truth light field (.npy, (Nv, Nu, My, Mx, C)) for the view PSNR.
         #[arg(long = "ground-truth")]
         ground_truth: Option<PathBuf>,
+        /// Solver: dense (Cholesky), cg (conjugate gradients), or auto (dense while cheap).
+        #[arg(long, default_value = "auto", value_parser = ["auto", "dense", "cg"])]
+        solver: String,
+        /// Relative residual at which conjugate gradients stop.
+        #[arg(long = "cg-tolerance", default_value_t = CgOptions::default().tolerance)]
+        cg_tolerance: f64,
+        /// Iterations after which conjugate gradients stop whatever the residual.
+        #[arg(long = "cg-max-iterations", default_value_t = CgOptions::default().max_iterations)]
+        cg_max_iterations: usize,
         /// Replace the output folder if it exists.
         #[arg(long)]
         force: bool,
@@ -99,9 +145,33 @@ fn parse_noise(s: &str) -> Result<NoiseSpec> {
     }
 }
 
+fn parse_solver(s: &str) -> SolverChoice {
+    match s {
+        "dense" => SolverChoice::Dense,
+        "cg" => SolverChoice::Iterative,
+        _ => SolverChoice::Auto,
+    }
+}
+
 fn run(cli: Cli) -> Result<PathBuf> {
     match cli.command {
         Command::Demo { out, force } => Ok(app::demo::run(&out, force)?),
+        Command::Bench { scale, components, tolerances, dense_max, repeats, baseline, out, force } => {
+            let scale = app::bench::Scale::parse(&scale).expect("clap checked the scale");
+            if let Some(t) = tolerances.iter().flatten().find(|t| !(t.is_finite() && **t > 0.0 && **t < 1.0)) {
+                bail!("--tolerances: expected relative residuals between 0 and 1, got {t}");
+            }
+            if components.iter().flatten().any(|&k| k == 0) {
+                bail!("--components: K must be at least 1");
+            }
+            Ok(app::bench::run(&app::bench::BenchArgs { scale, components, tolerances, dense_max, repeats, baseline, out, force })?)
+        }
+        Command::BenchRun { config, export } => {
+            let cfg: app::bench::RunConfig = serde_json::from_str(&config).map_err(|e| anyhow::anyhow!("bench-run: bad configuration: {e}"))?;
+            let record = app::bench::run_one(&cfg, export.as_deref())?;
+            println!("{}", serde_json::to_string(&record)?);
+            Ok(PathBuf::new())
+        }
         Command::CheckStability { out, force } => {
             penumbra::stability::run(&out, force)?;
             Ok(out)
@@ -112,7 +182,15 @@ fn run(cli: Cli) -> Result<PathBuf> {
             }
             Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, out, force })?)
         }
-        Command::Reconstruct { rig, observation, out, components, depth_range, noise, gamma, ground_truth, force } => {
+        Command::Reconstruct { rig, observation, out, components, depth_range, noise, gamma, ground_truth, solver, cg_tolerance, cg_max_iterations, force } => {
+            if !(cg_tolerance.is_finite() && cg_tolerance > 0.0 && cg_tolerance < 1.0) {
+                bail!("--cg-tolerance: expected a relative residual between 0 and 1 (e.g. 1e-4), got {cg_tolerance}");
+            }
+            if cg_max_iterations == 0 {
+                bail!("--cg-max-iterations: expected at least 1");
+            }
+            let cg = CgOptions { tolerance: cg_tolerance, max_iterations: cg_max_iterations };
+            let solver = parse_solver(&solver);
             let noise = parse_noise(&noise)?;
             if components == 0 {
                 bail!("--components: K must be at least 1");
@@ -125,7 +203,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 Some([a0, a1]) => Some([*a0, *a1]),
                 Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
             };
-            let args = app::reconstruct::ReconstructArgs { rig, observation, out, components, depth_range, noise, gamma, ground_truth, force };
+            let args = app::reconstruct::ReconstructArgs { rig, observation, out, components, depth_range, noise, gamma, ground_truth, solver, cg, force };
             Ok(app::reconstruct::run(&args)?)
         }
     }

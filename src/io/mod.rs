@@ -4,3 +4,4 @@
 pub mod npy;
 pub mod output;
 pub mod picture;
+pub mod plot;

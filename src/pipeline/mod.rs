@@ -6,12 +6,14 @@ pub mod report;
 
 use std::time::Instant;
 
+use crate::basis::explicit::ExplicitB;
 use crate::basis::Operator;
 use crate::error::{Error, Result};
 use crate::io::output::OutputDir;
 use crate::io::{npy, picture};
 use crate::prior::{self, Basis, PriorParams};
 use crate::sim::LightField;
+use crate::solve::cg::CgOptions;
 use crate::solve::{self, NoiseSpec, Solution};
 use crate::transport::Transport;
 use crate::views;
@@ -27,10 +29,75 @@ pub struct ReconstructOptions {
     pub noise: NoiseSpec,
     /// Texture exponent gamma of the prior.
     pub gamma: f64,
+    /// Which solver: dense Cholesky, conjugate gradients, or chosen by size and memory.
+    pub solver: SolverChoice,
+    /// Stopping rule of the iterative solver.
+    pub cg: CgOptions,
+}
+
+impl ReconstructOptions {
+    /// Options with the solver chosen automatically and the default stopping rule.
+    pub fn new(components: usize, depth_range: [f64; 2], noise: NoiseSpec, gamma: f64) -> ReconstructOptions {
+        ReconstructOptions { components, depth_range, noise, gamma, solver: SolverChoice::Auto, cg: CgOptions::default() }
+    }
+}
+
+/// The user's choice of solver (`--solver`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolverChoice {
+    /// Dense when it is cheap (a few seconds) and fits, conjugate gradients otherwise.
+    Auto,
+    /// Dense Cholesky of B^T B (exact; O(N K^2 + K^3) time, 16 K^2 bytes).
+    Dense,
+    /// Conjugate gradients on an explicit f32 B (O(N K) per iteration, 4 N K bytes).
+    Iterative,
+}
+
+/// The solver path a problem of N observations and K unknowns takes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolverPath {
+    /// Dense Cholesky.
+    Dense,
+    /// Conjugate gradients.
+    Iterative,
+}
+
+/// Multiply-adds below which the dense path is chosen automatically (about 3 s on 2 cores).
+const DENSE_WORK_LIMIT: f64 = 1.0e11;
+
+impl SolverChoice {
+    /// The path for N observations and K unknowns: `Auto` takes the dense path while forming
+    /// B^T B (N K^2 / 2) and about 13 factorisations (13 K^3 / 3) stay under DENSE_WORK_LIMIT
+    /// and its memory fits, the iterative path otherwise.
+    pub fn path(self, n: usize, k: usize, fixed: u128) -> SolverPath {
+        match self {
+            SolverChoice::Dense => SolverPath::Dense,
+            SolverChoice::Iterative => SolverPath::Iterative,
+            SolverChoice::Auto => {
+                let (nf, kf) = (n as f64, k as f64);
+                let work = nf * kf * kf / 2.0 + 13.0 * kf * kf * kf / 3.0;
+                let fits = fixed + solver_bytes(SolverPath::Dense, n, k) <= memory_budget_bytes() as u128;
+                if work <= DENSE_WORK_LIMIT && fits { SolverPath::Dense } else { SolverPath::Iterative }
+            }
+        }
+    }
+}
+
+/// Bytes the solver itself holds: two K x K f64 matrices (dense), or B in f32 plus the leading
+/// block's matrices (iterative).
+pub fn solver_bytes(path: SolverPath, n: usize, k: usize) -> u128 {
+    let (n, k) = (n as u128, k as u128);
+    match path {
+        SolverPath::Dense => 16 * k * k,
+        SolverPath::Iterative => {
+            let l = (solve::LEADING_COMPONENTS as u128).min(k);
+            ExplicitB::bytes_for(n as usize, k as usize) + 32 * l * l + 64 * k
+        }
+    }
 }
 
 /// Seconds spent per stage.
-#[derive(Debug, Clone, Default, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
 pub struct Timings {
     /// Visibility and weights.
     pub transport: f64,
@@ -67,26 +134,36 @@ pub fn memory_budget_bytes() -> u64 {
         .unwrap_or(16 << 30)
 }
 
-/// Estimated peak memory of simulating or reconstructing on `rig` with K = `components`: the
-/// transport (W and the visibility pass, 12 bytes a pair), a light field of 3 channels (24 bytes a
-/// pair, twice when a ground truth is held) and the two K x K matrices of the dense solve.
-pub fn estimated_bytes(rig: &crate::rig::Rig, components: usize) -> u128 {
+/// Bytes held whatever the solver: the transport (W and the visibility pass, 12 bytes a pair)
+/// and a light field of 3 channels (24 bytes a pair, twice when a whole ground truth is held).
+fn fixed_bytes(rig: &crate::rig::Rig) -> u128 {
     let pairs = rig.wall_grid().len() as u128 * rig.scene_grid().len() as u128;
-    let k = components.min(4 * pairs as usize + 1) as u128;
-    pairs * (12 + 48) + 16 * k * k
+    pairs * (12 + 48)
 }
 
-/// Refuses, with the estimate, a configuration that would not fit in memory.
-pub fn check_memory(rig: &crate::rig::Rig, components: usize) -> Result<()> {
-    let need = estimated_bytes(rig, components);
+/// Estimated peak memory of simulating or reconstructing on `rig` with K = `components` on the
+/// given solver path.
+pub fn estimated_bytes(rig: &crate::rig::Rig, components: usize, path: SolverPath) -> u128 {
+    let k = components.min(4 * rig.wall_grid().len() * rig.scene_grid().len() + 1);
+    fixed_bytes(rig) + solver_bytes(path, rig.wall_grid().len(), k)
+}
+
+/// The solver path a run on `rig` takes, refusing up front, with the estimate, a configuration
+/// that would not fit in memory.
+pub fn check_memory(rig: &crate::rig::Rig, components: usize, solver: SolverChoice) -> Result<SolverPath> {
+    let k = components.min(4 * rig.wall_grid().len() * rig.scene_grid().len() + 1);
+    let path = solver.path(rig.wall_grid().len(), k, fixed_bytes(rig));
+    let need = estimated_bytes(rig, components, path);
     let have = memory_budget_bytes() as u128;
     if need > have {
+        let hint = if path == SolverPath::Dense { "try --solver cg, a smaller --components or a coarser grid" } else { "use a smaller --components or a coarser grid" };
         return Err(Error::Refused(format!(
-            "this run would need about {:.1} GB (wall {} x {}, scene {} x {}, K = {components}) but {:.1} GB is available; use a coarser grid or a smaller --components",
-            need as f64 / 1e9, rig.wall.cells[0], rig.wall.cells[1], rig.scene.cells[0], rig.scene.cells[1], have as f64 / 1e9
+            "this run would need about {:.1} GB (wall {} x {}, scene {} x {}, K = {components}, {} solver) but {:.1} GB is available; {hint}",
+            need as f64 / 1e9, rig.wall.cells[0], rig.wall.cells[1], rig.scene.cells[0], rig.scene.cells[1],
+            if path == SolverPath::Dense { "dense" } else { "iterative" }, have as f64 / 1e9
         )));
     }
-    Ok(())
+    Ok(path)
 }
 
 /// Checks that every value of a stage's data is finite.
@@ -122,23 +199,39 @@ pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &Recon
     if basis.n_real > transport.n_wall() {
         warnings.push(format!("K = {} exceeds the {} observations: the prior alone fixes the remaining directions", basis.n_real, transport.n_wall()));
     }
+    let path = opts.solver.path(transport.n_wall(), basis.n_real, 0);
     progress(&format!(
-        "basis: {} real components ({} with free angular frequency{}), forming B^T B over {} wall cells",
+        "basis: {} real components ({} with free angular frequency{}), {} over {} wall cells",
         basis.n_real,
         basis.free_angular,
         if basis.single_depth { "; single depth: 2-D reconstruction" } else { "" },
+        if path == SolverPath::Dense { "forming B^T B" } else { "building B (f32) for conjugate gradients" },
         transport.n_wall()
     ));
     let op = Operator::new(transport, &basis);
-    let normal = solve::normal_equations(&op, observation)?;
-    let t_basis = t0.elapsed().as_secs_f64();
-    progress(&format!("solve: choosing the noise level and factorising ({:.2} s so far)", t_basis));
-    let t1 = Instant::now();
-    let solution = solve::solve(normal, &basis.column_variances(), opts.noise)?;
+    let variances = basis.column_variances();
+    let (solution, t_basis, t_solve) = match path {
+        SolverPath::Dense => {
+            let normal = solve::normal_equations(&op, observation)?;
+            let t_basis = t0.elapsed().as_secs_f64();
+            progress(&format!("solve: choosing the noise level and factorising ({:.2} s so far)", t_basis));
+            let t1 = Instant::now();
+            let solution = solve::solve(normal, &variances, opts.noise)?;
+            (solution, t_basis, t1.elapsed().as_secs_f64())
+        }
+        SolverPath::Iterative => {
+            let b = ExplicitB::build(&op);
+            let t_basis = t0.elapsed().as_secs_f64();
+            progress(&format!("solve: noise level on the leading components, then conjugate gradients ({:.2} s so far)", t_basis));
+            let t1 = Instant::now();
+            let prepared = solve::Prepared::new(&b, &variances);
+            let (solution, _) = prepared.solve(observation, opts.noise, opts.cg)?;
+            (solution, t_basis, t1.elapsed().as_secs_f64())
+        }
+    };
     for c in &solution.coef {
         check_finite("solve", "the coefficients", c)?;
     }
-    let t_solve = t1.elapsed().as_secs_f64();
     warnings.extend(solution.warnings.iter().cloned());
     progress(&format!("synthesis: light field at {} wall cells ({:.2} s so far)", transport.n_wall(), t0.elapsed().as_secs_f64()));
     let t2 = Instant::now();
@@ -177,6 +270,5 @@ pub fn write_lightfield_products(out: &OutputDir, prefix: &str, lf: &LightField,
 
 /// A white level for pictures of a light field: its 99.5th percentile over the montage views.
 pub fn white_of(lf: &LightField) -> f64 {
-    let cells = views::view_cells(&lf.wall, MONTAGE_VIEWS);
-    picture::white_level(cells.iter().flat_map(|&n| (0..lf.channels.len()).flat_map(move |c| lf.view(c, n).iter().copied())), 0.995)
+    views::ReferenceViews::montage_of(lf).white()
 }

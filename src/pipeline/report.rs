@@ -37,6 +37,9 @@ pub struct Report {
     pub depth_range: [f64; 2],
     /// Solver path taken.
     pub solver: String,
+    /// How the iterative solve ended (iterations, residuals), on that path.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub iterative: Option<crate::solve::cg::CgOutcome>,
     /// Noise standard deviation per channel, observation units.
     pub noise_sigma: Vec<f64>,
     /// How the noise level was set.

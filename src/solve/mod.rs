@@ -12,9 +12,12 @@ use faer::linalg::matmul::triangular::BlockStructure;
 use faer::{Accum, Mat, Par};
 use serde::Serialize;
 
+pub mod cg;
+pub mod iterative;
 pub mod spectral;
 
 use crate::basis::Operator;
+pub use iterative::{Prepared, Recycled, LEADING_COMPONENTS};
 use spectral::Spectral;
 use crate::error::{Error, Result};
 
@@ -98,6 +101,12 @@ pub struct Solution {
     pub coef: Vec<Vec<f64>>,
     /// lambda = s^2 / sigma_p^2 in standardised units (relative to trace(M)/K).
     pub lambda_relative: f64,
+    /// The same lambda, absolute (standardised units, independent of K).
+    pub lambda_absolute: f64,
+    /// Which path solved the system: "dense Cholesky" or "conjugate gradients".
+    pub solver: String,
+    /// How the iterative solve ended (iterative path only).
+    pub iterative: Option<cg::CgOutcome>,
     /// Noise standard deviation per channel, observation units (estimated or as given).
     pub noise_sigma: Vec<f64>,
     /// Prior scale sigma_p per channel (multiplies the basis's relative standard deviations).
@@ -253,6 +262,11 @@ fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Resul
     Ok((x, e))
 }
 
+/// The dense path's name in reports.
+pub const DENSE: &str = "dense Cholesky (faer), one factorisation for all channels";
+/// The iterative path's name in reports.
+pub const ITERATIVE: &str = "conjugate gradients on explicit f32 B, prior + Jacobi preconditioner, all channels per product";
+
 /// Scores of regularisation levels (relative to trace(M)/K): (lambda, -2 log evidence, GCV) each,
 /// for diagnostics and the error-against-regularisation studies.
 pub fn scan(normal: Normal, variances: &[f64], lambdas_relative: &[f64]) -> Option<Vec<(f64, f64, f64)>> {
@@ -272,6 +286,9 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
         return Ok(Solution {
             coef: vec![vec![0.0; k]; channels],
             lambda_relative: f64::INFINITY,
+            lambda_absolute: f64::INFINITY,
+            solver: "none".into(),
+            iterative: None,
             noise_sigma: s.yty.iter().map(|y| (y / s.n_obs as f64).sqrt()).collect(),
             prior_scale: vec![0.0; channels],
             condition_estimate: 1.0,
@@ -337,7 +354,7 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
     let prior_scale = noise_sigma.iter().zip(&e.q).map(|(sig, q)| {
         if *sig > 0.0 { sig / (lam * s.tau).sqrt() } else { (q / n).sqrt() / (lam * s.tau).sqrt() }
     }).collect();
-    Ok(Solution { coef, lambda_relative: lam, noise_sigma, prior_scale, condition_estimate: e.cond, noise_mode: mode, factorisations: tries, fallback, warnings })
+    Ok(Solution { coef, lambda_relative: lam, lambda_absolute: lam * s.tau, solver: DENSE.into(), iterative: None, noise_sigma, prior_scale, condition_estimate: e.cond, noise_mode: mode, factorisations: tries, fallback, warnings })
 }
 
 #[cfg(test)]

@@ -11,21 +11,25 @@ use crate::rig::Grid;
 use crate::sim::{psnr_db, LightField};
 
 /// The light field the coefficients stand for, at every wall cell (`coef[c]` per channel).
+/// Channels are synthesised two per complex FFT, each view written in place.
 pub fn synthesize(op: &Operator<'_>, coef: &[Vec<f64>]) -> LightField {
     let (wall, scene) = (op.transport.wall, op.transport.scene);
     let m = scene.len();
-    // Each channel is written in place, one wall cell's view per task: no intermediate copy.
-    let channels = coef
-        .iter()
-        .map(|c| {
-            let complex: Vec<Complex64> = op.complex_coefficients(c);
-            let mut out = vec![0.0; wall.len() * m];
-            out.par_chunks_mut(m).enumerate().for_each_init(|| (Vec::new(), Vec::new()), |(buf, scratch), (n, view)| {
-                op.view_into(n, &complex, buf, scratch, view)
-            });
-            out
-        })
-        .collect();
+    let complex: Vec<Vec<Complex64>> = coef.iter().map(|c| op.complex_coefficients(c)).collect();
+    let mut channels: Vec<Vec<f64>> = coef.iter().map(|_| vec![0.0; wall.len() * m]).collect();
+    for (pair, outs) in complex.chunks(2).zip(channels.chunks_mut(2)) {
+        let (first, rest) = outs.split_at_mut(1);
+        match rest.first_mut() {
+            Some(second) => first[0].par_chunks_mut(m).zip(second.par_chunks_mut(m)).enumerate().for_each_init(
+                || (Vec::new(), Vec::new()),
+                |(buf, scratch), (n, (v0, v1))| op.view_pair_into(n, &pair[0], Some(&pair[1]), buf, scratch, v0, Some(v1)),
+            ),
+            None => first[0].par_chunks_mut(m).enumerate().for_each_init(
+                || (Vec::new(), Vec::new()),
+                |(buf, scratch), (n, v0)| op.view_pair_into(n, &pair[0], None, buf, scratch, v0, None),
+            ),
+        }
+    }
     LightField { wall, scene, channels }
 }
 
@@ -66,8 +70,49 @@ pub fn parallax_cells(wall: &Grid, frames: usize) -> Vec<usize> {
 /// PSNR (dB) of each listed view against the ground truth, the peak being the truth's range
 /// (max - min) over all of those views and channels.
 pub fn views_psnr_db(est: &LightField, truth: &LightField, cells: &[usize]) -> Vec<f64> {
-    let collect = |lf: &LightField, n: usize| -> Vec<f64> { (0..truth.channels.len()).flat_map(|c| lf.view(c, n).to_vec()).collect() };
-    let (lo, hi) = cells.iter().flat_map(|&n| collect(truth, n)).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
-    let peak = if hi > lo { hi - lo } else { hi.abs().max(1e-300) };
-    cells.iter().map(|&n| psnr_db(&collect(est, n), &collect(truth, n), peak)).collect()
+    ReferenceViews::of(truth, cells).psnr_db(est)
+}
+
+/// The ground truth at a few wall cells (the montage's): all that the view PSNR and the
+/// pictures' white level need, so that a whole ground-truth light field need not be held
+/// while solving.
+#[derive(Debug, Clone)]
+pub struct ReferenceViews {
+    /// Wall cells of the views.
+    pub cells: Vec<usize>,
+    /// Per view, every channel's values one after the other.
+    pub views: Vec<Vec<f64>>,
+}
+
+impl ReferenceViews {
+    /// The views of `lf` at `cells`.
+    pub fn of(lf: &LightField, cells: &[usize]) -> ReferenceViews {
+        let views = cells.iter().map(|&n| (0..lf.channels.len()).flat_map(|c| lf.view(c, n).iter().copied()).collect()).collect();
+        ReferenceViews { cells: cells.to_vec(), views }
+    }
+
+    /// The montage views of `lf`.
+    pub fn montage_of(lf: &LightField) -> ReferenceViews {
+        ReferenceViews::of(lf, &view_cells(&lf.wall, crate::pipeline::MONTAGE_VIEWS))
+    }
+
+    /// PSNR (dB) of each view of `est` against these, the peak being their range (max - min).
+    pub fn psnr_db(&self, est: &LightField) -> Vec<f64> {
+        let (lo, hi) = self.views.iter().flatten().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let peak = if hi > lo { hi - lo } else { hi.abs().max(1e-300) };
+        let channels = self.views.first().map_or(1, |v| v.len() / est.scene.len().max(1)).max(1);
+        self.cells
+            .iter()
+            .zip(&self.views)
+            .map(|(&n, truth)| {
+                let e: Vec<f64> = (0..channels.min(est.channels.len())).flat_map(|c| est.view(c, n).iter().copied()).collect();
+                psnr_db(&e, truth, peak)
+            })
+            .collect()
+    }
+
+    /// A white level for pictures: the 99.5th percentile of these views.
+    pub fn white(&self) -> f64 {
+        crate::io::picture::white_level(self.views.iter().flatten().copied(), 0.995)
+    }
 }

@@ -1,0 +1,354 @@
+//! `penumbra bench`: error against run time. A sweep of K and solvers (dense; conjugate gradients
+//! at several tolerances) on one simulated scene (the two squares behind the rig's plant), each
+//! run in its own process so that its peak memory is its own, written to `bench.json` with
+//! `error_vs_time.png`. With `--baseline`, the NumPy script in benches/ solves the same problem
+//! the way the paper's code does and the time ratio is printed.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::io::output::{write_atomic, OutputDir};
+use crate::io::plot::{self, Series};
+use crate::pipeline::{self, report::peak_rss_bytes, ReconstructOptions, SolverChoice, Timings};
+use crate::rig::Rig;
+use crate::solve::cg::CgOptions;
+use crate::solve::NoiseSpec;
+use crate::views::{self, ReferenceViews};
+
+/// Problem sizes of the benchmark.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Scale {
+    /// The demo's rig: wall 60 x 40, scene 14 x 14.
+    Small,
+    /// The paper's: wall 225 x 150, scene 30 x 30, K up to 10^4.
+    Paper,
+    /// Four times the paper's cells (wall 450 x 300, scene 60 x 60), K up to 10^5.
+    #[serde(rename = "4x")]
+    Four,
+}
+
+impl Scale {
+    /// Parses `small`, `paper` or `4x`.
+    pub fn parse(s: &str) -> Option<Scale> {
+        match s {
+            "small" => Some(Scale::Small),
+            "paper" => Some(Scale::Paper),
+            "4x" => Some(Scale::Four),
+            _ => None,
+        }
+    }
+
+    /// The name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scale::Small => "small",
+            Scale::Paper => "paper",
+            Scale::Four => "4x",
+        }
+    }
+
+    /// The rig of this scale.
+    pub fn rig(self) -> Result<Rig> {
+        const PAPER: &str = include_str!("../../calibration/paper-rig.json");
+        match self {
+            Scale::Small => super::demo::demo_rig(),
+            Scale::Paper => Rig::from_json(PAPER, Path::new("<built-in paper-rig.json>")),
+            Scale::Four => {
+                let mut rig = Rig::from_json(PAPER, Path::new("<built-in paper-rig.json>"))?;
+                rig.name = "paper-rig at 4x".into();
+                rig.wall.cells = [rig.wall.cells[0] * 2, rig.wall.cells[1] * 2];
+                rig.scene.cells = [rig.scene.cells[0] * 2, rig.scene.cells[1] * 2];
+                Ok(rig)
+            }
+        }
+    }
+
+    /// The default sweep: K values, the largest K solved densely, CG tolerances, repeats.
+    fn sweep(self) -> (Vec<usize>, usize, Vec<f64>, usize) {
+        match self {
+            Scale::Small => (vec![500, 1000, 2000, 4000], 4000, vec![1e-2, 1e-3, 1e-4], 3),
+            Scale::Paper => (vec![1000, 2000, 5000, 10000, 20000], 10000, vec![1e-2, 1e-3, 1e-4], 1),
+            Scale::Four => (vec![25000, 100000], 0, vec![1e-4], 1),
+        }
+    }
+}
+
+/// One configuration of the sweep.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunConfig {
+    /// Problem size.
+    pub scale: Scale,
+    /// Real unknowns K.
+    pub components: usize,
+    /// "dense" or "cg".
+    pub solver: String,
+    /// CG tolerance (cg only).
+    pub tolerance: Option<f64>,
+    /// Noise seed of the capture.
+    pub seed: u64,
+    /// Also time a re-solve of a second capture with the same calibration (cg only).
+    pub resolve: bool,
+}
+
+/// What one run measured.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunRecord {
+    /// The configuration.
+    pub config: RunConfig,
+    /// Iterations (cg) or factorisations (dense).
+    pub iterations: usize,
+    /// Seconds per stage (transport, basis, solve, synthesis, total = the four).
+    pub seconds: Timings,
+    /// Peak resident memory of the run's process, bytes.
+    pub peak_rss_bytes: u64,
+    /// Mean view PSNR over the montage views, dB.
+    pub psnr_db: f64,
+    /// lambda relative to trace(M) / K.
+    pub lambda_relative: f64,
+    /// Re-solve of a second capture: seconds (solve only), iterations, its PSNR, and the PSNR of
+    /// a full solve of that capture.
+    pub resolve: Option<ResolveRecord>,
+    /// Why the run was refused, if it was.
+    pub refused: Option<String>,
+}
+
+/// A re-solve's figures.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ResolveRecord {
+    /// Seconds of the re-solve (right-hand side, warm start, iterations).
+    pub seconds: f64,
+    /// CG iterations after the warm start.
+    pub iterations: usize,
+    /// View PSNR of the re-solved capture, dB.
+    pub psnr_db: f64,
+    /// View PSNR of a full solve of the same capture, dB.
+    pub full_psnr_db: f64,
+}
+
+/// Runs one configuration in this process (the `bench-run` child). `export` writes the problem
+/// for the NumPy baseline.
+pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
+    let rig = cfg.scale.rig()?;
+    let solver = if cfg.solver == "dense" { SolverChoice::Dense } else { SolverChoice::Iterative };
+    let refused = |m: String| RunRecord { config: cfg.clone(), iterations: 0, seconds: Timings::default(), peak_rss_bytes: 0, psnr_db: f64::NAN, lambda_relative: f64::NAN, resolve: None, refused: Some(m) };
+    if let Err(e) = pipeline::check_memory(&rig, cfg.components, solver) {
+        return Ok(refused(e.to_string()));
+    }
+    let scene = super::demo::demo_scene()?;
+    let sim = super::simulate::simulate_in_memory(&rig, &scene, 20.0, cfg.seed, &|_| {})?;
+    let refs = ReferenceViews::montage_of(&sim.truth);
+    let second = cfg.resolve.then(|| crate::sim::observe(&sim.transport, &sim.truth, 20.0, cfg.seed + 1000).noisy);
+    let (transport, observation) = (sim.transport, sim.observation.noisy);
+    drop(sim.truth);
+    let cg = CgOptions { tolerance: cfg.tolerance.unwrap_or(1e-4), max_iterations: 1000 };
+    let opts = ReconstructOptions { solver, cg, ..ReconstructOptions::new(cfg.components, rig.depth_range, NoiseSpec::Auto, 2.0) };
+    let mut rec = pipeline::reconstruct(&transport, &observation, &opts, &|_| {})?;
+    let psnr = mean(&refs.psnr_db(&rec.lightfield));
+    rec.timings.transport = sim.timings.transport;
+    rec.timings.total = rec.timings.transport + rec.timings.basis + rec.timings.solve + rec.timings.synthesis;
+    let peak = peak_rss_bytes();
+    let s = &rec.solution;
+    let iterations = s.iterative.as_ref().map_or(s.factorisations, |o| o.iterations);
+    if let Some(dir) = export {
+        super::baseline::export(dir, &transport, &rec.basis, &observation, &refs, s.lambda_absolute)?;
+    }
+    let resolve = match (&second, solver) {
+        (Some(y2), SolverChoice::Iterative) => Some(time_resolve(&transport, &rec.basis, &observation, y2, &refs, &opts)?),
+        _ => None,
+    };
+    Ok(RunRecord { config: cfg.clone(), iterations, seconds: rec.timings.clone(), peak_rss_bytes: peak, psnr_db: psnr, lambda_relative: s.lambda_relative, resolve, refused: None })
+}
+
+fn mean(v: &[f64]) -> f64 {
+    v.iter().sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Solves the first capture (untimed), then times the re-solve of the second with the same
+/// calibration (B, the preconditioner, lambda and the search directions kept).
+fn time_resolve(transport: &crate::transport::Transport, basis: &crate::prior::Basis, y1: &[Vec<f64>], y2: &[Vec<f64>], refs: &ReferenceViews, opts: &ReconstructOptions) -> Result<ResolveRecord> {
+    let op = crate::basis::Operator::new(transport, basis);
+    let b = crate::basis::explicit::ExplicitB::build(&op);
+    let prepared = crate::solve::Prepared::new(&b, &basis.column_variances());
+    let (_, recycled) = prepared.solve(y1, opts.noise, opts.cg)?;
+    let t = Instant::now();
+    let sol = recycled.resolve(y2, opts.cg)?;
+    let seconds = t.elapsed().as_secs_f64();
+    let psnr = mean(&refs.psnr_db(&views::synthesize(&op, &sol.coef)));
+    let (full, _) = prepared.solve(y2, opts.noise, opts.cg)?;
+    let full_psnr = mean(&refs.psnr_db(&views::synthesize(&op, &full.coef)));
+    Ok(ResolveRecord { seconds, iterations: sol.iterative.as_ref().map_or(0, |o| o.iterations), psnr_db: psnr, full_psnr_db: full_psnr })
+}
+
+/// Arguments of `bench`.
+#[derive(Debug, Clone)]
+pub struct BenchArgs {
+    /// Problem size.
+    pub scale: Scale,
+    /// K values (default: the scale's sweep).
+    pub components: Option<Vec<usize>>,
+    /// CG tolerances (default: the scale's).
+    pub tolerances: Option<Vec<f64>>,
+    /// Largest K solved densely (default: the scale's).
+    pub dense_max: Option<usize>,
+    /// Runs per configuration (the median is reported).
+    pub repeats: Option<usize>,
+    /// Also run the NumPy baseline at the largest densely solved K.
+    pub baseline: bool,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Replace an existing output folder.
+    pub force: bool,
+}
+
+/// The figures `bench.json` holds.
+#[derive(Debug, Serialize)]
+struct BenchReport {
+    machine: String,
+    scale: Scale,
+    repeats: usize,
+    /// Median over repeats per configuration.
+    runs: Vec<RunRecord>,
+    /// Every run, in order.
+    all_runs: Vec<RunRecord>,
+    baseline: Option<super::baseline::BaselineRecord>,
+    summary: Vec<String>,
+}
+
+/// Runs one configuration in a child process and parses its record.
+fn run_child(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
+    let exe = std::env::current_exe().map_err(|e| Error::io("<penumbra executable>", "locating", e))?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("bench-run").arg(serde_json::to_string(cfg).expect("config serialises"));
+    if let Some(d) = export {
+        cmd.arg(d);
+    }
+    let out = cmd.output().map_err(|e| Error::io("<penumbra bench-run>", "running", e))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    if !out.status.success() {
+        return Err(Error::Refused(format!("bench run {} K = {} failed: {}", cfg.solver, cfg.components, String::from_utf8_lossy(&out.stderr).trim())));
+    }
+    serde_json::from_str(text.trim()).map_err(|e| Error::Refused(format!("bench run printed no record ({e}): {text}")))
+}
+
+fn median_record(runs: &[RunRecord]) -> RunRecord {
+    let mut by_total: Vec<&RunRecord> = runs.iter().collect();
+    by_total.sort_by(|a, b| a.seconds.total.total_cmp(&b.seconds.total));
+    let mid = by_total[by_total.len() / 2].clone();
+    let med = |f: &dyn Fn(&RunRecord) -> f64| {
+        let mut v: Vec<f64> = runs.iter().map(f).collect();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let seconds = Timings {
+        transport: med(&|r| r.seconds.transport),
+        basis: med(&|r| r.seconds.basis),
+        solve: med(&|r| r.seconds.solve),
+        synthesis: med(&|r| r.seconds.synthesis),
+        total: med(&|r| r.seconds.total),
+    };
+    RunRecord { seconds, peak_rss_bytes: med(&|r| r.peak_rss_bytes as f64) as u64, ..mid }
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|s| s.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())).unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let mem = std::fs::read_to_string("/proc/meminfo").ok().and_then(|s| s.lines().next().and_then(|l| l.split_whitespace().nth(1)).and_then(|k| k.parse::<f64>().ok())).map(|kb| kb / 1048576.0).unwrap_or(0.0);
+    format!("{cpu}, {cores} cores, {mem:.0} GiB")
+}
+
+fn label(r: &RunRecord) -> String {
+    match r.config.tolerance {
+        Some(t) if r.config.solver == "cg" => format!("cg tol {t:.0e}"),
+        _ => r.config.solver.clone(),
+    }
+}
+
+/// Runs `bench`.
+pub fn run(args: &BenchArgs) -> Result<PathBuf> {
+    let p = super::progress("bench");
+    let (ks, dense_max, tols, repeats) = args.scale.sweep();
+    let ks = args.components.clone().unwrap_or(ks);
+    let tols = args.tolerances.clone().unwrap_or(tols);
+    let dense_max = args.dense_max.unwrap_or(dense_max);
+    let repeats = args.repeats.unwrap_or(repeats).max(1);
+    let out = OutputDir::create(&args.out, args.force)?;
+    let mut configs = Vec::new();
+    for &k in &ks {
+        if k <= dense_max {
+            configs.push(RunConfig { scale: args.scale, components: k, solver: "dense".into(), tolerance: None, seed: 1, resolve: false });
+        }
+        for &t in &tols {
+            let resolve = k == *ks.iter().filter(|&&k| k <= dense_max.max(ks[0])).max().unwrap_or(&k) && t == tols[tols.len() - 1];
+            configs.push(RunConfig { scale: args.scale, components: k, solver: "cg".into(), tolerance: Some(t), seed: 1, resolve });
+        }
+    }
+    p(&format!("{} configurations x {repeats} on {} ({})", configs.len(), args.scale.name(), machine()));
+    let (mut all, mut medians) = (Vec::new(), Vec::new());
+    for cfg in &configs {
+        let runs: Vec<RunRecord> = (0..repeats).map(|_| run_child(cfg, None)).collect::<Result<_>>()?;
+        let m = median_record(&runs);
+        match &m.refused {
+            Some(why) => p(&format!("{:<12} K = {:>6}: refused: {why}", label(&m), cfg.components)),
+            None => p(&format!(
+                "{:<12} K = {:>6}: {:>7.2} s (transport {:.2}, basis {:.2}, solve {:.2}, synthesis {:.2}), {:>4} it, {:>6.0} MB, PSNR {:.2} dB{}",
+                label(&m), cfg.components, m.seconds.total, m.seconds.transport, m.seconds.basis, m.seconds.solve, m.seconds.synthesis, m.iterations, m.peak_rss_bytes as f64 / 1e6, m.psnr_db,
+                m.resolve.as_ref().map(|r| format!("; re-solve {:.3} s, {} it, PSNR {:.2} (full solve {:.2})", r.seconds, r.iterations, r.psnr_db, r.full_psnr_db)).unwrap_or_default()
+            )),
+        }
+        all.extend(runs);
+        medians.push(m);
+    }
+    let mut summary = Vec::new();
+    for &k in &ks {
+        let dense = medians.iter().find(|r| r.config.components == k && r.config.solver == "dense" && r.refused.is_none());
+        for cg in medians.iter().filter(|r| r.config.components == k && r.config.solver == "cg" && r.refused.is_none()) {
+            if let Some(d) = dense {
+                summary.push(format!("K = {k}: {} is {:.1}x faster than dense ({:.2} s vs {:.2} s), PSNR {:+.2} dB ({:.2} vs {:.2})", label(cg), d.seconds.total / cg.seconds.total, cg.seconds.total, d.seconds.total, cg.psnr_db - d.psnr_db, cg.psnr_db, d.psnr_db));
+            }
+        }
+    }
+    let baseline = if args.baseline {
+        let k = ks.iter().copied().filter(|&k| k <= dense_max).max().unwrap_or(ks[0]);
+        let cfg = RunConfig { scale: args.scale, components: k, solver: "cg".into(), tolerance: Some(tols[tols.len() - 1]), seed: 1, resolve: false };
+        let dir = out.file("baseline-problem");
+        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, "creating", e))?;
+        p(&format!("baseline: exporting the K = {k} problem and running benches/baseline_numpy.py"));
+        let ours = run_child(&cfg, Some(&dir))?;
+        let b = super::baseline::run_numpy(&dir)?;
+        let _ = std::fs::remove_dir_all(&dir);
+        let dense = medians.iter().find(|r| r.config.components == k && r.config.solver == "dense" && r.refused.is_none());
+        summary.push(format!(
+            "baseline (NumPy, dense complex B, explicit inverse) K = {k}: {:.2} s, PSNR {:.2} dB; penumbra cg {:.2} s ({:.1}x faster), PSNR {:.2} dB{}",
+            b.seconds, b.psnr_db, ours.seconds.total, b.seconds / ours.seconds.total, ours.psnr_db,
+            dense.map(|d| format!("; penumbra dense {:.2} s ({:.1}x faster), PSNR {:.2} dB", d.seconds.total, b.seconds / d.seconds.total, d.psnr_db)).unwrap_or_default()
+        ));
+        Some(b)
+    } else {
+        None
+    };
+    for s in &summary {
+        p(s);
+    }
+    let mut series: Vec<Series> = Vec::new();
+    for r in medians.iter().filter(|r| r.refused.is_none()) {
+        let name = label(r);
+        match series.iter_mut().find(|s| s.label == name) {
+            Some(s) => s.points.push((r.seconds.total, r.psnr_db)),
+            None => series.push(Series { label: name, points: vec![(r.seconds.total, r.psnr_db)] }),
+        }
+    }
+    if !series.is_empty() {
+        let title = format!("view PSNR against run time, {} scale (points: K = {})", args.scale.name(), ks.iter().map(|k| k.to_string()).collect::<Vec<_>>().join(", "));
+        plot::save_line_plot(&out.file("error_vs_time.png"), &title, "seconds (end to end, log)", "view PSNR (dB)", &series)?;
+    }
+    let report = BenchReport { machine: machine(), scale: args.scale, repeats, runs: medians, all_runs: all, baseline, summary };
+    write_atomic(&out.file("bench.json"), serde_json::to_string_pretty(&report).expect("report serialises").as_bytes())?;
+    let dir = out.commit()?;
+    p(&format!("wrote {}", dir.display()));
+    Ok(dir)
+}

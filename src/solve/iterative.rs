@@ -1,0 +1,131 @@
+//! The iterative path end to end: what is prepared once per calibration (B, the prior, the
+//! leading block's B^T B), the choice of the noise level on the leading components, the
+//! conjugate-gradient solve, and the re-solve of a new capture with the same calibration.
+
+use faer::Mat;
+
+use super::cg::{CgOptions, CgSystem, Directions};
+use super::{solve, NoiseSpec, Solution, ITERATIVE};
+use crate::basis::explicit::ExplicitB;
+use crate::error::{Error, Result};
+
+/// Unknowns of the leading subproblem on which the iterative path chooses the noise level, and
+/// whose exact inverse is the leading block of the preconditioner.
+pub const LEADING_COMPONENTS: usize = 2000;
+
+/// Search directions kept per solve for re-solves (K x this many, twice, f64).
+const KEPT_DIRECTIONS: usize = 240;
+
+/// The iterative solver prepared for one calibration: everything that does not depend on the
+/// capture.
+pub struct Prepared<'a> {
+    b: &'a ExplicitB,
+    variances: Vec<f64>,
+    /// Diagonal of B^T B.
+    norms: Vec<f64>,
+    /// trace(M) / K, the unit of lambda_relative.
+    tau: f64,
+    /// B^T B of the leading components (f64, lower triangle used).
+    lead_btb: Mat<f64>,
+}
+
+/// What a solve leaves for re-solving another capture with the same calibration: lambda, the
+/// preconditioned system and the search directions.
+pub struct Recycled<'p, 'a> {
+    prepared: &'p Prepared<'a>,
+    system: CgSystem<'a>,
+    directions: Directions,
+    noise: NoiseSpec,
+}
+
+impl<'a> Prepared<'a> {
+    /// Prepares the solve for B and the prior variances of its columns.
+    pub fn new(b: &'a ExplicitB, variances: &[f64]) -> Prepared<'a> {
+        let k = variances.len();
+        let norms = b.column_norms_squared();
+        let tau = variances.iter().zip(&norms).map(|(d, c)| d * c).sum::<f64>() / k as f64;
+        let lead_btb = b.leading_gram(LEADING_COMPONENTS.min(k));
+        Prepared { b, variances: variances.to_vec(), norms, tau, lead_btb }
+    }
+
+    /// The MAP estimate by preconditioned conjugate gradients. The noise level (lambda) is
+    /// chosen by the marginal likelihood of the leading components, solved densely: lambda in
+    /// standardised units is s^2 / sigma_p^2, which does not depend on K, so it carries over to
+    /// the full problem (it comes out somewhat low, as the leading problem has fewer unknowns
+    /// to explain the data with: measured in docs/performance.md).
+    pub fn solve<'p>(&'p self, channels: &[Vec<f64>], noise: NoiseSpec, opts: CgOptions) -> Result<(Solution, Recycled<'p, 'a>)> {
+        let k = self.variances.len();
+        let mut warnings = Vec::new();
+        let mut tries = 0;
+        let (lambda, mode) = match noise {
+            NoiseSpec::Lambda(l) => (l * self.tau, "fixed regularisation".to_string()),
+            NoiseSpec::Auto | NoiseSpec::Sigma(_) => {
+                let lead = self.lead_btb.nrows();
+                let normal = super::Normal { btb: self.lead_btb.clone(), bty: self.b.leading_bty(lead, channels), yty: channels.iter().map(|y| y.iter().map(|v| v * v).sum()).collect(), n_obs: self.b.rows() };
+                let sub = solve(normal, &self.variances[..lead], noise)?;
+                tries = sub.factorisations;
+                warnings.extend(sub.warnings.iter().cloned());
+                let mode = if lead < k { format!("{} on the leading {lead} of {k} components", sub.noise_mode) } else { sub.noise_mode.clone() };
+                (sub.lambda_absolute, mode)
+            }
+        };
+        if !(self.tau > 0.0 && self.tau.is_finite()) || !(lambda > 0.0 && lambda.is_finite()) {
+            return Err(Error::numerical("solve", "the transfer is zero or the regularisation is not finite; use --solver dense for this case"));
+        }
+        let (system, _) = CgSystem::new(self.b, &self.variances, &self.norms, lambda).with_leading_block(&self.lead_btb);
+        let rhs = system.rhs(channels);
+        let mut directions = Directions::new(k, KEPT_DIRECTIONS);
+        let (g, outcome) = system.solve(&rhs, opts, Some(&mut directions));
+        let recycled = Recycled { prepared: self, system, directions, noise };
+        let sol = recycled.solution(&g, channels, outcome, opts, mode, tries, warnings);
+        Ok((sol, recycled))
+    }
+}
+
+impl Recycled<'_, '_> {
+    /// Solves for a new capture at the same lambda: the Galerkin solution in the kept search
+    /// directions as the start, then conjugate gradients to the tolerance.
+    pub fn resolve(&self, channels: &[Vec<f64>], opts: CgOptions) -> Result<Solution> {
+        let rhs = self.system.rhs(channels);
+        let (x0, r0) = self.system.galerkin(&self.directions, &rhs);
+        let (g, outcome) = self.system.solve_from(&rhs, x0, r0, opts, None);
+        Ok(self.solution(&g, channels, outcome, opts, "re-solve at the calibration's lambda".into(), 0, Vec::new()))
+    }
+
+    /// Lambda (absolute) of this system.
+    pub fn lambda(&self) -> f64 {
+        self.system.lambda()
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn solution(&self, g: &Mat<f64>, channels: &[Vec<f64>], outcome: super::cg::CgOutcome, opts: CgOptions, mode: String, tries: usize, mut warnings: Vec<String>) -> Solution {
+        let (p, lambda) = (self.prepared, self.system.lambda());
+        let n = p.b.rows() as f64;
+        if !outcome.converged {
+            let worst = outcome.relative_residual.iter().fold(0.0f64, |a, &b| a.max(b));
+            warnings.push(format!("conjugate gradients stopped after {} iterations at relative residual {worst:.2e} (tolerance {:.0e}); raise --cg-max-iterations or use --solver dense", outcome.iterations, opts.tolerance));
+        }
+        let misfit = self.system.misfit(g, channels);
+        let noise_sigma: Vec<f64> = match self.noise {
+            NoiseSpec::Sigma(sig) if misfit.iter().all(|q| sig >= (q / n).sqrt()) => vec![sig; channels.len()],
+            _ => misfit.iter().map(|q| (q / n).sqrt()).collect(),
+        };
+        let prior_scale = noise_sigma.iter().map(|s| s / lambda.sqrt()).collect();
+        // A lower bound on the condition number: the largest diagonal entry over lambda.
+        let diag_max = p.variances.iter().zip(&p.norms).map(|(d, c)| d * c).fold(0.0, f64::max);
+        Solution {
+            coef: self.system.coefficients(g),
+            lambda_relative: lambda / p.tau,
+            lambda_absolute: lambda,
+            solver: ITERATIVE.into(),
+            noise_sigma,
+            prior_scale,
+            condition_estimate: (diag_max + lambda) / lambda,
+            noise_mode: mode,
+            factorisations: tries,
+            fallback: None,
+            warnings,
+            iterative: Some(outcome),
+        }
+    }
+}
