@@ -6,7 +6,8 @@ use serde::Serialize;
 
 use crate::app::simulate::simulate_in_memory;
 use crate::error::Result;
-use crate::pipeline::{reconstruct, ReconstructOptions, MONTAGE_VIEWS};
+use crate::pipeline::{reconstruct, ReconstructOptions, SolverChoice, MONTAGE_VIEWS};
+use crate::solve::cg::CgOptions;
 use crate::rig::{Occluder, Rig};
 use crate::sim::Scene;
 use crate::solve::NoiseSpec;
@@ -55,6 +56,13 @@ pub struct Outcome {
     pub finite: bool,
     /// Warnings the run gave.
     pub warnings: Vec<String>,
+    /// The iterative path on the same problem at the dense path's lambda: the relative
+    /// difference of its coefficients from the dense ones, |f_cg - f_dense| / |f_dense|.
+    pub iterative_difference: Option<f64>,
+    /// Mean view PSNR of the iterative path's light field, dB.
+    pub iterative_psnr_db: Option<f64>,
+    /// How the iterative path ended (iterations, or why it was refused).
+    pub iterative_path: String,
     /// A refusal, when the case was refused with a clear error instead.
     pub error: Option<String>,
 }
@@ -156,6 +164,9 @@ pub fn run_case(case: &Case, scene: &Scene) -> Outcome {
         psnr_db: None,
         finite: true,
         warnings: vec![],
+        iterative_difference: None,
+        iterative_psnr_db: None,
+        iterative_path: "-".into(),
         error: Some(e.to_string()),
     });
     outcome((|| {
@@ -174,10 +185,34 @@ pub fn run_case(case: &Case, scene: &Scene) -> Outcome {
         }
         let relative_residual = if den > 0.0 { (num / den).sqrt() } else { num.sqrt() };
         let truth_range = s.truth.channels.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
-        let psnr_db = (truth_range > 0.0).then(|| {
-            let p = views::views_psnr_db(&rec.lightfield, &s.truth, &views::view_cells(&s.transport.wall, MONTAGE_VIEWS));
-            p.iter().sum::<f64>() / p.len() as f64
-        });
+        let psnr_of = |lf: &crate::sim::LightField| {
+            (truth_range > 0.0).then(|| {
+                let p = views::views_psnr_db(lf, &s.truth, &views::view_cells(&s.transport.wall, MONTAGE_VIEWS));
+                p.iter().sum::<f64>() / p.len() as f64
+            })
+        };
+        let psnr_db = psnr_of(&rec.lightfield);
+        // The iterative path at the dense path's lambda, with a leading block of a quarter of
+        // the unknowns so that the iterations (not the block) do the work.
+        let iterative = {
+            let lam = rec.solution.lambda_relative;
+            let cg = CgOptions { tolerance: 1e-7, max_iterations: 2000, leading: (rec.basis.n_real / 4).max(1) };
+            let o = ReconstructOptions { solver: SolverChoice::Iterative, cg, ..ReconstructOptions::new(case.components, case.depth_range, NoiseSpec::Lambda(lam), case.gamma) };
+            if lam.is_finite() { reconstruct(&s.transport, &s.observation.noisy, &o, &|_| {}) } else { Err(crate::Error::Refused("no finite lambda to compare at".into())) }
+        };
+        let (iterative_difference, iterative_psnr_db, iterative_path) = match &iterative {
+            Ok(it) => {
+                let (mut num, mut den) = (0.0, 0.0);
+                for (a, b) in it.solution.coef.iter().zip(&rec.solution.coef) {
+                    num += a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+                    den += b.iter().map(|y| y * y).sum::<f64>();
+                }
+                let diff = if den > 0.0 { (num / den).sqrt() } else { num.sqrt() };
+                let iters = it.solution.iterative.as_ref().map_or(0, |o| o.iterations);
+                (Some(diff), psnr_of(&it.lightfield), format!("cg: {iters} iterations"))
+            }
+            Err(e) => (None, None, format!("cg refused: {e}")),
+        };
         let sol = &rec.solution;
         let finite = rec.lightfield.channels.iter().all(|c| all_finite(c))
             && sol.coef.iter().all(|c| all_finite(c))
@@ -195,6 +230,9 @@ pub fn run_case(case: &Case, scene: &Scene) -> Outcome {
             psnr_db,
             finite,
             warnings: rec.warnings.clone(),
+            iterative_difference,
+            iterative_psnr_db,
+            iterative_path,
             error: None,
         })
     })())
@@ -202,11 +240,12 @@ pub fn run_case(case: &Case, scene: &Scene) -> Outcome {
 
 /// A fixed-width table of outcomes for the terminal.
 pub fn table(outcomes: &[Outcome]) -> String {
-    let mut s = format!("{:<16} {:>5} {:>10} {:>10} {:>8} {:>6}  {}\n", "case", "K", "condition", "residual", "PSNR", "finite", "solver path / error");
+    let mut s = format!("{:<16} {:>5} {:>10} {:>10} {:>8} {:>6} {:>9} {:>8}  {}\n", "case", "K", "condition", "residual", "PSNR", "finite", "cg diff", "cg PSNR", "solver path / error");
     for o in outcomes {
-        let psnr = o.psnr_db.map(|p| format!("{p:.2}")).unwrap_or_else(|| "-".into());
-        let path = o.error.clone().unwrap_or_else(|| o.solver_path.clone());
-        s += &format!("{:<16} {:>5} {:>10.2e} {:>10.2e} {:>8} {:>6}  {}\n", o.name, o.components, o.condition_estimate, o.relative_residual, psnr, o.finite, path);
+        let psnr = |p: Option<f64>| p.map(|p| format!("{p:.2}")).unwrap_or_else(|| "-".into());
+        let diff = o.iterative_difference.map(|d| format!("{d:.1e}")).unwrap_or_else(|| "-".into());
+        let path = o.error.clone().unwrap_or_else(|| format!("{}; {}", o.solver_path, o.iterative_path));
+        s += &format!("{:<16} {:>5} {:>10.2e} {:>10.2e} {:>8} {:>6} {:>9} {:>8}  {}\n", o.name, o.components, o.condition_estimate, o.relative_residual, psnr(o.psnr_db), o.finite, diff, psnr(o.iterative_psnr_db), path);
     }
     s
 }

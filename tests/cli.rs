@@ -196,3 +196,52 @@ fn check_stability_prints_a_table_and_writes_json() {
     assert!(cases.iter().all(|c| c["finite"] == true));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn iterative_and_dense_solvers_agree_from_the_command_line() {
+    let dir = tmp("solvers");
+    let (rig, scene) = tiny_inputs(&dir);
+    let sim = dir.join("sim");
+    run_ok(bin().args(["simulate", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--obs-psnr", "30", "--out"]).arg(&sim));
+    let psnr = |solver: &str| {
+        let out = dir.join(solver);
+        run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).arg("--ground-truth").arg(sim.join("lightfield.npy"))
+            .args(["--components", "400", "--solver", solver, "--cg-tolerance", "1e-6", "--out"]).arg(&out));
+        report(&out)
+    };
+    let (dense, cg) = (psnr("dense"), psnr("cg"));
+    assert!(dense["solver"].as_str().unwrap().starts_with("dense"));
+    assert!(cg["solver"].as_str().unwrap().starts_with("conjugate gradients"));
+    assert!(cg["iterative"]["converged"].as_bool().unwrap(), "{}", cg["iterative"]);
+    // K = 400 is inside the leading block: the noise level is chosen on the same problem, so
+    // the two paths solve the same system and agree closely.
+    let (d, c) = (dense["psnr_db"].as_f64().unwrap(), cg["psnr_db"].as_f64().unwrap());
+    assert!((d - c).abs() < 0.05, "dense {d} dB vs cg {c} dB");
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).args(["--solver", "cg", "--cg-tolerance", "2", "--out"]).arg(dir.join("bad")));
+    assert_clean_error(&o, &["--cg-tolerance"]);
+}
+
+#[test]
+fn bench_writes_records_and_a_plot() {
+    let dir = tmp("bench");
+    let out = dir.join("bench");
+    run_ok(bin().args(["bench", "--scale", "small", "--components", "300,2400", "--tolerances", "1e-3", "--repeats", "1", "--out"]).arg(&out));
+    let b: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
+    let runs = b["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4, "dense and cg at two K");
+    for r in runs {
+        let psnr = r["psnr_db"].as_f64().unwrap();
+        assert!(psnr > 15.0 && psnr < 30.0, "{r}");
+        let s = &r["seconds"];
+        let sum: f64 = ["transport", "basis", "solve", "synthesis"].iter().map(|k| s[k].as_f64().unwrap()).sum();
+        assert!((sum - s["total"].as_f64().unwrap()).abs() < 1e-6 * sum.max(1.0), "stages add up: {s}");
+        assert!(r["peak_rss_bytes"].as_u64().unwrap() > 1 << 20);
+    }
+    // The largest K above the leading block runs real iterations, and its re-solve is recorded.
+    let cg = runs.iter().find(|r| r["config"]["solver"] == "cg" && r["config"]["components"] == 2400).unwrap();
+    assert!(cg["iterations"].as_u64().unwrap() >= 1);
+    assert!(cg["resolve"]["psnr_db"].as_f64().unwrap() > 15.0, "{}", cg["resolve"]);
+    assert!(!b["summary"].as_array().unwrap().is_empty());
+    let png = image::open(out.join("error_vs_time.png")).unwrap();
+    assert!(png.width() > 400 && png.height() > 300);
+}

@@ -145,7 +145,7 @@ pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
     let second = cfg.resolve.then(|| crate::sim::observe(&sim.transport, &sim.truth, 20.0, cfg.seed + 1000).noisy);
     let (transport, observation) = (sim.transport, sim.observation.noisy);
     drop(sim.truth);
-    let cg = CgOptions { tolerance: cfg.tolerance.unwrap_or(1e-4), max_iterations: 1000 };
+    let cg = CgOptions { tolerance: cfg.tolerance.unwrap_or(1e-4), max_iterations: 1000, ..CgOptions::default() };
     let opts = ReconstructOptions { solver, cg, ..ReconstructOptions::new(cfg.components, rig.depth_range, NoiseSpec::Auto, 2.0) };
     let mut rec = pipeline::reconstruct(&transport, &observation, &opts, &|_| {})?;
     let psnr = mean(&refs.psnr_db(&rec.lightfield));
@@ -173,7 +173,7 @@ fn mean(v: &[f64]) -> f64 {
 fn time_resolve(transport: &crate::transport::Transport, basis: &crate::prior::Basis, y1: &[Vec<f64>], y2: &[Vec<f64>], refs: &ReferenceViews, opts: &ReconstructOptions) -> Result<ResolveRecord> {
     let op = crate::basis::Operator::new(transport, basis);
     let b = crate::basis::explicit::ExplicitB::build(&op);
-    let prepared = crate::solve::Prepared::new(&b, &basis.column_variances());
+    let prepared = crate::solve::Prepared::new(&b, &basis.column_variances(), opts.cg.leading);
     let (_, recycled) = prepared.solve(y1, opts.noise, opts.cg)?;
     let t = Instant::now();
     let sol = recycled.resolve(y2, opts.cg)?;

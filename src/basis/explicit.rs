@@ -120,12 +120,14 @@ impl ExplicitB {
             })
     }
 
-    /// B_k^T B_k of the leading `k` columns, in f64 (formed in f32).
+    /// B_k^T B_k of the leading `k` columns, in f64 (formed in f32); only its lower triangle is
+    /// formed (the upper one is zero and never read).
     pub fn leading_gram(&self, k: usize) -> Mat<f64> {
+        use faer::linalg::matmul::triangular::{matmul as tri_matmul, BlockStructure};
         let k = k.min(self.cols);
         let bt = self.transposed().subrows(0, k);
         let mut btb32 = Mat::<f32>::zeros(k, k);
-        faer::linalg::matmul::matmul(btb32.as_mut(), Accum::Replace, bt, bt.transpose(), 1.0, Par::rayon(0));
+        tri_matmul(btb32.as_mut(), BlockStructure::TriangularLower, Accum::Replace, bt, BlockStructure::Rectangular, bt.transpose(), BlockStructure::Rectangular, 1.0, Par::rayon(0));
         Mat::from_fn(k, k, |i, j| btb32[(i, j)] as f64)
     }
 

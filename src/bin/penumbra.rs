@@ -189,7 +189,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             if cg_max_iterations == 0 {
                 bail!("--cg-max-iterations: expected at least 1");
             }
-            let cg = CgOptions { tolerance: cg_tolerance, max_iterations: cg_max_iterations };
+            let cg = CgOptions { tolerance: cg_tolerance, max_iterations: cg_max_iterations, ..CgOptions::default() };
             let solver = parse_solver(&solver);
             let noise = parse_noise(&noise)?;
             if components == 0 {

@@ -224,7 +224,7 @@ pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &Recon
             let t_basis = t0.elapsed().as_secs_f64();
             progress(&format!("solve: noise level on the leading components, then conjugate gradients ({:.2} s so far)", t_basis));
             let t1 = Instant::now();
-            let prepared = solve::Prepared::new(&b, &variances);
+            let prepared = solve::Prepared::new(&b, &variances, opts.cg.leading);
             let (solution, _) = prepared.solve(observation, opts.noise, opts.cg)?;
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }

@@ -19,11 +19,14 @@ pub struct CgOptions {
     pub tolerance: f64,
     /// Stop after this many iterations whatever the residual.
     pub max_iterations: usize,
+    /// Leading components whose block of the system is inverted exactly in the preconditioner,
+    /// and on which the noise level is chosen.
+    pub leading: usize,
 }
 
 impl Default for CgOptions {
     fn default() -> CgOptions {
-        CgOptions { tolerance: 1e-4, max_iterations: 500 }
+        CgOptions { tolerance: 1e-4, max_iterations: 500, leading: super::LEADING_COMPONENTS }
     }
 }
 

@@ -39,12 +39,13 @@ pub struct Recycled<'p, 'a> {
 }
 
 impl<'a> Prepared<'a> {
-    /// Prepares the solve for B and the prior variances of its columns.
-    pub fn new(b: &'a ExplicitB, variances: &[f64]) -> Prepared<'a> {
+    /// Prepares the solve for B and the prior variances of its columns, with a leading block of
+    /// `leading` components.
+    pub fn new(b: &'a ExplicitB, variances: &[f64], leading: usize) -> Prepared<'a> {
         let k = variances.len();
         let norms = b.column_norms_squared();
         let tau = variances.iter().zip(&norms).map(|(d, c)| d * c).sum::<f64>() / k as f64;
-        let lead_btb = b.leading_gram(LEADING_COMPONENTS.min(k));
+        let lead_btb = b.leading_gram(leading.clamp(1, k));
         Prepared { b, variances: variances.to_vec(), norms, tau, lead_btb }
     }
 
