@@ -198,7 +198,8 @@ pub fn run_case(case: &Case, scene: &Scene) -> Outcome {
             let lam = rec.solution.lambda_relative;
             let cg = CgOptions { tolerance: 1e-7, max_iterations: 2000, leading: (rec.basis.n_real / 4).max(1) };
             let o = ReconstructOptions { solver: SolverChoice::Iterative, cg, ..ReconstructOptions::new(case.components, case.depth_range, NoiseSpec::Lambda(lam), case.gamma) };
-            if lam.is_finite() { reconstruct(&s.transport, &s.observation.noisy, &o, &|_| {}) } else { Err(crate::Error::Refused("no finite lambda to compare at".into())) }
+            let o = if lam.is_finite() { o } else { ReconstructOptions { noise: case.noise, ..o } };
+            reconstruct(&s.transport, &s.observation.noisy, &o, &|_| {})
         };
         let (iterative_difference, iterative_psnr_db, iterative_path) = match &iterative {
             Ok(it) => {

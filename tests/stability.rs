@@ -16,6 +16,14 @@ fn every_case_is_finite_and_behaves() {
         assert!(o.finite, "{}: non-finite output", o.name);
         assert!(o.error.is_none(), "{}: refused: {:?}", o.name, o.error);
         assert!(o.relative_residual < 1.0, "{}: residual {}", o.name, o.relative_residual);
+        // The iterative path agrees with the dense one at the same lambda: the same views to
+        // 0.05 dB, the same coefficients to 5% (20% where B^T B is near-singular and the prior
+        // alone pins the near-null directions; measured 2.8e-2 and 9.6e-2 at most).
+        let diff = o.iterative_difference.unwrap_or_else(|| panic!("{}: iterative path refused: {}", o.name, o.iterative_path));
+        assert!(diff < if o.name == "duplicated" { 0.2 } else { 0.05 }, "{}: coefficients differ by {diff}", o.name);
+        if let (Some(d), Some(c)) = (o.psnr_db, o.iterative_psnr_db) {
+            assert!((d - c).abs() < 0.05, "{}: dense {d} dB vs iterative {c} dB", o.name);
+        }
     }
     let psnr = |n: &str| out[n].psnr_db.unwrap();
     // s = 0 given does not interpolate the model error: as good as --noise auto.

@@ -117,6 +117,13 @@ pub struct RunRecord {
     pub refused: Option<String>,
 }
 
+impl RunRecord {
+    /// The record of a run that was refused or failed, with why.
+    fn refused(cfg: &RunConfig, why: String) -> RunRecord {
+        RunRecord { config: cfg.clone(), iterations: 0, seconds: Timings::default(), peak_rss_bytes: 0, psnr_db: 0.0, lambda_relative: 0.0, resolve: None, refused: Some(why) }
+    }
+}
+
 /// A re-solve's figures.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ResolveRecord {
@@ -135,9 +142,8 @@ pub struct ResolveRecord {
 pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
     let rig = cfg.scale.rig()?;
     let solver = if cfg.solver == "dense" { SolverChoice::Dense } else { SolverChoice::Iterative };
-    let refused = |m: String| RunRecord { config: cfg.clone(), iterations: 0, seconds: Timings::default(), peak_rss_bytes: 0, psnr_db: f64::NAN, lambda_relative: f64::NAN, resolve: None, refused: Some(m) };
     if let Err(e) = pipeline::check_memory(&rig, cfg.components, solver) {
-        return Ok(refused(e.to_string()));
+        return Ok(RunRecord::refused(cfg, e.to_string()));
     }
     let scene = super::demo::demo_scene()?;
     let sim = super::simulate::simulate_in_memory(&rig, &scene, 20.0, cfg.seed, &|_| {})?;
@@ -290,7 +296,8 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
     p(&format!("{} configurations x {repeats} on {} ({})", configs.len(), args.scale.name(), machine()));
     let (mut all, mut medians) = (Vec::new(), Vec::new());
     for cfg in &configs {
-        let runs: Vec<RunRecord> = (0..repeats).map(|_| run_child(cfg, None)).collect::<Result<_>>()?;
+        // A run that fails (killed for memory, say) is recorded as such and the sweep goes on.
+        let runs: Vec<RunRecord> = (0..repeats).map(|_| run_child(cfg, None).unwrap_or_else(|e| RunRecord::refused(cfg, e.to_string()))).collect();
         let m = median_record(&runs);
         match &m.refused {
             Some(why) => p(&format!("{:<12} K = {:>6}: refused: {why}", label(&m), cfg.components)),

@@ -47,12 +47,34 @@ pub struct Directions {
     p: Mat<f64>,
     ap: Mat<f64>,
     used: usize,
+    /// Cholesky factor of P^T A P, once sealed.
+    factor: Option<faer::linalg::solvers::Llt<f64>>,
 }
 
 impl Directions {
     /// Room for `capacity` directions of K unknowns.
     pub fn new(k: usize, capacity: usize) -> Directions {
-        Directions { p: Mat::zeros(k, capacity), ap: Mat::zeros(k, capacity), used: 0 }
+        Directions { p: Mat::zeros(k, capacity), ap: Mat::zeros(k, capacity), used: 0, factor: None }
+    }
+
+    /// Factorises P^T A P (symmetrised, with a relative ridge of 1e-10 against directions that
+    /// are nearly dependent) for the Galerkin starts; without it they start from zero.
+    pub fn seal(&mut self) {
+        let d = self.used;
+        if d == 0 {
+            return;
+        }
+        let mut gram = self.p.subcols(0, d).transpose() * self.ap.subcols(0, d);
+        let scale = (0..d).map(|i| gram[(i, i)].abs()).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
+        for i in 0..d {
+            for j in 0..i {
+                let m = 0.5 * (gram[(i, j)] + gram[(j, i)]);
+                gram[(i, j)] = m;
+                gram[(j, i)] = m;
+            }
+            gram[(i, i)] += 1e-10 * scale;
+        }
+        self.factor = gram.llt(faer::Side::Lower).ok();
     }
 
     /// Directions kept so far.
@@ -210,30 +232,17 @@ impl<'a> CgSystem<'a> {
     }
 
     /// The Galerkin solution of A x = rhs in the span of recorded directions P:
-    /// x = P (P^T A P)^-1 P^T rhs, with its residual rhs - A x = rhs - (A P) c (no product with B).
+    /// x = P (P^T A P)^-1 P^T rhs, with its residual rhs - A x = rhs - (A P) c (no product with
+    /// B). The small factorisation is made once (`Directions::seal`) and reused.
     pub fn galerkin(&self, dirs: &Directions, rhs: &Mat<f64>) -> (Mat<f64>, Mat<f64>) {
+        use faer::linalg::solvers::Solve;
         let (k, c, d) = (rhs.nrows(), rhs.ncols(), dirs.len());
-        if d == 0 {
+        let Some(llt) = dirs.factor.as_ref().filter(|_| d > 0) else {
             return (Mat::zeros(k, c), rhs.clone());
-        }
+        };
         let p = dirs.p.subcols(0, d);
         let ap = dirs.ap.subcols(0, d);
-        let mut gram = p.transpose() * ap;
-        // Symmetrise, and a relative ridge against directions that are nearly dependent.
-        let scale = (0..d).map(|i| gram[(i, i)].abs()).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
-        for i in 0..d {
-            for j in 0..i {
-                let m = 0.5 * (gram[(i, j)] + gram[(j, i)]);
-                gram[(i, j)] = m;
-                gram[(j, i)] = m;
-            }
-            gram[(i, i)] += 1e-10 * scale;
-        }
-        let ptr = p.transpose() * rhs;
-        let coef = match gram.llt(faer::Side::Lower) {
-            Ok(llt) => { use faer::linalg::solvers::Solve; llt.solve(&ptr) }
-            Err(_) => return (Mat::zeros(k, c), rhs.clone()),
-        };
+        let coef = llt.solve(p.transpose() * rhs);
         let x: Mat<f64> = p * &coef;
         let r: Mat<f64> = rhs - ap * &coef;
         (x, r)

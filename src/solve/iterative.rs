@@ -56,6 +56,14 @@ impl<'a> Prepared<'a> {
     /// to explain the data with: measured in docs/performance.md).
     pub fn solve<'p>(&'p self, channels: &[Vec<f64>], noise: NoiseSpec, opts: CgOptions) -> Result<(Solution, Recycled<'p, 'a>)> {
         let k = self.variances.len();
+        if !(self.tau > 0.0) || !self.tau.is_finite() {
+            // A zero transfer: the dense path's answer (the prior mean, with its warning).
+            let zero = super::Normal { btb: Mat::zeros(1, 1), bty: Mat::zeros(1, channels.len()), yty: channels.iter().map(|y| y.iter().map(|v| v * v).sum()).collect(), n_obs: self.b.rows() };
+            let mut sol = solve(zero, &[1.0], noise)?;
+            sol.coef = vec![vec![0.0; k]; channels.len()];
+            let system = CgSystem::new(self.b, &self.variances, &self.norms, 1.0);
+            return Ok((sol, Recycled { prepared: self, system, directions: Directions::new(k, 0), noise }));
+        }
         let mut warnings = Vec::new();
         let mut tries = 0;
         let (lambda, mode) = match noise {
@@ -70,13 +78,14 @@ impl<'a> Prepared<'a> {
                 (sub.lambda_absolute, mode)
             }
         };
-        if !(self.tau > 0.0 && self.tau.is_finite()) || !(lambda > 0.0 && lambda.is_finite()) {
+        if !(lambda > 0.0 && lambda.is_finite()) {
             return Err(Error::numerical("solve", "the transfer is zero or the regularisation is not finite; use --solver dense for this case"));
         }
         let (system, _) = CgSystem::new(self.b, &self.variances, &self.norms, lambda).with_leading_block(&self.lead_btb);
         let rhs = system.rhs(channels);
         let mut directions = Directions::new(k, KEPT_DIRECTIONS);
         let (g, outcome) = system.solve(&rhs, opts, Some(&mut directions));
+        directions.seal();
         let recycled = Recycled { prepared: self, system, directions, noise };
         let sol = recycled.solution(&g, channels, outcome, opts, mode, tries, warnings);
         Ok((sol, recycled))
