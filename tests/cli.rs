@@ -245,3 +245,16 @@ fn bench_writes_records_and_a_plot() {
     let png = image::open(out.join("error_vs_time.png")).unwrap();
     assert!(png.width() > 400 && png.height() > 300);
 }
+
+#[test]
+fn a_run_that_would_not_fit_is_refused_up_front_with_its_estimate() {
+    let dir = tmp("memory");
+    let (rig, scene) = tiny_inputs(&dir);
+    let sim = dir.join("sim");
+    run_ok(bin().args(["simulate", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--out"]).arg(&sim));
+    // K = 150000 densely: two K x K matrices of 180 GB each.
+    let out = dir.join("rec");
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).args(["--components", "150000", "--solver", "dense", "--out"]).arg(&out));
+    assert_clean_error(&o, &["would need about", "GB", "--solver cg"]);
+    assert!(!out.exists(), "nothing written");
+}

@@ -102,6 +102,10 @@ pub struct RunRecord {
     pub config: RunConfig,
     /// Iterations (cg) or factorisations (dense).
     pub iterations: usize,
+    /// Seconds of the CG iterations within the solve stage (cg only; the rest is the leading
+    /// block and the choice of the noise level).
+    #[serde(default)]
+    pub iterating_seconds: f64,
     /// Seconds per stage (transport, basis, solve, synthesis, total = the four).
     pub seconds: Timings,
     /// Peak resident memory of the run's process, bytes.
@@ -120,7 +124,7 @@ pub struct RunRecord {
 impl RunRecord {
     /// The record of a run that was refused or failed, with why.
     fn refused(cfg: &RunConfig, why: String) -> RunRecord {
-        RunRecord { config: cfg.clone(), iterations: 0, seconds: Timings::default(), peak_rss_bytes: 0, psnr_db: 0.0, lambda_relative: 0.0, resolve: None, refused: Some(why) }
+        RunRecord { config: cfg.clone(), iterations: 0, iterating_seconds: 0.0, seconds: Timings::default(), peak_rss_bytes: 0, psnr_db: 0.0, lambda_relative: 0.0, resolve: None, refused: Some(why) }
     }
 }
 
@@ -167,7 +171,8 @@ pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
         (Some(y2), SolverChoice::Iterative) => Some(time_resolve(&transport, &rec.basis, &observation, y2, &refs, &opts)?),
         _ => None,
     };
-    Ok(RunRecord { config: cfg.clone(), iterations, seconds: rec.timings.clone(), peak_rss_bytes: peak, psnr_db: psnr, lambda_relative: s.lambda_relative, resolve, refused: None })
+    let iterating_seconds = s.iterative.as_ref().map_or(0.0, |o| o.seconds);
+    Ok(RunRecord { config: cfg.clone(), iterations, iterating_seconds, seconds: rec.timings.clone(), peak_rss_bytes: peak, psnr_db: psnr, lambda_relative: s.lambda_relative, resolve, refused: None })
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -302,8 +307,8 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
         match &m.refused {
             Some(why) => p(&format!("{:<12} K = {:>6}: refused: {why}", label(&m), cfg.components)),
             None => p(&format!(
-                "{:<12} K = {:>6}: {:>7.2} s (transport {:.2}, basis {:.2}, solve {:.2}, synthesis {:.2}), {:>4} it, {:>6.0} MB, PSNR {:.2} dB{}",
-                label(&m), cfg.components, m.seconds.total, m.seconds.transport, m.seconds.basis, m.seconds.solve, m.seconds.synthesis, m.iterations, m.peak_rss_bytes as f64 / 1e6, m.psnr_db,
+                "{:<12} K = {:>6}: {:>7.2} s (transport {:.2}, basis {:.2}, solve {:.2} [iterating {:.2}], synthesis {:.2}), {:>4} it, {:>6.0} MB, PSNR {:.2} dB{}",
+                label(&m), cfg.components, m.seconds.total, m.seconds.transport, m.seconds.basis, m.seconds.solve, m.iterating_seconds, m.seconds.synthesis, m.iterations, m.peak_rss_bytes as f64 / 1e6, m.psnr_db,
                 m.resolve.as_ref().map(|r| format!("; re-solve {:.3} s, {} it, PSNR {:.2} (full solve {:.2})", r.seconds, r.iterations, r.psnr_db, r.full_psnr_db)).unwrap_or_default()
             )),
         }

@@ -39,6 +39,8 @@ pub struct CgOutcome {
     pub relative_residual: Vec<f64>,
     /// True when every channel reached the tolerance.
     pub converged: bool,
+    /// Seconds spent iterating.
+    pub seconds: f64,
 }
 
 /// Search directions p of a CG run and their images A p, kept to warm-start the solve of another
@@ -189,6 +191,7 @@ impl<'a> CgSystem<'a> {
     /// unknowns, K x C). The search directions and their images under A are kept in `record`
     /// when given (for re-solves of other captures).
     pub fn solve_from(&self, rhs: &Mat<f64>, mut x: Mat<f64>, mut r: Mat<f64>, opts: CgOptions, mut record: Option<&mut Directions>) -> (Mat<f64>, CgOutcome) {
+        let t0 = std::time::Instant::now();
         let (k, c) = (rhs.nrows(), rhs.ncols());
         let dot = |a: &Mat<f64>, b: &Mat<f64>, ch: usize| (0..k).map(|i| a[(i, ch)] * b[(i, ch)]).sum::<f64>();
         let norm_rhs: Vec<f64> = (0..c).map(|ch| dot(rhs, rhs, ch).sqrt().max(f64::MIN_POSITIVE)).collect();
@@ -228,7 +231,7 @@ impl<'a> CgSystem<'a> {
             it += 1;
         }
         let converged = res.iter().all(|&e| e <= opts.tolerance);
-        (x, CgOutcome { iterations: it, relative_residual: res, converged })
+        (x, CgOutcome { iterations: it, relative_residual: res, converged, seconds: t0.elapsed().as_secs_f64() })
     }
 
     /// The Galerkin solution of A x = rhs in the span of recorded directions P:
