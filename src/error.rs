@@ -56,6 +56,9 @@ pub enum Error {
     /// A request that cannot be met with the resources at hand (memory, sizes).
     #[error("{0}")]
     Refused(String),
+    /// A camera RAW or DNG file could not be read or written (the message names the file).
+    #[error(transparent)]
+    Raw(#[from] crate::formats::raw::RawError),
     /// An output folder exists already.
     #[error("{path}: output folder exists and is not empty; pass --force to replace it or choose another --out")]
     OutputExists {

@@ -22,3 +22,4 @@ pub mod pipeline;
 pub mod app;
 pub mod formats;
 pub mod stability;
+pub mod session;

@@ -1,10 +1,15 @@
 //! The commands behind the `penumbra` binary, as library functions the binary calls with parsed
-//! arguments: `simulate`, `reconstruct` and `demo`.
+//! arguments: `simulate`, `reconstruct` and `demo`, and the lab
+//! session commands `simulate-session`, `calibrate`, `capture` and `reconstruct --session`.
 
 pub mod arrays;
+pub mod calibrate;
+pub mod capture;
 pub mod demo;
 pub mod reconstruct;
+pub mod session_reconstruct;
 pub mod simulate;
+pub mod simulate_session;
 
 use std::path::Path;
 

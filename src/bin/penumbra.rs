@@ -57,14 +57,21 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
-    /// Reconstruct the light field from an observation (.npy, shape (Nv, Nu[, 3])).
+    /// Reconstruct the light field from an observation (.npy, shape (Nv, Nu[, 3])), or from a
+    /// recorded lab session (--session: calibration, capture and solve in one go).
     Reconstruct {
         /// Rig description (JSON).
-        #[arg(long)]
-        rig: PathBuf,
+        #[arg(long, required_unless_present = "session", conflicts_with = "session")]
+        rig: Option<PathBuf>,
         /// Observation (.npy).
+        #[arg(long, required_unless_present = "session", conflicts_with = "session")]
+        observation: Option<PathBuf>,
+        /// A session manifest (session.json or its folder) instead of --rig and --observation.
         #[arg(long)]
-        observation: PathBuf,
+        session: Option<PathBuf>,
+        /// With --session: replay this recorded session folder.
+        #[arg(long, requires = "session")]
+        replay: Option<PathBuf>,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -87,6 +94,67 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Write a simulated recorded lab session (docs/dataset.md): impulse, dark, background and capture frames.
+    SimulateSession {
+        /// Rig description (JSON).
+        #[arg(long)]
+        rig: PathBuf,
+        /// Scene description (JSON).
+        #[arg(long)]
+        scene: PathBuf,
+        /// Output folder (the session).
+        #[arg(long)]
+        out: PathBuf,
+        /// Frame format: dng (16-bit CFA) or png (16-bit RGB).
+        #[arg(long, default_value = "dng", value_parser = ["dng", "png"])]
+        raw: String,
+        /// Sensor size WxH in pixels.
+        #[arg(long, default_value = "320x240")]
+        camera: String,
+        /// Noise seed.
+        #[arg(long, default_value = "1")]
+        seed: u64,
+        /// Replace the output folder if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Measure the transfer weights with LCD impulses (live, or --replay a recorded session); resumable.
+    Calibrate {
+        /// Session manifest (session.json or its folder).
+        #[arg(long)]
+        session: PathBuf,
+        /// Working folder: frames, journal and products.
+        #[arg(long)]
+        out: PathBuf,
+        /// Replay this recorded session folder instead of driving the devices.
+        #[arg(long)]
+        replay: Option<PathBuf>,
+        /// Discard an existing working folder and start over.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Average the capture frames into the observation .npy that reconstruct takes; resumable.
+    Capture {
+        /// Session manifest (session.json or its folder).
+        #[arg(long)]
+        session: PathBuf,
+        /// Working folder: frames, journal and products.
+        #[arg(long)]
+        out: PathBuf,
+        /// Replay this recorded session folder instead of driving the camera.
+        #[arg(long)]
+        replay: Option<PathBuf>,
+        /// Discard an existing working folder and start over.
+        #[arg(long)]
+        force: bool,
+    },
+}
+
+fn parse_size(s: &str) -> Result<[usize; 2]> {
+    match s.split_once(['x', 'X']).map(|(a, b)| (a.parse::<usize>(), b.parse::<usize>())) {
+        Some((Ok(w), Ok(h))) => Ok([w, h]),
+        _ => bail!("--camera: expected WIDTHxHEIGHT in pixels, e.g. 320x240, got {s:?}"),
+    }
 }
 
 fn parse_noise(s: &str) -> Result<NoiseSpec> {
@@ -112,7 +180,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             }
             Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, out, force })?)
         }
-        Command::Reconstruct { rig, observation, out, components, depth_range, noise, gamma, ground_truth, force } => {
+        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, gamma, ground_truth, force } => {
             let noise = parse_noise(&noise)?;
             if components == 0 {
                 bail!("--components: K must be at least 1");
@@ -125,9 +193,21 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 Some([a0, a1]) => Some([*a0, *a1]),
                 Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
             };
+            if let Some(session) = session {
+                let args = app::session_reconstruct::SessionReconstructArgs { session, replay, out, components, depth_range, noise, gamma, ground_truth, force };
+                return Ok(app::session_reconstruct::run(&args)?);
+            }
+            let (Some(rig), Some(observation)) = (rig, observation) else { bail!("give --rig and --observation, or --session") };
             let args = app::reconstruct::ReconstructArgs { rig, observation, out, components, depth_range, noise, gamma, ground_truth, force };
             Ok(app::reconstruct::run(&args)?)
         }
+        Command::SimulateSession { rig, scene, out, raw, camera, seed, force } => {
+            let format = if raw == "png" { app::simulate_session::FrameFormat::Png } else { app::simulate_session::FrameFormat::Dng };
+            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, force };
+            Ok(app::simulate_session::run(&args)?)
+        }
+        Command::Calibrate { session, out, replay, force } => Ok(app::calibrate::run(&app::calibrate::CalibrateArgs { session, out, replay, force })?),
+        Command::Capture { session, out, replay, force } => Ok(app::capture::run(&app::capture::CaptureArgs { session, out, replay, force })?),
     }
 }
 

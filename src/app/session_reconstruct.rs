@@ -1,0 +1,84 @@
+//! `penumbra reconstruct --session`: calibration, capture and solve in one go. The session's
+//! working folders are `OUT/calibration` and `OUT/capture` (resumed when unfinished, reused when
+//! finished); the light field goes to `OUT/reconstruction`. Wall cells without valid data in the
+//! calibration or the capture are dropped exactly: their transport row and observation are set to
+//! 0, so they add nothing to the normal equations.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use crate::error::{Error, Result};
+use crate::io::output::OutputDir;
+use crate::pipeline::ReconstructOptions;
+use crate::session::Session;
+use crate::solve::NoiseSpec;
+
+/// Arguments of `reconstruct --session`.
+#[derive(Debug, Clone)]
+pub struct SessionReconstructArgs {
+    /// The session manifest (or its folder).
+    pub session: PathBuf,
+    /// Replay this recorded session folder instead of driving the devices.
+    pub replay: Option<PathBuf>,
+    /// Output folder (holds calibration/, capture/, reconstruction/).
+    pub out: PathBuf,
+    /// Real components K.
+    pub components: usize,
+    /// Depth range override.
+    pub depth_range: Option<[f64; 2]>,
+    /// Noise level.
+    pub noise: NoiseSpec,
+    /// Prior texture exponent.
+    pub gamma: f64,
+    /// Ground-truth light field .npy, for PSNR.
+    pub ground_truth: Option<PathBuf>,
+    /// Replace an existing reconstruction folder.
+    pub force: bool,
+}
+
+/// Runs `reconstruct --session`.
+pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
+    let p = super::progress("reconstruct");
+    let session = Session::load(&args.session)?;
+    let rig = &session.rig;
+    let depth_range = super::reconstruct::check_depth_range(args.depth_range.unwrap_or(rig.depth_range))?;
+    let truth = match &args.ground_truth {
+        Some(g) => Some(super::arrays::read_lightfield(g, &rig.wall_grid(), &rig.scene_grid())?),
+        None => None,
+    };
+    crate::pipeline::check_memory(rig, args.components)?;
+    let target = args.out.join("reconstruction");
+    if target.exists() && !args.force && std::fs::read_dir(&target).map(|mut d| d.next().is_some()).unwrap_or(true) {
+        return Err(Error::OutputExists { path: target });
+    }
+    let t0 = Instant::now();
+    let cal = super::calibrate::calibrate(&session, &args.out.join("calibration"), args.replay.as_deref(), false, true, &p)?;
+    let cap = super::capture::capture(&session, &args.out.join("capture"), args.replay.as_deref(), false, true, &p)?;
+    let t_transport = t0.elapsed().as_secs_f64();
+    let mut transport = cal.transport;
+    let mut observation = cap.observation;
+    let m = transport.n_scene();
+    let mut dropped = 0;
+    for n in 0..transport.n_wall() {
+        if !(cal.wall_valid[n] && cap.wall_valid[n]) {
+            dropped += 1;
+            transport.weights[n * m..(n + 1) * m].fill(0.0);
+            observation.iter_mut().for_each(|c| c[n] = 0.0);
+        }
+    }
+    if let Some(t) = &truth {
+        if t.channels.len() != observation.len() {
+            return Err(Error::bad_array(args.ground_truth.as_ref().expect("given"), format!("ground truth has {} channels, the capture has {}", t.channels.len(), observation.len())));
+        }
+    }
+    if dropped > 0 {
+        p(&format!("dropping {dropped} wall cells without valid data"));
+    }
+    let out = OutputDir::create(&target, args.force)?;
+    let opts = ReconstructOptions { components: args.components, depth_range, noise: args.noise, gamma: args.gamma };
+    let label = format!("{} (session {})", rig.name, session.path.display());
+    super::reconstruct::reconstruct_into(&out, "reconstruct --session", label, &transport, t_transport, &observation, &opts, truth.as_ref(), &p)?;
+    let dir = out.commit()?;
+    p(&format!("wrote {}", dir.display()));
+    Ok(dir)
+}

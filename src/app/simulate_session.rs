@@ -1,0 +1,214 @@
+//! `penumbra simulate-session`: a recorded lab session made by the simulator, in the dataset
+//! format of docs/dataset.md. A camera photographs the wall in perspective (its corners land on a
+//! non-rectangular quadrilateral), with room light, a saturated glint (masked by the manifest's
+//! ignore region) and sensor noise; frames are 16-bit CFA DNG (RGGB, black 512, white 16383) or
+//! 16-bit RGB PNG. Frames: 2 dark, one impulse per scene cell (the transport column of that cell,
+//! i.e. the wall lit by that LCD cell alone), 5 backgrounds and 5 captures of the scene
+//! (exposure 5 s). `lightfield.npy` is the ground truth in the units of the processed capture
+//! (normalised sensor units per second), so reconstructions can be scored against it.
+
+use std::path::{Path, PathBuf};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+use crate::error::{Error, Result};
+use crate::formats::dng::write_dng;
+use crate::formats::raw::CfaFrame;
+use crate::io::npy;
+use crate::io::output::{write_atomic, OutputDir};
+use crate::pipeline::{white_of, write_lightfield_products};
+use crate::rig::Rig;
+use crate::session::homography::{Homography, Resampler};
+use crate::session::{CameraSpec, FrameEntry, ImpulseGrid, Manifest, RigRef, Role, ThresholdSpec, FORMAT};
+use crate::sim::{self, LightField, Scene};
+use crate::transport;
+
+/// Frame file format of a simulated session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FrameFormat {
+    /// 16-bit CFA DNG (read back through rawler).
+    Dng,
+    /// 16-bit RGB PNG.
+    Png,
+}
+
+/// Arguments of `simulate-session`.
+#[derive(Debug, Clone)]
+pub struct SimulateSessionArgs {
+    /// Rig file.
+    pub rig: PathBuf,
+    /// Scene file.
+    pub scene: PathBuf,
+    /// Output folder (the session).
+    pub out: PathBuf,
+    /// Frame format.
+    pub format: FrameFormat,
+    /// Sensor size [width, height], pixels.
+    pub camera: [usize; 2],
+    /// Noise seed.
+    pub seed: u64,
+    /// Replace an existing output folder.
+    pub force: bool,
+}
+
+/// Where the wall's corners land, as fractions of the sensor size: a camera looking at the wall
+/// from below and to the left.
+pub const CORNER_FRACTIONS: [[f64; 2]; 4] = [[0.14, 0.86], [0.84, 0.92], [0.88, 0.10], [0.10, 0.16]];
+/// Exposure of backgrounds and captures, seconds.
+pub const CAPTURE_EXPOSURE_S: f64 = 5.0;
+/// Captures (and backgrounds) per session.
+pub const CAPTURES: usize = 5;
+/// Dark frames per session.
+pub const DARKS: usize = 2;
+/// Pedestal of PNG frames (normalised units): what a black level is in RAW files.
+pub const PNG_PEDESTAL: f64 = 0.01;
+const BLACK: f64 = 512.0;
+const WHITE: f64 = 16383.0;
+
+/// The simulated camera: sensor size, homography, renderer and the room's light.
+struct SimCamera {
+    width: usize,
+    height: usize,
+    render: Resampler,
+    glint: [f64; 3],
+}
+
+impl SimCamera {
+    /// Room light at a sensor pixel (normalised units), plus the glint.
+    fn ambient(&self, p: usize) -> [f64; 3] {
+        let (x, y) = ((p % self.width) as f64, (p / self.width) as f64);
+        let a = 0.03 * (0.6 + 0.4 * x / self.width as f64) * (0.8 + 0.2 * y / self.height as f64);
+        let (dx, dy) = (x + 0.5 - self.glint[0], y + 0.5 - self.glint[1]);
+        if dx * dx + dy * dy < self.glint[2] * self.glint[2] {
+            return [1.5; 3];
+        }
+        [a, 0.9 * a, 0.8 * a]
+    }
+
+    /// One noisy frame: `wall` (per wall cell RGB, normalised units) photographed with the room's
+    /// light, times `exposure`, written to `path`.
+    fn frame(&self, wall: &[[f64; 3]], exposure: f64, seed: u64, format: FrameFormat, path: &Path) -> Result<()> {
+        let clean = self.render.render(wall, [0.0; 3]);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut noisy = |v: f64| {
+            let z: f64 = StandardNormal.sample(&mut rng);
+            v + (4e-6 + 1e-4 * v.max(0.0)).sqrt() * z
+        };
+        match format {
+            FrameFormat::Dng => {
+                let data = (0..self.width * self.height)
+                    .map(|p| {
+                        let (x, y) = (p % self.width, p / self.width);
+                        let c = [[0, 1], [1, 2]][y % 2][x % 2];
+                        let v = noisy(exposure * (clean[p][c] + self.ambient(p)[c]));
+                        (BLACK + v * (WHITE - BLACK)).round().clamp(0.0, WHITE) as u16
+                    })
+                    .collect();
+                let frame = CfaFrame { width: self.width, height: self.height, data, cfa: [[0, 1], [3, 2]], black_level: [BLACK; 4], white_level: WHITE, camera: "penumbra simulator".into() };
+                Ok(write_dng(path, &frame)?)
+            }
+            FrameFormat::Png => {
+                let img = image::ImageBuffer::<image::Rgb<u16>, _>::from_fn(self.width as u32, self.height as u32, |x, y| {
+                    let p = y as usize * self.width + x as usize;
+                    image::Rgb(std::array::from_fn(|c| (noisy(PNG_PEDESTAL + exposure * (clean[p][c] + self.ambient(p)[c])) * 65535.0).round().clamp(0.0, 65535.0) as u16))
+                });
+                let mut bytes = Vec::new();
+                img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).map_err(|e| Error::bad_array(path, format!("cannot encode PNG: {e}")))?;
+                write_atomic(path, &bytes)
+            }
+        }
+    }
+}
+
+/// Runs `simulate-session`.
+pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
+    let p = super::progress("simulate-session");
+    let [width, height] = args.camera;
+    if !(16..=8192).contains(&width) || !(16..=8192).contains(&height) || width % 2 == 1 || height % 2 == 1 {
+        return Err(Error::invalid("<command line>", "--camera", format!("sensor {width}x{height}: need even sizes between 16 and 8192")));
+    }
+    let rig = Rig::load(&args.rig)?;
+    let scene = Scene::load(&args.scene)?;
+    crate::pipeline::check_memory(&rig, 0)?;
+    let out = OutputDir::create(&args.out, args.force)?;
+    let (wall, grid) = (rig.wall_grid(), rig.scene_grid());
+    p(&format!("transport: {} scene cells x {} wall cells", grid.len(), wall.len()));
+    let t = transport::compute(&rig)?;
+    let truth = sim::render(&scene, &wall, &grid, super::simulate::TRUTH_SUPERSAMPLE);
+    let clean: Vec<Vec<f64>> = truth.channels.iter().map(|ch| t.apply(ch)).collect();
+
+    let corners = CORNER_FRACTIONS.map(|[fx, fy]| [fx * width as f64, fy * height as f64]);
+    let h = Homography::from_wall_corners(&wall, &corners).map_err(|m| Error::invalid("<simulator>", "wall_corners", m))?;
+    let glint = [corners[3][0] + 0.02 * width as f64, corners[3][1] - 0.01 * height as f64, 0.025 * width as f64];
+    let ignore = vec![[glint[0] - 1.5 * glint[2], glint[1] - 1.5 * glint[2], glint[0] + 1.5 * glint[2], glint[1] + 1.5 * glint[2]]];
+    let cam = SimCamera { width, height, render: Resampler::new(&h, width, height, 1.0, &wall, &[]), glint };
+
+    // Exposure scales: impulses peak at half the sensor range, captures at 60% of it.
+    let w_max = t.weights.iter().fold(0.0f64, |a, &b| a.max(b));
+    let y_max = clean.iter().flatten().fold(0.0f64, |a, &b| a.max(b));
+    if !(w_max > 0.0 && y_max > 0.0) {
+        return Err(Error::Refused("the scene is black or the rig hides every scene cell from the whole wall; nothing to photograph".into()));
+    }
+    let k_impulse = 0.5 / w_max;
+    let k_capture = 0.6 / (CAPTURE_EXPOSURE_S * y_max);
+
+    let mut frames = Vec::new();
+    let mut entry = |role: Role, file: String, exposure_s: Option<f64>| {
+        frames.push(FrameEntry { role, file: file.into(), exposure_s });
+        frames.len() as u64
+    };
+    let dark = vec![[0.0; 3]; wall.len()];
+    std::fs::create_dir_all(out.file("impulse")).map_err(|e| Error::io(out.file("impulse"), "creating", e))?;
+    let ext = match args.format {
+        FrameFormat::Dng => "dng",
+        FrameFormat::Png => "png",
+    };
+    let seed = |k: u64| args.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(k);
+    for d in 0..DARKS {
+        let f = format!("dark-{d}.{ext}");
+        let k = entry(Role::Dark, f.clone(), None);
+        cam.frame(&dark, 1.0, seed(k), args.format, &out.file(&f))?;
+    }
+    p(&format!("impulse frames: {} scene cells, camera {width}x{height}", grid.len()));
+    let m = grid.len();
+    for row in 0..grid.ny {
+        for col in 0..grid.nx {
+            let cell = row * grid.nx + col;
+            let img: Vec<[f64; 3]> = (0..wall.len()).map(|n| [k_impulse * t.weights[n * m + cell]; 3]).collect();
+            let f = format!("impulse/r{row:03}-c{col:03}.{ext}");
+            let k = entry(Role::Impulse { row, col }, f.clone(), None);
+            cam.frame(&img, 1.0, seed(k), args.format, &out.file(&f))?;
+        }
+    }
+    let scene_img: Vec<[f64; 3]> = (0..wall.len()).map(|n| std::array::from_fn(|c| k_capture * clean[c][n])).collect();
+    for (role, name, img) in [(Role::Background, "background", &dark), (Role::Capture, "capture", &scene_img)] {
+        for i in 0..CAPTURES {
+            let f = format!("{name}-{i}.{ext}");
+            let k = entry(role, f.clone(), Some(CAPTURE_EXPOSURE_S));
+            cam.frame(img, CAPTURE_EXPOSURE_S, seed(k), args.format, &out.file(&f))?;
+        }
+    }
+
+    let lcd_cell = 8;
+    let manifest = Manifest {
+        format: FORMAT.into(),
+        rig: RigRef::Inline(Box::new(serde_json::to_value(&rig).expect("rigs serialise"))),
+        camera: CameraSpec { backend: "simulator".into(), command: None, exposure_s: Some(CAPTURE_EXPOSURE_S), frames_per_position: CAPTURES },
+        display: None,
+        wall_corners: corners,
+        impulse_grid: ImpulseGrid { lcd: [grid.nx * lcd_cell, grid.ny * lcd_cell], origin: [0, 0], pitch: [lcd_cell, lcd_cell], cell: [lcd_cell, lcd_cell] },
+        ignore,
+        threshold: ThresholdSpec::default(),
+        frames,
+    };
+    write_atomic(&out.file("session.json"), serde_json::to_string_pretty(&manifest).expect("manifests serialise").as_bytes())?;
+    let scaled = LightField { wall, scene: grid, channels: truth.channels.iter().map(|c| c.iter().map(|v| v * k_capture).collect()).collect() };
+    write_lightfield_products(&out, "", &scaled, white_of(&scaled))?;
+    let ideal: Vec<Vec<f64>> = clean.iter().map(|c| c.iter().map(|v| v * k_capture).collect()).collect();
+    npy::write_f64(&out.file("observation-ideal.npy"), &[wall.ny, wall.nx, 3], &super::simulate::interleave(&ideal))?;
+    let dir = out.commit()?;
+    p(&format!("wrote {} ({} frames)", dir.display(), manifest.frames.len()));
+    Ok(dir)
+}

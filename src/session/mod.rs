@@ -1,0 +1,319 @@
+//! Recorded lab sessions (docs/dataset.md): the `session.json` manifest that names the rig, the
+//! camera, the wall's four corners in camera pixels, the LCD impulse grid, an ignore region and
+//! every frame with its role; and the machinery that captures (or replays) and processes them.
+
+pub mod devices;
+pub mod frames;
+pub mod homography;
+pub mod journal;
+pub mod runner;
+pub mod threshold;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::rig::Rig;
+
+/// The manifest's format tag.
+pub const FORMAT: &str = "penumbra-session/1";
+
+/// Either a path to a rig file (relative to the manifest) or the rig itself.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum RigRef {
+    /// A rig file, relative to the manifest's folder.
+    Path(PathBuf),
+    /// The rig written inline.
+    Inline(Box<serde_json::Value>),
+}
+
+/// How the frames were (or are to be) taken.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// "command" (live: run `command`), or a descriptive name for recorded data ("simulator",
+    /// "gphoto2", ...), which can only be replayed.
+    pub backend: String,
+    /// Command template for live capture, `{path}` replaced by the file to write.
+    #[serde(default)]
+    pub command: Option<String>,
+    /// Exposure time of the captures, seconds (informational; frames carry their own).
+    #[serde(default)]
+    pub exposure_s: Option<f64>,
+    /// Frames taken per position (captures and backgrounds averaged).
+    #[serde(default = "one")]
+    pub frames_per_position: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// The LCD display that lights one scene cell at a time.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DisplaySpec {
+    /// "command" (live: run `command`), or a descriptive name for recorded data.
+    pub backend: String,
+    /// Template run to light a cell: `{row} {col} {x} {y} {w} {h}` replaced.
+    #[serde(default)]
+    pub command: Option<String>,
+    /// Template run to blank the display (dark frames).
+    #[serde(default)]
+    pub blank_command: Option<String>,
+}
+
+/// Which LCD pixels form each scene cell: cell (row, col) lights the rectangle of `cell` pixels
+/// whose top-left pixel is `origin + (col, row) * pitch`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImpulseGrid {
+    /// LCD size in pixels [width, height].
+    pub lcd: [usize; 2],
+    /// LCD pixel [x, y] of the top-left corner of cell (0, 0).
+    pub origin: [usize; 2],
+    /// Offset [x, y] between neighbouring cells, LCD pixels.
+    pub pitch: [usize; 2],
+    /// Size [width, height] of each lit rectangle, LCD pixels.
+    pub cell: [usize; 2],
+}
+
+impl ImpulseGrid {
+    /// The lit LCD rectangle [x, y, w, h] of cell (row, col).
+    pub fn rect(&self, row: usize, col: usize) -> [usize; 4] {
+        [self.origin[0] + col * self.pitch[0], self.origin[1] + row * self.pitch[1], self.cell[0], self.cell[1]]
+    }
+}
+
+/// How impulse frames become binary visibility (docs/dataset.md, "Thresholding").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThresholdSpec {
+    /// "relative" (a fraction of the cell's unoccluded level) or "otsu".
+    #[serde(default = "relative")]
+    pub method: ThresholdMethod,
+    /// For "relative": visible when the geometry-normalised response exceeds this fraction of the
+    /// unoccluded level.
+    #[serde(default = "half")]
+    pub level: f64,
+    /// Remove isolated wall cells that disagree with all 8 neighbours.
+    #[serde(default = "yes")]
+    pub despeckle: bool,
+}
+
+impl Default for ThresholdSpec {
+    fn default() -> Self {
+        ThresholdSpec { method: ThresholdMethod::Relative, level: 0.5, despeckle: true }
+    }
+}
+
+/// Thresholding methods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ThresholdMethod {
+    /// A fraction of the unoccluded level.
+    Relative,
+    /// Otsu's threshold on the geometry-normalised response.
+    Otsu,
+}
+
+fn relative() -> ThresholdMethod {
+    ThresholdMethod::Relative
+}
+fn half() -> f64 {
+    0.5
+}
+fn yes() -> bool {
+    true
+}
+
+/// What a frame shows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(tag = "role", rename_all = "lowercase")]
+pub enum Role {
+    /// Display blank, hidden scene absent: the sensor's offset and the room's light.
+    Dark,
+    /// One LCD scene cell lit.
+    Impulse {
+        /// Scene cell row (y index, 0 at the smallest y).
+        row: usize,
+        /// Scene cell column (x index, 0 at the smallest x).
+        col: usize,
+    },
+    /// The wall with the hidden scene removed.
+    Background,
+    /// The wall with the hidden scene present.
+    Capture,
+}
+
+/// One frame of the session (unknown keys are ignored here: serde cannot deny them next to a
+/// flattened role).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameEntry {
+    /// The frame's role (flattened: `"role": "impulse", "row": 3, "col": 4`).
+    #[serde(flatten)]
+    pub role: Role,
+    /// File name, relative to the session folder (or the replay folder).
+    pub file: PathBuf,
+    /// Exposure, seconds: captures and backgrounds are divided by it (default 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub exposure_s: Option<f64>,
+}
+
+/// The `session.json` manifest.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Manifest {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// The rig (file or inline).
+    pub rig: RigRef,
+    /// The camera.
+    pub camera: CameraSpec,
+    /// The LCD display (optional for replay).
+    #[serde(default)]
+    pub display: Option<DisplaySpec>,
+    /// Camera pixel [x, y] of the wall's corners, in the order (u_min, v_min), (u_max, v_min),
+    /// (u_max, v_max), (u_min, v_max). Pixel (i, j) covers [i, i+1) x [j, j+1), y down.
+    pub wall_corners: [[f64; 2]; 4],
+    /// The LCD impulse grid.
+    pub impulse_grid: ImpulseGrid,
+    /// Camera-pixel rectangles [x0, y0, x1, y1] to ignore (glare, fixtures).
+    #[serde(default)]
+    pub ignore: Vec<[f64; 4]>,
+    /// Thresholding of impulse frames.
+    #[serde(default)]
+    pub threshold: ThresholdSpec,
+    /// Every frame.
+    pub frames: Vec<FrameEntry>,
+}
+
+/// A loaded, validated session: the manifest, its folder and the rig.
+#[derive(Debug, Clone)]
+pub struct Session {
+    /// The manifest file.
+    pub path: PathBuf,
+    /// Folder that frame names are relative to.
+    pub dir: PathBuf,
+    /// The manifest.
+    pub manifest: Manifest,
+    /// The rig it names.
+    pub rig: Rig,
+    /// A fingerprint of the manifest's bytes (journals refuse another session's frames).
+    pub fingerprint: String,
+}
+
+/// FNV-1a 64-bit hash, as 16 hex digits (fingerprints of manifests and frames).
+pub fn fnv64(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf29ce484222325;
+    for b in bytes {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x100000001b3);
+    }
+    format!("{h:016x}")
+}
+
+impl Session {
+    /// Loads `path` (a session.json, or a folder holding one) and validates it.
+    pub fn load(path: &Path) -> Result<Session> {
+        let path = if path.is_dir() { path.join("session.json") } else { path.to_path_buf() };
+        let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, "reading the session manifest", e))?;
+        let text = String::from_utf8(bytes.clone()).map_err(|_| Error::invalid(&path, "<file>", "not UTF-8 text"))?;
+        let manifest: Manifest = serde_json::from_str(&text).map_err(|e| Error::Json { path: path.clone(), what: "session", message: e.to_string() })?;
+        let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
+        let rig = match &manifest.rig {
+            RigRef::Path(p) => Rig::load(&dir.join(p))?,
+            RigRef::Inline(v) => Rig::from_json(&v.to_string(), &path)?,
+        };
+        let s = Session { fingerprint: fnv64(&bytes), path, dir, manifest, rig };
+        s.validate()?;
+        Ok(s)
+    }
+
+    fn bad(&self, field: impl Into<String>, msg: impl Into<String>) -> Error {
+        Error::invalid(&self.path, field, msg)
+    }
+
+    /// Checks the manifest against itself and the rig.
+    fn validate(&self) -> Result<()> {
+        let m = &self.manifest;
+        if m.format != FORMAT {
+            return Err(self.bad("format", format!("expected \"{FORMAT}\", got {:?}", m.format)));
+        }
+        if m.camera.frames_per_position == 0 {
+            return Err(self.bad("camera.frames_per_position", "must be at least 1"));
+        }
+        if m.wall_corners.iter().flatten().any(|v| !v.is_finite()) {
+            return Err(self.bad("wall_corners", "corners must be finite numbers"));
+        }
+        homography::Homography::from_wall_corners(&self.rig.wall_grid(), &m.wall_corners).map_err(|msg| self.bad("wall_corners", msg))?;
+        let g = &m.impulse_grid;
+        let scene = self.rig.scene_grid();
+        let (far_x, far_y) = (g.origin[0] + (scene.nx - 1) * g.pitch[0] + g.cell[0], g.origin[1] + (scene.ny - 1) * g.pitch[1] + g.cell[1]);
+        if g.cell[0] == 0 || g.cell[1] == 0 || far_x > g.lcd[0] || far_y > g.lcd[1] {
+            return Err(self.bad("impulse_grid", format!(
+                "the {} x {} scene cells need LCD pixels up to ({far_x}, {far_y}) but the LCD is {} x {} (and cells must be non-empty)",
+                scene.nx, scene.ny, g.lcd[0], g.lcd[1]
+            )));
+        }
+        for (i, r) in m.ignore.iter().enumerate() {
+            if r.iter().any(|v| !v.is_finite()) || r[2] < r[0] || r[3] < r[1] {
+                return Err(self.bad(format!("ignore[{i}]"), "expected [x0, y0, x1, y1] with x0 <= x1, y0 <= y1"));
+            }
+        }
+        let t = &m.threshold;
+        if !(t.level > 0.0 && t.level < 1.0) {
+            return Err(self.bad("threshold.level", "must lie strictly between 0 and 1"));
+        }
+        let mut seen = std::collections::HashSet::new();
+        for (i, f) in m.frames.iter().enumerate() {
+            let field = format!("frames[{i}]");
+            if f.file.as_os_str().is_empty() || f.file.is_absolute() || f.file.components().any(|c| !matches!(c, std::path::Component::Normal(_))) {
+                return Err(self.bad(format!("{field}.file"), "must be a relative path inside the session folder (no .., no leading /)"));
+            }
+            if !seen.insert(f.file.clone()) {
+                return Err(self.bad(format!("{field}.file"), format!("{} is listed twice", f.file.display())));
+            }
+            if let Some(e) = f.exposure_s {
+                if !(e.is_finite() && e > 0.0) {
+                    return Err(self.bad(format!("{field}.exposure_s"), "must be a positive number of seconds"));
+                }
+            }
+            match f.role {
+                Role::Impulse { row, col } if row >= scene.ny || col >= scene.nx => {
+                    return Err(self.bad(format!("{field}.row"), format!("cell ({row}, {col}) is outside the rig's {} x {} scene grid", scene.ny, scene.nx)));
+                }
+                _ => {}
+            }
+        }
+        Ok(())
+    }
+
+    /// Indices of the frames with a role accepted by `keep`, in manifest order.
+    pub fn frames_where(&self, keep: impl Fn(&Role) -> bool) -> Vec<usize> {
+        self.manifest.frames.iter().enumerate().filter(|(_, f)| keep(&f.role)).map(|(i, _)| i).collect()
+    }
+
+    /// The impulse frame of every scene cell (m = row * Mx + col), or an error naming a missing one.
+    pub fn impulse_frames(&self) -> Result<Vec<usize>> {
+        let scene = self.rig.scene_grid();
+        let mut by_cell = vec![None; scene.len()];
+        for (i, f) in self.manifest.frames.iter().enumerate() {
+            if let Role::Impulse { row, col } = f.role {
+                let m = row * scene.nx + col;
+                if by_cell[m].is_some() {
+                    return Err(self.bad(format!("frames[{i}]"), format!("scene cell ({row}, {col}) has two impulse frames")));
+                }
+                by_cell[m] = Some(i);
+            }
+        }
+        by_cell.iter().enumerate().map(|(m, f)| f.ok_or_else(|| self.bad("frames", format!("no impulse frame for scene cell (row {}, col {})", m / scene.nx, m % scene.nx)))).collect()
+    }
+
+    /// The homography from wall coordinates to camera pixels.
+    pub fn homography(&self) -> homography::Homography {
+        homography::Homography::from_wall_corners(&self.rig.wall_grid(), &self.manifest.wall_corners).expect("validated on load")
+    }
+}

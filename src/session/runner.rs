@@ -1,0 +1,202 @@
+//! Taking a session's frames: a capture thread drives the display and camera and stores every
+//! frame (atomically, then journaled) while worker threads decode and process the frames already
+//! taken, connected by crossbeam channels so that capture never waits for processing. Frames in
+//! the journal from an earlier, interrupted run are not captured again, only processed.
+//!
+//! Test hook: `PENUMBRA_ABORT_AFTER_FRAMES=N` aborts the process (no clean-up, like a kill) right
+//! after the N-th frame this process captured has been journaled.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
+
+use crossbeam_channel::unbounded;
+
+use crate::error::{Error, Result};
+use crate::session::devices::{shown_for, Camera, Display, ExternalCommandCamera, ExternalCommandDisplay, ReplayCamera, ReplayDisplay};
+use crate::session::journal::{Entry, Journal};
+use crate::session::{fnv64, Session};
+
+/// The environment variable of the abort test hook.
+pub const ABORT_ENV: &str = "PENUMBRA_ABORT_AFTER_FRAMES";
+
+static CAPTURED_HERE: AtomicUsize = AtomicUsize::new(0);
+
+/// A session's working folder: `frames/` (every captured frame) and `journal.jsonl`.
+pub struct Store {
+    /// The folder.
+    pub dir: PathBuf,
+    /// Its journal.
+    pub journal: Journal,
+}
+
+impl Store {
+    /// Opens the working folder `dir` of `command` for `session`: resumes an unfinished run of the
+    /// same manifest, starts a new one in an absent or empty folder, and refuses anything else
+    /// (a finished run, another folder) unless `force`, which starts over.
+    pub fn open(dir: &Path, session: &Session, command: &str, force: bool) -> Result<Store> {
+        let named = dir.components().next_back().is_some_and(|c| matches!(c, std::path::Component::Normal(_)));
+        if !named {
+            return Err(Error::invalid(dir, "--out", "name a new folder (not ., .. or /)"));
+        }
+        let journal = dir.join("journal.jsonl");
+        if dir.exists() {
+            let non_empty = std::fs::read_dir(dir).map(|mut d| d.next().is_some()).unwrap_or(true);
+            if force {
+                std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, "removing the old session folder (--force)", e))?;
+            } else if non_empty && !journal.exists() {
+                return Err(Error::OutputExists { path: dir.into() });
+            }
+        }
+        std::fs::create_dir_all(dir.join("frames")).map_err(|e| Error::io(dir, "creating the session folder", e))?;
+        let journal = Journal::open(&journal, &session.fingerprint, command)?;
+        Ok(Store { dir: dir.into(), journal })
+    }
+
+    /// Where frame `file` is stored.
+    pub fn frame_path(&self, file: &Path) -> PathBuf {
+        self.dir.join("frames").join(file)
+    }
+}
+
+/// The devices for a run: replaying `replay` (a recorded session folder) or live, as the
+/// manifest's `camera` and `display` say.
+pub fn devices(session: &Session, replay: Option<&Path>) -> Result<(Box<dyn Display>, Box<dyn Camera>)> {
+    if let Some(dir) = replay {
+        return Ok((Box::new(ReplayDisplay::default()), Box::new(ReplayCamera { dir: dir.into() })));
+    }
+    let m = &session.manifest;
+    let camera: Box<dyn Camera> = match (m.camera.backend.as_str(), &m.camera.command) {
+        ("command", Some(c)) => Box::new(ExternalCommandCamera { command: c.clone() }),
+        ("command", None) => return Err(Error::invalid(&session.path, "camera.command", "backend \"command\" needs a command template with {path}")),
+        (b, _) => return Err(Error::invalid(&session.path, "camera.backend", format!("\"{b}\" is a recorded session: pass --replay FOLDER to replay it, or set backend \"command\" for a live one"))),
+    };
+    let display: Box<dyn Display> = match &m.display {
+        Some(d) if d.backend == "command" => match &d.command {
+            Some(c) => Box::new(ExternalCommandDisplay { command: c.clone(), blank_command: d.blank_command.clone() }),
+            None => return Err(Error::invalid(&session.path, "display.command", "backend \"command\" needs a command template with {row} {col}")),
+        },
+        Some(d) => return Err(Error::invalid(&session.path, "display.backend", format!("\"{}\" cannot run live; use \"command\"", d.backend))),
+        None => return Err(Error::invalid(&session.path, "display", "a live session needs a display (backend \"command\")")),
+    };
+    Ok((display, camera))
+}
+
+/// Captures one frame into `dest` atomically (temporary name, fsync, rename) and journals it.
+fn take(store: &mut Store, session: &Session, index: usize, display: &mut dyn Display, camera: &mut dyn Camera) -> Result<()> {
+    let entry = &session.manifest.frames[index];
+    let dest = store.frame_path(&entry.file);
+    if let Some(parent) = dest.parent() {
+        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, "creating the frames folder", e))?;
+    }
+    if let Some(what) = shown_for(entry, &session.manifest.impulse_grid) {
+        display.show(what)?;
+    }
+    let name = dest.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    // Keep the extension: external cameras may choose the format by it.
+    let tmp = dest.with_file_name(format!(".capturing-{name}"));
+    let _ = std::fs::remove_file(&tmp);
+    camera.capture(entry, &tmp)?;
+    let bytes = std::fs::read(&tmp).map_err(|e| Error::io(&tmp, "reading the captured frame", e))?;
+    std::fs::File::open(&tmp).and_then(|f| f.sync_all()).map_err(|e| Error::io(&tmp, "syncing the captured frame", e))?;
+    std::fs::rename(&tmp, &dest).map_err(|e| Error::io(&dest, "moving the captured frame into place", e))?;
+    store.journal.append(&Entry::Frame { index, file: entry.file.clone(), bytes: bytes.len() as u64, hash: fnv64(&bytes) })?;
+    let n = CAPTURED_HERE.fetch_add(1, Ordering::SeqCst) + 1;
+    if std::env::var(ABORT_ENV).ok().and_then(|v| v.parse::<usize>().ok()) == Some(n) {
+        let _ = writeln!(std::io::stderr(), "[session] {ABORT_ENV}={n}: aborting after {n} captured frames");
+        std::process::abort();
+    }
+    Ok(())
+}
+
+/// Checks that a journaled frame is still there, unchanged in size.
+fn check_stored(store: &Store, index: usize) -> Result<PathBuf> {
+    let Some(Entry::Frame { file, bytes, .. }) = store.journal.frames.get(&index) else { unreachable!("only journaled frames are checked") };
+    let path = store.frame_path(file);
+    match std::fs::metadata(&path) {
+        Ok(m) if m.len() == *bytes => Ok(path),
+        _ => Err(Error::bad_array(&path, format!("the journal records this frame ({bytes} bytes) but the file is missing or changed; pass --force to start the session over"))),
+    }
+}
+
+/// Takes (or reuses from the journal) the frames `indices` and processes each with `process`
+/// (manifest index, stored file) on worker threads. Returns the results in `indices` order.
+#[allow(clippy::too_many_arguments)]
+pub fn run_frames<T: Send>(
+    session: &Session,
+    store: &mut Store,
+    indices: &[usize],
+    display: &mut dyn Display,
+    camera: &mut dyn Camera,
+    process: &(dyn Fn(usize, &Path) -> Result<T> + Sync),
+    label: &str,
+    progress: &dyn Fn(&str),
+) -> Result<Vec<T>> {
+    let total = indices.len();
+    let stop = AtomicBool::new(false);
+    let t0 = Instant::now();
+    let (work_tx, work_rx) = unbounded::<(usize, PathBuf)>();
+    let (done_tx, done_rx) = unbounded::<(usize, Result<T>)>();
+    let workers = std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(1, 4);
+    let already = indices.iter().filter(|i| store.journal.frames.contains_key(i)).count();
+    if already > 0 {
+        progress(&format!("{label}: {already} of {total} frames are in the journal already; capturing the other {}", total - already));
+    }
+    std::thread::scope(|s| {
+        let stop = &stop;
+        let capture = s.spawn(move || -> Result<()> {
+            for (k, &i) in indices.iter().enumerate() {
+                if stop.load(Ordering::SeqCst) {
+                    break;
+                }
+                if !store.journal.frames.contains_key(&i) {
+                    take(store, session, i, display, camera)?;
+                }
+                if work_tx.send((k, check_stored(store, i)?)).is_err() {
+                    break;
+                }
+            }
+            Ok(())
+        });
+        for _ in 0..workers {
+            let (rx, tx) = (work_rx.clone(), done_tx.clone());
+            s.spawn(move || {
+                for (k, path) in rx.iter() {
+                    if stop.load(Ordering::SeqCst) {
+                        break;
+                    }
+                    if tx.send((k, process(indices[k], &path))).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop((work_rx, done_tx));
+        let mut out: Vec<Option<T>> = (0..total).map(|_| None).collect();
+        let (mut done, step) = (0, total.div_ceil(10).max(1));
+        let mut failure = None;
+        for (k, r) in done_rx.iter() {
+            match r {
+                Ok(v) => out[k] = Some(v),
+                Err(e) => {
+                    stop.store(true, Ordering::SeqCst);
+                    failure.get_or_insert(e);
+                    continue;
+                }
+            }
+            done += 1;
+            if done % step == 0 || done == total {
+                let t = t0.elapsed().as_secs_f64();
+                let eta = t / done as f64 * (total - done) as f64;
+                progress(&format!("{label}: {done}/{total} frames processed, {:.1} s, ETA {eta:.1} s", t));
+            }
+        }
+        let captured = capture.join().map_err(|_| Error::Refused("the capture thread stopped unexpectedly".into()))?;
+        captured?;
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        Ok(out.into_iter().map(|v| v.expect("every frame was processed")).collect())
+    })
+}

@@ -1,0 +1,249 @@
+//! Lab sessions end to end through the binary: a simulated recorded session replayed through
+//! calibration, capture and reconstruction; an interrupted live calibration (external-command
+//! camera and display, stub scripts) resumed without capturing any frame twice; bad sessions.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use penumbra::io::npy;
+use penumbra::rig::Rig;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_penumbra"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("penumbra-session-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run_ok(cmd: &mut Command) -> Output {
+    let o = cmd.output().expect("binary runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+/// Asserts a clean failure: non-zero exit, no panic, one `error:` line (the last) with `needles`.
+fn assert_clean_error(out: &Output, needles: &[&str]) {
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "expected failure, stderr: {err}");
+    assert!(!err.contains("panicked"), "panic: {err}");
+    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(errors.len(), 1, "want one error line: {err}");
+    assert_eq!(err.lines().last(), Some(errors[0]), "the error line comes last: {err}");
+    for n in needles {
+        assert!(errors[0].contains(n), "error line lacks {n:?}: {}", errors[0]);
+    }
+}
+
+const TINY_RIG: &str = r#"{"name":"tiny","units":"inches","distance":45,
+  "wall":{"width":36,"height":24,"cells":[30,20]},"scene":{"width":14,"height":14,"cells":[8,8]},
+  "depth_range":[0,0.5],
+  "occluders":[{"type":"sphere_cloud","count":12,"radius":1.2,"min":[-8,-6,15],"max":[8,6,30],"seed":2}]}"#;
+
+fn simulated(dir: &Path, format: &str, camera: &str) -> (PathBuf, PathBuf) {
+    let rig = dir.join("rig.json");
+    std::fs::write(&rig, TINY_RIG).unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/two-squares.scene.json");
+    let sess = dir.join(format!("sess-{format}"));
+    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", format, "--camera", camera, "--out"]).arg(&sess));
+    (rig, sess)
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn replayed_session_calibrates_and_reconstructs_like_the_analytic_transfer() {
+    let dir = tmp("replay");
+    let (rig, sess) = simulated(&dir, "dng", "256x192");
+    let manifest = json(&sess.join("session.json"));
+    let c = &manifest["wall_corners"];
+    // A real perspective: the wall's opposite sides are not parallel in the photo.
+    let dx = |a: usize, b: usize| c[b][0].as_f64().unwrap() - c[a][0].as_f64().unwrap();
+    assert!((dx(0, 1) - dx(3, 2)).abs() > 5.0, "corners {c}");
+    assert!(sess.join("impulse/r007-c007.dng").exists() && sess.join("capture-4.dng").exists());
+
+    let out = dir.join("rec");
+    let t = std::time::Instant::now();
+    run_ok(bin().args(["reconstruct", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--ground-truth").arg(sess.join("lightfield.npy")).args(["--components", "600", "--out"]).arg(&out));
+    eprintln!("reconstruct --session (calibrate + capture + solve): {:.2} s", t.elapsed().as_secs_f64());
+
+    // Calibrated visibility against the analytic one, over every (scene cell, wall cell) pair.
+    let model = penumbra::transport::compute(&Rig::load(&rig).unwrap()).unwrap();
+    let vis = npy::read(&out.join("calibration/visibility.npy")).unwrap();
+    assert_eq!(vis.shape, vec![20, 30, 8, 8]);
+    let same = model.weights.iter().zip(&vis.data).filter(|(w, v)| (**w > 0.0) == (**v > 0.5)).count();
+    let agreement = same as f64 / vis.data.len() as f64;
+    eprintln!("visibility agreement {:.3}%", 100.0 * agreement);
+    assert!(agreement >= 0.98, "agreement {agreement}");
+    let transfer = npy::read(&out.join("calibration/transfer.npy")).unwrap();
+    assert!(transfer.data.iter().zip(&vis.data).all(|(w, v)| (*w > 0.0) == (*v > 0.5)));
+    assert!(out.join("calibration/masks.png").exists());
+
+    // The processed capture is close to the ideal observation (same units).
+    let obs = npy::read(&out.join("capture/observation.npy")).unwrap();
+    let ideal = npy::read(&sess.join("observation-ideal.npy")).unwrap();
+    assert_eq!(obs.shape, vec![20, 30, 3]);
+    let peak = ideal.data.iter().fold(0.0f64, |a, &b| a.max(b));
+    let obs_psnr = penumbra::sim::psnr_db(&obs.data, &ideal.data, peak);
+    eprintln!("capture vs ideal observation: {obs_psnr:.1} dB");
+    assert!(obs_psnr > 30.0, "{obs_psnr} dB");
+
+    // The same observation through the analytic transfer.
+    let analytic = dir.join("analytic");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(out.join("capture/observation.npy")).arg("--ground-truth").arg(sess.join("lightfield.npy")).args(["--components", "600", "--out"]).arg(&analytic));
+    let p_session = json(&out.join("reconstruction/report.json"))["psnr_db"].as_f64().unwrap();
+    let p_analytic = json(&analytic.join("report.json"))["psnr_db"].as_f64().unwrap();
+    eprintln!("view PSNR: session {p_session:.2} dB, analytic transfer {p_analytic:.2} dB");
+    assert!((p_session - p_analytic).abs() <= 1.0, "session {p_session} dB vs analytic {p_analytic} dB");
+    assert!(p_analytic > 15.0, "{p_analytic}");
+
+    // A finished session folder is reused by reconstruct --session, refused by calibrate.
+    let again = bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(out.join("calibration")).output().unwrap();
+    assert_clean_error(&again, &["calibration", "--force"]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn journal_frames(dir: &Path) -> Vec<usize> {
+    std::fs::read_to_string(dir.join("journal.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v["event"] == "frame")
+        .map(|v| v["index"].as_u64().unwrap() as usize)
+        .collect()
+}
+
+#[test]
+fn interrupted_live_calibration_resumes_and_captures_nothing_twice() {
+    let dir = tmp("resume");
+    let (_, sess) = simulated(&dir, "png", "160x120");
+    // A "live" session: the same manifest with a stub camera (copies the recorded frame, logs it)
+    // and a stub display (logs the cell).
+    let live = dir.join("live");
+    std::fs::create_dir_all(&live).unwrap();
+    let stub = live.join("camera.sh");
+    std::fs::write(&stub, format!("#!/bin/sh\necho \"$1\" >> {log}\ncp {src}/\"$1\" \"$2\"\n", log = live.join("camera.log").display(), src = sess.display())).unwrap();
+    let mut m = json(&sess.join("session.json"));
+    m["camera"]["backend"] = "command".into();
+    m["camera"]["command"] = format!("sh {} {{file}} {{path}}", stub.display()).into();
+    m["display"] = serde_json::json!({"backend": "command", "command": format!("echo {{row}} {{col}} {{x}} >> {}", live.join("display.log").display())});
+    std::fs::write(live.join("session.json"), serde_json::to_string_pretty(&m).unwrap()).unwrap();
+    let frames = m["frames"].as_array().unwrap().iter().filter(|f| f["role"] == "dark" || f["role"] == "impulse").count();
+    assert_eq!(frames, 66);
+
+    let cal = dir.join("cal-live");
+    let calibrate = |abort: Option<usize>| {
+        let mut c = bin();
+        c.args(["calibrate", "--session"]).arg(&live).arg("--out").arg(&cal);
+        if let Some(n) = abort {
+            c.env("PENUMBRA_ABORT_AFTER_FRAMES", n.to_string());
+        }
+        c.output().unwrap()
+    };
+    let first = calibrate(Some(20));
+    assert!(!first.status.success(), "the abort hook did not fire");
+    assert_eq!(journal_frames(&cal).len(), 20);
+    assert!(!cal.join("transfer.npy").exists());
+    let second = calibrate(Some(25));
+    assert!(!second.status.success());
+    assert_eq!(journal_frames(&cal).len(), 45);
+    ok(calibrate(None));
+    let journaled = journal_frames(&cal);
+    let mut counts: HashMap<usize, usize> = HashMap::new();
+    journaled.iter().for_each(|i| *counts.entry(*i).or_default() += 1);
+    assert_eq!(journaled.len(), frames);
+    assert!(counts.values().all(|&c| c == 1), "a frame was journaled twice");
+    let log = std::fs::read_to_string(live.join("camera.log")).unwrap();
+    let mut shot: Vec<&str> = log.lines().collect();
+    assert_eq!(shot.len(), frames, "camera ran {} times for {frames} frames", shot.len());
+    shot.sort();
+    shot.dedup();
+    assert_eq!(shot.len(), frames, "a frame was captured twice");
+    assert_eq!(std::fs::read_to_string(live.join("display.log")).unwrap().lines().count(), 64);
+
+    // Identical products to an uninterrupted replay.
+    let replay = dir.join("cal-replay");
+    run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&replay));
+    for f in ["transfer.npy", "visibility.npy", "wall-mask.npy", "masks.png"] {
+        assert!(std::fs::read(cal.join(f)).unwrap() == std::fs::read(replay.join(f)).unwrap(), "{f} differs");
+    }
+    // The capture stage through the same stub camera.
+    let cap = dir.join("cap");
+    run_ok(bin().args(["capture", "--session"]).arg(&live).arg("--out").arg(&cap));
+    assert_eq!(npy::read(&cap.join("observation.npy")).unwrap().shape, vec![20, 30, 3]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Asserts that a finished run succeeded, showing standard error otherwise.
+fn ok(o: Output) -> Output {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+const SMALL_RIG: &str = r#"{"units":"inches","distance":45,"wall":{"width":36,"height":24,"cells":[6,4]},
+  "scene":{"width":14,"height":14,"cells":[2,2]},"depth_range":[0,0.5],
+  "occluders":[{"type":"sphere","center":[0,0,20],"radius":3}]}"#;
+
+/// A hand-written session of .npy frames (40 x 30 pixels) for a 2 x 2 scene; `edit` changes the
+/// manifest before it is written.
+fn hand_session(dir: &Path, impulse_size: [usize; 2], edit: impl FnOnce(&mut serde_json::Value)) -> PathBuf {
+    let mut frames = vec![serde_json::json!({"role": "dark", "file": "dark.npy"})];
+    npy::write_f64(&dir.join("dark.npy"), &[30, 40], &vec![0.0; 1200]).unwrap();
+    for (row, col) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+        let f = format!("imp-{row}-{col}.npy");
+        let [w, h] = if (row, col) == (1, 1) { impulse_size } else { [40, 30] };
+        npy::write_f64(&dir.join(&f), &[h, w], &vec![1.0; w * h]).unwrap();
+        frames.push(serde_json::json!({"role": "impulse", "row": row, "col": col, "file": f}));
+    }
+    let mut m = serde_json::json!({
+        "format": "penumbra-session/1", "rig": serde_json::from_str::<serde_json::Value>(SMALL_RIG).unwrap(),
+        "camera": {"backend": "recorded"}, "wall_corners": [[4, 27], [36, 28], [37, 2], [3, 3]],
+        "impulse_grid": {"lcd": [20, 20], "origin": [0, 0], "pitch": [10, 10], "cell": [10, 10]},
+        "frames": frames
+    });
+    edit(&mut m);
+    let p = dir.join("session.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&m).unwrap()).unwrap();
+    p
+}
+
+#[test]
+fn bad_sessions_fail_with_one_line_naming_the_file() {
+    let dir = tmp("bad");
+    let calibrate = |session: &Path, out: &str| bin().args(["calibrate", "--session"]).arg(session).arg("--replay").arg(session.parent().unwrap()).arg("--out").arg(dir.join(out)).output().unwrap();
+    // A good hand-written session calibrates.
+    let good = dir.join("good");
+    std::fs::create_dir_all(&good).unwrap();
+    ok(calibrate(&hand_session(&good, [40, 30], |_| {}), "ok"));
+    // Wrong frame size.
+    let wrong = dir.join("wrong");
+    std::fs::create_dir_all(&wrong).unwrap();
+    assert_clean_error(&calibrate(&hand_session(&wrong, [20, 10], |_| {}), "w"), &["imp-1-1.npy", "20 x 10"]);
+    // A frame the manifest names is missing.
+    let missing = dir.join("missing");
+    std::fs::create_dir_all(&missing).unwrap();
+    let s = hand_session(&missing, [40, 30], |_| {});
+    std::fs::remove_file(missing.join("imp-0-1.npy")).unwrap();
+    assert_clean_error(&calibrate(&s, "m"), &["imp-0-1.npy"]);
+    // Malformed manifests.
+    let broken = dir.join("broken");
+    std::fs::create_dir_all(&broken).unwrap();
+    std::fs::write(broken.join("session.json"), "{\"format\": \"penumbra-session/1\", \"rig\": ").unwrap();
+    assert_clean_error(&calibrate(&broken.join("session.json"), "b"), &["session.json", "session"]);
+    let crossed = hand_session(&broken, [40, 30], |m| m["wall_corners"] = serde_json::json!([[4, 27], [37, 2], [36, 28], [3, 3]]));
+    assert_clean_error(&calibrate(&crossed, "c"), &["session.json", "wall_corners"]);
+    let outside = hand_session(&broken, [40, 30], |m| m["frames"][4]["row"] = 5.into());
+    assert_clean_error(&calibrate(&outside, "r"), &["session.json", "frames[4].row"]);
+    let no_format = hand_session(&broken, [40, 30], |m| m["format"] = "v0".into());
+    assert_clean_error(&calibrate(&no_format, "f"), &["session.json", "format"]);
+    // A live run of a recorded session says how to replay it.
+    let live = bin().args(["calibrate", "--session"]).arg(good.join("session.json")).arg("--out").arg(dir.join("l")).output().unwrap();
+    assert_clean_error(&live, &["camera.backend", "--replay"]);
+    std::fs::remove_dir_all(&dir).ok();
+}
