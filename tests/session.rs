@@ -93,6 +93,8 @@ fn replayed_session_calibrates_and_reconstructs_like_the_analytic_transfer() {
     let obs_psnr = penumbra::sim::psnr_db(&obs.data, &ideal.data, peak);
     eprintln!("capture vs ideal observation: {obs_psnr:.1} dB");
     assert!(obs_psnr > 30.0, "{obs_psnr} dB");
+    // The glint saturates the sensor (it lies in the ignore region, which the mask also covers).
+    assert!(json(&out.join("capture/capture.json"))["saturated_pixels"].as_u64().unwrap() > 0);
 
     // The same observation through the analytic transfer.
     let analytic = dir.join("analytic");

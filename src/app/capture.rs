@@ -163,3 +163,26 @@ pub fn run(args: &CaptureArgs) -> Result<PathBuf> {
     p(&format!("wrote {} in {:.2} s", args.out.display(), c.seconds));
     Ok(args.out.clone())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn invalid_cells_take_their_neighbours_mean_growing_inwards() {
+        let wall = Grid { nx: 4, ny: 3, dx: 1.0, dy: 1.0, x0: 0.5, y0: 0.5 };
+        let mut v: Vec<[f64; 3]> = (0..12).map(|n| [n as f64; 3]).collect();
+        let mut valid = vec![true; 12];
+        for n in [0, 1, 4, 5] {
+            valid[n] = false;
+            v[n] = [f64::NAN; 3];
+        }
+        fill_invalid(&wall, &mut v, &valid);
+        // Cell 5 (col 1, row 1) sees valid 2, 6, 8, 9, 10 first.
+        assert_eq!(v[5][0], (2.0 + 6.0 + 8.0 + 9.0 + 10.0) / 5.0);
+        assert!(v.iter().all(|p| p[0].is_finite()));
+        let mut none = vec![[1.0; 3]; 12];
+        fill_invalid(&wall, &mut none, &[false; 12]);
+        assert_eq!(none[0], [1.0; 3]);
+    }
+}

@@ -156,6 +156,12 @@ mod tests {
         assert_eq!((f.width, f.height, f.scale), (3, 2, 1.0));
         assert!((f.rgb[1][0] - 1000.0 / 65535.0).abs() < 1e-12 && (f.rgb[3][1] - 1.0 / 65535.0).abs() < 1e-12);
         assert_eq!(f.saturated, vec![false, false, true, false, false, true]);
+        // 8-bit files are sRGB: 188/255 is about 0.5 linear; 255 saturates.
+        let p8 = dir.join("g.png");
+        image::RgbImage::from_fn(2, 1, |x, _| image::Rgb([if x == 0 { 188 } else { 255 }; 3])).save(&p8).unwrap();
+        let g8 = load(&p8).unwrap();
+        assert!((g8.rgb[0][0] - 0.5).abs() < 0.01, "{}", g8.rgb[0][0]);
+        assert_eq!(g8.saturated, vec![false, true]);
         let q = dir.join("f.npy");
         npy::write_f64(&q, &[2, 3], &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
         let g = load(&q).unwrap();

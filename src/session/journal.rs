@@ -68,7 +68,7 @@ impl Journal {
                     Entry::Start { fingerprint: f, command: c } => {
                         if f != fingerprint || c != command {
                             return Err(Error::invalid(path, "start", format!(
-                                "this folder holds a `{c}` session of another manifest; choose another --out, or pass --force to start over"
+                                "this folder holds the `{c}` journal of manifest {f}, not this `{command}` of manifest {fingerprint}; choose another --out, or pass --force to start over"
                             )));
                         }
                         started = true;
