@@ -242,6 +242,8 @@ fn bad_sessions_fail_with_one_line_naming_the_file() {
     assert_clean_error(&calibrate(&crossed, "c"), &["session.json", "wall_corners"]);
     let outside = hand_session(&broken, [40, 30], |m| m["frames"][4]["row"] = 5.into());
     assert_clean_error(&calibrate(&outside, "r"), &["session.json", "frames[4].row"]);
+    let off_frame = hand_session(&broken, [40, 30], |m| m["wall_corners"] = serde_json::json!([[400, 270], [436, 280], [437, 200], [403, 203]]));
+    assert_clean_error(&calibrate(&off_frame, "o"), &["session.json", "wall_corners", "inside the frame"]);
     let no_format = hand_session(&broken, [40, 30], |m| m["format"] = "v0".into());
     assert_clean_error(&calibrate(&no_format, "f"), &["session.json", "format"]);
     // A live run of a recorded session says how to replay it.

@@ -146,6 +146,10 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     let levels: Vec<f64> = rows.iter().map(|(r, _)| r.level).collect();
     let dark_cell = dark_cells(&levels, 0.25);
     let wall_valid: Vec<bool> = (0..wall.len()).map(|n| rows.iter().all(|(_, ok)| ok[n])).collect();
+    check_coverage(session, &wall_valid)?;
+    if dark_cell.iter().all(|d| *d) || !levels.iter().any(|l| *l > 0.0) {
+        return Err(Error::invalid(&session.path, "frames", "the impulse frames show no light above the dark frame; check the display, the exposure and the dark frames"));
+    }
     let mut visibility = vec![0.0; wall.len() * m];
     for (cell, (row, _)) in rows.iter().enumerate() {
         for n in 0..wall.len() {
@@ -173,6 +177,14 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     write_products(out, &transport, &visibility, &wall_valid, &report)?;
     store.journal.append(&Entry::Complete)?;
     Ok(Calibration { transport, wall_valid, seconds })
+}
+
+/// Refuses a wall that no frame pixel covers (corners outside the frame, everything ignored).
+pub fn check_coverage(session: &Session, wall_valid: &[bool]) -> Result<()> {
+    if wall_valid.iter().any(|v| *v) {
+        return Ok(());
+    }
+    Err(Error::invalid(&session.path, "wall_corners", "no wall cell has valid pixels: check that the corners lie inside the frame (pixels of the frame file) and that `ignore` and saturation leave some of the wall"))
 }
 
 fn write_products(out: &Path, t: &Transport, visibility: &[f64], valid: &[bool], report: &CalibrationReport) -> Result<()> {

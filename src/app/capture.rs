@@ -121,6 +121,7 @@ pub fn capture(session: &Session, out: &Path, replay: Option<&Path>, force: bool
     let resampler = Resampler::new(&session.homography(), mean.width, mean.height, mean.scale, &wall, &session.manifest.ignore);
     let valid: Vec<bool> = mean.saturated.iter().map(|s| !s).collect();
     let (mut rgb, ok) = resampler.rectify(&mean.rgb, &valid);
+    super::calibrate::check_coverage(session, &ok)?;
     let invalid = ok.iter().filter(|v| !**v).count();
     if invalid > 0 {
         eprintln!("warning: {invalid} wall cells have no valid data (saturated or ignored); observation.npy fills them from their neighbours, reconstruct --session drops them");
