@@ -4,8 +4,11 @@
 //! ignore region) and sensor noise; frames are 16-bit CFA DNG (RGGB, black 512, white 16383) or
 //! 16-bit RGB PNG. Frames: 2 dark, one impulse per scene cell (the transport column of that cell,
 //! i.e. the wall lit by that LCD cell alone), 5 backgrounds and 5 captures of the scene
-//! (exposure 5 s). `lightfield.npy` is the ground truth in the units of the processed capture
-//! (normalised sensor units per second), so reconstructions can be scored against it.
+//! (exposure 5 s). The photographed wall is rendered `--wall-supersample` times finer per axis
+//! than the rig's wall grid (default 3), so the photos hold shadow edges inside wall cells as a
+//! real wall does. `lightfield.npy` is the ground truth on the rig's grids in the units of the
+//! processed capture (normalised sensor units per second), and `observation-ideal.npy` the rig
+//! model's noise-free observation in the same units, so reconstructions can be scored.
 
 use std::path::{Path, PathBuf};
 
@@ -49,6 +52,9 @@ pub struct SimulateSessionArgs {
     pub camera: [usize; 2],
     /// Noise seed.
     pub seed: u64,
+    /// The photographed wall is rendered on a grid this many times finer per axis than the rig's
+    /// (the real wall is continuous; 1 = exactly the rig's wall cells).
+    pub wall_supersample: usize,
     /// Replace an existing output folder.
     pub force: bool,
 }
@@ -134,16 +140,33 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     crate::pipeline::check_memory(&rig, 0)?;
     let out = OutputDir::create(&args.out, args.force)?;
     let (wall, grid) = (rig.wall_grid(), rig.scene_grid());
-    p(&format!("transport: {} scene cells x {} wall cells", grid.len(), wall.len()));
-    let t = transport::compute(&rig)?;
-    let truth = sim::render(&scene, &wall, &grid, super::simulate::TRUTH_SUPERSAMPLE);
-    let clean: Vec<Vec<f64>> = truth.channels.iter().map(|ch| t.apply(ch)).collect();
+    let s = args.wall_supersample;
+    if !(1..=8).contains(&s) {
+        return Err(Error::invalid("<command line>", "--wall-supersample", "expected 1 to 8"));
+    }
+    let mut fine_rig = rig.clone();
+    fine_rig.wall.cells = [rig.wall.cells[0] * s, rig.wall.cells[1] * s];
+    crate::pipeline::check_memory(&fine_rig, 0)?;
+    let fine_wall = fine_rig.wall_grid();
+    p(&format!("transport: {} scene cells x {} wall cells ({s} x {s} finer than the rig's for the photographs)", grid.len(), fine_wall.len()));
+    // The photographed wall (fine) and the model's (the rig's grid: ground truth, ideal observation).
+    let t = transport::compute(&fine_rig)?;
+    let truth_fine = sim::render(&scene, &fine_wall, &grid, super::simulate::TRUTH_SUPERSAMPLE);
+    let clean: Vec<Vec<f64>> = truth_fine.channels.iter().map(|ch| t.apply(ch)).collect();
+    let (truth, model_clean) = if s == 1 {
+        (truth_fine, clean.clone())
+    } else {
+        let truth = sim::render(&scene, &wall, &grid, super::simulate::TRUTH_SUPERSAMPLE);
+        let tc = transport::compute(&rig)?;
+        let y = truth.channels.iter().map(|ch| tc.apply(ch)).collect();
+        (truth, y)
+    };
 
     let corners = CORNER_FRACTIONS.map(|[fx, fy]| [fx * width as f64, fy * height as f64]);
-    let h = Homography::from_wall_corners(&wall, &corners).map_err(|m| Error::invalid("<simulator>", "wall_corners", m))?;
+    let h = Homography::from_wall_corners(&fine_wall, &corners).map_err(|m| Error::invalid("<simulator>", "wall_corners", m))?;
     let glint = [corners[3][0] + 0.02 * width as f64, corners[3][1] - 0.01 * height as f64, 0.025 * width as f64];
     let ignore = vec![[glint[0] - 1.5 * glint[2], glint[1] - 1.5 * glint[2], glint[0] + 1.5 * glint[2], glint[1] + 1.5 * glint[2]]];
-    let cam = SimCamera { width, height, render: Resampler::new(&h, width, height, 1.0, &wall, &[]), glint };
+    let cam = SimCamera { width, height, render: Resampler::new(&h, width, height, 1.0, &fine_wall, &[]), glint };
 
     // Exposure scales: impulses peak at half the sensor range, captures at 60% of it.
     let w_max = t.weights.iter().fold(0.0f64, |a, &b| a.max(b));
@@ -159,7 +182,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
         frames.push(FrameEntry { role, file: file.into(), exposure_s });
         frames.len() as u64
     };
-    let dark = vec![[0.0; 3]; wall.len()];
+    let dark = vec![[0.0; 3]; fine_wall.len()];
     std::fs::create_dir_all(out.file("impulse")).map_err(|e| Error::io(out.file("impulse"), "creating", e))?;
     let ext = match args.format {
         FrameFormat::Dng => "dng",
@@ -176,13 +199,13 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     for row in 0..grid.ny {
         for col in 0..grid.nx {
             let cell = row * grid.nx + col;
-            let img: Vec<[f64; 3]> = (0..wall.len()).map(|n| [k_impulse * t.weights[n * m + cell]; 3]).collect();
+            let img: Vec<[f64; 3]> = (0..fine_wall.len()).map(|n| [k_impulse * t.weights[n * m + cell]; 3]).collect();
             let f = format!("impulse/r{row:03}-c{col:03}.{ext}");
             let k = entry(Role::Impulse { row, col }, f.clone(), None);
             cam.frame(&img, 1.0, seed(k), args.format, &out.file(&f))?;
         }
     }
-    let scene_img: Vec<[f64; 3]> = (0..wall.len()).map(|n| std::array::from_fn(|c| k_capture * clean[c][n])).collect();
+    let scene_img: Vec<[f64; 3]> = (0..fine_wall.len()).map(|n| std::array::from_fn(|c| k_capture * clean[c][n])).collect();
     for (role, name, img) in [(Role::Background, "background", &dark), (Role::Capture, "capture", &scene_img)] {
         for i in 0..CAPTURES {
             let f = format!("{name}-{i}.{ext}");
@@ -206,7 +229,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     write_atomic(&out.file("session.json"), serde_json::to_string_pretty(&manifest).expect("manifests serialise").as_bytes())?;
     let scaled = LightField { wall, scene: grid, channels: truth.channels.iter().map(|c| c.iter().map(|v| v * k_capture).collect()).collect() };
     write_lightfield_products(&out, "", &scaled, white_of(&scaled))?;
-    let ideal: Vec<Vec<f64>> = clean.iter().map(|c| c.iter().map(|v| v * k_capture).collect()).collect();
+    let ideal: Vec<Vec<f64>> = model_clean.iter().map(|c| c.iter().map(|v| v * k_capture).collect()).collect();
     npy::write_f64(&out.file("observation-ideal.npy"), &[wall.ny, wall.nx, 3], &super::simulate::interleave(&ideal))?;
     let dir = out.commit()?;
     p(&format!("wrote {} ({} frames)", dir.display(), manifest.frames.len()));

@@ -114,6 +114,9 @@ enum Command {
         /// Noise seed.
         #[arg(long, default_value = "1")]
         seed: u64,
+        /// Render the photographed wall this many times finer per axis than the rig's grid.
+        #[arg(long = "wall-supersample", default_value = "3")]
+        wall_supersample: usize,
         /// Replace the output folder if it exists.
         #[arg(long)]
         force: bool,
@@ -201,9 +204,9 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let args = app::reconstruct::ReconstructArgs { rig, observation, out, components, depth_range, noise, gamma, ground_truth, force };
             Ok(app::reconstruct::run(&args)?)
         }
-        Command::SimulateSession { rig, scene, out, raw, camera, seed, force } => {
+        Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, force } => {
             let format = if raw == "png" { app::simulate_session::FrameFormat::Png } else { app::simulate_session::FrameFormat::Dng };
-            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, force };
+            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, force };
             Ok(app::simulate_session::run(&args)?)
         }
         Command::Calibrate { session, out, replay, force } => Ok(app::calibrate::run(&app::calibrate::CalibrateArgs { session, out, replay, force })?),
