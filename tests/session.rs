@@ -105,6 +105,21 @@ fn replayed_session_calibrates_and_reconstructs_like_the_analytic_transfer() {
     assert!((p_session - p_analytic).abs() <= 1.0, "session {p_session} dB vs analytic {p_analytic} dB");
     assert!(p_analytic > 15.0, "{p_analytic}");
 
+    // Fractional visibility (no threshold) from the same frames: values between 0 and 1 at shadow
+    // edges, and a better model of the wall cells' area averages than the binary rows.
+    let frac = dir.join("fraction");
+    std::fs::create_dir_all(&frac).unwrap();
+    let mut m = manifest.clone();
+    m["threshold"]["method"] = "fraction".into();
+    std::fs::write(frac.join("session.json"), serde_json::to_string(&m).unwrap()).unwrap();
+    let frac_out = dir.join("rec-fraction");
+    run_ok(bin().args(["reconstruct", "--session"]).arg(&frac).arg("--replay").arg(&sess).arg("--ground-truth").arg(sess.join("lightfield.npy")).args(["--components", "600", "--out"]).arg(&frac_out));
+    let fv = npy::read(&frac_out.join("calibration/visibility.npy")).unwrap();
+    assert!(fv.data.iter().filter(|v| **v > 0.05 && **v < 0.95).count() > fv.data.len() / 100);
+    let p_fraction = json(&frac_out.join("reconstruction/report.json"))["psnr_db"].as_f64().unwrap();
+    eprintln!("view PSNR with fractional visibility {p_fraction:.2} dB");
+    assert!(p_fraction > p_session, "fraction {p_fraction} dB vs binary {p_session} dB");
+
     // A finished session folder is reused by reconstruct --session, refused by calibrate.
     let again = bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(out.join("calibration")).output().unwrap();
     assert_clean_error(&again, &["calibration", "--force"]);

@@ -153,8 +153,8 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     let mut visibility = vec![0.0; wall.len() * m];
     for (cell, (row, _)) in rows.iter().enumerate() {
         for n in 0..wall.len() {
-            if row.visible[n] && wall_valid[n] && !dark_cell[cell] {
-                visibility[n * m + cell] = 1.0;
+            if wall_valid[n] && !dark_cell[cell] {
+                visibility[n * m + cell] = if row.fraction.is_empty() { row.visible[n] as u8 as f64 } else { row.fraction[n] };
             }
         }
     }

@@ -91,7 +91,7 @@ impl ImpulseGrid {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ThresholdSpec {
-    /// "relative" (a fraction of the cell's unoccluded level) or "otsu".
+    /// "relative" (a fraction of the cell's unoccluded level), "otsu", or "fraction" (no threshold).
     #[serde(default = "relative")]
     pub method: ThresholdMethod,
     /// For "relative": visible when the geometry-normalised response exceeds this fraction of the
@@ -117,6 +117,9 @@ pub enum ThresholdMethod {
     Relative,
     /// Otsu's threshold on the geometry-normalised response.
     Otsu,
+    /// No threshold: the geometry-normalised response as a fraction of the unoccluded level,
+    /// clamped to [0, 1] (fractional visibility of each wall cell's area).
+    Fraction,
 }
 
 fn relative() -> ThresholdMethod {

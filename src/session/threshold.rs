@@ -5,7 +5,8 @@
 //! brightness times the visibility. Otsu's method splits the ratios into an occluded and a lit
 //! class; the median of the lit class is the cell's unoccluded level L. Method "relative" marks
 //! wall cells visible where the ratio exceeds `level` x L (default 0.5); method "otsu" uses Otsu's
-//! split itself. Clean-up ("despeckle"): a wall cell whose valid 8-neighbours (at least 3) all
+//! split itself. Method "fraction" keeps ratio / L clamped to [0, 1] (the visible fraction of the
+//! wall cell's area, not a binary decision; `visible` is then fraction > 1/2). Clean-up ("despeckle"): a wall cell whose valid 8-neighbours (at least 3) all
 //! disagree with it is flipped. Cells whose level is far below the other cells' (the LCD cell is
 //! hidden from the whole wall) are decided by the caller, see [`dark_cells`].
 
@@ -17,6 +18,9 @@ use crate::session::{ThresholdMethod, ThresholdSpec};
 pub struct CellVisibility {
     /// Visible (true) per wall cell; invalid wall cells are false.
     pub visible: Vec<bool>,
+    /// Method "fraction": the visible fraction ratio / L clamped to [0, 1] per wall cell (empty
+    /// for the binary methods).
+    pub fraction: Vec<f64>,
     /// The unoccluded level L (response / geometry).
     pub level: f64,
     /// The threshold used on response / geometry.
@@ -73,12 +77,18 @@ pub fn visibility_row(wall: &Grid, response: &[f64], valid: &[bool], geometry: &
     let threshold = match spec.method {
         ThresholdMethod::Relative => spec.level * level,
         ThresholdMethod::Otsu => split,
+        ThresholdMethod::Fraction => 0.5 * level,
+    };
+    let fraction = if spec.method == ThresholdMethod::Fraction {
+        (0..ratio.len()).map(|n| if valid[n] && level > 0.0 { (ratio[n] / level).clamp(0.0, 1.0) } else { 0.0 }).collect()
+    } else {
+        Vec::new()
     };
     let mut visible: Vec<bool> = (0..ratio.len()).map(|n| valid[n] && ratio[n] > threshold).collect();
     if spec.despeckle {
         visible = despeckle(wall, &visible, valid);
     }
-    CellVisibility { visible, level, threshold }
+    CellVisibility { visible, fraction, level, threshold }
 }
 
 /// Flips wall cells whose valid 8-neighbours (at least 3 of them) all disagree with them.
