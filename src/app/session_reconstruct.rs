@@ -66,10 +66,10 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
             observation.iter_mut().for_each(|c| c[n] = 0.0);
         }
     }
-    if let Some(t) = &truth {
-        if t.channels.len() != observation.len() {
-            return Err(Error::bad_array(args.ground_truth.as_ref().expect("given"), format!("ground truth has {} channels, the capture has {}", t.channels.len(), observation.len())));
-        }
+    if let (Some(t), Some(g)) = (&truth, &args.ground_truth)
+        && t.channels.len() != observation.len()
+    {
+        return Err(Error::bad_array(g, format!("ground truth has {} channels, the capture has {}", t.channels.len(), observation.len())));
     }
     if dropped > 0 {
         p(&format!("dropping {dropped} wall cells without valid data"));

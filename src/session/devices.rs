@@ -52,7 +52,8 @@ impl Display for ReplayDisplay {
     }
 }
 
-/// A camera for replays: "captures" a frame by copying the recorded file of the same name.
+/// A camera for replays: "captures" a frame by hard-linking (or, across file systems, copying)
+/// the recorded file of the same name.
 #[derive(Debug, Clone)]
 pub struct ReplayCamera {
     /// The recorded session's folder.
@@ -62,7 +63,12 @@ pub struct ReplayCamera {
 impl Camera for ReplayCamera {
     fn capture(&mut self, entry: &FrameEntry, dest: &Path) -> Result<()> {
         let src = self.dir.join(&entry.file);
-        std::fs::copy(&src, dest).map_err(|e| Error::io(&src, "reading the recorded frame", e))?;
+        if !src.is_file() {
+            return Err(Error::io(&src, "reading the recorded frame", std::io::Error::new(std::io::ErrorKind::NotFound, "no such file")));
+        }
+        if std::fs::hard_link(&src, dest).is_err() {
+            std::fs::copy(&src, dest).map_err(|e| Error::io(&src, "reading the recorded frame", e))?;
+        }
         Ok(())
     }
 }

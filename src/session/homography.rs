@@ -35,12 +35,13 @@ fn solve_dense<const N: usize>(mut a: [[f64; N]; N], mut b: [f64; N]) -> Option<
         }
         a.swap(col, piv);
         b.swap(col, piv);
+        let (pivot_row, pivot_b) = (a[col], b[col]);
         for r in col + 1..N {
-            let f = a[r][col] / a[col][col];
-            for c in col..N {
-                a[r][c] -= f * a[col][c];
+            let f = a[r][col] / pivot_row[col];
+            for (x, p) in a[r][col..].iter_mut().zip(&pivot_row[col..]) {
+                *x -= f * p;
             }
-            b[r] -= f * b[col];
+            b[r] -= f * pivot_b;
         }
     }
     let mut x = [0.0; N];

@@ -60,7 +60,7 @@ impl Journal {
             let complete_len = text.rfind('\n').map_or(0, |i| i + 1);
             if complete_len < text.len() {
                 // Killed mid-line: keep the complete lines only.
-                crate::io::output::write_atomic(path, text[..complete_len].as_bytes())?;
+                crate::io::output::write_atomic(path, &text.as_bytes()[..complete_len])?;
             }
             for (k, line) in text[..complete_len].lines().enumerate() {
                 let entry: Entry = serde_json::from_str(line).map_err(|e| Error::invalid(path, format!("line {}", k + 1), format!("not a journal entry ({e}); the folder was edited by hand: use --force to start over")))?;

@@ -279,10 +279,8 @@ impl Session {
             if !seen.insert(f.file.clone()) {
                 return Err(self.bad(format!("{field}.file"), format!("{} is listed twice", f.file.display())));
             }
-            if let Some(e) = f.exposure_s {
-                if !(e.is_finite() && e > 0.0) {
-                    return Err(self.bad(format!("{field}.exposure_s"), "must be a positive number of seconds"));
-                }
+            if let Some(e) = f.exposure_s.filter(|e| !(e.is_finite() && *e > 0.0)) {
+                return Err(self.bad(format!("{field}.exposure_s"), format!("must be a positive number of seconds, got {e}")));
             }
             match f.role {
                 Role::Impulse { row, col } if row >= scene.ny || col >= scene.nx => {

@@ -101,6 +101,10 @@ fn take(store: &mut Store, session: &Session, index: usize, display: &mut dyn Di
     let bytes = std::fs::read(&tmp).map_err(|e| Error::io(&tmp, "reading the captured frame", e))?;
     std::fs::File::open(&tmp).and_then(|f| f.sync_all()).map_err(|e| Error::io(&tmp, "syncing the captured frame", e))?;
     std::fs::rename(&tmp, &dest).map_err(|e| Error::io(&dest, "moving the captured frame into place", e))?;
+    // Make the rename durable before the journal says the frame exists.
+    if let Some(parent) = dest.parent() {
+        std::fs::File::open(parent).and_then(|d| d.sync_all()).map_err(|e| Error::io(parent, "syncing the frames folder", e))?;
+    }
     store.journal.append(&Entry::Frame { index, file: entry.file.clone(), bytes: bytes.len() as u64, hash: fnv64(&bytes) })?;
     let n = CAPTURED_HERE.fetch_add(1, Ordering::SeqCst) + 1;
     if std::env::var(ABORT_ENV).ok().and_then(|v| v.parse::<usize>().ok()) == Some(n) {

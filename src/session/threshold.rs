@@ -124,7 +124,7 @@ pub fn despeckle(wall: &Grid, v: &[bool], valid: &[bool]) -> Vec<bool> {
 /// LCD cell is hidden from the whole wall (or dead), so its row is taken as all occluded.
 pub fn dark_cells(levels: &[f64], fraction: f64) -> Vec<bool> {
     let med = median(levels.to_vec());
-    levels.iter().map(|&l| !(l >= fraction * med)).collect()
+    levels.iter().map(|&l| l.is_nan() || l < fraction * med).collect()
 }
 
 #[cfg(test)]
