@@ -190,6 +190,32 @@ fn interrupted_live_calibration_resumes_and_captures_nothing_twice() {
     for f in ["transfer.npy", "visibility.npy", "wall-mask.npy", "masks.png"] {
         assert!(std::fs::read(cal.join(f)).unwrap() == std::fs::read(replay.join(f)).unwrap(), "{f} differs");
     }
+    // Killed from outside at arbitrary moments until it finishes: the same products, and every
+    // frame journaled exactly once.
+    let killed = dir.join("cal-killed");
+    let mut kills = 0;
+    loop {
+        let mut child = bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&killed).stderr(std::process::Stdio::piped()).spawn().unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(15 + 11 * kills));
+        if child.try_wait().unwrap().is_some() {
+            ok(child.wait_with_output().unwrap());
+            break;
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        kills += 1;
+        assert!(kills < 60, "never finished");
+    }
+    eprintln!("calibration finished after {kills} kills");
+    let mut journaled = journal_frames(&killed);
+    assert_eq!(journaled.len(), frames);
+    journaled.sort();
+    journaled.dedup();
+    assert_eq!(journaled.len(), frames, "a frame was journaled twice");
+    for f in ["transfer.npy", "visibility.npy", "wall-mask.npy", "masks.png"] {
+        assert!(std::fs::read(killed.join(f)).unwrap() == std::fs::read(replay.join(f)).unwrap(), "{f} differs after kills");
+    }
+
     // The capture stage through the same stub camera.
     let cap = dir.join("cap");
     run_ok(bin().args(["capture", "--session"]).arg(&live).arg("--out").arg(&cap));

@@ -49,8 +49,17 @@ impl Store {
                 return Err(Error::OutputExists { path: dir.into() });
             }
         }
-        std::fs::create_dir_all(dir.join("frames")).map_err(|e| Error::io(dir, "creating the session folder", e))?;
+        // The journal comes first: a folder killed before it exists is still empty.
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "creating the session folder", e))?;
         let journal = Journal::open(&journal, &session.fingerprint, command)?;
+        std::fs::create_dir_all(dir.join("frames")).map_err(|e| Error::io(dir, "creating the frames folder", e))?;
+        // Products half-written by a killed run (write_atomic's temporary files) are stale.
+        for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, "listing the session folder", e))?.flatten() {
+            let p = entry.path();
+            if p.is_file() && p.extension().and_then(|e| e.to_str()).is_some_and(|e| e.starts_with("tmp-")) {
+                let _ = std::fs::remove_file(&p);
+            }
+        }
         Ok(Store { dir: dir.into(), journal })
     }
 
