@@ -84,13 +84,13 @@ pub fn agreement(model: &Transport, visibility: &[f64], valid: &[bool]) -> f64 {
     same as f64 / total.max(1) as f64
 }
 
-/// Loads frames and checks they all have one size; returns them with their exposures.
+/// Checks that loaded frames all have one shape; returns them with their exposures.
 pub fn load_same_size(session: &Session, items: Vec<(usize, FrameImage)>) -> Result<Vec<(FrameImage, f64)>> {
-    let (w, h) = (items[0].1.width, items[0].1.height);
+    let shape = items[0].1.shape();
     items
         .into_iter()
         .map(|(i, f)| {
-            f.check_size(&session.dir.join(&session.manifest.frames[i].file), w, h)?;
+            f.check_like(&session.dir.join(&session.manifest.frames[i].file), shape)?;
             Ok((f, session.manifest.frames[i].exposure_s.unwrap_or(1.0)))
         })
         .collect()
@@ -131,7 +131,7 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     let spec = session.manifest.threshold;
     let process = |i: usize, path: &Path| -> Result<(CellVisibility, Vec<bool>)> {
         let mut f = frames::load(path)?;
-        f.check_size(&session.dir.join(&session.manifest.frames[i].file), dark.width, dark.height)?;
+        f.check_like(&session.dir.join(&session.manifest.frames[i].file), dark.shape())?;
         f.subtract(&dark);
         let valid: Vec<bool> = f.saturated.iter().map(|s| !s).collect();
         let (rgb, ok) = resampler.rectify(&f.rgb, &valid);

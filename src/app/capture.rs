@@ -111,7 +111,7 @@ pub fn capture(session: &Session, out: &Path, replay: Option<&Path>, force: bool
         mean.subtract(&FrameImage::mean(bg_frames));
         "mean background"
     } else if let Some(d) = &dark {
-        d.check_size(&session.dir.join(&session.manifest.frames[caps[0]].file), mean.width, mean.height)?;
+        d.check_like(&session.dir.join(&session.manifest.frames[caps[0]].file), mean.shape())?;
         mean.subtract(d);
         "mean dark (no background frames)"
     } else {

@@ -97,8 +97,17 @@ fn load_npy(path: &Path) -> Result<FrameImage> {
 }
 
 impl FrameImage {
-    /// Checks that this frame has the size of the session's first frame, naming `path` otherwise.
-    pub fn check_size(&self, path: &Path, width: usize, height: usize) -> Result<()> {
+    /// Width, height and binning scale: what frames of one session share.
+    pub fn shape(&self) -> (usize, usize, f64) {
+        (self.width, self.height, self.scale)
+    }
+
+    /// Checks that this frame has the `shape` of the session's first frame (size after binning,
+    /// and kind: binned RAW or not), naming `path` otherwise.
+    pub fn check_like(&self, path: &Path, (width, height, scale): (usize, usize, f64)) -> Result<()> {
+        if self.scale != scale {
+            return Err(Error::bad_array(path, "frame is of another kind than the session's first frame (camera RAW and image/.npy frames cannot be mixed: their pixel grids differ)"));
+        }
         if (self.width, self.height) != (width, height) {
             return Err(Error::bad_array(path, format!(
                 "frame is {} x {} pixels (after binning) but the session's frames are {width} x {height}; every frame must come from the same camera setting",
@@ -166,7 +175,8 @@ mod tests {
         npy::write_f64(&q, &[2, 3], &[0.0, 1.0, 2.0, 3.0, 4.0, 5.0]).unwrap();
         let g = load(&q).unwrap();
         assert_eq!(g.rgb[4], [4.0; 3]);
-        assert!(g.check_size(&q, 3, 2).is_ok() && g.check_size(&q, 2, 3).is_err());
+        assert!(g.check_like(&q, (3, 2, 1.0)).is_ok());
+        assert!(g.check_like(&q, (2, 3, 1.0)).is_err() && g.check_like(&q, (3, 2, 2.0)).is_err());
         std::fs::remove_dir_all(&dir).ok();
     }
 }
