@@ -3,6 +3,8 @@
 //! session commands `simulate-session`, `calibrate`, `capture` and `reconstruct --session`.
 
 pub mod arrays;
+pub mod baseline;
+pub mod bench;
 pub mod calibrate;
 pub mod capture;
 pub mod demo;

@@ -9,9 +9,11 @@ use std::time::Instant;
 
 use crate::error::{Error, Result};
 use crate::io::output::OutputDir;
-use crate::pipeline::ReconstructOptions;
+use crate::pipeline::{ReconstructOptions, SolverChoice};
 use crate::session::Session;
+use crate::solve::cg::CgOptions;
 use crate::solve::NoiseSpec;
+use crate::views::ReferenceViews;
 
 /// Arguments of `reconstruct --session`.
 #[derive(Debug, Clone)]
@@ -32,6 +34,10 @@ pub struct SessionReconstructArgs {
     pub gamma: f64,
     /// Ground-truth light field .npy, for PSNR.
     pub ground_truth: Option<PathBuf>,
+    /// Which solver.
+    pub solver: SolverChoice,
+    /// Stopping rule of the iterative solver.
+    pub cg: CgOptions,
     /// Replace an existing reconstruction folder.
     pub force: bool,
 }
@@ -46,7 +52,7 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
         Some(g) => Some(super::arrays::read_lightfield(g, &rig.wall_grid(), &rig.scene_grid())?),
         None => None,
     };
-    crate::pipeline::check_memory(rig, args.components)?;
+    crate::pipeline::check_memory(rig, args.components, args.solver)?;
     let target = args.out.join("reconstruction");
     if target.exists() && !args.force && std::fs::read_dir(&target).map(|mut d| d.next().is_some()).unwrap_or(true) {
         return Err(Error::OutputExists { path: target });
@@ -75,7 +81,9 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
         p(&format!("dropping {dropped} wall cells without valid data"));
     }
     let out = OutputDir::create(&target, args.force)?;
-    let opts = ReconstructOptions { components: args.components, depth_range, noise: args.noise, gamma: args.gamma };
+    let opts = ReconstructOptions { solver: args.solver, cg: args.cg, ..ReconstructOptions::new(args.components, depth_range, args.noise, args.gamma) };
+    // Only the montage views are kept: the whole truth need not be held while solving.
+    let truth = truth.as_ref().map(ReferenceViews::montage_of);
     let label = format!("{} (session {})", rig.name, session.path.display());
     super::reconstruct::reconstruct_into(&out, "reconstruct --session", label, &transport, t_transport, &observation, &opts, truth.as_ref(), &p)?;
     let dir = out.commit()?;
