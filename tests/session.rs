@@ -120,9 +120,14 @@ fn replayed_session_calibrates_and_reconstructs_like_the_analytic_transfer() {
     eprintln!("view PSNR with fractional visibility {p_fraction:.2} dB");
     assert!(p_fraction > p_session, "fraction {p_fraction} dB vs binary {p_session} dB");
 
-    // A finished session folder is reused by reconstruct --session, refused by calibrate.
-    let again = bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(out.join("calibration")).output().unwrap();
-    assert_clean_error(&again, &["calibration", "--force"]);
+    // A finished session folder is reused as it is: calibrate again has nothing to do.
+    let before = std::fs::read(out.join("calibration/transfer.npy")).unwrap();
+    let again = run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(out.join("calibration")));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("nothing to do"));
+    assert!(std::fs::read(out.join("calibration/transfer.npy")).unwrap() == before);
+    // Another manifest's folder is refused.
+    let other = bin().args(["calibrate", "--session"]).arg(&frac).arg("--replay").arg(&sess).arg("--out").arg(out.join("calibration")).output().unwrap();
+    assert_clean_error(&other, &["journal.jsonl", "--force"]);
     std::fs::remove_dir_all(&dir).ok();
 }
 

@@ -107,18 +107,17 @@ pub fn mean_dark(session: &Session, store: &mut Store, display: &mut dyn crate::
     Ok(Some(FrameImage::mean(&darks)))
 }
 
-/// Runs (or resumes) the calibration in `out`; with `reuse`, a finished calibration there is
-/// loaded instead of refused.
-pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bool, reuse: bool, progress: &dyn Fn(&str)) -> Result<Calibration> {
+/// Runs (or resumes) the calibration in `out`; a finished calibration there is loaded and left
+/// as it is (the same command run again after a kill at any moment, even after the last write,
+/// has nothing left to do).
+pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bool, progress: &dyn Fn(&str)) -> Result<Calibration> {
     let t0 = Instant::now();
     let rig = &session.rig;
     let (wall, grid) = (rig.wall_grid(), rig.scene_grid());
     let impulses = session.impulse_frames()?;
     let mut store = Store::open(out, session, "calibrate", force)?;
     if store.journal.complete {
-        if !reuse {
-            return Err(Error::OutputExists { path: out.into() });
-        }
+        progress(&format!("{} holds a finished calibration of this session: nothing to do (pass --force to calibrate again)", out.display()));
         return load(session, out);
     }
     let (mut display, mut camera) = devices(session, replay)?;
@@ -223,7 +222,7 @@ fn load(session: &Session, out: &Path) -> Result<Calibration> {
 pub fn run(args: &CalibrateArgs) -> Result<PathBuf> {
     let p = super::progress("calibrate");
     let session = Session::load(&args.session)?;
-    let c = calibrate(&session, &args.out, args.replay.as_deref(), args.force, false, &p)?;
+    let c = calibrate(&session, &args.out, args.replay.as_deref(), args.force, &p)?;
     p(&format!("wrote {} in {:.2} s", args.out.display(), c.seconds));
     Ok(args.out.clone())
 }

@@ -84,8 +84,8 @@ pub fn fill_invalid(wall: &Grid, values: &mut [[f64; 3]], valid: &[bool]) {
     }
 }
 
-/// Runs (or resumes) the capture in `out`; with `reuse`, a finished capture there is loaded.
-pub fn capture(session: &Session, out: &Path, replay: Option<&Path>, force: bool, reuse: bool, progress: &dyn Fn(&str)) -> Result<Captured> {
+/// Runs (or resumes) the capture in `out`; a finished capture there is loaded and left as it is.
+pub fn capture(session: &Session, out: &Path, replay: Option<&Path>, force: bool, progress: &dyn Fn(&str)) -> Result<Captured> {
     let t0 = Instant::now();
     let wall = session.rig.wall_grid();
     let caps = session.frames_where(|r| *r == Role::Capture);
@@ -95,9 +95,7 @@ pub fn capture(session: &Session, out: &Path, replay: Option<&Path>, force: bool
     }
     let mut store = Store::open(out, session, "capture", force)?;
     if store.journal.complete {
-        if !reuse {
-            return Err(Error::OutputExists { path: out.into() });
-        }
+        progress(&format!("{} holds a finished capture of this session: nothing to do (pass --force to capture again)", out.display()));
         return load(out, &wall);
     }
     let (mut display, mut camera) = devices(session, replay)?;
@@ -160,7 +158,7 @@ fn load(out: &Path, wall: &Grid) -> Result<Captured> {
 pub fn run(args: &CaptureArgs) -> Result<PathBuf> {
     let p = super::progress("capture");
     let session = Session::load(&args.session)?;
-    let c = capture(&session, &args.out, args.replay.as_deref(), args.force, false, &p)?;
+    let c = capture(&session, &args.out, args.replay.as_deref(), args.force, &p)?;
     p(&format!("wrote {} in {:.2} s", args.out.display(), c.seconds));
     Ok(args.out.clone())
 }

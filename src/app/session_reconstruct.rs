@@ -52,8 +52,8 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
         return Err(Error::OutputExists { path: target });
     }
     let t0 = Instant::now();
-    let cal = super::calibrate::calibrate(&session, &args.out.join("calibration"), args.replay.as_deref(), false, true, &p)?;
-    let cap = super::capture::capture(&session, &args.out.join("capture"), args.replay.as_deref(), false, true, &p)?;
+    let cal = super::calibrate::calibrate(&session, &args.out.join("calibration"), args.replay.as_deref(), false, &p)?;
+    let cap = super::capture::capture(&session, &args.out.join("capture"), args.replay.as_deref(), false, &p)?;
     let t_transport = t0.elapsed().as_secs_f64();
     let mut transport = cal.transport;
     let mut observation = cap.observation;
