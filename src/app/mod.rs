@@ -1,11 +1,12 @@
 //! The commands behind the `penumbra` binary, as library functions the binary calls with parsed
-//! arguments: `simulate`, `reconstruct` and `demo`.
+//! arguments: `simulate`, `reconstruct`, `demo`, `bench` and `reproduce`.
 
 pub mod arrays;
 pub mod baseline;
 pub mod bench;
 pub mod demo;
 pub mod reconstruct;
+pub mod reproduce;
 pub mod simulate;
 
 use std::path::Path;

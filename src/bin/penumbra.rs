@@ -29,6 +29,21 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// Regenerate the paper's simulated experiments (Figs. 3/4, 5, 6, 7): report.md with its PNG figures.
+    Reproduce {
+        /// Problem size: small (the demo's rig, K = 1000, about a minute) or paper (wall 225 x 150, K = 10000).
+        #[arg(long, default_value = "small", value_parser = ["small", "paper"])]
+        scale: String,
+        /// Folder of photos for Fig. 7 (default: ../shared/data/textures; procedural textures when absent).
+        #[arg(long)]
+        textures: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, default_value = "penumbra-reproduce")]
+        out: PathBuf,
+        /// Replace the output folder if it exists.
+        #[arg(long)]
+        force: bool,
+    },
     /// Run the stiff and extreme numerical cases and print a table (stability.json in --out).
     CheckStability {
         /// Output folder.
@@ -171,6 +186,10 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let record = app::bench::run_one(&cfg, export.as_deref())?;
             println!("{}", serde_json::to_string(&record)?);
             Ok(PathBuf::new())
+        }
+        Command::Reproduce { scale, textures, out, force } => {
+            let scale = app::reproduce::Scale::parse(&scale).expect("clap checked the scale");
+            Ok(app::reproduce::run(&app::reproduce::ReproduceArgs { scale, textures, out, force })?)
         }
         Command::CheckStability { out, force } => {
             penumbra::stability::run(&out, force)?;
