@@ -170,9 +170,9 @@ pub fn markdown(s: &Summary) -> String {
     let _ = writeln!(m, "| spectrum of l | spectrum of v l |\n|---|---|\n| ![](fig4-spectrum.png) | ![](fig4-occluded-spectrum.png) |\n");
     let _ = writeln!(m, "Spectra: f_x across, f_u up, log power over 6 decades. Red dots: f_u = -s f_x with s = a/(1+a) = {:.4}; blue dots: the prior's wedge, s from {:.4} to {:.4}.\n",
         f.slope, f.setup.depth_range[0] / (1.0 + f.setup.depth_range[0]), f.setup.depth_range[1] / (1.0 + f.setup.depth_range[1]));
-    let _ = writeln!(m, "| measure (|k_x| >= 3) | value |\n|---|---|");
-    let _ = writeln!(m, "| energy within 2 bins of f_u = -s f_x | {:.3} |\n| energy within 2 bins of the mirrored line f_u = +s f_x | {:.4} |", f.on_line_fraction, f.mirror_fraction);
-    let _ = writeln!(m, "| energy inside the prior's wedge, unoccluded | {:.3} |\n| energy inside the prior's wedge, occluded | {:.3} |\n", f.wedge_fraction, f.occluded_wedge_fraction);
+    let _ = writeln!(m, "| measure | value |\n|---|---|");
+    let _ = writeln!(m, "| energy within 2 bins of f_u = -s f_x (columns where the line and its mirror are > 4 bins apart) | {:.3} |\n| energy within 2 bins of the mirrored line f_u = +s f_x (same columns) | {:.4} |", f.on_line_fraction, f.mirror_fraction);
+    let _ = writeln!(m, "| energy inside the prior's wedge (abs(k_x) >= 3), unoccluded | {:.3} |\n| energy inside the prior's wedge (abs(k_x) >= 3), occluded | {:.3} |\n", f.wedge_fraction, f.occluded_wedge_fraction);
     let _ = writeln!(m, "The unoccluded light field lives on the line (the dimensionality gap the prior keeps); the occluder's visibility multiplies it and spreads its spectrum out of the wedge, which is what lets the wall's 2-D observation encode 4-D information. Run time {:.2} s.\n", s.seconds.flatland);
     let _ = writeln!(m, "## Fig. 5: the two-squares scene behind each occluder\n");
     let _ = writeln!(m, "Green square at a = 0, red square at a = 0.3 (fixtures/two-squares.scene.json). Top row: ground truth; one row per occluder with the PSNR under each view.\n\n![Fig. 5](fig5.png)\n");

@@ -43,11 +43,12 @@ pub struct FlatlandResult {
     pub setup: FlatlandSetup,
     /// Slope s = a / (1 + a) of the line.
     pub slope: f64,
-    /// Fraction of the light field's spectral energy (|k_x| >= 3) within 2 bins of f_u = -s f_x.
+    /// Fraction of the light field's spectral energy within 2 bins of f_u = -s f_x, over the
+    /// columns k_x where that line and its mirror are more than 4 bins apart (and |k_x| >= 3).
     pub on_line_fraction: f64,
     /// The same fraction on the mirrored line f_u = +s f_x (the sign check: should be small).
     pub mirror_fraction: f64,
-    /// Fraction of the light field's energy inside the prior's wedge (s in [s0, s1], 2 bins of slack).
+    /// Fraction of the light field's energy (|k_x| >= 3) inside the prior's wedge (s in [s0, s1], 2 bins of slack).
     pub wedge_fraction: f64,
     /// Fraction of the occluded light field's energy inside the wedge: the occluder spreads it out.
     pub occluded_wedge_fraction: f64,
@@ -120,11 +121,13 @@ pub fn run(out: &OutputDir, setup: &FlatlandSetup) -> Result<FlatlandResult> {
     let (s0, s1) = (a0 / (1.0 + a0), a1 / (1.0 + a1));
     let spec = power_spectrum(&lf);
     let spec_occ = power_spectrum(&occluded);
-    let measure = |p: &[f64], test: &dyn Fn(f64, f64) -> bool| {
+    // The sign check counts only the columns where the line and its mirror are > 4 bins apart.
+    let sign_kx = (2.0 / (s * ratio)).max(3.0);
+    let measure = |p: &[f64], min_kx: f64, test: &dyn Fn(f64, f64) -> bool| {
         let (mut hit, mut total) = (0.0, 0.0);
         for (idx, &e) in p.iter().enumerate() {
             let (kx, ku) = ((idx % N) as f64 - (N / 2) as f64, (idx / N) as f64 - (N / 2) as f64);
-            if kx.abs() < 3.0 {
+            if kx.abs() < min_kx {
                 continue;
             }
             total += e;
@@ -134,14 +137,14 @@ pub fn run(out: &OutputDir, setup: &FlatlandSetup) -> Result<FlatlandResult> {
         }
         hit / total.max(1e-300)
     };
-    let on_line = measure(&spec, &|kx, ku| (ku + s * kx * ratio).abs() <= 2.0);
-    let mirror = measure(&spec, &|kx, ku| (ku - s * kx * ratio).abs() <= 2.0);
+    let on_line = measure(&spec, sign_kx, &|kx, ku| (ku + s * kx * ratio).abs() <= 2.0);
+    let mirror = measure(&spec, sign_kx, &|kx, ku| (ku - s * kx * ratio).abs() <= 2.0);
     let in_wedge = |kx: f64, ku: f64| {
         let (lo, hi) = ((-s1 * kx * ratio).min(-s0 * kx * ratio), (-s1 * kx * ratio).max(-s0 * kx * ratio));
         ku >= lo - 2.0 && ku <= hi + 2.0
     };
-    let wedge = measure(&spec, &in_wedge);
-    let wedge_occ = measure(&spec_occ, &in_wedge);
+    let wedge = measure(&spec, 3.0, &in_wedge);
+    let wedge_occ = measure(&spec_occ, 3.0, &in_wedge);
     let zoom = [3, 3];
     let grey = |v: &[f64]| Picture { width: N, height: N, rgb: v.iter().map(|&x| [x; 3]).collect() };
     let mut files = Vec::new();
