@@ -1,12 +1,12 @@
 //! Probe: iterative vs dense solve on one simulated problem (timings, iterations, view PSNR).
-//! `cargo run --release --example cg_probe -- RIG.json K DENSE(0|1)`
+//! `cargo run --release --example cg_probe -- RIG.json K DENSE(0|1) [LAMBDA_RELATIVE]`
 use std::time::Instant;
 use penumbra::app::demo::demo_scene;
 use penumbra::app::simulate::simulate_in_memory;
 use penumbra::basis::{explicit::ExplicitB, Operator};
 use penumbra::pipeline::MONTAGE_VIEWS;
 use penumbra::prior::{select, PriorParams};
-use penumbra::solve::{cg::CgOptions, normal_equations, solve, solve_iterative, NoiseSpec};
+use penumbra::solve::{cg::CgOptions, iterative::Prepared, normal_equations, solve, NoiseSpec};
 use penumbra::views;
 
 fn main() {
@@ -28,20 +28,21 @@ fn main() {
         let tb = t.elapsed().as_secs_f64();
         let sol = solve(normal, &var, NoiseSpec::Auto).unwrap();
         println!("dense: btb {tb:.2} s, total {:.2} s, lambda_abs {:.3e}, psnr {:.3}", t.elapsed().as_secs_f64(), sol.lambda_absolute, psnr(&sol.coef));
-        dense_lambda = Some(sol.lambda_absolute);
+        dense_lambda = Some(sol.lambda_relative);
     }
     let t = Instant::now();
     let b = ExplicitB::build(&op);
     println!("explicit B: {:.2} s ({} x {})", t.elapsed().as_secs_f64(), b.rows(), b.cols());
+    let prepared = Prepared::new(&b, &var, CgOptions::default().leading);
     let tols: Vec<f64> = std::env::var("TOLS").map(|t| t.split(',').map(|v| v.parse().unwrap()).collect()).unwrap_or(vec![1e-2, 3e-3, 1e-3, 3e-4, 1e-4]);
     for tol in tols {
         let t = Instant::now();
-        let (sol, _) = solve_iterative(&b, &s.observation.noisy, &var, NoiseSpec::Auto, CgOptions { tolerance: tol, max_iterations: 2000 }, None, None).unwrap();
+        let (sol, _) = prepared.solve(&s.observation.noisy, NoiseSpec::Auto, CgOptions { tolerance: tol, max_iterations: 2000, ..CgOptions::default() }).unwrap();
         let it = sol.iterative.as_ref().unwrap().iterations;
         println!("cg tol {tol:.0e} leading-lambda {:.3e}: {:.2} s, {it} it, psnr {:.3}", sol.lambda_absolute, t.elapsed().as_secs_f64(), psnr(&sol.coef));
         if let Some(l) = dense_lambda {
             let t = Instant::now();
-            let (sol, _) = solve_iterative(&b, &s.observation.noisy, &var, NoiseSpec::Auto, CgOptions { tolerance: tol, max_iterations: 2000 }, None, Some(l)).unwrap();
+            let (sol, _) = prepared.solve(&s.observation.noisy, NoiseSpec::Lambda(l), CgOptions { tolerance: tol, max_iterations: 2000, ..CgOptions::default() }).unwrap();
             let it = sol.iterative.as_ref().unwrap().iterations;
             println!("cg tol {tol:.0e} dense-lambda: {:.2} s, {it} it, psnr {:.3}", t.elapsed().as_secs_f64(), psnr(&sol.coef));
         }
