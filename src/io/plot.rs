@@ -66,6 +66,8 @@ fn ticks(lo: f64, hi: f64) -> Vec<f64> {
 }
 
 fn format_tick(v: f64) -> String {
+    // Ticks computed as ceil(lo / step) * step can be -0.0: print it as 0.
+    let v = if v == 0.0 { 0.0 } else { v };
     if v == 0.0 || (v.abs() >= 0.01 && v.abs() < 1e5) {
         let s = format!("{v:.2}");
         s.trim_end_matches('0').trim_end_matches('.').to_string()
@@ -159,6 +161,8 @@ mod tests {
         assert_eq!(ticks(0.0, 10.0), vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
         let t = ticks(13.2, 21.7);
         assert!(t.first().unwrap() >= &13.2 && t.last().unwrap() <= &21.7 && t.len() >= 4);
+        assert_eq!(format_tick(-0.0), "0");
+        assert_eq!(format_tick(ticks(-2.5, 52.5)[0]), "0");
     }
 
     #[test]
