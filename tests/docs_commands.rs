@@ -8,6 +8,8 @@
 //!   hardware, is the test suite itself).
 //! - A `penumbra` subcommand that this binary does not list in `penumbra help` (documented on
 //!   another branch) is skipped and reported, so the docs and the binary can merge in any order.
+//! - `../shared` resolves as it does from the repository root; a command that uses it is skipped
+//!   (and reported) when it is absent. `benches/` and `docs/` are reachable too.
 //! - ```text blocks are synopses (`[--option]` syntax) and are not run.
 //! - Any other command in a ```sh block must carry the marker: the test fails otherwise.
 
@@ -137,6 +139,13 @@ fn every_documented_command_runs() {
     assert!(known.contains("simulate") && known.contains("reconstruct"), "penumbra help lists {known:?}");
     let root = std::env::temp_dir().join(format!("penumbra-docs-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&root);
+    // `../shared` (data beside the repository) is reachable from each file's folder as it is from
+    // the repository root; commands that use it are skipped when it is absent.
+    let shared = repo().join("../shared");
+    std::fs::create_dir_all(&root).unwrap();
+    if shared.exists() {
+        link(&shared.canonicalize().unwrap(), &root.join("shared"));
+    }
     let (mut ran, mut marked, mut unknown, mut failures) = (0, Vec::new(), Vec::new(), Vec::new());
     let t0 = std::time::Instant::now();
     for file in doc_files() {
@@ -147,13 +156,19 @@ fn every_documented_command_runs() {
         }
         let dir = root.join(name.replace(['/', '.'], "_"));
         std::fs::create_dir_all(&dir).unwrap();
-        for sub in ["calibration", "fixtures"] {
-            link(&repo().join(sub), &dir.join(sub));
+        for sub in ["calibration", "fixtures", "benches", "docs"] {
+            if repo().join(sub).exists() {
+                link(&repo().join(sub), &dir.join(sub));
+            }
         }
         for c in cmds {
             let at = format!("{}:{}", c.file, c.line);
             if c.text.contains(MARKER) {
                 marked.push(format!("{at}: {}", c.text));
+                continue;
+            }
+            if c.text.contains("../shared") && !shared.exists() {
+                unknown.push(format!("{at}: needs ../shared, which is absent"));
                 continue;
             }
             let w = words(&c.text);
@@ -179,7 +194,7 @@ fn every_documented_command_runs() {
             }
         }
     }
-    eprintln!("docs: ran {ran} commands in {:.1} s; skipped {} marked, {} for subcommands this binary lacks", t0.elapsed().as_secs_f64(), marked.len(), unknown.len());
+    eprintln!("docs: ran {ran} commands in {:.1} s; skipped {} marked, {} for subcommands this binary lacks or absent data", t0.elapsed().as_secs_f64(), marked.len(), unknown.len());
     for m in &marked {
         eprintln!("  skipped (marked) {m}");
     }
