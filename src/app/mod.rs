@@ -1,5 +1,5 @@
 //! The commands behind the `penumbra` binary, as library functions the binary calls with parsed
-//! arguments: `simulate`, `reconstruct` and `demo`, and the lab
+//! arguments: `simulate`, `reconstruct`, `demo`, `bench` and `reproduce`, and the lab
 //! session commands `simulate-session`, `calibrate`, `capture` and `reconstruct --session`.
 
 pub mod arrays;
@@ -9,6 +9,7 @@ pub mod calibrate;
 pub mod capture;
 pub mod demo;
 pub mod reconstruct;
+pub mod reproduce;
 pub mod session_reconstruct;
 pub mod simulate;
 pub mod simulate_session;
