@@ -15,7 +15,8 @@ use crate::basis::explicit::ExplicitB;
 /// When to stop iterating.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct CgOptions {
-    /// Stop when |r| / |rhs| falls below this in every channel.
+    /// Stop when |r| / |rhs| falls below this in every channel (tightened for stiff systems:
+    /// see `iterative::effective_tolerance`).
     pub tolerance: f64,
     /// Stop after this many iterations whatever the residual.
     pub max_iterations: usize,
@@ -26,7 +27,7 @@ pub struct CgOptions {
 
 impl Default for CgOptions {
     fn default() -> CgOptions {
-        CgOptions { tolerance: 1e-4, max_iterations: 500, leading: super::LEADING_COMPONENTS }
+        CgOptions { tolerance: 1e-4, max_iterations: 1000, leading: super::LEADING_COMPONENTS }
     }
 }
 
@@ -39,6 +40,9 @@ pub struct CgOutcome {
     pub relative_residual: Vec<f64>,
     /// True when every channel reached the tolerance.
     pub converged: bool,
+    /// The tolerance it ran to (the given one, tightened for stiff systems).
+    #[serde(default)]
+    pub tolerance: f64,
     /// Seconds spent iterating.
     pub seconds: f64,
 }
@@ -231,7 +235,7 @@ impl<'a> CgSystem<'a> {
             it += 1;
         }
         let converged = res.iter().all(|&e| e <= opts.tolerance);
-        (x, CgOutcome { iterations: it, relative_residual: res, converged, seconds: t0.elapsed().as_secs_f64() })
+        (x, CgOutcome { iterations: it, relative_residual: res, converged, tolerance: opts.tolerance, seconds: t0.elapsed().as_secs_f64() })
     }
 
     /// The Galerkin solution of A x = rhs in the span of recorded directions P:

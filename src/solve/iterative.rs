@@ -16,6 +16,19 @@ pub const LEADING_COMPONENTS: usize = 2000;
 /// Search directions kept per solve for re-solves (K x this many, twice, f64).
 const KEPT_DIRECTIONS: usize = 240;
 
+/// lambda (relative to trace(M) / K) below which the stopping tolerance is tightened.
+const STIFF_LAMBDA: f64 = 1e-3;
+
+/// The residual tolerance scaled for the system's stiffness: the error left in the unknowns is
+/// up to |r| / lambda, so a clean observation (small lambda) needs a smaller residual for the
+/// same view quality. Measured on the paper's rig with 25 spheres at 40 dB (lambda = 3.8e-5):
+/// a residual of 1e-4 left the views at 12.0 dB against 19.5 dB dense; 1e-5 gave 19.4 dB. The
+/// tolerance is multiplied by lambda / STIFF_LAMBDA, at most 1 and at least 1e-2 (f32 products
+/// do not get much below a relative residual of 1e-6).
+pub fn effective_tolerance(tolerance: f64, lambda_relative: f64) -> f64 {
+    tolerance * (lambda_relative / STIFF_LAMBDA).clamp(1e-2, 1.0)
+}
+
 /// The iterative solver prepared for one calibration: everything that does not depend on the
 /// capture.
 pub struct Prepared<'a> {
@@ -84,6 +97,7 @@ impl<'a> Prepared<'a> {
         let (system, _) = CgSystem::new(self.b, &self.variances, &self.norms, lambda).with_leading_block(&self.lead_btb);
         let rhs = system.rhs(channels);
         let mut directions = Directions::new(k, KEPT_DIRECTIONS);
+        let opts = CgOptions { tolerance: effective_tolerance(opts.tolerance, lambda / self.tau), ..opts };
         let (g, outcome) = system.solve(&rhs, opts, Some(&mut directions));
         directions.seal();
         let recycled = Recycled { prepared: self, system, directions, noise };
