@@ -7,15 +7,16 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     /// A file could not be read or written.
-    #[error("{path}: {action} failed: {source}")]
+    /// (The operating system's error is part of the message and not also a `source`, so that
+    /// the binary's one error line does not say it twice.)
+    #[error("{path}: {action} failed: {cause}")]
     Io {
         /// The file or folder concerned.
         path: PathBuf,
         /// What was being done ("reading", "writing", "creating the folder").
         action: &'static str,
         /// The operating system's error.
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A JSON file (rig, scene, manifest) could not be parsed.
     #[error("{path}: not a valid {what} file: {message}")]
@@ -73,7 +74,7 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 impl Error {
     /// An I/O error on `path` while doing `action`.
     pub fn io(path: impl Into<PathBuf>, action: &'static str, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), action, source }
+        Error::Io { path: path.into(), action, cause: source }
     }
 
     /// An invalid field in `path`.

@@ -41,13 +41,12 @@ use rawler::{RawImage, RawImageData};
 #[derive(Debug, thiserror::Error)]
 pub enum RawError {
     /// The file could not be opened or read.
-    #[error("{}: cannot read the file ({source}); check that the path exists and is readable", .path.display())]
+    #[error("{}: cannot read the file ({cause}); check that the path exists and is readable", .path.display())]
     Io {
         /// The file.
         path: PathBuf,
-        /// The underlying I/O error.
-        #[source]
-        source: std::io::Error,
+        /// The underlying I/O error (in the message, not a `source`: the error line says it once).
+        cause: std::io::Error,
     },
     /// The file has zero bytes.
     #[error("{}: file is empty (0 bytes), not a RAW file; copy it again from the camera or card", .path.display())]
@@ -315,10 +314,7 @@ fn one_line(s: &str) -> String {
 /// becomes a [`RawError`]. See the module documentation for the visible-area,
 /// CFA and black-level conventions (all chosen to match LibRaw).
 pub fn decode_raw(path: &Path) -> Result<CfaFrame, RawError> {
-    let bytes = std::fs::read(path).map_err(|source| RawError::Io {
-        path: path.to_owned(),
-        source,
-    })?;
+    let bytes = std::fs::read(path).map_err(|cause| RawError::Io { path: path.to_owned(), cause })?;
     if bytes.is_empty() {
         return Err(RawError::Empty { path: path.to_owned() });
     }
