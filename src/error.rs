@@ -59,6 +59,14 @@ pub enum Error {
     /// A camera RAW or DNG file could not be read or written (the message names the file).
     #[error(transparent)]
     Raw(#[from] crate::formats::raw::RawError),
+    /// A lab device (display, camera) could not be opened or driven.
+    #[error("{device}: {message}")]
+    Device {
+        /// The device, as the manifest names it (e.g. `camera /dev/video0`, `X11 display :0`).
+        device: String,
+        /// What failed and what would fix it.
+        message: String,
+    },
     /// An output folder exists already.
     #[error("{path}: output folder exists and is not empty; pass --force to replace it or choose another --out")]
     OutputExists {

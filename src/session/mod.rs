@@ -8,6 +8,10 @@ pub mod homography;
 pub mod journal;
 pub mod runner;
 pub mod threshold;
+#[cfg(feature = "window")]
+pub mod window;
+#[cfg(feature = "camera")]
+pub mod webcam;
 
 use std::path::{Path, PathBuf};
 
@@ -33,12 +37,19 @@ pub enum RigRef {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CameraSpec {
-    /// "command" (live: run `command`), or a descriptive name for recorded data ("simulator",
-    /// "gphoto2", ...), which can only be replayed.
+    /// "command" (live: run `command`), "nokhwa" (live: a V4L2 camera, cargo feature `camera`),
+    /// or a descriptive name for recorded data ("simulator", "gphoto2", ...), which can only be
+    /// replayed.
     pub backend: String,
     /// Command template for live capture, `{path}` replaced by the file to write.
     #[serde(default)]
     pub command: Option<String>,
+    /// For "nokhwa": the camera, an index ("0") or a V4L2 device path ("/dev/video0"); default 0.
+    #[serde(default)]
+    pub device: Option<String>,
+    /// For "nokhwa": the requested frame size [width, height] (default: the camera's largest).
+    #[serde(default)]
+    pub resolution: Option<[u32; 2]>,
     /// Exposure time of the captures, seconds (informational; frames carry their own).
     #[serde(default)]
     pub exposure_s: Option<f64>,
@@ -55,7 +66,8 @@ fn one() -> usize {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DisplaySpec {
-    /// "command" (live: run `command`), or a descriptive name for recorded data.
+    /// "command" (live: run `command`), "window" (live: a borderless window on an X11 monitor,
+    /// cargo feature `window`), or a descriptive name for recorded data.
     pub backend: String,
     /// Template run to light a cell: `{row} {col} {x} {y} {w} {h}` replaced.
     #[serde(default)]
@@ -63,6 +75,23 @@ pub struct DisplaySpec {
     /// Template run to blank the display (dark frames).
     #[serde(default)]
     pub blank_command: Option<String>,
+    /// For "window": index of the monitor the LCD is (RandR order, default 0).
+    #[serde(default)]
+    pub monitor: usize,
+    /// For "window": cover the whole monitor (default true); false, or a server that cannot list
+    /// monitors, opens a window of `window_size` at the screen's origin.
+    #[serde(default = "yes")]
+    pub fullscreen: bool,
+    /// For "window": the window size [width, height] when not fullscreen (default: the LCD size).
+    #[serde(default)]
+    pub window_size: Option<[usize; 2]>,
+    /// For "window": wait after each change for the panel to settle, milliseconds (default 100).
+    #[serde(default = "settle_default")]
+    pub settle_ms: u64,
+}
+
+fn settle_default() -> u64 {
+    100
 }
 
 /// Which LCD pixels form each scene cell: cell (row, col) lights the rectangle of `cell` pixels

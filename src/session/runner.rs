@@ -79,17 +79,47 @@ pub fn devices(session: &Session, replay: Option<&Path>) -> Result<(Box<dyn Disp
     let camera: Box<dyn Camera> = match (m.camera.backend.as_str(), &m.camera.command) {
         ("command", Some(c)) => Box::new(ExternalCommandCamera { command: c.clone() }),
         ("command", None) => return Err(Error::invalid(&session.path, "camera.command", "backend \"command\" needs a command template with {path}")),
-        (b, _) => return Err(Error::invalid(&session.path, "camera.backend", format!("\"{b}\" is a recorded session: pass --replay FOLDER to replay it, or set backend \"command\" for a live one"))),
+        ("nokhwa", _) => nokhwa_camera(session)?,
+        (b, _) => return Err(Error::invalid(&session.path, "camera.backend", format!("\"{b}\" is a recorded session: pass --replay FOLDER to replay it, or set backend \"command\" or \"nokhwa\" for a live one"))),
     };
     let display: Box<dyn Display> = match &m.display {
         Some(d) if d.backend == "command" => match &d.command {
             Some(c) => Box::new(ExternalCommandDisplay { command: c.clone(), blank_command: d.blank_command.clone() }),
             None => return Err(Error::invalid(&session.path, "display.command", "backend \"command\" needs a command template with {row} {col}")),
         },
-        Some(d) => return Err(Error::invalid(&session.path, "display.backend", format!("\"{}\" cannot run live; use \"command\"", d.backend))),
-        None => return Err(Error::invalid(&session.path, "display", "a live session needs a display (backend \"command\")")),
+        Some(d) if d.backend == "window" => window_display(session, d)?,
+        Some(d) => return Err(Error::invalid(&session.path, "display.backend", format!("\"{}\" cannot run live; use \"window\" or \"command\"", d.backend))),
+        None => return Err(Error::invalid(&session.path, "display", "a live session needs a display (backend \"window\" or \"command\")")),
     };
     Ok((display, camera))
+}
+
+/// The window display the manifest asks for (cargo feature `window`).
+#[cfg(feature = "window")]
+fn window_display(session: &Session, spec: &crate::session::DisplaySpec) -> Result<Box<dyn Display>> {
+    let grid = &session.manifest.impulse_grid;
+    let opts = crate::session::window::WindowOptions::from_spec(spec, grid);
+    Ok(Box::new(crate::session::window::WindowDisplay::open(&opts, grid)?))
+}
+
+/// Without the `window` feature the backend is refused with what to do.
+#[cfg(not(feature = "window"))]
+fn window_display(session: &Session, _spec: &crate::session::DisplaySpec) -> Result<Box<dyn Display>> {
+    Err(Error::invalid(&session.path, "display.backend", "\"window\" needs penumbra built with `--features window`"))
+}
+
+/// The V4L2 camera the manifest asks for (cargo feature `camera`).
+#[cfg(feature = "camera")]
+fn nokhwa_camera(session: &Session) -> Result<Box<dyn Camera>> {
+    let spec = &session.manifest.camera;
+    let device = spec.device.as_deref().unwrap_or("0");
+    Ok(Box::new(crate::session::webcam::NokhwaCamera::open(device, spec.resolution)?))
+}
+
+/// Without the `camera` feature the backend is refused with what to do.
+#[cfg(not(feature = "camera"))]
+fn nokhwa_camera(session: &Session) -> Result<Box<dyn Camera>> {
+    Err(Error::invalid(&session.path, "camera.backend", "\"nokhwa\" needs penumbra built with `--features camera`"))
 }
 
 /// Captures one frame into `dest` atomically (temporary name, fsync, rename) and journals it.
