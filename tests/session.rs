@@ -295,5 +295,22 @@ fn bad_sessions_fail_with_one_line_naming_the_file() {
     // A live run of a recorded session says how to replay it.
     let live = bin().args(["calibrate", "--session"]).arg(good.join("session.json")).arg("--out").arg(dir.join("l")).output().unwrap();
     assert_clean_error(&live, &["camera.backend", "--replay"]);
+    // Device backends of a build without their cargo feature say which feature to add.
+    let live = |edit: fn(&mut serde_json::Value), out: &str| {
+        let d = dir.join(out);
+        std::fs::create_dir_all(&d).unwrap();
+        let s = hand_session(&d, [40, 30], edit);
+        bin().args(["calibrate", "--session"]).arg(&s).arg("--out").arg(d.join("out")).output().unwrap()
+    };
+    if !cfg!(feature = "camera") {
+        assert_clean_error(&live(|m| m["camera"] = serde_json::json!({"backend": "nokhwa", "device": "/dev/video0"}), "nk"), &["camera.backend", "--features camera"]);
+    }
+    if !cfg!(feature = "window") {
+        let window = |m: &mut serde_json::Value| {
+            m["camera"] = serde_json::json!({"backend": "command", "command": "true"});
+            m["display"] = serde_json::json!({"backend": "window", "monitor": 0});
+        };
+        assert_clean_error(&live(window, "win"), &["display.backend", "--features window"]);
+    }
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -218,7 +218,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     let manifest = Manifest {
         format: FORMAT.into(),
         rig: RigRef::Inline(Box::new(serde_json::to_value(&rig).expect("rigs serialise"))),
-        camera: CameraSpec { backend: "simulator".into(), command: None, device: None, resolution: None, exposure_s: Some(CAPTURE_EXPOSURE_S), frames_per_position: CAPTURES },
+        camera: CameraSpec { backend: "simulator".into(), command: None, device: None, resolution: None, discard_frames: 2, exposure_s: Some(CAPTURE_EXPOSURE_S), frames_per_position: CAPTURES },
         display: None,
         wall_corners: corners,
         impulse_grid: ImpulseGrid { lcd: [grid.nx * lcd_cell, grid.ny * lcd_cell], origin: [0, 0], pitch: [lcd_cell, lcd_cell], cell: [lcd_cell, lcd_cell] },

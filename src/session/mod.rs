@@ -50,6 +50,9 @@ pub struct CameraSpec {
     /// For "nokhwa": the requested frame size [width, height] (default: the camera's largest).
     #[serde(default)]
     pub resolution: Option<[u32; 2]>,
+    /// For "nokhwa": frames dropped before each kept one (queued before the display changed).
+    #[serde(default = "two")]
+    pub discard_frames: usize,
     /// Exposure time of the captures, seconds (informational; frames carry their own).
     #[serde(default)]
     pub exposure_s: Option<f64>,
@@ -60,6 +63,10 @@ pub struct CameraSpec {
 
 fn one() -> usize {
     1
+}
+
+fn two() -> usize {
+    2
 }
 
 /// The LCD display that lights one scene cell at a time.

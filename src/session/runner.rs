@@ -113,7 +113,7 @@ fn window_display(session: &Session, _spec: &crate::session::DisplaySpec) -> Res
 fn nokhwa_camera(session: &Session) -> Result<Box<dyn Camera>> {
     let spec = &session.manifest.camera;
     let device = spec.device.as_deref().unwrap_or("0");
-    Ok(Box::new(crate::session::webcam::NokhwaCamera::open(device, spec.resolution)?))
+    Ok(Box::new(crate::session::webcam::NokhwaCamera::open(device, spec.resolution, spec.discard_frames)?))
 }
 
 /// Without the `camera` feature the backend is refused with what to do.
