@@ -294,7 +294,8 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
             configs.push(RunConfig { scale: args.scale, components: k, solver: "dense".into(), tolerance: None, seed: 1, resolve: false });
         }
         for &t in &tols {
-            let resolve = k == *ks.iter().filter(|&&k| k <= dense_max.max(ks[0])).max().unwrap_or(&k) && t == tols[tols.len() - 1];
+            // The re-solve is timed once: at the largest K and the tightest tolerance.
+            let resolve = Some(&k) == ks.iter().max() && t == tols[tols.len() - 1];
             configs.push(RunConfig { scale: args.scale, components: k, solver: "cg".into(), tolerance: Some(t), seed: 1, resolve });
         }
     }

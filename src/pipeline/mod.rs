@@ -136,23 +136,22 @@ pub fn memory_budget_bytes() -> u64 {
 
 /// Bytes held whatever the solver: the transport (W and the visibility pass, 12 bytes a pair)
 /// and a light field of 3 channels (24 bytes a pair, twice when a whole ground truth is held).
-fn fixed_bytes(rig: &crate::rig::Rig) -> u128 {
-    let pairs = rig.wall_grid().len() as u128 * rig.scene_grid().len() as u128;
-    pairs * (12 + 48)
+fn fixed_bytes(wall_cells: usize, scene_cells: usize) -> u128 {
+    wall_cells as u128 * scene_cells as u128 * (12 + 48)
 }
 
 /// Estimated peak memory of simulating or reconstructing on `rig` with K = `components` on the
 /// given solver path.
 pub fn estimated_bytes(rig: &crate::rig::Rig, components: usize, path: SolverPath) -> u128 {
     let k = components.min(4 * rig.wall_grid().len() * rig.scene_grid().len() + 1);
-    fixed_bytes(rig) + solver_bytes(path, rig.wall_grid().len(), k)
+    fixed_bytes(rig.wall_grid().len(), rig.scene_grid().len()) + solver_bytes(path, rig.wall_grid().len(), k)
 }
 
 /// The solver path a run on `rig` takes, refusing up front, with the estimate, a configuration
 /// that would not fit in memory.
 pub fn check_memory(rig: &crate::rig::Rig, components: usize, solver: SolverChoice) -> Result<SolverPath> {
     let k = components.min(4 * rig.wall_grid().len() * rig.scene_grid().len() + 1);
-    let path = solver.path(rig.wall_grid().len(), k, fixed_bytes(rig));
+    let path = solver.path(rig.wall_grid().len(), k, fixed_bytes(rig.wall_grid().len(), rig.scene_grid().len()));
     let need = estimated_bytes(rig, components, path);
     let have = memory_budget_bytes() as u128;
     if need > have {
@@ -199,7 +198,8 @@ pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &Recon
     if basis.n_real > transport.n_wall() {
         warnings.push(format!("K = {} exceeds the {} observations: the prior alone fixes the remaining directions", basis.n_real, transport.n_wall()));
     }
-    let path = opts.solver.path(transport.n_wall(), basis.n_real, 0);
+    // The same choice as `check_memory` made for the rig (the same fixed bytes).
+    let path = opts.solver.path(transport.n_wall(), basis.n_real, fixed_bytes(transport.n_wall(), transport.n_scene()));
     progress(&format!(
         "basis: {} real components ({} with free angular frequency{}), {} over {} wall cells",
         basis.n_real,
