@@ -71,7 +71,7 @@ impl<'a> Prepared<'a> {
         let k = self.variances.len();
         if !(self.tau > 0.0) || !self.tau.is_finite() {
             // A zero transfer: the dense path's answer (the prior mean, with its warning).
-            let zero = super::Normal { btb: Mat::zeros(1, 1), bty: Mat::zeros(1, channels.len()), yty: channels.iter().map(|y| y.iter().map(|v| v * v).sum()).collect(), n_obs: self.b.rows() };
+            let zero = super::Normal { btb: Mat::zeros(1, 1), bty: Mat::zeros(1, channels.len()), yty: super::squared_norms(channels), n_obs: self.b.rows() };
             let mut sol = solve(zero, &[1.0], noise)?;
             sol.coef = vec![vec![0.0; k]; channels.len()];
             let system = CgSystem::new(self.b, &self.variances, &self.norms, 1.0);
@@ -83,7 +83,7 @@ impl<'a> Prepared<'a> {
             NoiseSpec::Lambda(l) => (l * self.tau, "fixed regularisation".to_string()),
             NoiseSpec::Auto | NoiseSpec::Sigma(_) => {
                 let lead = self.lead_btb.nrows();
-                let normal = super::Normal { btb: self.lead_btb.clone(), bty: self.b.leading_bty(lead, channels), yty: channels.iter().map(|y| y.iter().map(|v| v * v).sum()).collect(), n_obs: self.b.rows() };
+                let normal = super::Normal { btb: self.lead_btb.clone(), bty: self.b.leading_bty(lead, channels), yty: super::squared_norms(channels), n_obs: self.b.rows() };
                 let sub = solve(normal, &self.variances[..lead], noise)?;
                 tries = sub.factorisations;
                 warnings.extend(sub.warnings.iter().cloned());

@@ -51,10 +51,15 @@ impl Normal {
         Normal {
             btb: b.transpose() * b,
             bty: b.transpose() * &y,
-            yty: channels.iter().map(|y| y.iter().map(|v| v * v).sum()).collect(),
+            yty: squared_norms(channels),
             n_obs: b.nrows(),
         }
     }
+}
+
+/// y_c^T y_c of every channel.
+pub fn squared_norms(channels: &[Vec<f64>]) -> Vec<f64> {
+    channels.iter().map(|y| y.iter().map(|v| v * v).sum()).collect()
 }
 
 /// Rows of B built at a time while forming B^T B.
@@ -85,7 +90,7 @@ pub fn normal_equations(op: &Operator<'_>, channels: &[Vec<f64>]) -> Result<Norm
         faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.as_ref().transpose(), yy.as_ref(), 1.0, Par::rayon(0));
         n0 += rows;
     }
-    let yty = channels.iter().map(|y| y.iter().map(|v| v * v).sum()).collect();
+    let yty = squared_norms(channels);
     let normal = Normal { btb, bty, yty, n_obs: n };
     if !(0..k).all(|i| (0..k).all(|j| normal.btb[(i, j)].is_finite())) {
         return Err(Error::numerical("basis", "B^T B has non-finite entries (check the observation and the rig)"));
