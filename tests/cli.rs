@@ -2,34 +2,10 @@
 //! bad inputs that must end in one clear error line, a non-zero exit and no panic.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_penumbra"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("penumbra-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn run(cmd: &mut Command) -> Output {
-    cmd.output().expect("binary runs")
-}
-
-/// Runs and asserts success, showing standard error otherwise.
-fn run_ok(cmd: &mut Command) -> Output {
-    let o = run(cmd);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    o
-}
-
-const TINY_RIG: &str = r#"{"name":"tiny","units":"inches","distance":45,
-  "wall":{"width":36,"height":24,"cells":[30,20]},"scene":{"width":14,"height":14,"cells":[8,8]},
-  "depth_range":[0,0.5],
-  "occluders":[{"type":"sphere_cloud","count":12,"radius":1.2,"min":[-8,-6,15],"max":[8,6,30],"seed":2}]}"#;
+mod common;
+use common::{assert_clean_error, bin, run, run_ok, tmp, TINY_RIG};
 
 fn tiny_inputs(dir: &Path) -> (PathBuf, PathBuf) {
     let rig = dir.join("rig.json");
@@ -40,20 +16,6 @@ fn tiny_inputs(dir: &Path) -> (PathBuf, PathBuf) {
 
 fn report(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
-}
-
-/// Asserts a failed run: non-zero exit, no panic, the last stderr line is one "error:" line
-/// containing every `needle`.
-fn assert_clean_error(out: &Output, needles: &[&str]) {
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success(), "expected failure, stderr: {err}");
-    assert!(!err.contains("panicked"), "panic: {err}");
-    let errors: Vec<&str> = err.lines().filter(|l| l.starts_with("error:")).collect();
-    assert_eq!(errors.len(), 1, "want one error line: {err}");
-    assert_eq!(err.lines().last(), Some(errors[0]), "the error line comes last: {err}");
-    for n in needles {
-        assert!(errors[0].contains(n), "error line lacks {n:?}: {}", errors[0]);
-    }
 }
 
 #[test]
