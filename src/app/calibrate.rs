@@ -24,19 +24,6 @@ use crate::session::threshold::{dark_cells, visibility_row, CellVisibility};
 use crate::session::{Role, Session};
 use crate::transport::{self, Transport};
 
-/// Arguments of `calibrate`.
-#[derive(Debug, Clone)]
-pub struct CalibrateArgs {
-    /// The session manifest (or its folder).
-    pub session: PathBuf,
-    /// The session's working folder (frames, journal, products).
-    pub out: PathBuf,
-    /// Replay this recorded session folder instead of driving the devices.
-    pub replay: Option<PathBuf>,
-    /// Start over in an existing folder.
-    pub force: bool,
-}
-
 /// A finished calibration.
 pub struct Calibration {
     /// The transport built from the measured visibility.
@@ -219,7 +206,7 @@ fn load(session: &Session, out: &Path) -> Result<Calibration> {
 }
 
 /// Runs `calibrate`.
-pub fn run(args: &CalibrateArgs) -> Result<PathBuf> {
+pub fn run(args: &super::SessionRunArgs) -> Result<PathBuf> {
     let p = super::progress("calibrate");
     let session = Session::load(&args.session)?;
     let c = calibrate(&session, &args.out, args.replay.as_deref(), args.force, &p)?;

@@ -24,19 +24,6 @@ use crate::session::journal::Entry;
 use crate::session::runner::{devices, run_frames, Store};
 use crate::session::{Role, Session};
 
-/// Arguments of `capture`.
-#[derive(Debug, Clone)]
-pub struct CaptureArgs {
-    /// The session manifest (or its folder).
-    pub session: PathBuf,
-    /// The capture's working folder.
-    pub out: PathBuf,
-    /// Replay this recorded session folder instead of driving the camera.
-    pub replay: Option<PathBuf>,
-    /// Start over in an existing folder.
-    pub force: bool,
-}
-
 /// A processed capture.
 pub struct Captured {
     /// Per channel, per wall cell (filled where invalid).
@@ -155,7 +142,7 @@ fn load(out: &Path, wall: &Grid) -> Result<Captured> {
 }
 
 /// Runs `capture`.
-pub fn run(args: &CaptureArgs) -> Result<PathBuf> {
+pub fn run(args: &super::SessionRunArgs) -> Result<PathBuf> {
     let p = super::progress("capture");
     let session = Session::load(&args.session)?;
     let c = capture(&session, &args.out, args.replay.as_deref(), args.force, &p)?;

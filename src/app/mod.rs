@@ -20,6 +20,19 @@ use crate::error::Result;
 use crate::pipeline::report::Report;
 use crate::io::output::{write_atomic, OutputDir};
 
+/// Arguments of `calibrate` and `capture`: a session run, live or replayed, in its working folder.
+#[derive(Debug, Clone)]
+pub struct SessionRunArgs {
+    /// The session manifest (or its folder).
+    pub session: std::path::PathBuf,
+    /// The run's working folder (frames, journal, products).
+    pub out: std::path::PathBuf,
+    /// Replay this recorded session folder instead of driving the devices.
+    pub replay: Option<std::path::PathBuf>,
+    /// Start over in an existing folder.
+    pub force: bool,
+}
+
 /// Prints one progress line to standard error, prefixed with the command.
 pub fn progress(command: &str) -> impl Fn(&str) + '_ {
     move |line: &str| eprintln!("[{command}] {line}")

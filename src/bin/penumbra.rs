@@ -18,6 +18,29 @@ struct Cli {
     command: Command,
 }
 
+/// The arguments `calibrate` and `capture` share.
+#[derive(clap::Args)]
+struct SessionRun {
+    /// Session manifest (session.json or its folder).
+    #[arg(long)]
+    session: PathBuf,
+    /// Working folder: frames, journal and products.
+    #[arg(long)]
+    out: PathBuf,
+    /// Replay this recorded session folder instead of driving the devices.
+    #[arg(long)]
+    replay: Option<PathBuf>,
+    /// Discard an existing working folder and start over.
+    #[arg(long)]
+    force: bool,
+}
+
+impl SessionRun {
+    fn args(self) -> app::SessionRunArgs {
+        app::SessionRunArgs { session: self.session, out: self.out, replay: self.replay, force: self.force }
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate and reconstruct the paper's two-squares scene behind a plant occluder (built in).
@@ -183,35 +206,9 @@ enum Command {
         force: bool,
     },
     /// Measure the transfer weights with LCD impulses (live, or --replay a recorded session); resumable.
-    Calibrate {
-        /// Session manifest (session.json or its folder).
-        #[arg(long)]
-        session: PathBuf,
-        /// Working folder: frames, journal and products.
-        #[arg(long)]
-        out: PathBuf,
-        /// Replay this recorded session folder instead of driving the devices.
-        #[arg(long)]
-        replay: Option<PathBuf>,
-        /// Discard an existing working folder and start over.
-        #[arg(long)]
-        force: bool,
-    },
+    Calibrate(SessionRun),
     /// Average the capture frames into the observation .npy that reconstruct takes; resumable.
-    Capture {
-        /// Session manifest (session.json or its folder).
-        #[arg(long)]
-        session: PathBuf,
-        /// Working folder: frames, journal and products.
-        #[arg(long)]
-        out: PathBuf,
-        /// Replay this recorded session folder instead of driving the camera.
-        #[arg(long)]
-        replay: Option<PathBuf>,
-        /// Discard an existing working folder and start over.
-        #[arg(long)]
-        force: bool,
-    },
+    Capture(SessionRun),
 }
 
 fn parse_size(s: &str) -> Result<[usize; 2]> {
@@ -306,8 +303,8 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, force };
             Ok(app::simulate_session::run(&args)?)
         }
-        Command::Calibrate { session, out, replay, force } => Ok(app::calibrate::run(&app::calibrate::CalibrateArgs { session, out, replay, force })?),
-        Command::Capture { session, out, replay, force } => Ok(app::capture::run(&app::capture::CaptureArgs { session, out, replay, force })?),
+        Command::Calibrate(a) => Ok(app::calibrate::run(&a.args())?),
+        Command::Capture(a) => Ok(app::capture::run(&a.args())?),
     }
 }
 
