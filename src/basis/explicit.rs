@@ -9,10 +9,8 @@
 use faer::{Accum, Mat, MatRef, Par};
 use rayon::prelude::*;
 
+use super::kernel::{self, Pass};
 use super::Operator;
-
-/// Rows of B per block of the fused normal product (a block of 64 rows of K = 10^4 is 2.5 MB).
-const NORMAL_BLOCK_ROWS: usize = 64;
 
 /// B (N x K) as f32, rows contiguous.
 pub struct ExplicitB {
@@ -60,50 +58,35 @@ impl ExplicitB {
         MatRef::from_column_major_slice(&self.data, self.cols, self.rows)
     }
 
+    /// x (K x C) channel-major, as the kernel takes it.
+    fn channel_major(x: MatRef<'_, f32>) -> Vec<f32> {
+        (0..x.ncols()).flat_map(|c| (0..x.nrows()).map(move |i| x[(i, c)])).collect()
+    }
+
     /// out (N x C) = B x (x: K x C).
-    pub fn apply(&self, x: MatRef<'_, f32>, out: faer::MatMut<'_, f32>) {
-        faer::linalg::matmul::matmul(out, Accum::Replace, self.transposed().transpose(), x, 1.0, Par::rayon(0));
+    pub fn apply(&self, x: MatRef<'_, f32>, mut out: faer::MatMut<'_, f32>) {
+        let c = x.ncols();
+        let mut t = vec![0f32; self.rows * c];
+        kernel::pass(&self.data, self.cols, c, &Self::channel_major(x), &mut t, Pass::Forward);
+        out.copy_from(MatRef::from_row_major_slice(&t, self.rows, c));
     }
 
     /// out (K x C) = B^T y (y: N x C).
-    pub fn apply_adjoint(&self, y: MatRef<'_, f32>, out: faer::MatMut<'_, f32>) {
-        faer::linalg::matmul::matmul(out, Accum::Replace, self.transposed(), y, 1.0, Par::rayon(0));
+    pub fn apply_adjoint(&self, y: MatRef<'_, f32>, mut out: faer::MatMut<'_, f32>) {
+        let c = y.ncols();
+        let mut t: Vec<f32> = (0..self.rows).flat_map(|n| (0..c).map(move |ch| y[(n, ch)])).collect();
+        let acc = kernel::pass(&self.data, self.cols, c, &[], &mut t, Pass::Adjoint);
+        out.copy_from(MatRef::from_column_major_slice(&acc, self.cols, c));
     }
 
-    /// out (K x C) = B^T (B x) in one pass over B: each block of rows is multiplied by x and its
-    /// transpose applied while the block is still in cache (half the memory traffic of two
+    /// B^T (B x) (K x C) in one pass over B: each group of rows is multiplied by x and its
+    /// transpose applied while the rows are still in cache (half the memory traffic of two
     /// separate products). Also returns B x (N x C), the fitted observation.
     pub fn apply_normal(&self, x: MatRef<'_, f32>) -> (Mat<f32>, Mat<f32>) {
-        let (k, c) = (self.cols, x.ncols());
-        let bt = self.transposed();
-        let blocks: Vec<usize> = (0..self.rows).step_by(NORMAL_BLOCK_ROWS).collect();
-        let (acc, parts) = blocks
-            .par_iter()
-            .fold(
-                || (Mat::<f32>::zeros(k, c), Vec::new()),
-                |(mut acc, mut parts), &n0| {
-                    let rows = NORMAL_BLOCK_ROWS.min(self.rows - n0);
-                    let blk = bt.subcols(n0, rows);
-                    let mut t = Mat::<f32>::zeros(rows, c);
-                    faer::linalg::matmul::matmul(t.as_mut(), Accum::Replace, blk.transpose(), x, 1.0, Par::Seq);
-                    faer::linalg::matmul::matmul(acc.as_mut(), Accum::Add, blk, t.as_ref(), 1.0, Par::Seq);
-                    parts.push((n0, t));
-                    (acc, parts)
-                },
-            )
-            .reduce(
-                || (Mat::<f32>::zeros(k, c), Vec::new()),
-                |(mut a, mut pa), (b, pb)| {
-                    a += &b;
-                    pa.extend(pb);
-                    (a, pa)
-                },
-            );
-        let mut bx = Mat::<f32>::zeros(self.rows, c);
-        for (n0, t) in parts {
-            bx.subrows_mut(n0, t.nrows()).copy_from(&t);
-        }
-        (acc, bx)
+        let c = x.ncols();
+        let mut t = vec![0f32; self.rows * c];
+        let acc = kernel::pass(&self.data, self.cols, c, &Self::channel_major(x), &mut t, Pass::Normal);
+        (MatRef::from_column_major_slice(&acc, self.cols, c).to_owned(), MatRef::from_row_major_slice(&t, self.rows, c).to_owned())
     }
 
     /// Squared norm of every column of B (the diagonal of B^T B), in f64.

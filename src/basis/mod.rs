@@ -17,6 +17,7 @@ use crate::prior::Basis;
 use crate::transport::Transport;
 
 pub mod explicit;
+pub mod kernel;
 
 /// A 2-D inverse (e^{+i}) FFT over the padded scene grid, planned once.
 #[derive(Clone)]
@@ -80,35 +81,74 @@ pub struct Operator<'a> {
     neg_bins: Vec<usize>,
     /// Rows of the padded spectrum that hold a kept bin or its mirror.
     spectrum_rows: Vec<usize>,
-    /// Per frequency, e^{2 pi i f_u (u_i - u_0)} for each wall column i.
-    phase_u: Vec<Complex64>,
-    /// Per frequency, e^{2 pi i f_v (v_j - v_0)} for each wall row j.
-    phase_v: Vec<Complex64>,
+    /// e^{2 pi i f_u (u_i - u_0)} for each wall column i and distinct f_u.
+    phase_u: AxisPhases,
+    /// e^{2 pi i f_v (v_j - v_0)} for each wall row j and distinct f_v.
+    phase_v: AxisPhases,
     offsets: Vec<usize>,
 }
 
-fn phases(f: f64, pitch: f64, n: usize) -> impl Iterator<Item = Complex64> {
-    (0..n).map(move |i| Complex64::from_polar(1.0, std::f64::consts::TAU * f * pitch * i as f64))
+/// The wall phases e^{2 pi i f (t_i - t_0)} along one wall axis, for the distinct angular
+/// frequencies f of the kept components only (a few hundred, where K is 10^4): a table small
+/// enough to stay in cache, laid out so that one wall position's phases are contiguous.
+struct AxisPhases {
+    /// Distinct frequencies.
+    distinct: usize,
+    /// Row i: the phases of wall position i for each distinct frequency.
+    table: Vec<Complex64>,
+    /// Per kept component, the index of its frequency among the distinct ones.
+    index: Vec<u32>,
+}
+
+impl AxisPhases {
+    /// The table for frequencies `freqs` (cycles per unit length), wall pitch `pitch` and `n` positions.
+    fn new(freqs: impl Iterator<Item = f64>, pitch: f64, n: usize) -> AxisPhases {
+        let mut seen = std::collections::HashMap::new();
+        let mut values = Vec::new();
+        let index = freqs
+            .map(|f| {
+                *seen.entry(f.to_bits()).or_insert_with(|| {
+                    values.push(f);
+                    (values.len() - 1) as u32
+                })
+            })
+            .collect();
+        let table = (0..n).flat_map(|i| values.iter().map(move |f| Complex64::from_polar(1.0, std::f64::consts::TAU * f * pitch * i as f64))).collect();
+        AxisPhases { distinct: values.len(), table, index }
+    }
+
+    /// The phases of wall position i, one per distinct frequency.
+    fn at(&self, i: usize) -> &[Complex64] {
+        &self.table[i * self.distinct..(i + 1) * self.distinct]
+    }
+}
+
+/// e^{2 pi i (f_u u + f_v v)} of component k at the wall cell whose phase rows are `pu`, `pv`.
+#[inline]
+fn wall_phase(pu: &[Complex64], pv: &[Complex64], u: &AxisPhases, v: &AxisPhases, k: usize) -> Complex64 {
+    pu[u.index[k] as usize] * pv[v.index[k] as usize]
 }
 
 impl<'a> Operator<'a> {
     /// Prepares the operator: the FFT plan and the wall phase tables.
     pub fn new(transport: &'a Transport, basis: &'a Basis) -> Operator<'a> {
         let [px, py] = basis.scene_pad;
-        let (w, nf) = (transport.wall, basis.freqs.len());
+        let w = transport.wall;
         let bin = |kx: i32, ky: i32| ky.rem_euclid(py as i32) as usize * px + kx.rem_euclid(px as i32) as usize;
         let bins: Vec<usize> = basis.freqs.iter().map(|f| bin(f.kx, f.ky)).collect();
         let neg_bins: Vec<usize> = basis.freqs.iter().map(|f| bin(-f.kx, -f.ky)).collect();
         let mut spectrum_rows: Vec<usize> = bins.iter().chain(&neg_bins).map(|b| b / px).collect();
         spectrum_rows.sort_unstable();
         spectrum_rows.dedup();
-        let mut phase_u = Vec::with_capacity(nf * w.nx);
-        let mut phase_v = Vec::with_capacity(nf * w.ny);
-        for f in &basis.freqs {
-            phase_u.extend(phases(f.fu, w.dx, w.nx));
-            phase_v.extend(phases(f.fv, w.dy, w.ny));
-        }
+        let phase_u = AxisPhases::new(basis.freqs.iter().map(|f| f.fu), w.dx, w.nx);
+        let phase_v = AxisPhases::new(basis.freqs.iter().map(|f| f.fv), w.dy, w.ny);
         Operator { transport, basis, fft: SceneFft::new(px, py), bins, neg_bins, spectrum_rows, phase_u, phase_v, offsets: basis.column_offsets() }
+    }
+
+    /// The wall phase rows (u, v) of wall cell n.
+    fn phases_at(&self, n: usize) -> (&[Complex64], &[Complex64]) {
+        let nx = self.transport.wall.nx;
+        (self.phase_u.at(n % nx), self.phase_v.at(n / nx))
     }
 
     /// Number of rows (wall cells N).
@@ -133,10 +173,9 @@ impl<'a> Operator<'a> {
             }
         }
         self.fft.inverse(buf, scratch);
-        let (wall, nf) = (self.transport.wall, self.basis.freqs.len());
-        let (iu, jv) = (n % wall.nx, n / wall.nx);
-        for k in 0..nf {
-            g[k] = buf[self.bins[k]] * self.phase_u[k * wall.nx + iu] * self.phase_v[k * wall.ny + jv];
+        let (pu, pv) = self.phases_at(n);
+        for (k, g) in g.iter_mut().enumerate() {
+            *g = buf[self.bins[k]] * wall_phase(pu, pv, &self.phase_u, &self.phase_v, k);
         }
     }
 
@@ -162,11 +201,10 @@ impl<'a> Operator<'a> {
             }
         }
         self.fft.inverse(buf, &mut ws.scratch);
-        let wall = self.transport.wall;
         let write = |n: usize, out: &mut [f32], g_of: &dyn Fn(usize) -> Complex64| {
-            let (iu, jv) = (n % wall.nx, n / wall.nx);
+            let (pu, pv) = self.phases_at(n);
             for (k, f) in self.basis.freqs.iter().enumerate() {
-                let g = g_of(k) * self.phase_u[k * wall.nx + iu] * self.phase_v[k * wall.ny + jv];
+                let g = g_of(k) * wall_phase(pu, pv, &self.phase_u, &self.phase_v, k);
                 out[self.offsets[k]] = g.re as f32;
                 if f.with_sin {
                     out[self.offsets[k] + 1] = g.im as f32;
@@ -270,13 +308,13 @@ impl<'a> Operator<'a> {
     /// transform is real and the two ride on the real and imaginary parts. With `c1` None, only
     /// `out0` is written. Only the scene window's columns are transformed in the second pass.
     pub fn view_pair_into(&self, n: usize, c0: &[Complex64], c1: Option<&[Complex64]>, buf: &mut Vec<Complex64>, scratch: &mut Vec<Complex64>, out0: &mut [f64], out1: Option<&mut [f64]>) {
-        let (s, [px, py], wall) = (self.transport.scene, self.basis.scene_pad, self.transport.wall);
-        let (iu, jv) = (n % wall.nx, n / wall.nx);
+        let (s, [px, py]) = (self.transport.scene, self.basis.scene_pad);
+        let (pu, pv) = self.phases_at(n);
         buf.clear();
         buf.resize(px * py, Complex64::default());
         let i_unit = Complex64::new(0.0, 1.0);
         for k in 0..c0.len() {
-            let phase = self.phase_u[k * wall.nx + iu] * self.phase_v[k * wall.ny + jv] * 0.5;
+            let phase = wall_phase(pu, pv, &self.phase_u, &self.phase_v, k) * 0.5;
             let a = c0[k] * phase;
             let b = c1.map_or(Complex64::default(), |c1| c1[k] * phase);
             // sym(a) + i sym(b): a/2 + i b/2 at k, conj(a)/2 + i conj(b)/2 at -k.
@@ -302,12 +340,13 @@ impl<'a> Operator<'a> {
     /// per scene cell), that the complex coefficients `c` stand for: the crop of an inverse scene
     /// FFT of the frequencies' wall-phased coefficients.
     pub fn view_into(&self, n: usize, c: &[Complex64], buf: &mut Vec<Complex64>, scratch: &mut Vec<Complex64>, out: &mut [f64]) {
-        let (s, [px, py], wall) = (self.transport.scene, self.basis.scene_pad, self.transport.wall);
-        let (iu, jv) = (n % wall.nx, n / wall.nx);
+        let s = self.transport.scene;
+        let [px, py] = self.basis.scene_pad;
+        let (pu, pv) = self.phases_at(n);
         buf.clear();
         buf.resize(px * py, Complex64::default());
         for k in 0..c.len() {
-            buf[self.bins[k]] += c[k] * self.phase_u[k * wall.nx + iu] * self.phase_v[k * wall.ny + jv];
+            buf[self.bins[k]] += c[k] * wall_phase(pu, pv, &self.phase_u, &self.phase_v, k);
         }
         self.fft.inverse(buf, scratch);
         for j in 0..s.ny {
