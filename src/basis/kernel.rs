@@ -97,77 +97,104 @@ fn tasks<const C: usize>(rows: &[f32], k: usize, x: &[f32], t: &mut [f32], which
             return acc;
         }
     }
-    rows_generic::<C>(rows, k, x, t, which, &mut acc);
+    rows_generic::<C, false>(rows, k, x, t, which, &mut acc);
     acc
 }
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
+#[target_feature(enable = "avx512f,fma")]
 unsafe fn rows_avx512<const C: usize>(rows: &[f32], k: usize, x: &[f32], t: &mut [f32], which: Pass, acc: &mut [f32]) {
-    rows_generic::<C>(rows, k, x, t, which, acc)
+    rows_generic::<C, true>(rows, k, x, t, which, acc)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 unsafe fn rows_avx2<const C: usize>(rows: &[f32], k: usize, x: &[f32], t: &mut [f32], which: Pass, acc: &mut [f32]) {
-    rows_generic::<C>(rows, k, x, t, which, acc)
+    rows_generic::<C, true>(rows, k, x, t, which, acc)
 }
 
 #[inline(always)]
-fn rows_generic<const C: usize>(rows: &[f32], k: usize, x: &[f32], t: &mut [f32], which: Pass, acc: &mut [f32]) {
+fn rows_generic<const C: usize, const FMA: bool>(rows: &[f32], k: usize, x: &[f32], t: &mut [f32], which: Pass, acc: &mut [f32]) {
     let n = rows.len() / k;
+    assert!(x.len() >= if which == Pass::Adjoint { 0 } else { C * k } && acc.len() >= if which == Pass::Forward { 0 } else { C * k } && t.len() >= n * C);
     let mut r0 = 0;
     while r0 < n {
         let g = (n - r0).min(GROUP);
         let block = &rows[r0 * k..(r0 + g) * k];
         let tb = &mut t[r0 * C..(r0 + g) * C];
         if g == GROUP {
-            group::<C, GROUP>(block, k, x, tb, which, acc);
+            group::<C, GROUP, FMA>(block, k, x, tb, which, acc);
         } else {
             for (row, tr) in block.chunks_exact(k).zip(tb.chunks_exact_mut(C)) {
-                group::<C, 1>(row, k, x, tr, which, acc);
+                group::<C, 1, FMA>(row, k, x, tr, which, acc);
             }
         }
         r0 += g;
     }
 }
 
-/// R rows (`block`, R x K) against C channels.
+/// a * b + c, fused where the instruction set has it.
 #[inline(always)]
-fn group<const C: usize, const R: usize>(block: &[f32], k: usize, x: &[f32], t: &mut [f32], which: Pass, acc: &mut [f32]) {
-    let row = |r: usize| &block[r * k..(r + 1) * k];
+fn madd<const FMA: bool>(a: f32, b: f32, c: f32) -> f32 {
+    if FMA { a.mul_add(b, c) } else { a * b + c }
+}
+
+/// R rows (`block`, R x K) against C channels. The caller guarantees `x` holds C x K values
+/// (unless `which` is `Adjoint`) and `acc` C x K (unless `Forward`).
+#[inline(always)]
+fn group<const C: usize, const R: usize, const FMA: bool>(block: &[f32], k: usize, x: &[f32], t: &mut [f32], which: Pass, acc: &mut [f32]) {
+    assert!(block.len() == R * k && t.len() == R * C);
+    let rows: [&[f32]; R] = std::array::from_fn(|r| &block[r * k..(r + 1) * k]);
     if which != Pass::Adjoint {
+        let xs: [&[f32]; C] = std::array::from_fn(|c| &x[c * k..(c + 1) * k]);
         let mut part = [[[0f32; LANES]; C]; R];
         let full = k / LANES * LANES;
-        for o in (0..full).step_by(LANES) {
+        let mut o = 0;
+        while o < full {
+            // SAFETY: o + LANES <= full <= k, the length of every row and of every x channel.
+            let chunk = |v: &[f32]| unsafe { &*(v.as_ptr().add(o) as *const [f32; LANES]) };
             for c in 0..C {
-                let xc: &[f32; LANES] = x[c * k + o..c * k + o + LANES].try_into().expect("a full chunk");
-                for (r, pr) in part.iter_mut().enumerate() {
-                    let br: &[f32; LANES] = row(r)[o..o + LANES].try_into().expect("a full chunk");
+                let xc = chunk(xs[c]);
+                for r in 0..R {
+                    let br = chunk(rows[r]);
                     for l in 0..LANES {
-                        pr[c][l] += br[l] * xc[l];
+                        part[r][c][l] = madd::<FMA>(br[l], xc[l], part[r][c][l]);
                     }
                 }
             }
+            o += LANES;
         }
         for r in 0..R {
             for c in 0..C {
-                let tail: f32 = (full..k).map(|i| row(r)[i] * x[c * k + i]).sum();
+                let tail: f32 = (full..k).map(|i| rows[r][i] * xs[c][i]).sum();
                 t[r * C + c] = part[r][c].iter().sum::<f32>() + tail;
             }
         }
     }
     if which != Pass::Forward {
-        for c in 0..C {
-            let tc: [f32; R] = std::array::from_fn(|r| t[r * C + c]);
-            let a = &mut acc[c * k..(c + 1) * k];
-            let rs: [&[f32]; R] = std::array::from_fn(row);
-            for i in 0..k {
-                let mut s = a[i];
-                for r in 0..R {
-                    s += rs[r][i] * tc[r];
+        let tc: [[f32; R]; C] = std::array::from_fn(|c| std::array::from_fn(|r| t[r * C + c]));
+        let accs: [*mut f32; C] = std::array::from_fn(|c| acc[c * k..(c + 1) * k].as_mut_ptr());
+        let full = k / LANES * LANES;
+        let mut o = 0;
+        while o < full {
+            // SAFETY: o + LANES <= full <= k, the length of every row and of every channel's
+            // accumulator (disjoint runs of `acc`, which the caller lent mutably).
+            let br: [&[f32; LANES]; R] = std::array::from_fn(|r| unsafe { &*(rows[r].as_ptr().add(o) as *const [f32; LANES]) });
+            for c in 0..C {
+                let a = unsafe { &mut *(accs[c].add(o) as *mut [f32; LANES]) };
+                for l in 0..LANES {
+                    let mut s = a[l];
+                    for r in 0..R {
+                        s = madd::<FMA>(br[r][l], tc[c][r], s);
+                    }
+                    a[l] = s;
                 }
-                a[i] = s;
+            }
+            o += LANES;
+        }
+        for c in 0..C {
+            for i in full..k {
+                acc[c * k + i] += (0..R).map(|r| rows[r][i] * tc[c][r]).sum::<f32>();
             }
         }
     }
