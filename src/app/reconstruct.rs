@@ -15,18 +15,12 @@ use crate::solve::NoiseSpec;
 use crate::transport::{self, Transport};
 use crate::views;
 
-/// Arguments of `reconstruct`.
+/// The solve's choices, shared by `reconstruct` and `reconstruct --session`.
 #[derive(Debug, Clone)]
-pub struct ReconstructArgs {
-    /// Rig file.
-    pub rig: PathBuf,
-    /// Observation .npy.
-    pub observation: PathBuf,
-    /// Output folder.
-    pub out: PathBuf,
+pub struct SolveArgs {
     /// Real components K.
     pub components: usize,
-    /// Depth range override.
+    /// Depth range override (the rig's when None).
     pub depth_range: Option<[f64; 2]>,
     /// Noise level.
     pub noise: NoiseSpec,
@@ -38,6 +32,29 @@ pub struct ReconstructArgs {
     pub solver: SolverChoice,
     /// Stopping rule of the iterative solver.
     pub cg: CgOptions,
+}
+
+impl SolveArgs {
+    /// The reconstruction options on `rig` (its depth range unless overridden), checking that
+    /// the run fits in memory.
+    pub fn options(&self, rig: &Rig) -> Result<ReconstructOptions> {
+        let depth_range = check_depth_range(self.depth_range.unwrap_or(rig.depth_range))?;
+        crate::pipeline::check_memory(rig, self.components, self.solver)?;
+        Ok(ReconstructOptions { solver: self.solver, cg: self.cg, ..ReconstructOptions::new(self.components, depth_range, self.noise, self.gamma) })
+    }
+}
+
+/// Arguments of `reconstruct`.
+#[derive(Debug, Clone)]
+pub struct ReconstructArgs {
+    /// Rig file.
+    pub rig: PathBuf,
+    /// Observation .npy.
+    pub observation: PathBuf,
+    /// Output folder.
+    pub out: PathBuf,
+    /// The solve's choices.
+    pub solve: SolveArgs,
     /// Replace an existing output folder.
     pub force: bool,
 }
@@ -106,9 +123,9 @@ pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, trans
 pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
     let p = super::progress("reconstruct");
     let rig = Rig::load(&args.rig)?;
-    let depth_range = check_depth_range(args.depth_range.unwrap_or(rig.depth_range))?;
+    let opts = args.solve.options(&rig)?;
     let observation = super::arrays::read_observation(&args.observation, &rig.wall_grid())?;
-    let truth = match &args.ground_truth {
+    let truth = match &args.solve.ground_truth {
         Some(g) => {
             let t = super::arrays::read_lightfield(g, &rig.wall_grid(), &rig.scene_grid())?;
             if t.channels.len() != observation.len() {
@@ -122,13 +139,11 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
         }
         None => None,
     };
-    crate::pipeline::check_memory(&rig, args.components, args.solver)?;
     let out = OutputDir::create(&args.out, args.force)?;
     let t0 = Instant::now();
     p("transport: visibility and weights");
     let transport = transport::compute(&rig)?;
     let t_transport = t0.elapsed().as_secs_f64();
-    let opts = ReconstructOptions { solver: args.solver, cg: args.cg, ..ReconstructOptions::new(args.components, depth_range, args.noise, args.gamma) };
     let label = format!("{} ({})", rig.name, args.rig.display());
     reconstruct_into(&out, "reconstruct", label, &transport, t_transport, &observation, &opts, truth.as_ref(), &p)?;
     let dir = out.commit()?;

@@ -9,10 +9,7 @@ use std::time::Instant;
 
 use crate::error::{Error, Result};
 use crate::io::output::OutputDir;
-use crate::pipeline::{ReconstructOptions, SolverChoice};
 use crate::session::Session;
-use crate::solve::cg::CgOptions;
-use crate::solve::NoiseSpec;
 use crate::views::ReferenceViews;
 
 /// Arguments of `reconstruct --session`.
@@ -24,20 +21,8 @@ pub struct SessionReconstructArgs {
     pub replay: Option<PathBuf>,
     /// Output folder (holds calibration/, capture/, reconstruction/).
     pub out: PathBuf,
-    /// Real components K.
-    pub components: usize,
-    /// Depth range override.
-    pub depth_range: Option<[f64; 2]>,
-    /// Noise level.
-    pub noise: NoiseSpec,
-    /// Prior texture exponent.
-    pub gamma: f64,
-    /// Ground-truth light field .npy, for PSNR.
-    pub ground_truth: Option<PathBuf>,
-    /// Which solver.
-    pub solver: SolverChoice,
-    /// Stopping rule of the iterative solver.
-    pub cg: CgOptions,
+    /// The solve's choices.
+    pub solve: super::reconstruct::SolveArgs,
     /// Replace an existing reconstruction folder.
     pub force: bool,
 }
@@ -47,12 +32,11 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
     let p = super::progress("reconstruct");
     let session = Session::load(&args.session)?;
     let rig = &session.rig;
-    let depth_range = super::reconstruct::check_depth_range(args.depth_range.unwrap_or(rig.depth_range))?;
-    let truth = match &args.ground_truth {
+    let opts = args.solve.options(rig)?;
+    let truth = match &args.solve.ground_truth {
         Some(g) => Some(super::arrays::read_lightfield(g, &rig.wall_grid(), &rig.scene_grid())?),
         None => None,
     };
-    crate::pipeline::check_memory(rig, args.components, args.solver)?;
     let target = args.out.join("reconstruction");
     if target.exists() && !args.force && std::fs::read_dir(&target).map(|mut d| d.next().is_some()).unwrap_or(true) {
         return Err(Error::OutputExists { path: target });
@@ -72,7 +56,7 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
             observation.iter_mut().for_each(|c| c[n] = 0.0);
         }
     }
-    if let (Some(t), Some(g)) = (&truth, &args.ground_truth)
+    if let (Some(t), Some(g)) = (&truth, &args.solve.ground_truth)
         && t.channels.len() != observation.len()
     {
         return Err(Error::bad_array(g, format!("ground truth has {} channels, the capture has {}", t.channels.len(), observation.len())));
@@ -81,7 +65,6 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
         p(&format!("dropping {dropped} wall cells without valid data"));
     }
     let out = OutputDir::create(&target, args.force)?;
-    let opts = ReconstructOptions { solver: args.solver, cg: args.cg, ..ReconstructOptions::new(args.components, depth_range, args.noise, args.gamma) };
     // Only the montage views are kept: the whole truth need not be held while solving.
     let truth = truth.as_ref().map(ReferenceViews::montage_of);
     let label = format!("{} (session {})", rig.name, session.path.display());

@@ -290,12 +290,13 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 Some([a0, a1]) => Some([*a0, *a1]),
                 Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
             };
+            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, gamma, ground_truth, solver, cg };
             if let Some(session) = session {
-                let args = app::session_reconstruct::SessionReconstructArgs { session, replay, out, components, depth_range, noise, gamma, ground_truth, solver, cg, force };
+                let args = app::session_reconstruct::SessionReconstructArgs { session, replay, out, solve, force };
                 return Ok(app::session_reconstruct::run(&args)?);
             }
             let (Some(rig), Some(observation)) = (rig, observation) else { bail!("give --rig and --observation, or --session") };
-            let args = app::reconstruct::ReconstructArgs { rig, observation, out, components, depth_range, noise, gamma, ground_truth, solver, cg, force };
+            let args = app::reconstruct::ReconstructArgs { rig, observation, out, solve, force };
             Ok(app::reconstruct::run(&args)?)
         }
         Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, force } => {
