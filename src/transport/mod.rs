@@ -80,10 +80,10 @@ fn geometric_weights(rig: &Rig, wall: &Grid, scene: &Grid) -> Vec<f64> {
     let (d, p, da) = (rig.distance, rig.emitter_directivity, scene.cell_area());
     let m = scene.len();
     let mut out = vec![0.0; wall.len() * m];
+    let centres: Vec<[f64; 2]> = (0..m).map(|k| scene.center(k % scene.nx, k / scene.nx)).collect();
     out.par_chunks_mut(m).enumerate().for_each(|(n, row)| {
         let u = wall.center(n % wall.nx, n / wall.nx);
-        for (k, w) in row.iter_mut().enumerate() {
-            let x = scene.center(k % scene.nx, k / scene.nx);
+        for (w, x) in row.iter_mut().zip(&centres) {
             let r2 = (x[0] - u[0]).powi(2) + (x[1] - u[1]).powi(2) + d * d;
             let cos = d / r2.sqrt();
             *w = cos * cos / r2 * da * if p == 0.0 { 1.0 } else { cos.powf(p) };
@@ -124,9 +124,16 @@ pub fn compute(rig: &Rig) -> Result<Transport> {
         }
     });
     let mut weights = geometric_weights(rig, &wall, &scene);
-    weights.par_chunks_mut(m).enumerate().for_each(|(nn, row)| {
-        for (k, w) in row.iter_mut().enumerate() {
-            *w *= (vis_scene_major[k * n + nn] as f64).min(1.0);
+    // Transposing the visibility into the wall-major weights, a tile of wall cells at a time
+    // (each scene cell's run of visibility over the tile is contiguous).
+    const TILE: usize = 64;
+    weights.par_chunks_mut(m * TILE).enumerate().for_each(|(tile, rows)| {
+        let n0 = tile * TILE;
+        for k in 0..m {
+            let vis = &vis_scene_major[k * n + n0..k * n + n0 + rows.len() / m];
+            for (row, &v) in rows.chunks_exact_mut(m).zip(vis) {
+                row[k] *= (v as f64).min(1.0);
+            }
         }
     });
     if let Some(bad) = weights.iter().position(|w| !w.is_finite()) {
