@@ -61,6 +61,13 @@ impl SceneFft {
     }
 }
 
+/// Per-thread scratch of `Operator::views_into`.
+#[derive(Default)]
+pub struct ViewWorkspace {
+    bufs: [Vec<Complex64>; 2],
+    scratch: Vec<Complex64>,
+}
+
 /// Per-thread scratch of `Operator::rows_into`.
 #[derive(Default)]
 pub struct RowWorkspace {
@@ -81,6 +88,10 @@ pub struct Operator<'a> {
     neg_bins: Vec<usize>,
     /// Rows of the padded spectrum that hold a kept bin or its mirror.
     spectrum_rows: Vec<usize>,
+    /// The components in order of their scene bin (a permutation of 0..K).
+    by_bin: Vec<usize>,
+    /// Runs of `by_bin` that share one scene bin: (bin, mirrored bin, start, end).
+    bin_runs: Vec<(usize, usize, usize, usize)>,
     /// e^{2 pi i f_u (u_i - u_0)} for each wall column i and distinct f_u.
     phase_u: AxisPhases,
     /// e^{2 pi i f_v (v_j - v_0)} for each wall row j and distinct f_v.
@@ -140,9 +151,18 @@ impl<'a> Operator<'a> {
         let mut spectrum_rows: Vec<usize> = bins.iter().chain(&neg_bins).map(|b| b / px).collect();
         spectrum_rows.sort_unstable();
         spectrum_rows.dedup();
+        let mut by_bin: Vec<usize> = (0..bins.len()).collect();
+        by_bin.sort_by_key(|&k| bins[k]);
+        let mut bin_runs = Vec::new();
+        for (j, &k) in by_bin.iter().enumerate() {
+            match bin_runs.last_mut() {
+                Some((b, _, _, end)) if *b == bins[k] => *end = j + 1,
+                _ => bin_runs.push((bins[k], neg_bins[k], j, j + 1)),
+            }
+        }
         let phase_u = AxisPhases::new(basis.freqs.iter().map(|f| f.fu), w.dx, w.nx);
         let phase_v = AxisPhases::new(basis.freqs.iter().map(|f| f.fv), w.dy, w.ny);
-        Operator { transport, basis, fft: SceneFft::new(px, py), bins, neg_bins, spectrum_rows, phase_u, phase_v, offsets: basis.column_offsets() }
+        Operator { transport, basis, fft: SceneFft::new(px, py), bins, neg_bins, spectrum_rows, by_bin, bin_runs, phase_u, phase_v, offsets: basis.column_offsets() }
     }
 
     /// The wall phase rows (u, v) of wall cell n.
@@ -303,34 +323,59 @@ impl<'a> Operator<'a> {
         acc
     }
 
-    /// The light fields of two colour channels seen from wall cell n, from one complex FFT: each
-    /// channel's spectrum is made Hermitian (half at k, the conjugate half at -k), so its inverse
-    /// transform is real and the two ride on the real and imaginary parts. With `c1` None, only
-    /// `out0` is written. Only the scene window's columns are transformed in the second pass.
-    pub fn view_pair_into(&self, n: usize, c0: &[Complex64], c1: Option<&[Complex64]>, buf: &mut Vec<Complex64>, scratch: &mut Vec<Complex64>, out0: &mut [f64], out1: Option<&mut [f64]>) {
+    /// Complex coefficients of every channel (`complex_coefficients`), reordered by scene bin
+    /// for `views_into`.
+    pub fn by_bin(&self, complex: &[Vec<Complex64>]) -> Vec<Vec<Complex64>> {
+        complex.iter().map(|c| self.by_bin.iter().map(|&k| c[k]).collect()).collect()
+    }
+
+    /// The light field of up to three colour channels seen from wall cell n (`outs[c]`, one
+    /// value per scene cell), from coefficients in scene-bin order (`by_bin`). The wall phase
+    /// of each component is formed once for all channels and summed per scene bin; each
+    /// channel's spectrum is made Hermitian (half at k, the conjugate half at -k) so that its
+    /// inverse transform is real: channels 0 and 1 ride on the real and imaginary parts of one
+    /// complex FFT, channel 2 on a second. Only the scene window's columns are transformed in
+    /// the second pass of each FFT.
+    pub fn views_into(&self, n: usize, sorted: &[Vec<Complex64>], ws: &mut ViewWorkspace, outs: &mut [&mut [f64]]) {
+        let channels = sorted.len();
+        assert!((1..=3).contains(&channels) && outs.len() == channels, "one to three channels");
         let (s, [px, py]) = (self.transport.scene, self.basis.scene_pad);
         let (pu, pv) = self.phases_at(n);
-        buf.clear();
-        buf.resize(px * py, Complex64::default());
+        let (ui, vi) = (&self.phase_u.index, &self.phase_v.index);
         let i_unit = Complex64::new(0.0, 1.0);
-        for k in 0..c0.len() {
-            let phase = wall_phase(pu, pv, &self.phase_u, &self.phase_v, k) * 0.5;
-            let a = c0[k] * phase;
-            let b = c1.map_or(Complex64::default(), |c1| c1[k] * phase);
-            // sym(a) + i sym(b): a/2 + i b/2 at k, conj(a)/2 + i conj(b)/2 at -k.
-            buf[self.bins[k]] += a + i_unit * b;
-            buf[self.neg_bins[k]] += a.conj() + i_unit * b.conj();
+        for buf in ws.bufs.iter_mut().take(1 + channels / 3) {
+            buf.clear();
+            buf.resize(px * py, Complex64::default());
         }
-        self.fft.inverse_cropped(buf, scratch, s.nx, Some(&self.spectrum_rows));
-        for j in 0..s.ny {
-            for i in 0..s.nx {
-                out0[j * s.nx + i] = buf[j * px + i].re;
+        for &(b, nb, start, end) in &self.bin_runs {
+            let mut sum = [Complex64::default(); 3];
+            for j in start..end {
+                let k = self.by_bin[j];
+                let phase = pu[ui[k] as usize] * pv[vi[k] as usize];
+                for c in 0..channels {
+                    sum[c] += sorted[c][j] * phase;
+                }
+            }
+            let [a, b1, c2] = sum.map(|v| v * 0.5);
+            // sym(a) + i sym(b1): a/2 + i b1/2 at k, conj(a)/2 + i conj(b1)/2 at -k.
+            ws.bufs[0][b] += a + i_unit * b1;
+            ws.bufs[0][nb] += a.conj() + i_unit * b1.conj();
+            if channels == 3 {
+                ws.bufs[1][b] += c2;
+                ws.bufs[1][nb] += c2.conj();
             }
         }
-        if let Some(out1) = out1 {
+        let [buf0, buf1] = &mut ws.bufs;
+        self.fft.inverse_cropped(buf0, &mut ws.scratch, s.nx, Some(&self.spectrum_rows));
+        if channels == 3 {
+            self.fft.inverse_cropped(buf1, &mut ws.scratch, s.nx, Some(&self.spectrum_rows));
+        }
+        for (c, out) in outs.iter_mut().enumerate() {
+            let (buf, imag) = if c == 2 { (&*buf1, false) } else { (&*buf0, c == 1) };
             for j in 0..s.ny {
                 for i in 0..s.nx {
-                    out1[j * s.nx + i] = buf[j * px + i].im;
+                    let v = buf[j * px + i];
+                    out[j * s.nx + i] = if imag { v.im } else { v.re };
                 }
             }
         }
@@ -406,22 +451,29 @@ mod tests {
     }
 
     #[test]
-    fn paired_views_match_single_channel_views() {
+    fn views_of_one_to_three_channels_match_single_channel_views() {
         for depths in ["[0, 0.5]", "[0.3, 0.3]"] {
             let (t, b) = setup(depths);
             let op = Operator::new(&t, &b);
-            let c0 = op.complex_coefficients(&coefficients(op.cols(), 1));
-            let c1 = op.complex_coefficients(&coefficients(op.cols(), 2));
-            let (mut buf, mut scratch) = (Vec::new(), Vec::new());
+            let cs: Vec<Vec<Complex64>> = (1..=3).map(|seed| op.complex_coefficients(&coefficients(op.cols(), seed))).collect();
+            let sorted = op.by_bin(&cs);
+            let (mut buf, mut scratch, mut ws) = (Vec::new(), Vec::new(), ViewWorkspace::default());
             let m = t.n_scene();
             for n in [0, 17, t.n_wall() - 1] {
-                let (mut s0, mut s1, mut p0, mut p1, mut q0) = (vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]);
-                op.view_into(n, &c0, &mut buf, &mut scratch, &mut s0);
-                op.view_into(n, &c1, &mut buf, &mut scratch, &mut s1);
-                op.view_pair_into(n, &c0, Some(&c1), &mut buf, &mut scratch, &mut p0, Some(&mut p1));
-                op.view_pair_into(n, &c0, None, &mut buf, &mut scratch, &mut q0, None);
-                for i in 0..m {
-                    assert!((s0[i] - p0[i]).abs() < 1e-12 && (s1[i] - p1[i]).abs() < 1e-12 && (s0[i] - q0[i]).abs() < 1e-12, "{depths} wall {n} cell {i}");
+                let single: Vec<Vec<f64>> = cs.iter().map(|c| {
+                    let mut v = vec![0.0; m];
+                    op.view_into(n, c, &mut buf, &mut scratch, &mut v);
+                    v
+                }).collect();
+                for channels in 1..=3 {
+                    let mut outs = vec![vec![0.0; m]; channels];
+                    let mut refs: Vec<&mut [f64]> = outs.iter_mut().map(|v| v.as_mut_slice()).collect();
+                    op.views_into(n, &sorted[..channels], &mut ws, &mut refs);
+                    for c in 0..channels {
+                        for i in 0..m {
+                            assert!((single[c][i] - outs[c][i]).abs() < 1e-12, "{depths} wall {n} channels {channels} channel {c} cell {i}");
+                        }
+                    }
                 }
             }
         }

@@ -5,30 +5,24 @@
 use rayon::prelude::*;
 use rustfft::num_complex::Complex64;
 
-use crate::basis::Operator;
+use crate::basis::{Operator, ViewWorkspace};
 use crate::io::picture::Picture;
 use crate::rig::Grid;
 use crate::sim::{psnr_db, LightField};
 
 /// The light field the coefficients stand for, at every wall cell (`coef[c]` per channel).
-/// Channels are synthesised two per complex FFT, each view written in place.
+/// Up to three channels are synthesised per pass over the wall (each component's wall phase
+/// formed once for all of them), each view written in place.
 pub fn synthesize(op: &Operator<'_>, coef: &[Vec<f64>]) -> LightField {
     let (wall, scene) = (op.transport.wall, op.transport.scene);
     let m = scene.len();
     let complex: Vec<Vec<Complex64>> = coef.iter().map(|c| op.complex_coefficients(c)).collect();
     let mut channels: Vec<Vec<f64>> = coef.iter().map(|_| vec![0.0; wall.len() * m]).collect();
-    for (pair, outs) in complex.chunks(2).zip(channels.chunks_mut(2)) {
-        let (first, rest) = outs.split_at_mut(1);
-        match rest.first_mut() {
-            Some(second) => first[0].par_chunks_mut(m).zip(second.par_chunks_mut(m)).enumerate().for_each_init(
-                || (Vec::new(), Vec::new()),
-                |(buf, scratch), (n, (v0, v1))| op.view_pair_into(n, &pair[0], Some(&pair[1]), buf, scratch, v0, Some(v1)),
-            ),
-            None => first[0].par_chunks_mut(m).enumerate().for_each_init(
-                || (Vec::new(), Vec::new()),
-                |(buf, scratch), (n, v0)| op.view_pair_into(n, &pair[0], None, buf, scratch, v0, None),
-            ),
-        }
+    for (group, outs) in complex.chunks(3).zip(channels.chunks_mut(3)) {
+        let sorted = op.by_bin(group);
+        let mut views: Vec<_> = outs.iter_mut().map(|ch| ch.chunks_mut(m)).collect();
+        let per_cell: Vec<Vec<&mut [f64]>> = (0..wall.len()).map(|_| views.iter_mut().map(|v| v.next().expect("one view per wall cell")).collect()).collect();
+        per_cell.into_par_iter().enumerate().for_each_init(ViewWorkspace::default, |ws, (n, mut outs)| op.views_into(n, &sorted, ws, &mut outs));
     }
     LightField { wall, scene, channels }
 }
