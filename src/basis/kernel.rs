@@ -34,7 +34,7 @@ pub enum Pass {
 /// channel-major) is read by `Forward` and `Normal`; `t` (N x C, row-major) is written by them
 /// and read by `Adjoint`; the returned accumulator (C x K) is B^T t for `Adjoint` and `Normal`.
 pub fn pass(data: &[f32], k: usize, channels: usize, x: &[f32], t: &mut [f32], which: Pass) -> Vec<f32> {
-    let rows = if k == 0 { 0 } else { data.len() / k };
+    let rows = data.len().checked_div(k).unwrap_or(0);
     assert_eq!(t.len(), rows * channels, "one value per row and channel");
     if which != Pass::Adjoint {
         assert_eq!(x.len(), k * channels, "x holds K values per channel");
