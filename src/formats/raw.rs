@@ -315,6 +315,13 @@ fn one_line(s: &str) -> String {
 /// CFA and black-level conventions (all chosen to match LibRaw).
 pub fn decode_raw(path: &Path) -> Result<CfaFrame, RawError> {
     let bytes = std::fs::read(path).map_err(|cause| RawError::Io { path: path.to_owned(), cause })?;
+    decode_raw_bytes(bytes, path)
+}
+
+/// [`decode_raw`] on the bytes of a RAW file already in memory (rawler reads
+/// them from the buffer; nothing touches the file system). `path` names the
+/// file in error messages, and its extension helps rawler pick a decoder.
+pub fn decode_raw_bytes(bytes: Vec<u8>, path: &Path) -> Result<CfaFrame, RawError> {
     if bytes.is_empty() {
         return Err(RawError::Empty { path: path.to_owned() });
     }

@@ -41,6 +41,11 @@ pub struct Array {
 /// truncated files with a message naming the file.
 pub fn read(path: &Path) -> Result<Array> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, "reading", e))?;
+    from_bytes(&bytes, path)
+}
+
+/// [`read`] on the bytes of a .npy file already in memory; `path` names it in error messages.
+pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Array> {
     let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| Error::bad_array(path, format!("not a valid .npy file: {e}")))?;
     if npy.order() == npyz::Order::Fortran {
         return Err(Error::bad_array(path, "Fortran-ordered arrays are not supported; save with numpy.ascontiguousarray"));

@@ -6,7 +6,7 @@
 use std::path::Path;
 
 use crate::error::{Error, Result};
-use crate::formats::raw::decode_raw;
+use crate::formats::raw::{CfaFrame, decode_raw, decode_raw_bytes};
 use crate::io::npy;
 
 /// A decoded frame: linear RGB per pixel, row 0 at the top of the picture.
@@ -36,14 +36,32 @@ fn kind(path: &Path) -> &'static str {
 /// Loads a frame file (see the module notes for the conventions per type).
 pub fn load(path: &Path) -> Result<FrameImage> {
     match kind(path) {
-        "npy" => load_npy(path),
-        "image" => load_image(path),
-        _ => load_raw(path),
+        "npy" => from_npy(npy::read(path)?, path),
+        "image" => from_image(image::open(path).map_err(|e| bad_image(path, e))?, path),
+        _ => from_raw(decode_raw(path)?, path),
     }
 }
 
-fn load_raw(path: &Path) -> Result<FrameImage> {
-    let f = decode_raw(path)?;
+/// [`load`] on the bytes of a frame file already in memory: `path` names it in error messages and
+/// its extension picks the loader, as for a file on disk.
+pub fn from_bytes(bytes: Vec<u8>, path: &Path) -> Result<FrameImage> {
+    match kind(path) {
+        "npy" => from_npy(npy::from_bytes(&bytes, path)?, path),
+        "image" => {
+            let format = image::ImageFormat::from_path(path).map_err(|e| bad_image(path, e))?;
+            from_image(image::load_from_memory_with_format(&bytes, format).map_err(|e| bad_image(path, e))?, path)
+        }
+        _ => from_raw(decode_raw_bytes(bytes, path)?, path),
+    }
+}
+
+fn bad_image(path: &Path, e: image::ImageError) -> Error {
+    Error::bad_array(path, format!("cannot read the frame image: {e}"))
+}
+
+/// A decoded RAW frame as a session frame: normalised by its black and white levels, binned 2 x 2
+/// into RGB, saturated where any of the four samples reached the white level. `path` names it.
+pub fn from_raw(f: CfaFrame, path: &Path) -> Result<FrameImage> {
     if f.width < 2 || f.height < 2 {
         return Err(Error::bad_array(path, "RAW frame is smaller than one 2 x 2 Bayer cell"));
     }
@@ -64,8 +82,7 @@ fn srgb_to_linear(v: f64) -> f64 {
     if v <= 0.04045 { v / 12.92 } else { ((v + 0.055) / 1.055).powf(2.4) }
 }
 
-fn load_image(path: &Path) -> Result<FrameImage> {
-    let img = image::open(path).map_err(|e| Error::bad_array(path, format!("cannot read the frame image: {e}")))?;
+fn from_image(img: image::DynamicImage, path: &Path) -> Result<FrameImage> {
     let (width, height) = (img.width() as usize, img.height() as usize);
     if width == 0 || height == 0 {
         return Err(Error::bad_array(path, "frame image is empty"));
@@ -79,8 +96,7 @@ fn load_image(path: &Path) -> Result<FrameImage> {
     Ok(FrameImage { width, height, scale: 1.0, rgb, saturated })
 }
 
-fn load_npy(path: &Path) -> Result<FrameImage> {
-    let a = npy::read(path)?;
+fn from_npy(a: npy::Array, path: &Path) -> Result<FrameImage> {
     let (height, width, c) = match a.shape.as_slice() {
         [h, w] => (*h, *w, 1),
         [h, w, 3] => (*h, *w, 3),

@@ -259,6 +259,13 @@ impl Session {
     pub fn load(path: &Path) -> Result<Session> {
         let path = if path.is_dir() { path.join("session.json") } else { path.to_path_buf() };
         let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, "reading the session manifest", e))?;
+        Session::from_bytes(bytes, &path)
+    }
+
+    /// [`Session::load`] on the bytes of a manifest already in memory; `path` names it in error
+    /// messages and its folder is the session folder (where a rig path and the frames are found).
+    pub fn from_bytes(bytes: Vec<u8>, path: &Path) -> Result<Session> {
+        let path = path.to_path_buf();
         let text = String::from_utf8(bytes.clone()).map_err(|_| Error::invalid(&path, "<file>", "not UTF-8 text"))?;
         let manifest: Manifest = serde_json::from_str(&text).map_err(|e| Error::Json { path: path.clone(), what: "session", message: e.to_string() })?;
         let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();

@@ -95,8 +95,13 @@ impl Scene {
     /// Reads a scene file, validates it and loads its textures.
     pub fn load(path: &Path) -> Result<Scene> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading the scene", e))?;
-        let scene: Scene = serde_json::from_str(&text).map_err(|e| Error::Json { path: path.into(), what: "scene", message: e.to_string() })?;
-        scene.prepare(path, path.parent().unwrap_or(Path::new(".")))
+        Scene::parse(&text, path)?.prepare(path, path.parent().unwrap_or(Path::new(".")))
+    }
+
+    /// Parses scene JSON text (not yet validated: see [`Scene::prepare`]); `origin` names it in
+    /// error messages.
+    pub fn parse(text: &str, origin: &Path) -> Result<Scene> {
+        serde_json::from_str(text).map_err(|e| Error::Json { path: origin.into(), what: "scene", message: e.to_string() })
     }
 
     /// Validates a parsed scene and loads its textures (relative to `base_dir`).
