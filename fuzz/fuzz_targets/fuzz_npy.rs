@@ -1,0 +1,28 @@
+//! .npy arrays: `npy::from_bytes` must return Ok or Err, never panic, and never allocate more
+//! than the file can fill; an Err is one line naming the file. Every input also goes through the
+//! session frame loader for .npy frames (shape (H, W) or (H, W, 3), finite values).
+#![no_main]
+
+use libfuzzer_sys::fuzz_target;
+use penumbra::io::npy;
+use penumbra::session::frames;
+
+#[path = "common.rs"]
+mod common;
+
+fuzz_target!(|data: &[u8]| {
+    let path = common::origin("array.npy");
+    match npy::from_bytes(data, &path) {
+        Ok(a) => {
+            assert_eq!(a.data.len(), a.shape.iter().product::<usize>());
+        }
+        Err(e) => common::check_error(&e, &path),
+    }
+    let frame = common::origin("frame.npy");
+    match frames::from_bytes(data.to_vec(), &frame) {
+        Ok(f) => {
+            assert_eq!((f.rgb.len(), f.saturated.len()), (f.width * f.height, f.width * f.height));
+        }
+        Err(e) => common::check_error(&e, &frame),
+    }
+});
