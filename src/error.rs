@@ -19,7 +19,9 @@ pub enum Error {
         cause: std::io::Error,
     },
     /// A JSON file (rig, scene, manifest) could not be parsed.
-    #[error("{path}: not a valid {what} file: {message}")]
+    /// (Messages quote the input, e.g. an unknown field's name: control characters in them are
+    /// escaped, so the error stays one line.)
+    #[error("{path}: not a valid {what} file: {}", one_line(.message))]
     Json {
         /// The JSON file.
         path: PathBuf,
@@ -29,7 +31,7 @@ pub enum Error {
         message: String,
     },
     /// A value in an input file is out of range or contradicts another.
-    #[error("{path}: field `{field}`: {message}")]
+    #[error("{path}: field `{}`: {}", one_line(.field), one_line(.message))]
     Invalid {
         /// The file holding the bad value (or `<built-in>`).
         path: PathBuf,
@@ -39,7 +41,7 @@ pub enum Error {
         message: String,
     },
     /// An array file (.npy, image) has the wrong shape, type or contents.
-    #[error("{path}: {message}")]
+    #[error("{path}: {}", one_line(.message))]
     BadArray {
         /// The array file.
         path: PathBuf,
@@ -76,6 +78,16 @@ pub enum Error {
     },
 }
 
+/// `s` with control characters (a newline inside a quoted JSON key or file name, ...) escaped
+/// as `\n`, `\u{1b}`, ..., so that an error message quoting user input stays on one line.
+pub fn one_line(s: &str) -> std::borrow::Cow<'_, str> {
+    if s.chars().any(char::is_control) {
+        s.chars().map(|c| if c.is_control() { c.escape_default().to_string() } else { c.to_string() }).collect::<String>().into()
+    } else {
+        s.into()
+    }
+}
+
 /// Shorthand for results of this crate.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
@@ -98,5 +110,22 @@ impl Error {
     /// A numerical failure at `stage`.
     pub fn numerical(stage: &'static str, message: impl Into<String>) -> Self {
         Error::Numerical { stage, message: message.into() }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found by fuzzing (fuzz_session): serde_json quotes an unknown field's name as written, and
+    /// a JSON key may hold an escaped newline, which made the error two lines.
+    #[test]
+    fn messages_quoting_input_stay_on_one_line() {
+        let text = "{\"fsion/\\n/1\": 1}";
+        let e = crate::session::Session::from_bytes(text.as_bytes().to_vec(), std::path::Path::new("s.json")).unwrap_err().to_string();
+        assert!(!e.contains('\n') && e.starts_with("s.json: not a valid session file: unknown field `fsion/\\n/1`"), "{e}");
+        let e = Error::invalid("r.json", "a\tb", "x\ny").to_string();
+        assert_eq!(e, "r.json: field `a\\tb`: x\\ny");
+        assert_eq!(Error::bad_array("a.npy", "plain").to_string(), "a.npy: plain");
     }
 }
