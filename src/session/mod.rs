@@ -297,11 +297,16 @@ impl Session {
         homography::Homography::from_wall_corners(&self.rig.wall_grid(), &m.wall_corners).map_err(|msg| self.bad("wall_corners", msg))?;
         let g = &m.impulse_grid;
         let scene = self.rig.scene_grid();
-        let (far_x, far_y) = (g.origin[0] + (scene.nx - 1) * g.pitch[0] + g.cell[0], g.origin[1] + (scene.ny - 1) * g.pitch[1] + g.cell[1]);
-        if g.cell[0] == 0 || g.cell[1] == 0 || far_x > g.lcd[0] || far_y > g.lcd[1] {
+        // The far edge of the last cell on axis k; None when it does not fit in usize (fuzzing
+        // found the unchecked sum overflowing on huge origins, pitches or cell sizes).
+        let far = |k: usize, n: usize| (n - 1).checked_mul(g.pitch[k]).and_then(|v| v.checked_add(g.origin[k])).and_then(|v| v.checked_add(g.cell[k]));
+        let (far_x, far_y) = (far(0, scene.nx), far(1, scene.ny));
+        let fits = |far: Option<usize>, lcd: usize| far.is_some_and(|f| f <= lcd);
+        if g.cell[0] == 0 || g.cell[1] == 0 || !fits(far_x, g.lcd[0]) || !fits(far_y, g.lcd[1]) {
+            let show = |f: Option<usize>| f.map_or_else(|| "beyond 2^64".to_string(), |f| f.to_string());
             return Err(self.bad("impulse_grid", format!(
-                "the {} x {} scene cells need LCD pixels up to ({far_x}, {far_y}) but the LCD is {} x {} (and cells must be non-empty)",
-                scene.nx, scene.ny, g.lcd[0], g.lcd[1]
+                "the {} x {} scene cells need LCD pixels up to ({}, {}) but the LCD is {} x {} (and cells must be non-empty)",
+                scene.nx, scene.ny, show(far_x), show(far_y), g.lcd[0], g.lcd[1]
             )));
         }
         for (i, r) in m.ignore.iter().enumerate() {
@@ -359,5 +364,39 @@ impl Session {
     /// The homography from wall coordinates to camera pixels.
     pub fn homography(&self) -> homography::Homography {
         homography::Homography::from_wall_corners(&self.rig.wall_grid(), &self.manifest.wall_corners).expect("validated on load")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const RIG: &str = r#"{"units":"inches","distance":45,"wall":{"width":36,"height":24,"cells":[6,4]},
+      "scene":{"width":14,"height":14,"cells":[2,2]},"depth_range":[0,0.5],
+      "occluders":[{"type":"sphere","center":[0,0,20],"radius":3}]}"#;
+
+    fn manifest(impulse_grid: &str) -> Vec<u8> {
+        format!(
+            r#"{{"format":"penumbra-session/1","rig":{RIG},"camera":{{"backend":"recorded"}},
+              "wall_corners":[[4,27],[36,28],[37,2],[3,3]],"impulse_grid":{impulse_grid},
+              "frames":[{{"role":"impulse","row":1,"col":1,"file":"a.npy"}}]}}"#
+        )
+        .into_bytes()
+    }
+
+    /// Regression (the session fuzz target): an impulse grid whose far edge overflows usize
+    /// panicked ("attempt to multiply with overflow"); it is an error naming the field.
+    #[test]
+    fn impulse_grid_overflow_is_an_error() {
+        let p = Path::new("s.json");
+        assert!(Session::from_bytes(manifest(r#"{"lcd":[20,20],"origin":[0,0],"pitch":[10,10],"cell":[10,10]}"#), p).is_ok());
+        for grid in [
+            r#"{"lcd":[20,20],"origin":[0,0],"pitch":[18446744073709551615,10],"cell":[10,10]}"#,
+            r#"{"lcd":[20,20],"origin":[18446744073709551615,0],"pitch":[10,10],"cell":[10,10]}"#,
+            r#"{"lcd":[20,20],"origin":[0,0],"pitch":[10,10],"cell":[10,18446744073709551615]}"#,
+        ] {
+            let e = Session::from_bytes(manifest(grid), p).unwrap_err().to_string();
+            assert!(e.starts_with("s.json: field `impulse_grid`") && e.contains("beyond 2^64"), "{e}");
+        }
     }
 }
