@@ -121,8 +121,9 @@ impl Scene {
             if !(p.size[0] > 0.0 && p.size[1] > 0.0 && p.size.iter().all(|v| v.is_finite())) {
                 return Err(Error::invalid(origin, field("size"), "width and height must be positive"));
             }
-            if !p.brightness.is_finite() || p.color.is_some_and(|c| c.iter().any(|v| !v.is_finite())) {
-                return Err(Error::invalid(origin, field("color"), "colour and brightness must be finite"));
+            // The product too: 1e300 x 1e300 is inf radiance (found with the scene fuzz target).
+            if !p.brightness.is_finite() || p.color.is_some_and(|c| c.iter().any(|v| !v.is_finite() || !(v * p.brightness).is_finite())) {
+                return Err(Error::invalid(origin, field("color"), "colour and brightness must be finite, and so must colour x brightness"));
             }
             let tex = match (&p.texture, &p.color) {
                 (Some(t), _) => Some(Texture::load(&if t.is_absolute() { t.clone() } else { base_dir.join(t) })?),
@@ -188,5 +189,9 @@ mod tests {
         let s: Scene = serde_json::from_str(r#"{"planes":[{"depth":0,"size":[1,1],"texture":"nope.png"}]}"#).unwrap();
         let e = s.prepare(Path::new("s.json"), Path::new("/nonexistent")).unwrap_err().to_string();
         assert!(e.contains("nope.png"), "{e}");
+        // Each finite, the product not: refused rather than inf radiance.
+        let s = Scene::parse(r#"{"planes":[{"depth":0,"size":[1,1],"color":[1e300,1,1],"brightness":1e300}]}"#, Path::new("s.json")).unwrap();
+        let e = s.prepare(Path::new("s.json"), Path::new(".")).unwrap_err().to_string();
+        assert!(e.starts_with("s.json: field `planes[0].color`"), "{e}");
     }
 }
