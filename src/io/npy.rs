@@ -46,6 +46,7 @@ pub fn read(path: &Path) -> Result<Array> {
 
 /// [`read`] on the bytes of a .npy file already in memory; `path` names it in error messages.
 pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Array> {
+    check_header(bytes).map_err(|m| Error::bad_array(path, format!("not a valid .npy file: {m}")))?;
     let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| Error::bad_array(path, format!("not a valid .npy file: {e}")))?;
     if npy.order() == npyz::Order::Fortran {
         return Err(Error::bad_array(path, "Fortran-ordered arrays are not supported; save with numpy.ascontiguousarray"));
@@ -83,6 +84,93 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Array> {
     Ok(Array { shape, data, dtype })
 }
 
+/// Checks, before npyz parses it, that the header is the plain dictionary `numpy.save` writes
+/// for a numeric array: `{'descr': '<f8', 'fortran_order': False, 'shape': (2, 3), }`, keys and
+/// values being quoted strings, `True`/`False` or a tuple of integers whose product fits in 64
+/// bits. npyz parses headers with a Python-literal grammar that backtracks exponentially
+/// (fuzzing found a 139-byte file of 123 nested `[` and a 200-byte file of unclosed tuples and
+/// dicts, each taking from 10 s to minutes), and multiplies the shape unchecked (a panic in debug
+/// builds, also found by fuzzing). Structured dtypes, which penumbra does not read, are refused
+/// here too.
+fn check_header(bytes: &[u8]) -> Result<(), String> {
+    if !bytes.starts_with(b"\x93NUMPY") || bytes.len() < 10 {
+        return Ok(()); // npyz says what is wrong
+    }
+    let (len, start) = match bytes[6] {
+        1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
+        _ => (bytes.get(8..12).map_or(0, |b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize), 12),
+    };
+    let h = bytes.get(start..).unwrap_or_default();
+    let h = &h[..len.min(h.len())];
+    let mut at = 0;
+    let bad = |at: usize, what: &str| format!("its header is not the dictionary numpy.save writes ({what} at header byte {at}); penumbra reads plain numeric arrays");
+    let ws = |at: &mut usize| {
+        while h.get(*at).is_some_and(|c| c.is_ascii_whitespace()) {
+            *at += 1;
+        }
+    };
+    let string = |at: &mut usize| -> Option<()> {
+        let q = *h.get(*at).filter(|&&c| c == b'\'' || c == b'"')?;
+        let end = h[*at + 1..].iter().position(|&c| c == q)?;
+        *at += end + 2;
+        Some(())
+    };
+    ws(&mut at);
+    if h.get(at) != Some(&b'{') {
+        return Err(bad(at, "no opening {"));
+    }
+    at += 1;
+    loop {
+        ws(&mut at);
+        if h.get(at) == Some(&b'}') {
+            break;
+        }
+        let key = at;
+        string(&mut at).ok_or_else(|| bad(at, "expected a quoted key"))?;
+        ws(&mut at);
+        if h.get(at) != Some(&b':') {
+            return Err(bad(at, "expected :"));
+        }
+        at += 1;
+        ws(&mut at);
+        match h.get(at) {
+            Some(b'\'' | b'"') => string(&mut at).ok_or_else(|| bad(at, "unterminated string"))?,
+            Some(b'(') => {
+                at += 1;
+                let mut count = 1u64;
+                loop {
+                    ws(&mut at);
+                    if h.get(at) == Some(&b')') {
+                        at += 1;
+                        break;
+                    }
+                    let digits = h[at..].iter().take_while(|c| c.is_ascii_digit()).count();
+                    let dim: u64 = std::str::from_utf8(&h[at..at + digits]).ok().and_then(|d| d.parse().ok()).ok_or_else(|| bad(at, "expected a dimension"))?;
+                    count = count.checked_mul(dim).ok_or_else(|| format!("its shape has more elements than fit in 64 bits (header byte {key})"))?;
+                    at += digits;
+                    ws(&mut at);
+                    match h.get(at) {
+                        Some(b',') => at += 1,
+                        Some(b')') => {}
+                        _ => return Err(bad(at, "expected , or ) in the shape")),
+                    }
+                }
+            }
+            Some(b'T') if h[at..].starts_with(b"True") => at += 4,
+            Some(b'F') if h[at..].starts_with(b"False") => at += 5,
+            Some(b'[') => return Err(bad(at, "a structured dtype")),
+            _ => return Err(bad(at, "expected a string, True, False or a shape")),
+        }
+        ws(&mut at);
+        match h.get(at) {
+            Some(b',') => at += 1,
+            Some(b'}') => {}
+            _ => return Err(bad(at, "expected , or }")),
+        }
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -106,5 +194,55 @@ mod tests {
         std::fs::write(&p, b"not numpy").unwrap();
         assert!(read(&p).unwrap_err().to_string().contains("not a valid .npy"));
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// Regression (the npy fuzz target): 123 nested brackets in a 139-byte header, and a header
+    /// of unclosed tuples and dicts, made npyz's parser backtrack for 10 s to minutes; now refused
+    /// at once.
+    #[test]
+    fn headers_npyz_cannot_parse_quickly_are_refused() {
+        let mut bytes = b"\x93NUMPY\x01\x00\x76\x00{".to_vec();
+        bytes.extend(std::iter::repeat_n(b'[', 123));
+        bytes.extend(b"'dfo\xe5");
+        assert_eq!(bytes.len(), 139);
+        let t = std::time::Instant::now();
+        let e = from_bytes(&bytes, Path::new("deep.npy")).unwrap_err().to_string();
+        assert!(e.starts_with("deep.npy: not a valid .npy file: its header is not the dictionary numpy.save writes"), "{e}");
+        // The second, as the fuzzer saved it: 171 s in npyz (fuzz build).
+        let slow = include_bytes!("../../fixtures/fuzz/npy-header-171s.npy");
+        assert!(from_bytes(slow, Path::new("slow.npy")).unwrap_err().to_string().contains("not the dictionary numpy.save writes"));
+        assert!(t.elapsed().as_secs_f64() < 1.0);
+        // Structured dtypes are refused by name.
+        let mut st = b"\x93NUMPY\x01\x00".to_vec();
+        let h = "{'descr': [('a', '<f4'), ('b', '<i4')], 'fortran_order': False, 'shape': (1,), }";
+        let h = format!("{h:<117}\n");
+        st.extend((h.len() as u16).to_le_bytes());
+        st.extend(h.as_bytes());
+        st.extend([0u8; 8]);
+        let e = from_bytes(&st, Path::new("s.npy")).unwrap_err().to_string();
+        assert!(e.contains("a structured dtype"), "{e}");
+    }
+
+    /// Regression (the npy fuzz target): a shape whose product overflows u64 made npyz panic
+    /// ("attempt to multiply with overflow") in debug builds; now an error naming the file.
+    #[test]
+    fn shape_overflowing_u64_is_refused() {
+        let header = |shape: &str| {
+            let h = format!("{{'descr': '<u2', 'fortran_order': False, 'shape': {shape}, }}");
+            let h = format!("{h:<117}\n");
+            let mut b = b"\x93NUMPY\x01\x00".to_vec();
+            b.extend((h.len() as u16).to_le_bytes());
+            b.extend(h.as_bytes());
+            b.extend([0u8; 16]);
+            b
+        };
+        let e = from_bytes(&header("(0000000000000000000000013702566476547300460, 02)"), Path::new("big.npy")).unwrap_err().to_string();
+        assert!(e.starts_with("big.npy: not a valid .npy file: its shape has more elements than fit in 64 bits"), "{e}");
+        let e = from_bytes(&header("(4294967296, 4294967296)"), Path::new("big.npy")).unwrap_err().to_string();
+        assert!(e.contains("64 bits"), "{e}");
+        // Large but representable: refused by the size check, naming the shape.
+        let e = from_bytes(&header("(1000000, 1000000)"), Path::new("big.npy")).unwrap_err().to_string();
+        assert!(e.contains("needs 1000000000000 values"), "{e}");
+        assert_eq!(from_bytes(&header("(2, 4)"), Path::new("ok.npy")).unwrap().data, vec![0.0; 8]);
     }
 }
