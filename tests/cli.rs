@@ -2,7 +2,6 @@
 //! bad inputs that must end in one clear error line, a non-zero exit and no panic.
 
 use std::path::{Path, PathBuf};
-use std::process::Output;
 
 mod common;
 use common::{assert_clean_error, bin, run, run_ok, tmp, TINY_RIG};
