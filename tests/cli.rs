@@ -213,9 +213,13 @@ fn a_run_that_would_not_fit_is_refused_up_front_with_its_estimate() {
     let (rig, scene) = tiny_inputs(&dir);
     let sim = dir.join("sim");
     run_ok(bin().args(["simulate", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--out"]).arg(&sim));
-    // K = 150000 densely: two K x K matrices of 180 GB each.
+    // K = 100000 densely on 4x the paper's grids (whose prior has that many components): two
+    // K x K matrices of 80 GB each. Refused before the observation is read.
+    let big = dir.join("big-rig.json");
+    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/paper-rig.json")).unwrap();
+    std::fs::write(&big, text.replace("\"cells\": [225, 150]", "\"cells\": [450, 300]").replace("\"cells\": [30, 30]", "\"cells\": [60, 60]")).unwrap();
     let out = dir.join("rec");
-    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).args(["--components", "150000", "--solver", "dense", "--out"]).arg(&out));
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&big).arg("--observation").arg(sim.join("observation.npy")).args(["--components", "100000", "--solver", "dense", "--out"]).arg(&out));
     assert_clean_error(&o, &["would need about", "GB", "--solver cg"]);
     assert!(!out.exists(), "nothing written");
 }

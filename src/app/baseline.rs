@@ -29,7 +29,7 @@ pub struct BaselineRecord {
 /// `problem.json` (grids, padding, lambda, view cells).
 pub fn export(dir: &Path, t: &Transport, basis: &Basis, observation: &[Vec<f64>], refs: &ReferenceViews, lambda_absolute: f64) -> Result<()> {
     let (n, m) = (t.n_wall(), t.n_scene());
-    npy::write_f64(&dir.join("weights.npy"), &[n, m], &t.weights)?;
+    npy::write_f64(&dir.join("weights.npy"), &[n, m], &t.weights.iter().map(|&w| w as f64).collect::<Vec<_>>())?;
     let freqs: Vec<f64> = basis.freqs.iter().flat_map(|f| [f.kx as f64, f.ky as f64, f.fu, f.fv, f.variance, f.with_sin as u8 as f64]).collect();
     npy::write_f64(&dir.join("freqs.npy"), &[basis.freqs.len(), 6], &freqs)?;
     let obs: Vec<f64> = observation.iter().flatten().copied().collect();

@@ -142,37 +142,47 @@ pub struct ResolveRecord {
 }
 
 /// Runs one configuration in this process (the `bench-run` child). `export` writes the problem
-/// for the NumPy baseline.
+/// for the NumPy baseline. Nothing of the size of a light field is held: the observation is
+/// simulated view by view, the ground truth rendered at the montage's cells only, and the
+/// synthesis makes every view but keeps only those (its time is that of all of them).
 pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
     let rig = cfg.scale.rig()?;
     let solver = if cfg.solver == "dense" { SolverChoice::Dense } else { SolverChoice::Iterative };
-    if let Err(e) = pipeline::check_memory(&rig, cfg.components, solver) {
+    if let Err(e) = pipeline::check_memory_streaming(&rig, cfg.components, solver) {
         return Ok(RunRecord::refused(cfg, e.to_string()));
     }
     let scene = super::demo::demo_scene()?;
-    let sim = super::simulate::simulate_in_memory(&rig, &scene, 20.0, cfg.seed, &|_| {})?;
-    let refs = ReferenceViews::montage_of(&sim.truth);
-    let second = cfg.resolve.then(|| crate::sim::observe(&sim.transport, &sim.truth, 20.0, cfg.seed + 1000).noisy);
-    let (transport, observation) = (sim.transport, sim.observation.noisy);
-    drop(sim.truth);
+    let t0 = Instant::now();
+    let transport = crate::transport::compute(&rig)?;
+    let t_transport = t0.elapsed().as_secs_f64();
+    let cells = views::view_cells(&transport.wall, pipeline::MONTAGE_VIEWS);
+    let refs = ReferenceViews::render(&scene, &transport.wall, &transport.scene, &cells, super::simulate::TRUTH_SUPERSAMPLE);
+    let clean = crate::sim::observe_scene(&transport, &scene, super::simulate::TRUTH_SUPERSAMPLE);
+    let second = cfg.resolve.then(|| crate::sim::with_noise(clean.clone(), 20.0, cfg.seed + 1000).noisy);
+    let observation = crate::sim::with_noise(clean, 20.0, cfg.seed).noisy;
     let cg = CgOptions { tolerance: cfg.tolerance.unwrap_or(1e-4), max_iterations: 1000, ..CgOptions::default() };
     let opts = ReconstructOptions { solver, cg, ..ReconstructOptions::new(cfg.components, rig.depth_range, NoiseSpec::Auto, 2.0) };
-    let mut rec = pipeline::reconstruct(&transport, &observation, &opts, &|_| {})?;
-    let psnr = mean(&refs.psnr_db(&rec.lightfield));
-    rec.timings.transport = sim.timings.transport;
-    rec.timings.total = rec.timings.transport + rec.timings.basis + rec.timings.solve + rec.timings.synthesis;
+    let solved = pipeline::solve_observation(&transport, &observation, &opts, 0, &|_| {})?;
+    let t_synthesis = Instant::now();
+    let op = crate::basis::Operator::new(&transport, &solved.basis);
+    let views = views::synthesize_streaming(&op, &solved.solution.coef, &cells);
+    let psnr = mean(&refs.psnr_of_views(&views));
+    let mut timings = solved.timings.clone();
+    timings.synthesis = t_synthesis.elapsed().as_secs_f64();
+    timings.transport = t_transport;
+    timings.total = timings.transport + timings.basis + timings.solve + timings.synthesis;
     let peak = peak_rss_bytes();
-    let s = &rec.solution;
+    let s = &solved.solution;
     let iterations = s.iterative.as_ref().map_or(s.factorisations, |o| o.iterations);
     if let Some(dir) = export {
-        super::baseline::export(dir, &transport, &rec.basis, &observation, &refs, s.lambda_absolute)?;
+        super::baseline::export(dir, &transport, &solved.basis, &observation, &refs, s.lambda_absolute)?;
     }
     let resolve = match (&second, solver) {
-        (Some(y2), SolverChoice::Iterative) => Some(time_resolve(&transport, &rec.basis, &observation, y2, &refs, &opts)?),
+        (Some(y2), SolverChoice::Iterative) => Some(time_resolve(&transport, &solved.basis, &observation, y2, &refs, &opts)?),
         _ => None,
     };
     let iterating_seconds = s.iterative.as_ref().map_or(0.0, |o| o.seconds);
-    Ok(RunRecord { config: cfg.clone(), iterations, iterating_seconds, seconds: rec.timings.clone(), peak_rss_bytes: peak, psnr_db: psnr, lambda_relative: s.lambda_relative, resolve, refused: None })
+    Ok(RunRecord { config: cfg.clone(), iterations, iterating_seconds, seconds: timings, peak_rss_bytes: peak, psnr_db: psnr, lambda_relative: s.lambda_relative, resolve, refused: None })
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -183,15 +193,15 @@ fn mean(v: &[f64]) -> f64 {
 /// calibration (B, the preconditioner, lambda and the search directions kept).
 fn time_resolve(transport: &crate::transport::Transport, basis: &crate::prior::Basis, y1: &[Vec<f64>], y2: &[Vec<f64>], refs: &ReferenceViews, opts: &ReconstructOptions) -> Result<ResolveRecord> {
     let op = crate::basis::Operator::new(transport, basis);
-    let b = crate::basis::explicit::ExplicitB::build(&op);
+    let b = crate::basis::factored::FactoredB::build(&op);
     let prepared = crate::solve::Prepared::new(&b, &basis.column_variances(), opts.cg.leading);
     let (_, recycled) = prepared.solve(y1, opts.noise, opts.cg)?;
     let t = Instant::now();
     let sol = recycled.resolve(y2, opts.cg)?;
     let seconds = t.elapsed().as_secs_f64();
-    let psnr = mean(&refs.psnr_db(&views::synthesize(&op, &sol.coef)));
+    let psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &sol.coef, &refs.cells)));
     let (full, _) = prepared.solve(y2, opts.noise, opts.cg)?;
-    let full_psnr = mean(&refs.psnr_db(&views::synthesize(&op, &full.coef)));
+    let full_psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &full.coef, &refs.cells)));
     Ok(ResolveRecord { seconds, iterations: sol.iterative.as_ref().map_or(0, |o| o.iterations), psnr_db: psnr, full_psnr_db: full_psnr })
 }
 

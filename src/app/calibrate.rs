@@ -124,7 +124,7 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
         let response: Vec<f64> = rgb.iter().map(|p| (p[0] + p[1] + p[2]) / 3.0).collect();
         let Role::Impulse { row, col } = session.manifest.frames[i].role else { unreachable!("impulse frames only") };
         let cell = row * grid.nx + col;
-        let g: Vec<f64> = (0..wall.len()).map(|n| geometry[n * m + cell]).collect();
+        let g: Vec<f64> = (0..wall.len()).map(|n| geometry[n * m + cell] as f64).collect();
         Ok((visibility_row(&wall, &response, &ok, &g, &spec), ok))
     };
     progress(&format!("impulse frames: {} scene cells, camera {} x {} (after binning)", m, dark.width, dark.height));
@@ -176,7 +176,7 @@ pub fn check_coverage(session: &Session, wall_valid: &[bool]) -> Result<()> {
 fn write_products(out: &Path, t: &Transport, visibility: &[f64], valid: &[bool], report: &CalibrationReport) -> Result<()> {
     let (w, s) = (t.wall, t.scene);
     let shape = [w.ny, w.nx, s.ny, s.nx];
-    npy::write_f64(&out.join("transfer.npy"), &shape, &t.weights)?;
+    npy::write_f64(&out.join("transfer.npy"), &shape, &t.weights.iter().map(|&w| w as f64).collect::<Vec<_>>())?;
     npy::write_f32(&out.join("visibility.npy"), &shape, visibility.iter().map(|&v| v as f32))?;
     npy::write_f64(&out.join("wall-mask.npy"), &[w.ny, w.nx], &valid.iter().map(|&v| v as u8 as f64).collect::<Vec<_>>())?;
     let m = s.len();

@@ -169,7 +169,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     let cam = SimCamera { width, height, render: Resampler::new(&h, width, height, 1.0, &fine_wall, &[]), glint };
 
     // Exposure scales: impulses peak at half the sensor range, captures at 60% of it.
-    let w_max = t.weights.iter().fold(0.0f64, |a, &b| a.max(b));
+    let w_max = t.weights.iter().fold(0.0f64, |a, &b| a.max(b as f64));
     let y_max = clean.iter().flatten().fold(0.0f64, |a, &b| a.max(b));
     if !(w_max > 0.0 && y_max > 0.0) {
         return Err(Error::Refused("the scene is black or the rig hides every scene cell from the whole wall; nothing to photograph".into()));
@@ -199,7 +199,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     for row in 0..grid.ny {
         for col in 0..grid.nx {
             let cell = row * grid.nx + col;
-            let img: Vec<[f64; 3]> = (0..fine_wall.len()).map(|n| [k_impulse * t.weights[n * m + cell]; 3]).collect();
+            let img: Vec<[f64; 3]> = (0..fine_wall.len()).map(|n| [k_impulse * t.weights[n * m + cell] as f64; 3]).collect();
             let f = format!("impulse/r{row:03}-c{col:03}.{ext}");
             let k = entry(Role::Impulse { row, col }, f.clone(), None);
             cam.frame(&img, 1.0, seed(k), args.format, &out.file(&f))?;

@@ -16,8 +16,29 @@ use rustfft::{Fft, FftPlanner};
 use crate::prior::Basis;
 use crate::transport::Transport;
 
-pub mod explicit;
-pub mod kernel;
+pub mod factored;
+
+/// The products with B that the iterative solve needs, whatever form B is held in (explicit
+/// f32 rows, or factored into scene spectra and wall phases). Vectors are f32 (K x C or N x C,
+/// one column per colour channel).
+pub trait Products: Sync {
+    /// Number of rows N (wall cells).
+    fn rows(&self) -> usize;
+    /// Number of columns K (real unknowns).
+    fn cols(&self) -> usize;
+    /// out (N x C) = B x (x: K x C).
+    fn apply(&self, x: faer::MatRef<'_, f32>, out: faer::MatMut<'_, f32>);
+    /// out (K x C) = B^T y (y: N x C).
+    fn apply_adjoint(&self, y: faer::MatRef<'_, f32>, out: faer::MatMut<'_, f32>);
+    /// (B^T B x, B x) in one pass.
+    fn apply_normal(&self, x: faer::MatRef<'_, f32>) -> (Mat<f32>, Mat<f32>);
+    /// Squared norm of every column of B (the diagonal of B^T B), f64.
+    fn column_norms_squared(&self) -> Vec<f64>;
+    /// B_L^T B_L of the leading L columns (f64; only the lower triangle is formed).
+    fn leading_gram(&self, l: usize) -> Mat<f64>;
+    /// B_L^T y of the leading L columns per channel (L x C).
+    fn leading_bty(&self, l: usize, channels: &[Vec<f64>]) -> Mat<f64>;
+}
 
 /// A 2-D inverse (e^{+i}) FFT over the padded scene grid, planned once.
 #[derive(Clone)]
@@ -84,8 +105,6 @@ pub struct Operator<'a> {
     fft: SceneFft,
     /// Flat index into the padded scene spectrum of each frequency.
     bins: Vec<usize>,
-    /// Flat index of the mirrored bin (-k_x, -k_y) of each frequency.
-    neg_bins: Vec<usize>,
     /// Rows of the padded spectrum that hold a kept bin or its mirror.
     spectrum_rows: Vec<usize>,
     /// The components in order of their scene bin (a permutation of 0..K).
@@ -162,7 +181,7 @@ impl<'a> Operator<'a> {
         }
         let phase_u = AxisPhases::new(basis.freqs.iter().map(|f| f.fu), w.dx, w.nx);
         let phase_v = AxisPhases::new(basis.freqs.iter().map(|f| f.fv), w.dy, w.ny);
-        Operator { transport, basis, fft: SceneFft::new(px, py), bins, neg_bins, spectrum_rows, by_bin, bin_runs, phase_u, phase_v, offsets: basis.column_offsets() }
+        Operator { transport, basis, fft: SceneFft::new(px, py), bins, spectrum_rows, by_bin, bin_runs, phase_u, phase_v, offsets: basis.column_offsets() }
     }
 
     /// The wall phase rows (u, v) of wall cell n.
@@ -189,7 +208,7 @@ impl<'a> Operator<'a> {
         let w = self.transport.row(n);
         for j in 0..s.ny {
             for i in 0..s.nx {
-                buf[j * px + i].re = w[j * s.nx + i];
+                buf[j * px + i].re = w[j * s.nx + i] as f64;
             }
         }
         self.fft.inverse(buf, scratch);
@@ -204,42 +223,23 @@ impl<'a> Operator<'a> {
         RowWorkspace::default()
     }
 
-    /// Writes row `n` of B into `first` and, when given, row `second.0` into `second.1` (f32,
-    /// K values each). Both rows come from one complex FFT: their weights are real, so packing
-    /// them as w1 + i w2 and splitting by Hermitian symmetry halves the transforms.
-    pub fn rows_into(&self, n: usize, first: &mut [f32], second: Option<(usize, &mut [f32])>, ws: &mut RowWorkspace) {
+    /// The inverse scene FFT of wall cell n's weights plus i times wall cell n2's, into `ws.buf`
+    /// (the padded scene spectrum: since both rows are real, G1 = (Z(k) + conj Z(-k)) / 2 and
+    /// G2 = (Z(k) - conj Z(-k)) / 2i tell them apart).
+    fn spectrum_into(&self, n: usize, n2: Option<usize>, ws: &mut RowWorkspace) {
         let (s, [px, py]) = (self.transport.scene, self.basis.scene_pad);
         let buf = &mut ws.buf;
         buf.clear();
         buf.resize(px * py, Complex64::default());
         let w1 = self.transport.row(n);
-        let w2 = second.as_ref().map(|(n2, _)| self.transport.row(*n2));
+        let w2 = n2.map(|n2| self.transport.row(n2));
         for j in 0..s.ny {
             for i in 0..s.nx {
                 let m = j * s.nx + i;
-                buf[j * px + i] = Complex64::new(w1[m], w2.map_or(0.0, |w| w[m]));
+                buf[j * px + i] = Complex64::new(w1[m] as f64, w2.map_or(0.0, |w| w[m] as f64));
             }
         }
         self.fft.inverse(buf, &mut ws.scratch);
-        let write = |n: usize, out: &mut [f32], g_of: &dyn Fn(usize) -> Complex64| {
-            let (pu, pv) = self.phases_at(n);
-            for (k, f) in self.basis.freqs.iter().enumerate() {
-                let g = g_of(k) * wall_phase(pu, pv, &self.phase_u, &self.phase_v, k);
-                out[self.offsets[k]] = g.re as f32;
-                if f.with_sin {
-                    out[self.offsets[k] + 1] = g.im as f32;
-                }
-            }
-        };
-        match second {
-            None => write(n, first, &|k| buf[self.bins[k]]),
-            Some((n2, out2)) => {
-                // Z = G1 + i G2 with G1, G2 Hermitian: G1 = (Z(k) + conj Z(-k)) / 2, G2 = (Z(k) - conj Z(-k)) / 2i.
-                let half = Complex64::new(0.5, 0.0);
-                write(n, first, &|k| (buf[self.bins[k]] + buf[self.neg_bins[k]].conj()) * half);
-                write(n2, out2, &|k| (buf[self.bins[k]] - buf[self.neg_bins[k]].conj()) * Complex64::new(0.0, -0.5));
-            }
-        }
     }
 
     /// Fills `out` (rows n0..n0 + out.nrows(), all K columns) with that block of B.
@@ -476,42 +476,6 @@ mod tests {
                     }
                 }
             }
-        }
-    }
-
-    #[test]
-    fn explicit_f32_rows_match_the_dense_rows() {
-        let (t, b) = setup("[0, 0.5]");
-        let op = Operator::new(&t, &b);
-        let dense = op.dense();
-        let e = explicit::ExplicitB::build(&op);
-        let bt = e.transposed();
-        let scale = (0..op.rows()).flat_map(|n| (0..op.cols()).map(move |k| (n, k))).fold(0.0f64, |m, (n, k)| m.max(dense[(n, k)].abs()));
-        for n in 0..op.rows() {
-            for k in 0..op.cols() {
-                assert!((bt[(k, n)] as f64 - dense[(n, k)]).abs() <= 1e-6 * scale, "B[{n},{k}]: {} vs {}", bt[(k, n)], dense[(n, k)]);
-            }
-        }
-        // A row on its own (the last of an odd count) matches too.
-        let mut row = vec![0f32; op.cols()];
-        op.rows_into(5, &mut row, None, &mut op.row_workspace());
-        for k in 0..op.cols() {
-            assert!((row[k] as f64 - dense[(5, k)]).abs() <= 1e-6 * scale);
-        }
-        // The fused normal product is B^T (B x).
-        let x = faer::Mat::<f32>::from_fn(op.cols(), 2, |i, c| ((i * 7 + c * 3) % 11) as f32 / 11.0 - 0.5);
-        let (btbx, bx) = e.apply_normal(x.as_ref());
-        let xd = faer::Mat::<f64>::from_fn(op.cols(), 2, |i, c| x[(i, c)] as f64);
-        let bxd = &dense * &xd;
-        let btbxd = dense.transpose() * &bxd;
-        let sc = (0..op.cols()).fold(0.0f64, |m, i| m.max(btbxd[(i, 0)].abs()));
-        for i in 0..op.cols() {
-            for c in 0..2 {
-                assert!((btbx[(i, c)] as f64 - btbxd[(i, c)]).abs() <= 1e-4 * sc);
-            }
-        }
-        for n in 0..op.rows() {
-            assert!((bx[(n, 0)] as f64 - bxd[(n, 0)]).abs() <= 1e-4 * sc.max(1.0));
         }
     }
 

@@ -6,7 +6,7 @@ pub mod report;
 
 use std::time::Instant;
 
-use crate::basis::explicit::ExplicitB;
+use crate::basis::factored::FactoredB;
 use crate::basis::Operator;
 use crate::error::{Error, Result};
 use crate::io::output::OutputDir;
@@ -15,6 +15,7 @@ use crate::prior::{self, Basis, PriorParams};
 use crate::sim::LightField;
 use crate::solve::cg::CgOptions;
 use crate::solve::{self, NoiseSpec, Solution};
+use crate::rig::Grid;
 use crate::transport::Transport;
 use crate::views;
 
@@ -49,7 +50,7 @@ pub enum SolverChoice {
     Auto,
     /// Dense Cholesky of B^T B (exact; O(N K^2 + K^3) time, 16 K^2 bytes).
     Dense,
-    /// Conjugate gradients on an explicit f32 B (O(N K) per iteration, 4 N K bytes).
+    /// Conjugate gradients on the factored f32 B (scene spectra of the kept bins and wall phases).
     Iterative,
 }
 
@@ -69,29 +70,29 @@ impl SolverChoice {
     /// The path for N observations and K unknowns: `Auto` takes the dense path while forming
     /// B^T B (N K^2 / 2) and about 13 factorisations (13 K^3 / 3) stay under DENSE_WORK_LIMIT
     /// and its memory fits, the iterative path otherwise.
-    pub fn path(self, n: usize, k: usize, fixed: u128) -> SolverPath {
+    pub fn path(self, wall: &Grid, basis: &Basis, fixed: u128) -> SolverPath {
         match self {
             SolverChoice::Dense => SolverPath::Dense,
             SolverChoice::Iterative => SolverPath::Iterative,
             SolverChoice::Auto => {
-                let (nf, kf) = (n as f64, k as f64);
+                let (nf, kf) = (wall.len() as f64, basis.n_real as f64);
                 let work = nf * kf * kf / 2.0 + 13.0 * kf * kf * kf / 3.0;
-                let fits = fixed + solver_bytes(SolverPath::Dense, n, k) <= memory_budget_bytes() as u128;
+                let fits = fixed + solver_bytes(SolverPath::Dense, wall, basis) <= memory_budget_bytes() as u128;
                 if work <= DENSE_WORK_LIMIT && fits { SolverPath::Dense } else { SolverPath::Iterative }
             }
         }
     }
 }
 
-/// Bytes the solver itself holds: two K x K f64 matrices (dense), or B in f32 plus the leading
-/// block's matrices (iterative).
-pub fn solver_bytes(path: SolverPath, n: usize, k: usize) -> u128 {
-    let (n, k) = (n as u128, k as u128);
+/// Bytes the solver itself holds: two K x K f64 matrices (dense), or the factored B plus the
+/// leading block's matrices (iterative).
+pub fn solver_bytes(path: SolverPath, wall: &Grid, basis: &Basis) -> u128 {
+    let k = basis.n_real as u128;
     match path {
         SolverPath::Dense => 16 * k * k,
         SolverPath::Iterative => {
             let l = (solve::LEADING_COMPONENTS as u128).min(k);
-            ExplicitB::bytes_for(n as usize, k as usize) + 32 * l * l + 64 * k
+            FactoredB::bytes_for(wall, basis) + 32 * l * l + 64 * k
         }
     }
 }
@@ -134,25 +135,42 @@ pub fn memory_budget_bytes() -> u64 {
         .unwrap_or(16 << 30)
 }
 
-/// Bytes held whatever the solver: the transport (W and the visibility pass, 12 bytes a pair)
-/// and a light field of 3 channels (24 bytes a pair, twice when a whole ground truth is held).
+/// Bytes held whatever the solver: the transport (f32 W and, while it is computed, the f32
+/// visibility: 8 bytes a pair) and, unless `streaming`, a light field of 3 channels (24 bytes a
+/// pair, twice when a whole ground truth is held).
 fn fixed_bytes(wall_cells: usize, scene_cells: usize) -> u128 {
-    wall_cells as u128 * scene_cells as u128 * (12 + 48)
+    wall_cells as u128 * scene_cells as u128 * (8 + 48)
 }
 
-/// Estimated peak memory of simulating or reconstructing on `rig` with K = `components` on the
-/// given solver path.
-pub fn estimated_bytes(rig: &crate::rig::Rig, components: usize, path: SolverPath) -> u128 {
-    let k = components.min(4 * rig.wall_grid().len() * rig.scene_grid().len() + 1);
-    fixed_bytes(rig.wall_grid().len(), rig.scene_grid().len()) + solver_bytes(path, rig.wall_grid().len(), k)
+/// `fixed_bytes` of a run that holds no light field (the benchmark's).
+fn fixed_bytes_streaming(wall_cells: usize, scene_cells: usize) -> u128 {
+    wall_cells as u128 * scene_cells as u128 * 8
+}
+
+/// The basis a run on `rig` with K = `components` would choose (default prior settings).
+fn expected_basis(rig: &crate::rig::Rig, components: usize) -> Basis {
+    let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
+    let params = PriorParams::for_depths(rig.depth_range);
+    if components == 0 { Basis::mean_only(&scene, &params) } else { prior::select(&scene, &wall, &params, components) }
 }
 
 /// The solver path a run on `rig` takes, refusing up front, with the estimate, a configuration
 /// that would not fit in memory.
 pub fn check_memory(rig: &crate::rig::Rig, components: usize, solver: SolverChoice) -> Result<SolverPath> {
-    let k = components.min(4 * rig.wall_grid().len() * rig.scene_grid().len() + 1);
-    let path = solver.path(rig.wall_grid().len(), k, fixed_bytes(rig.wall_grid().len(), rig.scene_grid().len()));
-    let need = estimated_bytes(rig, components, path);
+    check_memory_with(rig, components, solver, fixed_bytes(rig.wall_grid().len(), rig.scene_grid().len()))
+}
+
+/// `check_memory` for a run that holds no light field (simulated view by view, synthesised
+/// without keeping the views: the benchmark).
+pub fn check_memory_streaming(rig: &crate::rig::Rig, components: usize, solver: SolverChoice) -> Result<SolverPath> {
+    check_memory_with(rig, components, solver, fixed_bytes_streaming(rig.wall_grid().len(), rig.scene_grid().len()))
+}
+
+fn check_memory_with(rig: &crate::rig::Rig, components: usize, solver: SolverChoice, fixed: u128) -> Result<SolverPath> {
+    let wall = rig.wall_grid();
+    let basis = expected_basis(rig, components);
+    let path = solver.path(&wall, &basis, fixed);
+    let need = fixed + solver_bytes(path, &wall, &basis);
     let have = memory_budget_bytes() as u128;
     if need > have {
         let hint = if path == SolverPath::Dense { "try --solver cg, a smaller --components or a coarser grid" } else { "use a smaller --components or a coarser grid" };
@@ -176,6 +194,34 @@ pub fn check_finite(stage: &'static str, what: &str, values: &[f64]) -> Result<(
 /// Reconstructs the light field from an observation (`observation[c][n]`, one row per channel).
 /// `progress` receives one line per stage.
 pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &ReconstructOptions, progress: &dyn Fn(&str)) -> Result<Reconstruction> {
+    let Solved { basis, solution, mut timings, warnings } = solve_observation(transport, observation, opts, fixed_bytes(transport.n_wall(), transport.n_scene()), progress)?;
+    progress(&format!("synthesis: light field at {} wall cells ({:.2} s so far)", transport.n_wall(), timings.basis + timings.solve));
+    let t2 = Instant::now();
+    let op = Operator::new(transport, &basis);
+    let lightfield = views::synthesize(&op, &solution.coef);
+    for ch in &lightfield.channels {
+        check_finite("synthesis", "the light field", ch)?;
+    }
+    timings.synthesis = t2.elapsed().as_secs_f64();
+    Ok(Reconstruction { basis, solution, lightfield, timings, warnings })
+}
+
+/// The solve of a reconstruction without its synthesis: the kept components and their
+/// coefficients, the basis and solve timings, and the warnings.
+pub struct Solved {
+    /// The kept components.
+    pub basis: Basis,
+    /// The solve's result and figures.
+    pub solution: Solution,
+    /// Seconds of the basis and solve stages.
+    pub timings: Timings,
+    /// Things the user should know.
+    pub warnings: Vec<String>,
+}
+
+/// Chooses the components and solves for their coefficients (`reconstruct` up to the
+/// synthesis). `fixed` is the memory held besides the solver's, for the automatic choice of solver.
+pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: &ReconstructOptions, fixed: u128, progress: &dyn Fn(&str)) -> Result<Solved> {
     for ch in observation {
         check_finite("observation", "the observation", ch)?;
         if ch.len() != transport.n_wall() {
@@ -199,13 +245,13 @@ pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &Recon
         warnings.push(format!("K = {} exceeds the {} observations: the prior alone fixes the remaining directions", basis.n_real, transport.n_wall()));
     }
     // The same choice as `check_memory` made for the rig (the same fixed bytes).
-    let path = opts.solver.path(transport.n_wall(), basis.n_real, fixed_bytes(transport.n_wall(), transport.n_scene()));
+    let path = opts.solver.path(&transport.wall, &basis, fixed);
     progress(&format!(
         "basis: {} real components ({} with free angular frequency{}), {} over {} wall cells",
         basis.n_real,
         basis.free_angular,
         if basis.single_depth { "; single depth: 2-D reconstruction" } else { "" },
-        if path == SolverPath::Dense { "forming B^T B" } else { "building B (f32) for conjugate gradients" },
+        if path == SolverPath::Dense { "forming B^T B" } else { "building the factored B (f32 scene spectra) for conjugate gradients" },
         transport.n_wall()
     ));
     let op = Operator::new(transport, &basis);
@@ -220,7 +266,7 @@ pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &Recon
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }
         SolverPath::Iterative => {
-            let b = ExplicitB::build(&op);
+            let b = FactoredB::build(&op);
             let t_basis = t0.elapsed().as_secs_f64();
             progress(&format!("solve: noise level on the leading components, then conjugate gradients ({:.2} s so far)", t_basis));
             let t1 = Instant::now();
@@ -233,14 +279,8 @@ pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &Recon
         check_finite("solve", "the coefficients", c)?;
     }
     warnings.extend(solution.warnings.iter().cloned());
-    progress(&format!("synthesis: light field at {} wall cells ({:.2} s so far)", transport.n_wall(), t0.elapsed().as_secs_f64()));
-    let t2 = Instant::now();
-    let lightfield = views::synthesize(&op, &solution.coef);
-    for ch in &lightfield.channels {
-        check_finite("synthesis", "the light field", ch)?;
-    }
-    let timings = Timings { transport: 0.0, basis: t_basis, solve: t_solve, synthesis: t2.elapsed().as_secs_f64(), total: 0.0 };
-    Ok(Reconstruction { basis, solution, lightfield, timings, warnings })
+    let timings = Timings { basis: t_basis, solve: t_solve, ..Timings::default() };
+    Ok(Solved { basis, solution, timings, warnings })
 }
 
 /// Views shown in the montage per axis.

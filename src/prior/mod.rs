@@ -161,9 +161,14 @@ pub fn select(scene: &Grid, wall: &Grid, params: &PriorParams, k_real: usize) ->
             })
             .collect();
         let (hu, hv) = (*signed_range(pu).end(), *signed_range(pv).end());
+        let mut tex = vec![0.0; n_depths];
         for ky in signed_range(py) {
             for kx in signed_range(px) {
                 let (fx, fy) = (kx as f64 * bx, ky as f64 * by);
+                // The texture term per depth sample, once per scene bin (not per angular candidate).
+                for (t, &(a, _)) in tex.iter_mut().zip(&depths) {
+                    *t = texture(fx, fy, a);
+                }
                 let bins = |f: f64, d: f64, h: i32| {
                     let (lo, hi) = ((-s1 * f).min(-s0 * f), (-s1 * f).max(-s0 * f));
                     let a = ((lo / d - blur).floor() as i32).max(-h);
@@ -175,7 +180,8 @@ pub fn select(scene: &Grid, wall: &Grid, params: &PriorParams, k_real: usize) ->
                         let (fu, fv) = (ku as f64 * du, kv as f64 * dv);
                         let var: f64 = depths
                             .iter()
-                            .map(|&(a, s)| texture(fx, fy, a) * triangle((fu + s * fx) / (blur * du)) * triangle((fv + s * fy) / (blur * dv)))
+                            .zip(&tex)
+                            .map(|(&(_, s), t)| t * triangle((fu + s * fx) / (blur * du)) * triangle((fv + s * fy) / (blur * dv)))
                             .sum::<f64>()
                             / n_depths as f64;
                         if var > 0.0 {

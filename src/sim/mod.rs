@@ -40,28 +40,51 @@ impl LightField {
 /// (anti-aliasing at texture edges).
 pub fn render(scene: &Scene, wall: &Grid, grid: &Grid, supersample: usize) -> LightField {
     let (n, m) = (wall.len(), grid.len());
-    let s = supersample.max(1);
-    let channels: Vec<Vec<f64>> = (0..3)
-        .map(|c| {
-            let mut out = vec![0.0; n * m];
-            out.par_chunks_mut(m).enumerate().for_each(|(nn, row)| {
-                let u = wall.center(nn % wall.nx, nn / wall.nx);
-                for (k, v) in row.iter_mut().enumerate() {
-                    let x = grid.center(k % grid.nx, k / grid.nx);
-                    let mut acc = 0.0;
-                    for a in 0..s {
-                        for b in 0..s {
-                            let xs = grid.sub_sample(x, a, b, s);
-                            acc += scene.radiance(xs, u)[c];
-                        }
-                    }
-                    *v = acc / (s * s) as f64;
-                }
-            });
-            out
-        })
-        .collect();
+    let mut channels: Vec<Vec<f64>> = (0..3).map(|_| vec![0.0; n * m]).collect();
+    let [r, g, b] = &mut channels[..] else { unreachable!("three channels") };
+    r.par_chunks_mut(m).zip(g.par_chunks_mut(m)).zip(b.par_chunks_mut(m)).enumerate().for_each(|(nn, ((r, g), b))| render_view(scene, wall, grid, supersample, nn, [r, g, b]));
     LightField { wall: *wall, scene: *grid, channels }
+}
+
+/// The ground truth seen from wall cell `n`: one value per scene cell in each of the three
+/// channels' `out`, `supersample`^2 rays per scene cell.
+pub fn render_view(scene: &Scene, wall: &Grid, grid: &Grid, supersample: usize, n: usize, out: [&mut [f64]; 3]) {
+    let s = supersample.max(1);
+    let u = wall.center(n % wall.nx, n / wall.nx);
+    let [r, g, b] = out;
+    for (k, ((r, g), b)) in r.iter_mut().zip(g.iter_mut()).zip(b.iter_mut()).enumerate() {
+        let x = grid.center(k % grid.nx, k / grid.nx);
+        let mut acc = [0.0; 3];
+        for a in 0..s {
+            for bb in 0..s {
+                let v = scene.radiance(grid.sub_sample(x, a, bb, s), u);
+                for c in 0..3 {
+                    acc[c] += v[c];
+                }
+            }
+        }
+        let norm = (s * s) as f64;
+        (*r, *g, *b) = (acc[0] / norm, acc[1] / norm, acc[2] / norm);
+    }
+}
+
+/// The noise-free observation of `scene` through the transport, y = A l per channel, without
+/// holding its light field: each wall cell's view is rendered and weighted on its own (the same
+/// numbers as `observe` of `render`).
+pub fn observe_scene(transport: &Transport, scene: &Scene, supersample: usize) -> Vec<Vec<f64>> {
+    let m = transport.n_scene();
+    let per_cell: Vec<[f64; 3]> = (0..transport.n_wall())
+        .into_par_iter()
+        .map_init(
+            || [vec![0.0; m], vec![0.0; m], vec![0.0; m]],
+            |[r, g, b], n| {
+                render_view(scene, &transport.wall, &transport.scene, supersample, n, [r, g, b]);
+                let w = transport.row(n);
+                [&*r, &*g, &*b].map(|l| w.iter().zip(l).map(|(&a, b)| a as f64 * b).sum())
+            },
+        )
+        .collect();
+    (0..3).map(|c| per_cell.iter().map(|v| v[c]).collect()).collect()
 }
 
 /// A simulated observation: the clean and noisy wall images per channel and the noise level used.
@@ -78,7 +101,12 @@ pub struct Observation {
 /// Observes a light field through the transport and adds white Gaussian noise at `obs_psnr_db`
 /// (infinite: no noise), seeded.
 pub fn observe(transport: &Transport, lf: &LightField, obs_psnr_db: f64, seed: u64) -> Observation {
-    let clean: Vec<Vec<f64>> = lf.channels.iter().map(|ch| transport.apply(ch)).collect();
+    with_noise(lf.channels.iter().map(|ch| transport.apply(ch)).collect(), obs_psnr_db, seed)
+}
+
+/// A noise-free observation `clean` plus white Gaussian noise at `obs_psnr_db` (infinite: no
+/// noise), seeded.
+pub fn with_noise(clean: Vec<Vec<f64>>, obs_psnr_db: f64, seed: u64) -> Observation {
     let (lo, hi) = clean.iter().flatten().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
     let range = (hi - lo).max(0.0);
     let sigma = if obs_psnr_db.is_finite() { range / 10f64.powf(obs_psnr_db / 20.0) } else { 0.0 };

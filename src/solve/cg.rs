@@ -5,12 +5,12 @@
 //! The prior is the preconditioner: in standardised unknowns the prior covariance is the identity,
 //! so the system is the data term plus lambda I; a Jacobi scaling by its diagonal
 //! (d_i |b_i|^2 + lambda) takes out what is left of the column scales. B is used only through
-//! products with `ExplicitB` (f32), never through B^T B.
+//! products with B (f32, `basis::Products`), never through B^T B.
 
 use faer::Mat;
 use serde::{Deserialize, Serialize};
 
-use crate::basis::explicit::ExplicitB;
+use crate::basis::Products;
 
 /// When to stop iterating.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -104,7 +104,7 @@ impl Directions {
 
 /// The standardised system of one problem, applied matrix-free.
 pub struct CgSystem<'a> {
-    b: &'a ExplicitB,
+    b: &'a dyn Products,
     sd: Vec<f64>,
     lambda: f64,
     /// Jacobi preconditioner: 1 / (d_i |b_i|^2 + lambda).
@@ -116,7 +116,7 @@ pub struct CgSystem<'a> {
 impl<'a> CgSystem<'a> {
     /// The system for prior variances `variances` (per column of B) and lambda (absolute, in
     /// standardised units: s^2 / sigma_p^2). `column_norms` is the diagonal of B^T B.
-    pub fn new(b: &'a ExplicitB, variances: &[f64], column_norms: &[f64], lambda: f64) -> CgSystem<'a> {
+    pub fn new(b: &'a dyn Products, variances: &[f64], column_norms: &[f64], lambda: f64) -> CgSystem<'a> {
         let sd: Vec<f64> = variances.iter().map(|v| v.sqrt()).collect();
         let inv_diag = variances.iter().zip(column_norms).map(|(d, c)| 1.0 / (d * c + lambda)).collect();
         CgSystem { b, sd, lambda, inv_diag, lead: None }

@@ -6,7 +6,7 @@ use faer::Mat;
 
 use super::cg::{CgOptions, CgSystem, Directions};
 use super::{solve, NoiseSpec, Solution, ITERATIVE};
-use crate::basis::explicit::ExplicitB;
+use crate::basis::Products;
 use crate::error::{Error, Result};
 
 /// Unknowns of the leading subproblem on which the iterative path chooses the noise level, and
@@ -32,7 +32,7 @@ pub fn effective_tolerance(tolerance: f64, lambda_relative: f64) -> f64 {
 /// The iterative solver prepared for one calibration: everything that does not depend on the
 /// capture.
 pub struct Prepared<'a> {
-    b: &'a ExplicitB,
+    b: &'a dyn Products,
     variances: Vec<f64>,
     /// Diagonal of B^T B.
     norms: Vec<f64>,
@@ -54,7 +54,7 @@ pub struct Recycled<'p, 'a> {
 impl<'a> Prepared<'a> {
     /// Prepares the solve for B and the prior variances of its columns, with a leading block of
     /// `leading` components.
-    pub fn new(b: &'a ExplicitB, variances: &[f64], leading: usize) -> Prepared<'a> {
+    pub fn new(b: &'a dyn Products, variances: &[f64], leading: usize) -> Prepared<'a> {
         let k = variances.len();
         let norms = b.column_norms_squared();
         let tau = variances.iter().zip(&norms).map(|(d, c)| d * c).sum::<f64>() / k as f64;

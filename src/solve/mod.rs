@@ -270,7 +270,7 @@ fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Resul
 /// The dense path's name in reports.
 pub const DENSE: &str = "dense Cholesky (faer), one factorisation for all channels";
 /// The iterative path's name in reports.
-pub const ITERATIVE: &str = "conjugate gradients on explicit f32 B, prior + Jacobi preconditioner, all channels per product";
+pub const ITERATIVE: &str = "conjugate gradients on factored f32 B, prior + Jacobi preconditioner, all channels per product";
 
 /// Scores of regularisation levels (relative to trace(M)/K): (lambda, -2 log evidence, GCV) each,
 /// for diagnostics and the error-against-regularisation studies.

@@ -11,6 +11,8 @@ use crate::rig::{Grid, Rig};
 
 /// The transport weights of a rig: wall-major, `weights[n * M + m]` for wall cell n = j * Nu + i and
 /// scene cell m = l * Mx + k. Units: 1 / (rig unit)^2 times the scene cell area (dimensionless).
+/// Held in f32 (computed in f64): a relative rounding of 6e-8 against the 1e-3 to 1e-5 of the
+/// observations' noise, at half the memory (1.9 GB instead of 3.9 at 4x the paper's grids).
 #[derive(Debug, Clone)]
 pub struct Transport {
     /// The wall grid (u, v).
@@ -20,7 +22,7 @@ pub struct Transport {
     /// Distance D between the planes, rig units.
     pub distance: f64,
     /// W(x, u), wall-major.
-    pub weights: Vec<f64>,
+    pub weights: Vec<f32>,
     /// False when the rig has no occluder (only the mean of the light field is recoverable).
     pub occluded: bool,
 }
@@ -37,7 +39,7 @@ impl Transport {
     }
 
     /// The weights seen by wall cell `n`: one value per scene cell.
-    pub fn row(&self, n: usize) -> &[f64] {
+    pub fn row(&self, n: usize) -> &[f32] {
         let m = self.n_scene();
         &self.weights[n * m..(n + 1) * m]
     }
@@ -52,7 +54,7 @@ impl Transport {
     pub fn apply(&self, lf: &[f64]) -> Vec<f64> {
         let m = self.n_scene();
         assert_eq!(lf.len(), self.weights.len(), "light field does not match the transport");
-        self.weights.par_chunks(m).zip(lf.par_chunks(m)).map(|(w, l)| w.iter().zip(l).map(|(a, b)| a * b).sum()).collect()
+        self.weights.par_chunks(m).zip(lf.par_chunks(m)).map(|(w, l)| w.iter().zip(l).map(|(&a, b)| a as f64 * b).sum()).collect()
     }
 
     /// Builds the transport from a measured visibility (from calibration), `visibility[n * M + m]`
@@ -69,24 +71,24 @@ impl Transport {
             return Err(Error::numerical("transport", format!("visibility holds a non-finite value at pair {i} (wall cell {}, scene cell {})", i / scene.len(), i % scene.len())));
         }
         let geometry = geometric_weights(rig, &wall, &scene);
-        let weights = geometry.iter().zip(visibility).map(|(g, v)| g * v.clamp(0.0, 1.0)).collect();
+        let weights = geometry.iter().zip(visibility).map(|(&g, v)| (g as f64 * v.clamp(0.0, 1.0)) as f32).collect();
         let occluded = visibility.iter().any(|&v| v < 1.0);
         Ok(Transport { wall, scene, distance: rig.distance, weights, occluded })
     }
 }
 
 /// cos^2(theta)/r^2 * dA_x * cos^p(theta) for every pair, wall-major, ignoring occlusion.
-fn geometric_weights(rig: &Rig, wall: &Grid, scene: &Grid) -> Vec<f64> {
+fn geometric_weights(rig: &Rig, wall: &Grid, scene: &Grid) -> Vec<f32> {
     let (d, p, da) = (rig.distance, rig.emitter_directivity, scene.cell_area());
     let m = scene.len();
-    let mut out = vec![0.0; wall.len() * m];
+    let mut out = vec![0.0f32; wall.len() * m];
     let centres: Vec<[f64; 2]> = (0..m).map(|k| scene.center(k % scene.nx, k / scene.nx)).collect();
     out.par_chunks_mut(m).enumerate().for_each(|(n, row)| {
         let u = wall.center(n % wall.nx, n / wall.nx);
         for (w, x) in row.iter_mut().zip(&centres) {
             let r2 = (x[0] - u[0]).powi(2) + (x[1] - u[1]).powi(2) + d * d;
             let cos = d / r2.sqrt();
-            *w = cos * cos / r2 * da * if p == 0.0 { 1.0 } else { cos.powf(p) };
+            *w = (cos * cos / r2 * da * if p == 0.0 { 1.0 } else { cos.powf(p) }) as f32;
         }
     });
     out
@@ -132,7 +134,7 @@ pub fn compute(rig: &Rig) -> Result<Transport> {
         for k in 0..m {
             let vis = &vis_scene_major[k * n + n0..k * n + n0 + rows.len() / m];
             for (row, &v) in rows.chunks_exact_mut(m).zip(vis) {
-                row[k] *= (v as f64).min(1.0);
+                row[k] *= v.min(1.0);
             }
         }
     });
@@ -164,7 +166,7 @@ mod tests {
         // Wall cell (0,0) centre (-3.75, -2.75); scene cell (0,0) centre (-1.5, -1.5).
         let r2: f64 = 2.25f64.powi(2) + 1.25f64.powi(2) + 100.0;
         let expect = 100.0 / (r2 * r2) * 1.0;
-        assert!((t.row(0)[0] - expect).abs() < 1e-15 * expect.max(1.0), "{} vs {expect}", t.row(0)[0]);
+        assert!((t.row(0)[0] as f64 - expect).abs() < 1e-7 * expect, "{} vs {expect}", t.row(0)[0]);
         assert_eq!(t.visible_fraction(), 1.0);
     }
 
@@ -181,7 +183,7 @@ mod tests {
         let fractional = soft.weights.iter().zip(&open.weights).filter(|(s, o)| **s > 1e-3 * **o && **s < 0.999 * **o).count();
         assert!(fractional > 10, "{fractional} fractional pairs");
         // Mean visibility agrees between the hard and soft estimates to within a few percent.
-        let mean = |t: &Transport| t.weights.iter().sum::<f64>();
+        let mean = |t: &Transport| t.weights.iter().map(|&w| w as f64).sum::<f64>();
         assert!((mean(&soft) / mean(&hard) - 1.0).abs() < 0.05);
     }
 
@@ -191,7 +193,7 @@ mod tests {
         let ones = vec![1.0; t.weights.len()];
         let y = t.apply(&ones);
         for (n, yn) in y.iter().enumerate() {
-            assert!((yn - t.row(n).iter().sum::<f64>()).abs() < 1e-15);
+            assert!((yn - t.row(n).iter().map(|&w| w as f64).sum::<f64>()).abs() < 1e-15);
         }
         let vis: Vec<f64> = t.weights.iter().map(|&w| if w > 0.0 { 1.0 } else { 0.0 }).collect();
         let again = Transport::from_visibility(&rig(""), &vis).unwrap();

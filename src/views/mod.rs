@@ -27,6 +27,34 @@ pub fn synthesize(op: &Operator<'_>, coef: &[Vec<f64>]) -> LightField {
     LightField { wall, scene, channels }
 }
 
+/// Synthesises the view from every wall cell, like `synthesize`, without holding the light
+/// field: the views of the wall cells in `keep` are returned, the others are computed and
+/// dropped (what writing them out one at a time costs). For light fields too large to hold.
+pub fn synthesize_streaming(op: &Operator<'_>, coef: &[Vec<f64>], keep: &[usize]) -> ReferenceViews {
+    let m = op.transport.scene.len();
+    let complex: Vec<Vec<Complex64>> = coef.iter().map(|c| op.complex_coefficients(c)).collect();
+    let mut views = vec![Vec::with_capacity(coef.len() * m); keep.len()];
+    for group in complex.chunks(3) {
+        let sorted = op.by_bin(group);
+        let kept: Vec<(usize, Vec<f64>)> = (0..op.transport.n_wall())
+            .into_par_iter()
+            .map_init(
+                || (ViewWorkspace::default(), vec![vec![0.0; m]; group.len()]),
+                |(ws, bufs), n| {
+                    let mut outs: Vec<&mut [f64]> = bufs.iter_mut().map(|b| &mut b[..]).collect();
+                    op.views_into(n, &sorted, ws, &mut outs);
+                    keep.iter().position(|&c| c == n).map(|i| (i, bufs.concat()))
+                },
+            )
+            .flatten()
+            .collect();
+        for (i, v) in kept {
+            views[i].extend(v);
+        }
+    }
+    ReferenceViews { cells: keep.to_vec(), views }
+}
+
 /// Wall cells of a `per_axis` x `per_axis` grid of views, spaced evenly inside the wall, in
 /// row-major order from the smallest (u, v). With 1, the centre cell.
 pub fn view_cells(wall: &Grid, per_axis: usize) -> Vec<usize> {
@@ -85,6 +113,22 @@ impl ReferenceViews {
         ReferenceViews { cells: cells.to_vec(), views }
     }
 
+    /// The ground truth of `scene` rendered at `cells` only (`supersample`^2 rays per scene cell).
+    pub fn render(scene: &crate::sim::Scene, wall: &Grid, grid: &Grid, cells: &[usize], supersample: usize) -> ReferenceViews {
+        let m = grid.len();
+        let views = cells
+            .iter()
+            .map(|&n| {
+                let mut v = vec![0.0; 3 * m];
+                let (r, gb) = v.split_at_mut(m);
+                let (g, b) = gb.split_at_mut(m);
+                crate::sim::render_view(scene, wall, grid, supersample, n, [r, g, b]);
+                v
+            })
+            .collect();
+        ReferenceViews { cells: cells.to_vec(), views }
+    }
+
     /// The montage views of `lf`.
     pub fn montage_of(lf: &LightField) -> ReferenceViews {
         ReferenceViews::of(lf, &view_cells(&lf.wall, crate::pipeline::MONTAGE_VIEWS))
@@ -92,15 +136,20 @@ impl ReferenceViews {
 
     /// PSNR (dB) of each view of `est` against these, the peak being their range (max - min).
     pub fn psnr_db(&self, est: &LightField) -> Vec<f64> {
+        self.psnr_of_views(&ReferenceViews::of(est, &self.cells))
+    }
+
+    /// PSNR (dB) of each of the views `est` (the same cells) against these, over the channels
+    /// both have, the peak being these views' range (max - min).
+    pub fn psnr_of_views(&self, est: &ReferenceViews) -> Vec<f64> {
         let (lo, hi) = self.views.iter().flatten().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
         let peak = if hi > lo { hi - lo } else { hi.abs().max(1e-300) };
-        let channels = self.views.first().map_or(1, |v| v.len() / est.scene.len().max(1)).max(1);
-        self.cells
+        self.views
             .iter()
-            .zip(&self.views)
-            .map(|(&n, truth)| {
-                let e: Vec<f64> = (0..channels.min(est.channels.len())).flat_map(|c| est.view(c, n).iter().copied()).collect();
-                psnr_db(&e, truth, peak)
+            .zip(&est.views)
+            .map(|(truth, e)| {
+                let len = truth.len().min(e.len());
+                psnr_db(&e[..len], &truth[..len], peak)
             })
             .collect()
     }
