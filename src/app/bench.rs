@@ -73,7 +73,7 @@ impl Scale {
         match self {
             Scale::Small => (vec![500, 1000, 2000, 4000], 4000, vec![1e-2, 1e-3, 1e-4], 3),
             Scale::Paper => (vec![1000, 2000, 5000, 10000, 20000], 10000, vec![1e-2, 1e-3, 1e-4], 1),
-            Scale::Four => (vec![25000, 100000], 0, vec![1e-4], 1),
+            Scale::Four => (vec![25000, 100000], 0, vec![1e-3, 1e-4], 1),
         }
     }
 }

@@ -175,7 +175,7 @@ impl FactoredB {
         let distinct = |key: &dyn Fn(&crate::prior::Frequency) -> [u64; 2]| basis.freqs.iter().map(key).collect::<std::collections::HashSet<_>>().len() as u128;
         let bins = distinct(&|f| [f.kx as u64, f.ky as u64]);
         let (fu, fv) = (distinct(&|f| [f.fu.to_bits(), 0]), distinct(&|f| [f.fv.to_bits(), 0]));
-        let lead = (crate::solve::LEADING_COMPONENTS.min(basis.n_real)) as u128;
+        let lead = crate::solve::leading_for(basis.n_real) as u128;
         8 * (wall.ny as u128 * nxp as u128 * bins + fu * nxp as u128) + 16 * wall.ny as u128 * fv + 64 * basis.freqs.len() as u128 + 4 * lead * GRAM_ROWS as u128
     }
 

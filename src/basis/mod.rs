@@ -87,9 +87,10 @@ impl SceneFft {
 pub struct ViewWorkspace {
     bufs: [Vec<Complex64>; 2],
     scratch: Vec<Complex64>,
+    pairs: Vec<[Complex64; 3]>,
 }
 
-/// Per-thread scratch of `Operator::rows_into`.
+/// Per-thread scratch of `Operator::spectrum_into`.
 #[derive(Default)]
 pub struct RowWorkspace {
     buf: Vec<Complex64>,
@@ -111,6 +112,10 @@ pub struct Operator<'a> {
     by_bin: Vec<usize>,
     /// Runs of `by_bin` that share one scene bin: (bin, mirrored bin, start, end).
     bin_runs: Vec<(usize, usize, usize, usize)>,
+    /// Runs of `by_bin` that share one scene bin and one u frequency ("pairs"): (start, end).
+    pair_runs: Vec<(usize, usize)>,
+    /// Per bin run, its range of `pair_runs`.
+    bin_pairs: Vec<(usize, usize)>,
     /// e^{2 pi i f_u (u_i - u_0)} for each wall column i and distinct f_u.
     phase_u: AxisPhases,
     /// e^{2 pi i f_v (v_j - v_0)} for each wall row j and distinct f_v.
@@ -170,18 +175,26 @@ impl<'a> Operator<'a> {
         let mut spectrum_rows: Vec<usize> = bins.iter().chain(&neg_bins).map(|b| b / px).collect();
         spectrum_rows.sort_unstable();
         spectrum_rows.dedup();
+        let phase_u = AxisPhases::new(basis.freqs.iter().map(|f| f.fu), w.dx, w.nx);
+        let phase_v = AxisPhases::new(basis.freqs.iter().map(|f| f.fv), w.dy, w.ny);
         let mut by_bin: Vec<usize> = (0..bins.len()).collect();
-        by_bin.sort_by_key(|&k| bins[k]);
-        let mut bin_runs = Vec::new();
+        by_bin.sort_by_key(|&k| (bins[k], phase_u.index[k]));
+        let (mut bin_runs, mut pair_runs, mut bin_pairs) = (Vec::new(), Vec::<(usize, usize)>::new(), Vec::<(usize, usize)>::new());
         for (j, &k) in by_bin.iter().enumerate() {
             match bin_runs.last_mut() {
                 Some((b, _, _, end)) if *b == bins[k] => *end = j + 1,
-                _ => bin_runs.push((bins[k], neg_bins[k], j, j + 1)),
+                _ => {
+                    bin_runs.push((bins[k], neg_bins[k], j, j + 1));
+                    bin_pairs.push((pair_runs.len(), pair_runs.len()));
+                }
             }
+            match pair_runs.last_mut() {
+                Some((start, end)) if j > 0 && bins[by_bin[*start]] == bins[k] && phase_u.index[by_bin[*start]] == phase_u.index[k] => *end = j + 1,
+                _ => pair_runs.push((j, j + 1)),
+            }
+            bin_pairs.last_mut().expect("a bin run").1 = pair_runs.len();
         }
-        let phase_u = AxisPhases::new(basis.freqs.iter().map(|f| f.fu), w.dx, w.nx);
-        let phase_v = AxisPhases::new(basis.freqs.iter().map(|f| f.fv), w.dy, w.ny);
-        Operator { transport, basis, fft: SceneFft::new(px, py), bins, spectrum_rows, by_bin, bin_runs, phase_u, phase_v, offsets: basis.column_offsets() }
+        Operator { transport, basis, fft: SceneFft::new(px, py), bins, spectrum_rows, by_bin, bin_runs, pair_runs, bin_pairs, phase_u, phase_v, offsets: basis.column_offsets() }
     }
 
     /// The wall phase rows (u, v) of wall cell n.
@@ -330,30 +343,55 @@ impl<'a> Operator<'a> {
     }
 
     /// The light field of up to three colour channels seen from wall cell n (`outs[c]`, one
-    /// value per scene cell), from coefficients in scene-bin order (`by_bin`). The wall phase
-    /// of each component is formed once for all channels and summed per scene bin; each
-    /// channel's spectrum is made Hermitian (half at k, the conjugate half at -k) so that its
-    /// inverse transform is real: channels 0 and 1 ride on the real and imaginary parts of one
-    /// complex FFT, channel 2 on a second. Only the scene window's columns are transformed in
-    /// the second pass of each FFT.
+    /// value per scene cell), from coefficients in scene-bin order (`by_bin`): `row_pairs` of
+    /// its wall row, then `views_from_pairs`.
     pub fn views_into(&self, n: usize, sorted: &[Vec<Complex64>], ws: &mut ViewWorkspace, outs: &mut [&mut [f64]]) {
-        let channels = sorted.len();
+        let nx = self.transport.wall.nx;
+        let mut pairs = std::mem::take(&mut ws.pairs);
+        self.row_pairs(n / nx, sorted, &mut pairs);
+        self.views_from_pairs(n % nx, &pairs, sorted.len(), ws, outs);
+        ws.pairs = pairs;
+    }
+
+    /// The coefficients (scene-bin order, up to three channels) summed per pair of components
+    /// that share a scene bin and a u frequency, with the v phases of wall row j folded in:
+    /// what `views_from_pairs` takes for every cell of that row.
+    pub fn row_pairs(&self, j: usize, sorted: &[Vec<Complex64>], out: &mut Vec<[Complex64; 3]>) {
+        let (pv, vi) = (self.phase_v.at(j), &self.phase_v.index);
+        out.clear();
+        out.extend(self.pair_runs.iter().map(|&(start, end)| {
+            let mut acc = [Complex64::default(); 3];
+            for t in start..end {
+                let phase = pv[vi[self.by_bin[t]] as usize];
+                for (a, c) in acc.iter_mut().zip(sorted) {
+                    *a += c[t] * phase;
+                }
+            }
+            acc
+        }));
+    }
+
+    /// The views of `channels` (1 to 3) colour channels from wall cell (i, j) of the row whose
+    /// `row_pairs` are `pairs`. The u phase of each pair is formed once for all channels and
+    /// summed per scene bin; each channel's spectrum is made Hermitian (half at k, the
+    /// conjugate half at -k) so that its inverse transform is real: channels 0 and 1 ride on the
+    /// real and imaginary parts of one complex FFT, channel 2 on a second. Only the scene
+    /// window's columns are transformed in the second pass of each FFT.
+    pub fn views_from_pairs(&self, i: usize, pairs: &[[Complex64; 3]], channels: usize, ws: &mut ViewWorkspace, outs: &mut [&mut [f64]]) {
         assert!((1..=3).contains(&channels) && outs.len() == channels, "one to three channels");
         let (s, [px, py]) = (self.transport.scene, self.basis.scene_pad);
-        let (pu, pv) = self.phases_at(n);
-        let (ui, vi) = (&self.phase_u.index, &self.phase_v.index);
+        let (pu, ui) = (self.phase_u.at(i), &self.phase_u.index);
         let i_unit = Complex64::new(0.0, 1.0);
         for buf in ws.bufs.iter_mut().take(1 + channels / 3) {
             buf.clear();
             buf.resize(px * py, Complex64::default());
         }
-        for &(b, nb, start, end) in &self.bin_runs {
+        for (&(b, nb, _, _), &(p0, p1)) in self.bin_runs.iter().zip(&self.bin_pairs) {
             let mut sum = [Complex64::default(); 3];
-            for j in start..end {
-                let k = self.by_bin[j];
-                let phase = pu[ui[k] as usize] * pv[vi[k] as usize];
+            for (z, &(start, _)) in pairs[p0..p1].iter().zip(&self.pair_runs[p0..p1]) {
+                let phase = pu[ui[self.by_bin[start]] as usize];
                 for c in 0..channels {
-                    sum[c] += sorted[c][j] * phase;
+                    sum[c] += z[c] * phase;
                 }
             }
             let [a, b1, c2] = sum.map(|v| v * 0.5);

@@ -174,6 +174,10 @@ enum Command {
         /// Iterations after which conjugate gradients stop whatever the residual.
         #[arg(long = "cg-max-iterations", default_value_t = CgOptions::default().max_iterations)]
         cg_max_iterations: usize,
+        /// Leading components inverted exactly in the preconditioner and on which the noise level
+        /// is chosen (0: K / 25 between 2000 and 4000).
+        #[arg(long = "cg-leading", default_value_t = 0)]
+        cg_leading: usize,
         /// Replace the output folder if it exists.
         #[arg(long)]
         force: bool,
@@ -269,14 +273,14 @@ fn run(cli: Cli) -> Result<PathBuf> {
             }
             Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, out, force })?)
         }
-        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, gamma, ground_truth, solver, cg_tolerance, cg_max_iterations, force } => {
+        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, gamma, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
             if !(cg_tolerance.is_finite() && cg_tolerance > 0.0 && cg_tolerance < 1.0) {
                 bail!("--cg-tolerance: expected a relative residual between 0 and 1 (e.g. 1e-4), got {cg_tolerance}");
             }
             if cg_max_iterations == 0 {
                 bail!("--cg-max-iterations: expected at least 1");
             }
-            let cg = CgOptions { tolerance: cg_tolerance, max_iterations: cg_max_iterations, ..CgOptions::default() };
+            let cg = CgOptions { tolerance: cg_tolerance, max_iterations: cg_max_iterations, leading: cg_leading };
             let solver = parse_solver(&solver);
             let noise = parse_noise(&noise)?;
             if components == 0 {

@@ -91,7 +91,7 @@ pub fn solver_bytes(path: SolverPath, wall: &Grid, basis: &Basis) -> u128 {
     match path {
         SolverPath::Dense => 16 * k * k,
         SolverPath::Iterative => {
-            let l = (solve::LEADING_COMPONENTS as u128).min(k);
+            let l = solve::leading_for(basis.n_real) as u128;
             FactoredB::bytes_for(wall, basis) + 32 * l * l + 64 * k
         }
     }

@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use super::occluder::{for_cells_in_rect, project_to_wall};
+use super::occluder::project_to_wall;
 use super::Grid;
 
 /// A triangle in rig coordinates (x, y, z).
@@ -30,8 +30,42 @@ impl Triangle {
         }
         let s = area2.signum();
         let edge = |p: [f64; 2], q: [f64; 2], u: [f64; 2]| s * ((q[0] - p[0]) * (u[1] - p[1]) - (q[1] - p[1]) * (u[0] - p[0]));
+        let inside = |u: [f64; 2]| edge(a, b, u) >= 0.0 && edge(b, c, u) >= 0.0 && edge(c, a, u) >= 0.0;
         let rect = [a[0].min(b[0]).min(c[0]), a[0].max(b[0]).max(c[0]), a[1].min(b[1]).min(c[1]), a[1].max(b[1]).max(c[1])];
-        for_cells_in_rect(wall, rect, mask, |u| edge(a, b, u) >= 0.0 && edge(b, c, u) >= 0.0 && edge(c, a, u) >= 0.0);
+        let cols = wall.cols_within(rect[0], rect[1]);
+        if cols.is_empty() {
+            return;
+        }
+        // A wall row's cells inside the triangle are one run: bound it from the three edges (each
+        // linear in u along the row), one cell of slack each side, then settle both ends with the
+        // exact test (what testing every cell of the bounding rectangle gives, at a few tests a row).
+        for j in wall.rows_within(rect[2], rect[3]) {
+            let v = wall.center(cols.start, j)[1];
+            let (mut lo, mut hi) = (rect[0], rect[1]);
+            for (p, q) in [(a, b), (b, c), (c, a)] {
+                // edge(p, q, (u, v)) = alpha + beta u.
+                let beta = -s * (q[1] - p[1]);
+                let alpha = s * ((q[0] - p[0]) * (v - p[1]) + (q[1] - p[1]) * p[0]);
+                if beta > 0.0 {
+                    lo = lo.max(-alpha / beta);
+                } else if beta < 0.0 {
+                    hi = hi.min(-alpha / beta);
+                } else if alpha < 0.0 {
+                    lo = f64::INFINITY;
+                }
+            }
+            let run = wall.cols_within(lo - wall.dx, hi + wall.dx);
+            let (mut i0, mut i1) = (run.start.max(cols.start), run.end.min(cols.end));
+            while i0 < i1 && !inside(wall.center(i0, j)) {
+                i0 += 1;
+            }
+            while i1 > i0 && !inside(wall.center(i1 - 1, j)) {
+                i1 -= 1;
+            }
+            if i0 < i1 {
+                mask[j * wall.nx + i0..j * wall.nx + i1].fill(true);
+            }
+        }
     }
 }
 
@@ -99,6 +133,38 @@ pub fn load_obj(path: &Path, scale: f64, translate: [f64; 3]) -> Result<Vec<Tria
 mod tests {
     use super::*;
     use crate::rig::PlaneSpec;
+
+    /// The run-per-row rasterisation marks exactly the cells whose centres pass the three edge
+    /// tests (every cell of the bounding rectangle tested), for triangles of all orientations,
+    /// slivers, ones reaching past the wall and ones seen from off-axis scene points.
+    #[test]
+    fn shadow_runs_match_testing_every_cell() {
+        let w = Grid::from_spec(&PlaneSpec { width: 8.0, height: 6.0, center: [0.3, -0.2], cells: [97, 71] });
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..400 {
+            let span = if case % 4 == 0 { 12.0 } else { 3.0 };
+            let p = |r: &mut dyn FnMut() -> f64| [(r() - 0.5) * span, (r() - 0.5) * span, 1.0 + 7.0 * r()];
+            let mut tri = Triangle([p(&mut next), p(&mut next), p(&mut next)]);
+            if case % 7 == 0 {
+                tri.0[2] = [tri.0[0][0] + 1e-3 * next(), tri.0[0][1] + 2.0, tri.0[0][2]];
+            }
+            let x = [(next() - 0.5) * 4.0, (next() - 0.5) * 4.0];
+            let mut fast = vec![false; w.len()];
+            tri.cast_shadow(x, 10.0, &w, &mut fast);
+            let [a, b, c] = tri.0.map(|q| project_to_wall(x, 10.0, q));
+            let s = ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])).signum();
+            let edge = |p: [f64; 2], q: [f64; 2], u: [f64; 2]| s * ((q[0] - p[0]) * (u[1] - p[1]) - (q[1] - p[1]) * (u[0] - p[0]));
+            let slow: Vec<bool> = (0..w.len()).map(|n| {
+                let u = w.center(n % w.nx, n / w.nx);
+                s != 0.0 && edge(a, b, u) >= 0.0 && edge(b, c, u) >= 0.0 && edge(c, a, u) >= 0.0
+            }).collect();
+            assert_eq!(fast, slow, "case {case}: {tri:?} from {x:?}");
+        }
+    }
 
     fn shadow_area(tris: &[Triangle], x: [f64; 2], d: f64) -> f64 {
         let w = Grid::from_spec(&PlaneSpec { width: 8.0, height: 8.0, center: [0.0, 0.0], cells: [160, 160] });

@@ -21,13 +21,13 @@ pub struct CgOptions {
     /// Stop after this many iterations whatever the residual.
     pub max_iterations: usize,
     /// Leading components whose block of the system is inverted exactly in the preconditioner,
-    /// and on which the noise level is chosen.
+    /// and on which the noise level is chosen (0: chosen from K, `iterative::leading_for`).
     pub leading: usize,
 }
 
 impl Default for CgOptions {
     fn default() -> CgOptions {
-        CgOptions { tolerance: 1e-4, max_iterations: 1000, leading: super::LEADING_COMPONENTS }
+        CgOptions { tolerance: 1e-4, max_iterations: 1000, leading: 0 }
     }
 }
 

@@ -10,8 +10,16 @@ use crate::basis::Products;
 use crate::error::{Error, Result};
 
 /// Unknowns of the leading subproblem on which the iterative path chooses the noise level, and
-/// whose exact inverse is the leading block of the preconditioner.
+/// whose exact inverse is the leading block of the preconditioner (the least, see `leading_for`).
 pub const LEADING_COMPONENTS: usize = 2000;
+
+/// The leading block for K unknowns when none is given: K / 25 between 2000 and 4000. Measured
+/// (docs/performance.md): at the paper's scale (K = 10^4) 2000 is the fastest (40 iterations;
+/// 3000 takes 30 and 2 s more for +0.1 dB); at 4x (K = 10^5) 4000 halves the iterations
+/// (114 -> 53) for 10 s more of Gram matrix and factorisations.
+pub fn leading_for(k: usize) -> usize {
+    (k / 25).clamp(LEADING_COMPONENTS, 2 * LEADING_COMPONENTS).min(k)
+}
 
 /// Search directions kept per solve for re-solves (K x this many, twice, f64).
 const KEPT_DIRECTIONS: usize = 240;
@@ -53,9 +61,10 @@ pub struct Recycled<'p, 'a> {
 
 impl<'a> Prepared<'a> {
     /// Prepares the solve for B and the prior variances of its columns, with a leading block of
-    /// `leading` components.
+    /// `leading` components (0: `leading_for(K)`).
     pub fn new(b: &'a dyn Products, variances: &[f64], leading: usize) -> Prepared<'a> {
         let k = variances.len();
+        let leading = if leading == 0 { leading_for(k) } else { leading };
         let norms = b.column_norms_squared();
         let tau = variances.iter().zip(&norms).map(|(d, c)| d * c).sum::<f64>() / k as f64;
         let lead_btb = b.leading_gram(leading.clamp(1, k));

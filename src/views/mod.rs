@@ -21,8 +21,17 @@ pub fn synthesize(op: &Operator<'_>, coef: &[Vec<f64>]) -> LightField {
     for (group, outs) in complex.chunks(3).zip(channels.chunks_mut(3)) {
         let sorted = op.by_bin(group);
         let mut views: Vec<_> = outs.iter_mut().map(|ch| ch.chunks_mut(m)).collect();
-        let per_cell: Vec<Vec<&mut [f64]>> = (0..wall.len()).map(|_| views.iter_mut().map(|v| v.next().expect("one view per wall cell")).collect()).collect();
-        per_cell.into_par_iter().enumerate().for_each_init(ViewWorkspace::default, |ws, (n, mut outs)| op.views_into(n, &sorted, ws, &mut outs));
+        let mut per_cell: Vec<Vec<&mut [f64]>> = (0..wall.len()).map(|_| views.iter_mut().map(|v| v.next().expect("one view per wall cell")).collect()).collect();
+        // One task per wall row: its pair coefficients are formed once for all of its cells.
+        per_cell.par_chunks_mut(wall.nx).enumerate().for_each_init(
+            || (ViewWorkspace::default(), Vec::new()),
+            |(ws, pairs), (j, row)| {
+                op.row_pairs(j, &sorted, pairs);
+                for (i, outs) in row.iter_mut().enumerate() {
+                    op.views_from_pairs(i, pairs, group.len(), ws, outs);
+                }
+            },
+        );
     }
     LightField { wall, scene, channels }
 }
@@ -36,14 +45,22 @@ pub fn synthesize_streaming(op: &Operator<'_>, coef: &[Vec<f64>], keep: &[usize]
     let mut views = vec![Vec::with_capacity(coef.len() * m); keep.len()];
     for group in complex.chunks(3) {
         let sorted = op.by_bin(group);
-        let kept: Vec<(usize, Vec<f64>)> = (0..op.transport.n_wall())
+        let nx = op.transport.wall.nx;
+        let kept: Vec<(usize, Vec<f64>)> = (0..op.transport.wall.ny)
             .into_par_iter()
             .map_init(
-                || (ViewWorkspace::default(), vec![vec![0.0; m]; group.len()]),
-                |(ws, bufs), n| {
-                    let mut outs: Vec<&mut [f64]> = bufs.iter_mut().map(|b| &mut b[..]).collect();
-                    op.views_into(n, &sorted, ws, &mut outs);
-                    keep.iter().position(|&c| c == n).map(|i| (i, bufs.concat()))
+                || (ViewWorkspace::default(), Vec::new(), vec![vec![0.0; m]; group.len()]),
+                |(ws, pairs, bufs), j| {
+                    op.row_pairs(j, &sorted, pairs);
+                    let mut kept = Vec::new();
+                    for i in 0..nx {
+                        let mut outs: Vec<&mut [f64]> = bufs.iter_mut().map(|b| &mut b[..]).collect();
+                        op.views_from_pairs(i, pairs, group.len(), ws, &mut outs);
+                        if let Some(slot) = keep.iter().position(|&c| c == j * nx + i) {
+                            kept.push((slot, bufs.concat()));
+                        }
+                    }
+                    kept
                 },
             )
             .flatten()
