@@ -175,7 +175,7 @@ enum Command {
         #[arg(long = "cg-max-iterations", default_value_t = CgOptions::default().max_iterations)]
         cg_max_iterations: usize,
         /// Leading components inverted exactly in the preconditioner and on which the noise level
-        /// is chosen (0: K / 25 between 2000 and 4000).
+        /// is chosen (0: 0.3 K between 2000 and 4000).
         #[arg(long = "cg-leading", default_value_t = 0)]
         cg_leading: usize,
         /// Replace the output folder if it exists.

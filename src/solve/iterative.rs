@@ -13,12 +13,13 @@ use crate::error::{Error, Result};
 /// whose exact inverse is the leading block of the preconditioner (the least, see `leading_for`).
 pub const LEADING_COMPONENTS: usize = 2000;
 
-/// The leading block for K unknowns when none is given: K / 25 between 2000 and 4000. Measured
-/// (docs/performance.md): at the paper's scale (K = 10^4) 2000 is the fastest (40 iterations;
-/// 3000 takes 30 and 2 s more for +0.1 dB); at 4x (K = 10^5) 4000 halves the iterations
-/// (114 -> 53) for 10 s more of Gram matrix and factorisations.
+/// The leading block for K unknowns when none is given: 0.3 K between 2000 and 4000. Measured
+/// (docs/performance.md): at the paper's scale, K = 10^4, 2000 leading components take 40
+/// iterations and leave the views 0.18 dB below the dense solve, 3000 take 30 and 0.08 dB, for
+/// 2 s more (the noise level chosen on more components is nearer the full problem's); at 4x,
+/// K = 10^5, 4000 halve the iterations (114 -> 53) for 10 s more of Gram matrix and factorisations.
 pub fn leading_for(k: usize) -> usize {
-    (k / 25).clamp(LEADING_COMPONENTS, 2 * LEADING_COMPONENTS).min(k)
+    (k * 3 / 10).clamp(LEADING_COMPONENTS, 2 * LEADING_COMPONENTS).min(k)
 }
 
 /// Search directions kept per solve for re-solves (K x this many, twice, f64).

@@ -1,0 +1,58 @@
+//! Tests of the factored B against the dense B made row by row.
+
+use super::*;
+use crate::prior::{select, PriorParams};
+use crate::rig::Rig;
+use std::path::Path;
+
+/// Largest difference between a and b relative to b's largest entry.
+fn max_rel(a: MatRef<'_, f32>, b: &Mat<f64>) -> f64 {
+    let cells = || (0..b.nrows()).flat_map(|i| (0..b.ncols()).map(move |j| (i, j)));
+    let scale = cells().map(|(i, j)| b[(i, j)].abs()).fold(0.0, f64::max);
+    cells().map(|(i, j)| (a[(i, j)] as f64 - b[(i, j)]).abs()).fold(0.0, f64::max) / scale
+}
+
+/// The factored products agree with the dense f64 B (made row by row through the scene FFT)
+/// to f32 accuracy: odd wall sizes (a row's last cell alone in its FFT, lane padding), 1 to
+/// 5 channels, the column norms, the leading Gram matrix and B^T y.
+#[test]
+fn products_match_the_dense_matrix() {
+    let text = r#"{"units":"inches","distance":10,"wall":{"width":8,"height":6,"cells":[37,11]},
+        "scene":{"width":4,"height":3,"center":[0.5,0],"cells":[7,5]},"depth_range":[0,0.5],
+        "occluders":[{"type":"sphere","center":[0.2,0.1,5],"radius":1}]}"#;
+    let rig = Rig::from_json(text, Path::new("t.json")).unwrap();
+    let t = crate::transport::compute(&rig).unwrap();
+    let basis = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), 301);
+    let op = Operator::new(&t, &basis);
+    let (dense, f) = (op.dense(), FactoredB::build(&op));
+    assert_eq!((f.rows(), f.cols()), (dense.nrows(), dense.ncols()));
+    for c in [1, 3, 5] {
+        let x = Mat::<f32>::from_fn(f.cols(), c, |i, ch| ((i * 7 + ch * 13) % 11) as f32 / 11.0 - 0.4);
+        let y = Mat::<f32>::from_fn(f.rows(), c, |n, ch| ((n * 5 + ch * 3) % 17) as f32 / 17.0 - 0.5);
+        let xd = Mat::<f64>::from_fn(f.cols(), c, |i, ch| x[(i, ch)] as f64);
+        let yd = Mat::<f64>::from_fn(f.rows(), c, |n, ch| y[(n, ch)] as f64);
+        let mut bx = Mat::zeros(f.rows(), c);
+        f.apply(x.as_ref(), bx.as_mut());
+        assert!(max_rel(bx.as_ref(), &(&dense * &xd)) < 1e-5, "B x");
+        let mut bty = Mat::zeros(f.cols(), c);
+        f.apply_adjoint(y.as_ref(), bty.as_mut());
+        assert!(max_rel(bty.as_ref(), &(dense.transpose() * &yd)) < 1e-5, "B^T y");
+        let (btbx, bx) = f.apply_normal(x.as_ref());
+        let bxd = &dense * &xd;
+        assert!(max_rel(btbx.as_ref(), &(dense.transpose() * &bxd)) < 1e-5 && max_rel(bx.as_ref(), &bxd) < 1e-5, "B^T B x");
+    }
+    let norms = f.column_norms_squared();
+    let exact: Vec<f64> = (0..f.cols()).map(|k| (0..f.rows()).map(|n| dense[(n, k)].powi(2)).sum()).collect();
+    let top = exact.iter().cloned().fold(0.0, f64::max);
+    assert!(norms.iter().zip(&exact).all(|(a, b)| (a - b).abs() < 1e-5 * top), "column norms");
+    let lead = 120;
+    let gram = f.leading_gram(lead);
+    let top = (0..lead).map(|i| gram[(i, i)]).fold(0.0, f64::max);
+    let exact = |i: usize, j: usize| (0..f.rows()).map(|n| dense[(n, i)] * dense[(n, j)]).sum::<f64>();
+    assert!((0..lead).all(|i| (0..=i).all(|j| (gram[(i, j)] - exact(i, j)).abs() < 1e-5 * top)), "leading Gram");
+    let ys = vec![(0..f.rows()).map(|n| (n % 9) as f64).collect::<Vec<_>>()];
+    let bty = f.leading_bty(lead, &ys);
+    let exact: Vec<f64> = (0..lead).map(|i| (0..f.rows()).map(|n| dense[(n, i)] * ys[0][n]).sum()).collect();
+    let top = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!((0..lead).all(|i| (bty[(i, 0)] - exact[i]).abs() < 1e-5 * top), "leading B^T y");
+}
