@@ -108,6 +108,9 @@ pub struct Operator<'a> {
     bins: Vec<usize>,
     /// Rows of the padded spectrum that hold a kept bin or its mirror.
     spectrum_rows: Vec<usize>,
+    /// Rows of the padded scene grid that hold weights (the scene's rows; the padding is zero,
+    /// so the first pass of the inverse FFT of a weight row skips the others).
+    weight_rows: Vec<usize>,
     /// The components in order of their scene bin (a permutation of 0..K).
     by_bin: Vec<usize>,
     /// Runs of `by_bin` that share one scene bin: (bin, mirrored bin, start, end).
@@ -194,7 +197,8 @@ impl<'a> Operator<'a> {
             }
             bin_pairs.last_mut().expect("a bin run").1 = pair_runs.len();
         }
-        Operator { transport, basis, fft: SceneFft::new(px, py), bins, spectrum_rows, by_bin, bin_runs, pair_runs, bin_pairs, phase_u, phase_v, offsets: basis.column_offsets() }
+        let weight_rows = (0..transport.scene.ny).collect();
+        Operator { transport, basis, fft: SceneFft::new(px, py), bins, spectrum_rows, weight_rows, by_bin, bin_runs, pair_runs, bin_pairs, phase_u, phase_v, offsets: basis.column_offsets() }
     }
 
     /// The wall phase rows (u, v) of wall cell n.
@@ -224,7 +228,7 @@ impl<'a> Operator<'a> {
                 buf[j * px + i].re = w[j * s.nx + i] as f64;
             }
         }
-        self.fft.inverse(buf, scratch);
+        self.fft.inverse_cropped(buf, scratch, px, Some(&self.weight_rows));
         let (pu, pv) = self.phases_at(n);
         for (k, g) in g.iter_mut().enumerate() {
             *g = buf[self.bins[k]] * wall_phase(pu, pv, &self.phase_u, &self.phase_v, k);
@@ -252,7 +256,7 @@ impl<'a> Operator<'a> {
                 buf[j * px + i] = Complex64::new(w1[m] as f64, w2.map_or(0.0, |w| w[m] as f64));
             }
         }
-        self.fft.inverse(buf, &mut ws.scratch);
+        self.fft.inverse_cropped(buf, &mut ws.scratch, px, Some(&self.weight_rows));
     }
 
     /// Fills `out` (rows n0..n0 + out.nrows(), all K columns) with that block of B.

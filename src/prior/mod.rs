@@ -178,9 +178,22 @@ pub fn select(scene: &Grid, wall: &Grid, params: &PriorParams, k_real: usize) ->
                 for kv in bins(fy, dv, hv) {
                     for ku in bins(fx, du, hu) {
                         let (fu, fv) = (ku as f64 * du, kv as f64 * dv);
-                        let var: f64 = depths
+                        // Only the depth samples where both triangles can be non-zero (s grows
+                        // with the sample index), widened by one sample each side: the terms
+                        // left out are exactly zero, so the sum is the same to the last bit.
+                        let (lo, hi) = [(fu, fx, du), (fv, fy, dv)].iter().fold((0usize, n_depths), |(lo, hi), &(f, g, d)| {
+                            if g == 0.0 {
+                                return (lo, hi);
+                            }
+                            let (a, b) = ((-f - blur * d) / g, (-f + blur * d) / g);
+                            let (a, b) = (a.min(b), a.max(b));
+                            let first = depths.partition_point(|&(_, s)| s < a).saturating_sub(1);
+                            let last = (depths.partition_point(|&(_, s)| s <= b) + 1).min(n_depths);
+                            (lo.max(first), hi.min(last))
+                        });
+                        let var: f64 = depths[lo..hi.max(lo)]
                             .iter()
-                            .zip(&tex)
+                            .zip(&tex[lo..hi.max(lo)])
                             .map(|(&(_, s), t)| t * triangle((fu + s * fx) / (blur * du)) * triangle((fv + s * fy) / (blur * dv)))
                             .sum::<f64>()
                             / n_depths as f64;
