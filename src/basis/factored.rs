@@ -98,18 +98,21 @@ impl FactoredB {
         let nxp = nx.div_ceil(LANES) * LANES;
         let nf = op.basis.freqs.len();
         let n_bins = op.bin_runs.len();
-        let mut freq_bin = vec![0u32; nf];
-        for (b, &(_, _, start, end)) in op.bin_runs.iter().enumerate() {
-            for &k in &op.by_bin[start..end] {
-                freq_bin[k] = b as u32;
+        // The operator's pairs: `by_bin` is sorted by (scene bin, u frequency), so its runs of
+        // one pair are in pair order, bin by bin.
+        let mut freq_pair = vec![0u32; nf];
+        let (mut pair_bin, mut pair_fu) = (Vec::with_capacity(op.pair_runs.len()), Vec::with_capacity(op.pair_runs.len()));
+        for (b, &(p0, p1)) in op.bin_pairs.iter().enumerate() {
+            for p in p0..p1 {
+                let (start, end) = op.pair_runs[p];
+                pair_bin.push(b as u32);
+                pair_fu.push(op.phase_u.index[op.by_bin[start]]);
+                for &k in &op.by_bin[start..end] {
+                    freq_pair[k] = p as u32;
+                }
             }
         }
-        let mut pairs: Vec<(u32, u32)> = (0..nf).map(|k| (freq_bin[k], op.phase_u.index[k])).collect();
-        pairs.sort_unstable();
-        pairs.dedup();
-        let freq_pair: Vec<u32> = (0..nf).map(|k| pairs.binary_search(&(freq_bin[k], op.phase_u.index[k])).expect("every frequency has its pair") as u32).collect();
-        let mut by_pair: Vec<u32> = (0..nf as u32).collect();
-        by_pair.sort_by_key(|&k| freq_pair[k as usize]);
+        let by_pair: Vec<u32> = op.by_bin.iter().map(|&k| k as u32).collect();
         let sorted_pair = by_pair.iter().map(|&k| freq_pair[k as usize]).collect();
         let sorted_fv = by_pair.iter().map(|&k| op.phase_v.index[k as usize]).collect();
         let (n_fu, n_fv) = (op.phase_u.distinct, op.phase_v.distinct);
@@ -155,8 +158,8 @@ impl FactoredB {
             pu_im,
             pv: op.phase_v.table.clone(),
             n_fv,
-            pair_bin: pairs.iter().map(|p| p.0).collect(),
-            pair_fu: pairs.iter().map(|p| p.1).collect(),
+            pair_bin,
+            pair_fu,
             freq_pair,
             freq_fv: op.phase_v.index.clone(),
             by_pair,

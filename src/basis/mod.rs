@@ -82,12 +82,11 @@ impl SceneFft {
     }
 }
 
-/// Per-thread scratch of `Operator::views_into`.
+/// Per-thread scratch of `Operator::views_from_pairs`.
 #[derive(Default)]
 pub struct ViewWorkspace {
     bufs: [Vec<Complex64>; 2],
     scratch: Vec<Complex64>,
-    pairs: Vec<[Complex64; 3]>,
 }
 
 /// Per-thread scratch of `Operator::spectrum_into`.
@@ -341,20 +340,9 @@ impl<'a> Operator<'a> {
     }
 
     /// Complex coefficients of every channel (`complex_coefficients`), reordered by scene bin
-    /// for `views_into`.
+    /// for `row_pairs`.
     pub fn by_bin(&self, complex: &[Vec<Complex64>]) -> Vec<Vec<Complex64>> {
         complex.iter().map(|c| self.by_bin.iter().map(|&k| c[k]).collect()).collect()
-    }
-
-    /// The light field of up to three colour channels seen from wall cell n (`outs[c]`, one
-    /// value per scene cell), from coefficients in scene-bin order (`by_bin`): `row_pairs` of
-    /// its wall row, then `views_from_pairs`.
-    pub fn views_into(&self, n: usize, sorted: &[Vec<Complex64>], ws: &mut ViewWorkspace, outs: &mut [&mut [f64]]) {
-        let nx = self.transport.wall.nx;
-        let mut pairs = std::mem::take(&mut ws.pairs);
-        self.row_pairs(n / nx, sorted, &mut pairs);
-        self.views_from_pairs(n % nx, &pairs, sorted.len(), ws, outs);
-        ws.pairs = pairs;
     }
 
     /// The coefficients (scene-bin order, up to three channels) summed per pair of components
@@ -499,7 +487,7 @@ mod tests {
             let op = Operator::new(&t, &b);
             let cs: Vec<Vec<Complex64>> = (1..=3).map(|seed| op.complex_coefficients(&coefficients(op.cols(), seed))).collect();
             let sorted = op.by_bin(&cs);
-            let (mut buf, mut scratch, mut ws) = (Vec::new(), Vec::new(), ViewWorkspace::default());
+            let (mut buf, mut scratch, mut ws, mut pairs) = (Vec::new(), Vec::new(), ViewWorkspace::default(), Vec::new());
             let m = t.n_scene();
             for n in [0, 17, t.n_wall() - 1] {
                 let single: Vec<Vec<f64>> = cs.iter().map(|c| {
@@ -510,7 +498,8 @@ mod tests {
                 for channels in 1..=3 {
                     let mut outs = vec![vec![0.0; m]; channels];
                     let mut refs: Vec<&mut [f64]> = outs.iter_mut().map(|v| v.as_mut_slice()).collect();
-                    op.views_into(n, &sorted[..channels], &mut ws, &mut refs);
+                    op.row_pairs(n / t.wall.nx, &sorted[..channels], &mut pairs);
+                    op.views_from_pairs(n % t.wall.nx, &pairs, channels, &mut ws, &mut refs);
                     for c in 0..channels {
                         for i in 0..m {
                             assert!((single[c][i] - outs[c][i]).abs() < 1e-12, "{depths} wall {n} channels {channels} channel {c} cell {i}");

@@ -79,8 +79,7 @@ pub fn observe_scene(transport: &Transport, scene: &Scene, supersample: usize) -
             || [vec![0.0; m], vec![0.0; m], vec![0.0; m]],
             |[r, g, b], n| {
                 render_view(scene, &transport.wall, &transport.scene, supersample, n, [r, g, b]);
-                let w = transport.row(n);
-                [&*r, &*g, &*b].map(|l| w.iter().zip(l).map(|(&a, b)| a as f64 * b).sum())
+                [&*r, &*g, &*b].map(|l| transport.observe_cell(n, l))
             },
         )
         .collect();

@@ -54,7 +54,12 @@ impl Transport {
     pub fn apply(&self, lf: &[f64]) -> Vec<f64> {
         let m = self.n_scene();
         assert_eq!(lf.len(), self.weights.len(), "light field does not match the transport");
-        self.weights.par_chunks(m).zip(lf.par_chunks(m)).map(|(w, l)| w.iter().zip(l).map(|(&a, b)| a as f64 * b).sum()).collect()
+        lf.par_chunks(m).enumerate().map(|(n, l)| self.observe_cell(n, l)).collect()
+    }
+
+    /// y(u) = sum_x W(x, u) l(x, u) at wall cell n, for the view `l` from it (one value per scene cell).
+    pub fn observe_cell(&self, n: usize, l: &[f64]) -> f64 {
+        self.row(n).iter().zip(l).map(|(&a, b)| a as f64 * b).sum()
     }
 
     /// Builds the transport from a measured visibility (from calibration), `visibility[n * M + m]`
