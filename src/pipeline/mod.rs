@@ -136,8 +136,8 @@ pub fn memory_budget_bytes() -> u64 {
 }
 
 /// Bytes held whatever the solver: the transport (f32 W and, while it is computed, the f32
-/// visibility: 8 bytes a pair) and, unless `streaming`, a light field of 3 channels (24 bytes a
-/// pair, twice when a whole ground truth is held).
+/// visibility: 8 bytes a pair) and a light field of 3 channels (24 bytes a pair, twice when a
+/// whole ground truth is held; `fixed_bytes_streaming` for runs that hold none).
 fn fixed_bytes(wall_cells: usize, scene_cells: usize) -> u128 {
     wall_cells as u128 * scene_cells as u128 * (8 + 48)
 }
