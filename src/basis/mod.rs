@@ -17,6 +17,8 @@ use crate::prior::Basis;
 use crate::transport::Transport;
 
 pub mod factored;
+mod synthesis;
+pub use synthesis::{RowSynthesis, ViewWorkspace};
 
 /// The products with B that the iterative solve needs, whatever form B is held in (explicit
 /// f32 rows, or factored into scene spectra and wall phases). Vectors are f32 (K x C or N x C,
@@ -80,13 +82,6 @@ impl SceneFft {
             }
         }
     }
-}
-
-/// Per-thread scratch of `Operator::views_from_pairs`.
-#[derive(Default)]
-pub struct ViewWorkspace {
-    bufs: [Vec<Complex64>; 2],
-    scratch: Vec<Complex64>,
 }
 
 /// Per-thread scratch of `Operator::spectrum_into`.
@@ -347,7 +342,7 @@ impl<'a> Operator<'a> {
 
     /// The coefficients (scene-bin order, up to three channels) summed per pair of components
     /// that share a scene bin and a u frequency, with the v phases of wall row j folded in:
-    /// what `views_from_pairs` takes for every cell of that row.
+    /// what `RowSynthesis::row` takes for that row.
     pub fn row_pairs(&self, j: usize, sorted: &[Vec<Complex64>], out: &mut Vec<[Complex64; 3]>) {
         let (pv, vi) = (self.phase_v.at(j), &self.phase_v.index);
         out.clear();
@@ -361,54 +356,6 @@ impl<'a> Operator<'a> {
             }
             acc
         }));
-    }
-
-    /// The views of `channels` (1 to 3) colour channels from wall cell (i, j) of the row whose
-    /// `row_pairs` are `pairs`. The u phase of each pair is formed once for all channels and
-    /// summed per scene bin; each channel's spectrum is made Hermitian (half at k, the
-    /// conjugate half at -k) so that its inverse transform is real: channels 0 and 1 ride on the
-    /// real and imaginary parts of one complex FFT, channel 2 on a second. Only the scene
-    /// window's columns are transformed in the second pass of each FFT.
-    pub fn views_from_pairs(&self, i: usize, pairs: &[[Complex64; 3]], channels: usize, ws: &mut ViewWorkspace, outs: &mut [&mut [f64]]) {
-        assert!((1..=3).contains(&channels) && outs.len() == channels, "one to three channels");
-        let (s, [px, py]) = (self.transport.scene, self.basis.scene_pad);
-        let (pu, ui) = (self.phase_u.at(i), &self.phase_u.index);
-        let i_unit = Complex64::new(0.0, 1.0);
-        for buf in ws.bufs.iter_mut().take(1 + channels / 3) {
-            buf.clear();
-            buf.resize(px * py, Complex64::default());
-        }
-        for (&(b, nb, _, _), &(p0, p1)) in self.bin_runs.iter().zip(&self.bin_pairs) {
-            let mut sum = [Complex64::default(); 3];
-            for (z, &(start, _)) in pairs[p0..p1].iter().zip(&self.pair_runs[p0..p1]) {
-                let phase = pu[ui[self.by_bin[start]] as usize];
-                for c in 0..channels {
-                    sum[c] += z[c] * phase;
-                }
-            }
-            let [a, b1, c2] = sum.map(|v| v * 0.5);
-            // sym(a) + i sym(b1): a/2 + i b1/2 at k, conj(a)/2 + i conj(b1)/2 at -k.
-            ws.bufs[0][b] += a + i_unit * b1;
-            ws.bufs[0][nb] += a.conj() + i_unit * b1.conj();
-            if channels == 3 {
-                ws.bufs[1][b] += c2;
-                ws.bufs[1][nb] += c2.conj();
-            }
-        }
-        let [buf0, buf1] = &mut ws.bufs;
-        self.fft.inverse_cropped(buf0, &mut ws.scratch, s.nx, Some(&self.spectrum_rows));
-        if channels == 3 {
-            self.fft.inverse_cropped(buf1, &mut ws.scratch, s.nx, Some(&self.spectrum_rows));
-        }
-        for (c, out) in outs.iter_mut().enumerate() {
-            let (buf, imag) = if c == 2 { (&*buf1, false) } else { (&*buf0, c == 1) };
-            for j in 0..s.ny {
-                for i in 0..s.nx {
-                    let v = buf[j * px + i];
-                    out[j * s.nx + i] = if imag { v.im } else { v.re };
-                }
-            }
-        }
     }
 
     /// The light field of one colour channel seen from wall cell n, written into `out` (one value
@@ -488,6 +435,7 @@ mod tests {
             let cs: Vec<Vec<Complex64>> = (1..=3).map(|seed| op.complex_coefficients(&coefficients(op.cols(), seed))).collect();
             let sorted = op.by_bin(&cs);
             let (mut buf, mut scratch, mut ws, mut pairs) = (Vec::new(), Vec::new(), ViewWorkspace::default(), Vec::new());
+            let synth = op.row_synthesis();
             let m = t.n_scene();
             for n in [0, 17, t.n_wall() - 1] {
                 let single: Vec<Vec<f64>> = cs.iter().map(|c| {
@@ -496,10 +444,13 @@ mod tests {
                     v
                 }).collect();
                 for channels in 1..=3 {
-                    let mut outs = vec![vec![0.0; m]; channels];
-                    let mut refs: Vec<&mut [f64]> = outs.iter_mut().map(|v| v.as_mut_slice()).collect();
                     op.row_pairs(n / t.wall.nx, &sorted[..channels], &mut pairs);
-                    op.views_from_pairs(n % t.wall.nx, &pairs, channels, &mut ws, &mut refs);
+                    let mut outs = vec![Vec::new(); channels];
+                    synth.row(&pairs, channels, &mut ws, |i, c, view| {
+                        if i == n % t.wall.nx {
+                            outs[c] = view.to_vec();
+                        }
+                    });
                     for c in 0..channels {
                         for i in 0..m {
                             assert!((single[c][i] - outs[c][i]).abs() < 1e-12, "{depths} wall {n} channels {channels} channel {c} cell {i}");

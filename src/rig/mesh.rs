@@ -37,24 +37,37 @@ impl Triangle {
             return;
         }
         // A wall row's cells inside the triangle are one run: bound it from the three edges (each
-        // linear in u along the row), one cell of slack each side, then settle both ends with the
-        // exact test (what testing every cell of the bounding rectangle gives, at a few tests a row).
+        // linear in u along the row, its bound linear in v), one cell of slack each side, then
+        // settle both ends with the exact test (what testing every cell of the bounding
+        // rectangle gives, at a few tests a row). The bounds need only be conservative: cell
+        // indices are rounded outwards by truncation, and the exact test trims them.
+        // Per edge, edge(p, q, (u, v)) = alpha(v) + beta u with alpha(v) = a0 + a1 v: a bound
+        // u >= -alpha / beta (beta > 0) or u <= (beta < 0), linear in v: c0 + c1 v. An edge
+        // along the row (beta = 0) keeps the row or not by the sign of alpha, computed as the
+        // exact test computes it: s (q_u - p_u) (v - p_v), held as (c0, c1) = (p_v, s (q_u - p_u)).
+        let lines = [(a, b), (b, c), (c, a)].map(|(p, q)| {
+            let beta = -s * (q[1] - p[1]);
+            let (a1, a0) = (s * (q[0] - p[0]), s * ((q[1] - p[1]) * p[0] - (q[0] - p[0]) * p[1]));
+            if beta == 0.0 { (beta, p[1], a1) } else { (beta, -a0 / beta, -a1 / beta) }
+        });
+        let inv_dx = 1.0 / wall.dx;
         for j in wall.rows_within(rect[2], rect[3]) {
             let v = wall.center(cols.start, j)[1];
             let (mut lo, mut hi) = (rect[0], rect[1]);
-            for (p, q) in [(a, b), (b, c), (c, a)] {
-                // edge(p, q, (u, v)) = alpha + beta u.
-                let beta = -s * (q[1] - p[1]);
-                let alpha = s * ((q[0] - p[0]) * (v - p[1]) + (q[1] - p[1]) * p[0]);
+            for &(beta, c0, c1) in &lines {
                 if beta > 0.0 {
-                    lo = lo.max(-alpha / beta);
+                    lo = lo.max(c0 + c1 * v);
                 } else if beta < 0.0 {
-                    hi = hi.min(-alpha / beta);
-                } else if alpha < 0.0 {
+                    hi = hi.min(c0 + c1 * v);
+                } else if c1 * (v - c0) < 0.0 {
                     lo = f64::INFINITY;
                 }
             }
-            let run = wall.cols_within(lo - wall.dx, hi + wall.dx);
+            // Truncation toward zero of a non-negative index is its floor: at or below the
+            // first centre >= lo - dx, and (plus one) past the last centre <= hi + dx.
+            let first = (lo - wall.dx - wall.x0) * inv_dx;
+            let last = (hi + wall.dx - wall.x0) * inv_dx;
+            let run = (if first > 0.0 { first as usize } else { 0 })..(if last >= 0.0 { (last as usize).saturating_add(1) } else { 0 });
             let (mut i0, mut i1) = (run.start.max(cols.start), run.end.min(cols.end));
             while i0 < i1 && !inside(wall.center(i0, j)) {
                 i0 += 1;

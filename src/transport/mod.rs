@@ -84,19 +84,47 @@ impl Transport {
 
 /// cos^2(theta)/r^2 * dA_x * cos^p(theta) for every pair, wall-major, ignoring occlusion.
 fn geometric_weights(rig: &Rig, wall: &Grid, scene: &Grid) -> Vec<f32> {
-    let (d, p, da) = (rig.distance, rig.emitter_directivity, scene.cell_area());
     let m = scene.len();
     let mut out = vec![0.0f32; wall.len() * m];
-    let centres: Vec<[f64; 2]> = (0..m).map(|k| scene.center(k % scene.nx, k / scene.nx)).collect();
-    out.par_chunks_mut(m).enumerate().for_each(|(n, row)| {
-        let u = wall.center(n % wall.nx, n / wall.nx);
-        for (w, x) in row.iter_mut().zip(&centres) {
-            let r2 = (x[0] - u[0]).powi(2) + (x[1] - u[1]).powi(2) + d * d;
-            let cos = d / r2.sqrt();
-            *w = (cos * cos / r2 * da * if p == 0.0 { 1.0 } else { cos.powf(p) }) as f32;
-        }
-    });
+    let geometry = Geometry::new(rig, scene);
+    out.par_chunks_mut(m).enumerate().for_each(|(n, row)| geometry.row(wall.center(n % wall.nx, n / wall.nx), row));
     out
+}
+
+/// What the geometric weights of one wall cell need: the scene cell centres and the constants.
+struct Geometry {
+    xs: Vec<f64>,
+    ys: Vec<f64>,
+    d: f64,
+    directivity: f64,
+    area: f64,
+}
+
+impl Geometry {
+    fn new(rig: &Rig, scene: &Grid) -> Geometry {
+        let centres = (0..scene.len()).map(|k| scene.center(k % scene.nx, k / scene.nx));
+        let (xs, ys) = centres.map(|c| (c[0], c[1])).unzip();
+        Geometry { xs, ys, d: rig.distance, directivity: rig.emitter_directivity, area: scene.cell_area() }
+    }
+
+    /// The weights seen from wall point u, one per scene cell. cos(theta) = D / r, so a
+    /// Lambertian emitter's cos^2 / r^2 is D^2 / r^4 (no square root: the loop vectorises).
+    fn row(&self, u: [f64; 2], row: &mut [f32]) {
+        let (d2, p) = (self.d * self.d, self.directivity);
+        let r2 = |x: f64, y: f64| (x - u[0]) * (x - u[0]) + (y - u[1]) * (y - u[1]) + d2;
+        if p == 0.0 {
+            let c = d2 * self.area;
+            for ((w, &x), &y) in row.iter_mut().zip(&self.xs).zip(&self.ys) {
+                let r2 = r2(x, y);
+                *w = (c / (r2 * r2)) as f32;
+            }
+        } else {
+            for ((w, &x), &y) in row.iter_mut().zip(&self.xs).zip(&self.ys) {
+                let r2 = r2(x, y);
+                *w = (d2 / (r2 * r2) * self.area * (d2 / r2).powf(p / 2.0)) as f32;
+            }
+        }
+    }
 }
 
 /// Computes visibility by casting every occluder's shadow from every scene cell (sub-sampled
@@ -109,37 +137,47 @@ pub fn compute(rig: &Rig) -> Result<Transport> {
     }
     let (n, m) = (wall.len(), scene.len());
     let s = rig.visibility_supersample.max(1);
-    let share = 1.0 / (s * s) as f64;
-    // Scene-major visibility, one scene cell per task.
-    let mut vis_scene_major = vec![0.0f32; m * n];
-    vis_scene_major.par_chunks_mut(n).enumerate().for_each(|(k, vis)| {
-        let c = scene.center(k % scene.nx, k / scene.nx);
-        let mut mask = vec![false; n];
-        for a in 0..s {
-            for b in 0..s {
-                let x = scene.sub_sample(c, a, b, s);
-                mask.fill(false);
-                for sh in &shapes {
-                    sh.cast_shadow(x, rig.distance, &wall, &mut mask);
-                }
-                for (v, &hidden) in vis.iter_mut().zip(&mask) {
-                    if !hidden {
-                        *v += share as f32;
+    // Scene-major counts of the sub-samples that see each wall cell (at most 16^2), one scene
+    // cell per task.
+    let mut seen_scene_major = vec![0u16; m * n];
+    seen_scene_major.par_chunks_mut(n).enumerate().for_each_init(
+        || vec![false; n],
+        |mask, (k, seen)| {
+            let c = scene.center(k % scene.nx, k / scene.nx);
+            for a in 0..s {
+                for b in 0..s {
+                    let x = scene.sub_sample(c, a, b, s);
+                    mask.fill(false);
+                    for sh in &shapes {
+                        sh.cast_shadow(x, rig.distance, &wall, mask);
+                    }
+                    // The first sub-sample writes without reading: a fresh zeroed page that is
+                    // read first is mapped to the zero page, and the write after that costs a
+                    // copy-on-write fault with a TLB shootdown across the threads.
+                    if a == 0 && b == 0 {
+                        seen.iter_mut().zip(mask.iter()).for_each(|(v, &hidden)| *v = !hidden as u16);
+                    } else {
+                        seen.iter_mut().zip(mask.iter()).for_each(|(v, &hidden)| *v += !hidden as u16);
                     }
                 }
             }
-        }
-    });
-    let mut weights = geometric_weights(rig, &wall, &scene);
-    // Transposing the visibility into the wall-major weights, a tile of wall cells at a time
-    // (each scene cell's run of visibility over the tile is contiguous).
+        },
+    );
+    // The weights a tile of wall cells at a time: the geometry row by row, then the
+    // visibility transposed in (each scene cell's run of counts over the tile is contiguous).
     const TILE: usize = 64;
+    let share = 1.0 / (s * s) as f32;
+    let geometry = Geometry::new(rig, &scene);
+    let mut weights = vec![0.0f32; n * m];
     weights.par_chunks_mut(m * TILE).enumerate().for_each(|(tile, rows)| {
         let n0 = tile * TILE;
+        for (r, row) in rows.chunks_exact_mut(m).enumerate() {
+            geometry.row(wall.center((n0 + r) % wall.nx, (n0 + r) / wall.nx), row);
+        }
         for k in 0..m {
-            let vis = &vis_scene_major[k * n + n0..k * n + n0 + rows.len() / m];
-            for (row, &v) in rows.chunks_exact_mut(m).zip(vis) {
-                row[k] *= v.min(1.0);
+            let seen = &seen_scene_major[k * n + n0..k * n + n0 + rows.len() / m];
+            for (row, &v) in rows.chunks_exact_mut(m).zip(seen) {
+                row[k] *= (v as f32 * share).min(1.0);
             }
         }
     });

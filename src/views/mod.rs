@@ -18,6 +18,7 @@ pub fn synthesize(op: &Operator<'_>, coef: &[Vec<f64>]) -> LightField {
     let m = scene.len();
     let complex: Vec<Vec<Complex64>> = coef.iter().map(|c| op.complex_coefficients(c)).collect();
     let mut channels: Vec<Vec<f64>> = coef.iter().map(|_| vec![0.0; wall.len() * m]).collect();
+    let synth = op.row_synthesis();
     for (group, outs) in complex.chunks(3).zip(channels.chunks_mut(3)) {
         let sorted = op.by_bin(group);
         let mut views: Vec<_> = outs.iter_mut().map(|ch| ch.chunks_mut(m)).collect();
@@ -27,9 +28,7 @@ pub fn synthesize(op: &Operator<'_>, coef: &[Vec<f64>]) -> LightField {
             || (ViewWorkspace::default(), Vec::new()),
             |(ws, pairs), (j, row)| {
                 op.row_pairs(j, &sorted, pairs);
-                for (i, outs) in row.iter_mut().enumerate() {
-                    op.views_from_pairs(i, pairs, group.len(), ws, outs);
-                }
+                synth.row(pairs, group.len(), ws, |i, c, view| row[i][c].copy_from_slice(view));
             },
         );
     }
@@ -43,23 +42,26 @@ pub fn synthesize_streaming(op: &Operator<'_>, coef: &[Vec<f64>], keep: &[usize]
     let m = op.transport.scene.len();
     let complex: Vec<Vec<Complex64>> = coef.iter().map(|c| op.complex_coefficients(c)).collect();
     let mut views = vec![Vec::with_capacity(coef.len() * m); keep.len()];
+    let synth = op.row_synthesis();
+    let nx = op.transport.wall.nx;
     for group in complex.chunks(3) {
         let sorted = op.by_bin(group);
-        let nx = op.transport.wall.nx;
         let kept: Vec<(usize, Vec<f64>)> = (0..op.transport.wall.ny)
             .into_par_iter()
             .map_init(
-                || (ViewWorkspace::default(), Vec::new(), vec![vec![0.0; m]; group.len()]),
-                |(ws, pairs, bufs), j| {
+                || (ViewWorkspace::default(), Vec::new()),
+                |(ws, pairs), j| {
                     op.row_pairs(j, &sorted, pairs);
-                    let mut kept = Vec::new();
-                    for i in 0..nx {
-                        let mut outs: Vec<&mut [f64]> = bufs.iter_mut().map(|b| &mut b[..]).collect();
-                        op.views_from_pairs(i, pairs, group.len(), ws, &mut outs);
-                        if let Some(slot) = keep.iter().position(|&c| c == j * nx + i) {
-                            kept.push((slot, bufs.concat()));
+                    // Channels of a cell come in order: each kept cell's views are appended.
+                    let mut kept: Vec<(usize, Vec<f64>)> = Vec::new();
+                    synth.row(pairs, group.len(), ws, |i, c, view| {
+                        if let Some(slot) = keep.iter().position(|&k| k == j * nx + i) {
+                            if c == 0 {
+                                kept.push((slot, Vec::with_capacity(group.len() * m)));
+                            }
+                            kept.last_mut().expect("channel 0 came first").1.extend_from_slice(view);
                         }
-                    }
+                    });
                     kept
                 },
             )
