@@ -67,18 +67,22 @@ impl SceneFft {
     /// listed rows of the input can be non-zero (`rows`: None for all): the other rows' transforms
     /// are skipped (they stay zero) and the column pass stops at `cols`.
     pub fn inverse_cropped(&self, buf: &mut [Complex64], scratch: &mut Vec<Complex64>, cols: usize, rows: Option<&[usize]>) {
+        // scratch: one column, then the transforms' own scratch (reused: `process` would
+        // allocate it on every call).
+        let own = self.row.get_inplace_scratch_len().max(self.col.get_inplace_scratch_len());
+        scratch.resize(self.py + own, Complex64::default());
+        let (column, fft_scratch) = scratch.split_at_mut(self.py);
         match rows {
-            None => self.row.process(buf),
-            Some(rows) => rows.iter().for_each(|&j| self.row.process(&mut buf[j * self.px..(j + 1) * self.px])),
+            None => self.row.process_with_scratch(buf, fft_scratch),
+            Some(rows) => rows.iter().for_each(|&j| self.row.process_with_scratch(&mut buf[j * self.px..(j + 1) * self.px], fft_scratch)),
         }
-        scratch.resize(self.py, Complex64::default());
         for i in 0..cols.min(self.px) {
             for j in 0..self.py {
-                scratch[j] = buf[j * self.px + i];
+                column[j] = buf[j * self.px + i];
             }
-            self.col.process(scratch);
+            self.col.process_with_scratch(column, fft_scratch);
             for j in 0..self.py {
-                buf[j * self.px + i] = scratch[j];
+                buf[j * self.px + i] = column[j];
             }
         }
     }

@@ -15,16 +15,15 @@ use super::Operator;
 
 /// Wall cells of a row whose per-bin sums are formed together.
 const CELLS: usize = 16;
-/// Values per scene bin in the sums: 3 channel slots x (Re, Im) x CELLS.
-const PER_BIN: usize = 3 * 2 * CELLS;
 
 /// The row-by-row view synthesis of an operator.
 pub struct RowSynthesis<'o, 'a> {
     op: &'o Operator<'a>,
-    /// nx rounded up to a multiple of CELLS.
-    nxp: usize,
-    /// Re / Im of e^{2 pi i f_u (u_i - u_0)} at [a * nxp + i] for distinct u frequency a (zero
-    /// in the padding).
+    /// Distinct u frequencies.
+    n_fu: usize,
+    /// Re / Im of e^{2 pi i f_u (u_i - u_0)} at [(i / CELLS * n_fu + a) * CELLS + i % CELLS] for
+    /// distinct u frequency a: one chunk of cells' phases together, to stay in cache while its
+    /// sums are formed (zero past the row's end).
     pu_re: Vec<f64>,
     pu_im: Vec<f64>,
     /// Distinct u frequency of each pair.
@@ -34,7 +33,8 @@ pub struct RowSynthesis<'o, 'a> {
 /// Per-thread scratch of `RowSynthesis::row`.
 #[derive(Default)]
 pub struct ViewWorkspace {
-    sums: Vec<f64>,
+    /// S_b per cell of the chunk and channel slot (3), bins contiguous: [(l * 3 + c) * bins + b].
+    sums: Vec<Complex64>,
     buf: Vec<Complex64>,
     scratch: Vec<Complex64>,
     view: Vec<f64>,
@@ -49,12 +49,13 @@ impl<'a> Operator<'a> {
         let (mut pu_re, mut pu_im) = (vec![0.0; n_fu * nxp], vec![0.0; n_fu * nxp]);
         for i in 0..nx {
             for (a, p) in self.phase_u.at(i).iter().enumerate() {
-                pu_re[a * nxp + i] = p.re;
-                pu_im[a * nxp + i] = p.im;
+                let o = (i / CELLS * n_fu + a) * CELLS + i % CELLS;
+                pu_re[o] = p.re;
+                pu_im[o] = p.im;
             }
         }
         let pair_fu = self.pair_runs.iter().map(|&(start, _)| self.phase_u.index[self.by_bin[start]]).collect();
-        RowSynthesis { op: self, nxp, pu_re, pu_im, pair_fu }
+        RowSynthesis { op: self, n_fu, pu_re, pu_im, pair_fu }
     }
 }
 
@@ -68,7 +69,8 @@ impl RowSynthesis<'_, '_> {
         let (s, [px, py]) = (op.transport.scene, op.basis.scene_pad);
         let nx = op.transport.wall.nx;
         let i_unit = Complex64::new(0.0, 1.0);
-        ws.sums.resize(op.bin_runs.len() * PER_BIN, 0.0);
+        let n_bins = op.bin_runs.len();
+        ws.sums.resize(CELLS * 3 * n_bins, Complex64::default());
         ws.view.resize(s.len(), 0.0);
         for i0 in (0..nx).step_by(CELLS) {
             self.dispatch_sums(i0, pairs, channels, &mut ws.sums);
@@ -83,20 +85,20 @@ impl RowSynthesis<'_, '_> {
                     // Half of S_b at bin b and its conjugate at -b: the inverse FFT is the real
                     // series; times i for the view on the imaginary part.
                     let rot = if half == 0 { Complex64::new(0.5, 0.0) } else { i_unit * 0.5 };
-                    for (b, &(bin, neg, _, _)) in op.bin_runs.iter().enumerate() {
-                        let o = b * PER_BIN + c * 2 * CELLS + ci;
-                        let (re, im) = (ws.sums[o], ws.sums[o + CELLS]);
-                        ws.buf[bin] += rot * Complex64::new(re, im);
-                        ws.buf[neg] += rot * Complex64::new(re, -im);
+                    let (sums, buf) = (&ws.sums[(ci * 3 + c) * n_bins..(ci * 3 + c + 1) * n_bins], &mut ws.buf[..]);
+                    for (&(bin, neg, _, _), &sb) in op.bin_runs.iter().zip(sums) {
+                        buf[bin] += rot * sb;
+                        buf[neg] += rot * sb.conj();
                     }
                 }
                 op.fft.inverse_cropped(&mut ws.buf, &mut ws.scratch, s.nx, Some(&op.spectrum_rows));
                 for half in 0..1 + both as usize {
                     let (ci, c) = ((2 * q + half) / channels, (2 * q + half) % channels);
-                    for j in 0..s.ny {
-                        for i in 0..s.nx {
-                            let v = ws.buf[j * px + i];
-                            ws.view[j * s.nx + i] = if half == 0 { v.re } else { v.im };
+                    for (dst, src) in ws.view.chunks_exact_mut(s.nx).zip(ws.buf.chunks_exact(px)) {
+                        if half == 0 {
+                            dst.iter_mut().zip(src).for_each(|(d, v)| *d = v.re);
+                        } else {
+                            dst.iter_mut().zip(src).for_each(|(d, v)| *d = v.im);
                         }
                     }
                     emit(i0 + ci, c, &ws.view);
@@ -106,7 +108,7 @@ impl RowSynthesis<'_, '_> {
     }
 
     /// S_b for the cells i0..i0 + CELLS on the best instruction set the processor has.
-    fn dispatch_sums(&self, i0: usize, pairs: &[[Complex64; 3]], channels: usize, sums: &mut [f64]) {
+    fn dispatch_sums(&self, i0: usize, pairs: &[[Complex64; 3]], channels: usize, sums: &mut [Complex64]) {
         #[cfg(target_arch = "x86_64")]
         {
             if std::is_x86_feature_detected!("avx512f") {
@@ -125,19 +127,67 @@ impl RowSynthesis<'_, '_> {
         }
     }
 
+    /// `sums_loops` with AVX-512 intrinsics: the compiler leaves the accumulators on the stack
+    /// and the lanes scalar on its own (measured: 4.7 s of a 10.5 s synthesis at 4x).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx512f,fma")]
-    unsafe fn sums_avx512(&self, i0: usize, pairs: &[[Complex64; 3]], channels: usize, sums: &mut [f64]) {
+    #[target_feature(enable = "avx512f")]
+    unsafe fn sums_avx512(&self, i0: usize, pairs: &[[Complex64; 3]], channels: usize, sums: &mut [Complex64]) {
         match channels {
-            1 => self.sums_loops::<1, true>(i0, pairs, sums),
-            2 => self.sums_loops::<2, true>(i0, pairs, sums),
-            _ => self.sums_loops::<3, true>(i0, pairs, sums),
+            1 => self.sums_avx512_ch::<1>(i0, pairs, sums),
+            2 => self.sums_avx512_ch::<2>(i0, pairs, sums),
+            _ => self.sums_avx512_ch::<3>(i0, pairs, sums),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn sums_avx512_ch<const CH: usize>(&self, i0: usize, pairs: &[[Complex64; 3]], sums: &mut [Complex64]) {
+        use std::arch::x86_64::*;
+        const V: usize = CELLS / 8;
+        let n_bins = self.op.bin_pairs.len();
+        assert!(sums.len() >= CELLS * 3 * n_bins && self.pair_fu.len() == pairs.len());
+        let chunk = i0 / CELLS * self.n_fu;
+        let mut out = [[[0f64; CELLS]; 2]; CH];
+        for (b, &(p0, p1)) in self.op.bin_pairs.iter().enumerate() {
+            let mut ar = [[_mm512_setzero_pd(); V]; CH];
+            let mut ai = [[_mm512_setzero_pd(); V]; CH];
+            for (z, &a) in pairs[p0..p1].iter().zip(&self.pair_fu[p0..p1]) {
+                let o = (chunk + a as usize) * CELLS;
+                let (pr, pi) = (&self.pu_re[o..o + CELLS], &self.pu_im[o..o + CELLS]);
+                // SAFETY: pr and pi hold CELLS = 8 V values (sliced just above), so each 8-lane
+                // load at 8 v is in bounds; the processor has AVX-512F (the caller checked).
+                unsafe {
+                    let vr: [__m512d; V] = std::array::from_fn(|v| _mm512_loadu_pd(pr.as_ptr().add(8 * v)));
+                    let vi: [__m512d; V] = std::array::from_fn(|v| _mm512_loadu_pd(pi.as_ptr().add(8 * v)));
+                    for ch in 0..CH {
+                        let (zr, zi) = (_mm512_set1_pd(z[ch].re), _mm512_set1_pd(z[ch].im));
+                        for v in 0..V {
+                            ar[ch][v] = _mm512_fnmadd_pd(zi, vi[v], _mm512_fmadd_pd(zr, vr[v], ar[ch][v]));
+                            ai[ch][v] = _mm512_fmadd_pd(zi, vr[v], _mm512_fmadd_pd(zr, vi[v], ai[ch][v]));
+                        }
+                    }
+                }
+            }
+            for ch in 0..CH {
+                for v in 0..V {
+                    // SAFETY: out[ch][_] holds CELLS = 8 V values; AVX-512F as above.
+                    unsafe {
+                        _mm512_storeu_pd(out[ch][0].as_mut_ptr().add(8 * v), ar[ch][v]);
+                        _mm512_storeu_pd(out[ch][1].as_mut_ptr().add(8 * v), ai[ch][v]);
+                    }
+                }
+            }
+            for l in 0..CELLS {
+                for (ch, o) in out.iter().enumerate() {
+                    sums[(l * 3 + ch) * n_bins + b] = Complex64::new(o[0][l], o[1][l]);
+                }
+            }
         }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn sums_avx2(&self, i0: usize, pairs: &[[Complex64; 3]], channels: usize, sums: &mut [f64]) {
+    unsafe fn sums_avx2(&self, i0: usize, pairs: &[[Complex64; 3]], channels: usize, sums: &mut [Complex64]) {
         match channels {
             1 => self.sums_loops::<1, true>(i0, pairs, sums),
             2 => self.sums_loops::<2, true>(i0, pairs, sums),
@@ -145,15 +195,17 @@ impl RowSynthesis<'_, '_> {
         }
     }
 
-    /// sums[b][c][Re, Im][l] = S_b(i0 + l) of channel c, l < CELLS (FMA: fused multiply-adds,
-    /// for the callers compiled with them).
+    /// sums[(l * 3 + c) * bins + b] = S_b(i0 + l) of channel c, l < CELLS (FMA: fused
+    /// multiply-adds, for the callers compiled with them).
     #[inline(always)]
-    fn sums_loops<const CH: usize, const FMA: bool>(&self, i0: usize, pairs: &[[Complex64; 3]], sums: &mut [f64]) {
+    fn sums_loops<const CH: usize, const FMA: bool>(&self, i0: usize, pairs: &[[Complex64; 3]], sums: &mut [Complex64]) {
         let madd = |a: f64, b: f64, c: f64| if FMA { a.mul_add(b, c) } else { a * b + c };
+        let n_bins = self.op.bin_pairs.len();
+        let chunk = i0 / CELLS * self.n_fu;
         for (b, &(p0, p1)) in self.op.bin_pairs.iter().enumerate() {
             let mut acc = [[[0f64; CELLS]; 2]; CH];
             for (z, &a) in pairs[p0..p1].iter().zip(&self.pair_fu[p0..p1]) {
-                let o = a as usize * self.nxp + i0;
+                let o = (chunk + a as usize) * CELLS;
                 let pr: &[f64; CELLS] = self.pu_re[o..o + CELLS].try_into().expect("CELLS phases");
                 let pi: &[f64; CELLS] = self.pu_im[o..o + CELLS].try_into().expect("CELLS phases");
                 for (acc, z) in acc.iter_mut().zip(z) {
@@ -164,10 +216,12 @@ impl RowSynthesis<'_, '_> {
                     }
                 }
             }
-            let out = &mut sums[b * PER_BIN..(b + 1) * PER_BIN];
-            for (ch, acc) in acc.iter().enumerate() {
-                out[ch * 2 * CELLS..ch * 2 * CELLS + CELLS].copy_from_slice(&acc[0]);
-                out[ch * 2 * CELLS + CELLS..(ch + 1) * 2 * CELLS].copy_from_slice(&acc[1]);
+            // Each cell's sums are read back bin after bin: written here one bin at a time into
+            // 3 CELLS rows (a few kilobytes of lines kept hot).
+            for l in 0..CELLS {
+                for (ch, acc) in acc.iter().enumerate() {
+                    sums[(l * 3 + ch) * n_bins + b] = Complex64::new(acc[0][l], acc[1][l]);
+                }
             }
         }
     }
