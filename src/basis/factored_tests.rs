@@ -24,7 +24,14 @@ fn products_match_the_dense_matrix() {
     let t = crate::transport::compute(&rig).unwrap();
     let basis = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), 301);
     let op = Operator::new(&t, &basis);
-    let (dense, f) = (op.dense(), FactoredB::build(&op));
+    let dense = op.dense();
+    for lines in [Lines::Rows, Lines::Columns] {
+        check_against_dense(&FactoredB::build_along(&op, lines), &dense, lines);
+    }
+}
+
+/// One factored B (lines either way) against the dense B.
+fn check_against_dense(f: &FactoredB, dense: &Mat<f64>, lines: Lines) {
     assert_eq!((f.rows(), f.cols()), (dense.nrows(), dense.ncols()));
     for c in [1, 3, 5] {
         let x = Mat::<f32>::from_fn(f.cols(), c, |i, ch| ((i * 7 + ch * 13) % 11) as f32 / 11.0 - 0.4);
@@ -33,26 +40,21 @@ fn products_match_the_dense_matrix() {
         let yd = Mat::<f64>::from_fn(f.rows(), c, |n, ch| y[(n, ch)] as f64);
         let mut bx = Mat::zeros(f.rows(), c);
         f.apply(x.as_ref(), bx.as_mut());
-        assert!(max_rel(bx.as_ref(), &(&dense * &xd)) < 1e-5, "B x");
+        assert!(max_rel(bx.as_ref(), &(dense * &xd)) < 1e-5, "{lines:?}: B x");
         let mut bty = Mat::zeros(f.cols(), c);
         f.apply_adjoint(y.as_ref(), bty.as_mut());
-        assert!(max_rel(bty.as_ref(), &(dense.transpose() * &yd)) < 1e-5, "B^T y");
+        assert!(max_rel(bty.as_ref(), &(dense.transpose() * &yd)) < 1e-5, "{lines:?}: B^T y");
         let (btbx, bx) = f.apply_normal(x.as_ref());
-        let bxd = &dense * &xd;
-        assert!(max_rel(btbx.as_ref(), &(dense.transpose() * &bxd)) < 1e-5 && max_rel(bx.as_ref(), &bxd) < 1e-5, "B^T B x");
+        let bxd = dense * &xd;
+        assert!(max_rel(btbx.as_ref(), &(dense.transpose() * &bxd)) < 1e-5 && max_rel(bx.as_ref(), &bxd) < 1e-5, "{lines:?}: B^T B x");
     }
     let norms = f.column_norms_squared();
     let exact: Vec<f64> = (0..f.cols()).map(|k| (0..f.rows()).map(|n| dense[(n, k)].powi(2)).sum()).collect();
     let top = exact.iter().cloned().fold(0.0, f64::max);
-    assert!(norms.iter().zip(&exact).all(|(a, b)| (a - b).abs() < 1e-5 * top), "column norms");
+    assert!(norms.iter().zip(&exact).all(|(a, b)| (a - b).abs() < 1e-5 * top), "{lines:?}: column norms");
     let lead = 120;
     let gram = f.leading_gram(lead);
     let top = (0..lead).map(|i| gram[(i, i)]).fold(0.0, f64::max);
     let exact = |i: usize, j: usize| (0..f.rows()).map(|n| dense[(n, i)] * dense[(n, j)]).sum::<f64>();
-    assert!((0..lead).all(|i| (0..=i).all(|j| (gram[(i, j)] - exact(i, j)).abs() < 1e-5 * top)), "leading Gram");
-    let ys = vec![(0..f.rows()).map(|n| (n % 9) as f64).collect::<Vec<_>>()];
-    let bty = f.leading_bty(lead, &ys);
-    let exact: Vec<f64> = (0..lead).map(|i| (0..f.rows()).map(|n| dense[(n, i)] * ys[0][n]).sum()).collect();
-    let top = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    assert!((0..lead).all(|i| (bty[(i, 0)] - exact[i]).abs() < 1e-5 * top), "leading B^T y");
+    assert!((0..lead).all(|i| (0..=i).all(|j| (gram[(i, j)] - exact(i, j)).abs() < 1e-5 * top)), "{lines:?}: leading Gram");
 }

@@ -38,8 +38,6 @@ pub trait Products: Sync {
     fn column_norms_squared(&self) -> Vec<f64>;
     /// B_L^T B_L of the leading L columns (f64; only the lower triangle is formed).
     fn leading_gram(&self, l: usize) -> Mat<f64>;
-    /// B_L^T y of the leading L columns per channel (L x C).
-    fn leading_bty(&self, l: usize, channels: &[Vec<f64>]) -> Mat<f64>;
 }
 
 /// A 2-D inverse (e^{+i}) FFT over the padded scene grid, planned once.

@@ -132,10 +132,13 @@ impl RowSynthesis<'_, '_> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
     unsafe fn sums_avx512(&self, i0: usize, pairs: &[[Complex64; 3]], channels: usize, sums: &mut [Complex64]) {
-        match channels {
-            1 => self.sums_avx512_ch::<1>(i0, pairs, sums),
-            2 => self.sums_avx512_ch::<2>(i0, pairs, sums),
-            _ => self.sums_avx512_ch::<3>(i0, pairs, sums),
+        // SAFETY: the caller checked AVX-512F, all the callee needs.
+        unsafe {
+            match channels {
+                1 => self.sums_avx512_ch::<1>(i0, pairs, sums),
+                2 => self.sums_avx512_ch::<2>(i0, pairs, sums),
+                _ => self.sums_avx512_ch::<3>(i0, pairs, sums),
+            }
         }
     }
 

@@ -102,6 +102,15 @@ impl Directions {
     }
 }
 
+/// B^T y per channel (K x C, f32; one product with B^T for all channels): what the
+/// right-hand side and the leading block's B^T y are made from.
+pub fn adjoint_of(b: &dyn Products, channels: &[Vec<f64>]) -> Mat<f32> {
+    let y = Mat::<f32>::from_fn(b.rows(), channels.len(), |n, c| channels[c][n] as f32);
+    let mut bty = Mat::<f32>::zeros(b.cols(), channels.len());
+    b.apply_adjoint(y.as_ref(), bty.as_mut());
+    bty
+}
+
 /// The standardised system of one problem, applied matrix-free.
 pub struct CgSystem<'a> {
     b: &'a dyn Products,
@@ -165,10 +174,12 @@ impl<'a> CgSystem<'a> {
 
     /// D^1/2 B^T y per channel (K x C).
     pub fn rhs(&self, channels: &[Vec<f64>]) -> Mat<f64> {
-        let y = Mat::<f32>::from_fn(self.b.rows(), channels.len(), |n, c| channels[c][n] as f32);
-        let mut bty = Mat::<f32>::zeros(self.b.cols(), channels.len());
-        self.b.apply_adjoint(y.as_ref(), bty.as_mut());
-        Mat::from_fn(self.b.cols(), channels.len(), |i, c| self.sd[i] * bty[(i, c)] as f64)
+        self.rhs_from(&adjoint_of(self.b, channels))
+    }
+
+    /// D^1/2 B^T y per channel from B^T y (`adjoint_of`).
+    pub fn rhs_from(&self, bty: &Mat<f32>) -> Mat<f64> {
+        Mat::from_fn(bty.nrows(), bty.ncols(), |i, c| self.sd[i] * bty[(i, c)] as f64)
     }
 
     /// B D^1/2 g per channel (N x C), the fitted observation of standardised unknowns.

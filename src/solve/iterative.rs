@@ -4,7 +4,7 @@
 
 use faer::Mat;
 
-use super::cg::{CgOptions, CgSystem, Directions};
+use super::cg::{adjoint_of, CgOptions, CgSystem, Directions};
 use super::{solve, NoiseSpec, Solution, ITERATIVE};
 use crate::basis::Products;
 use crate::error::{Error, Result};
@@ -89,11 +89,12 @@ impl<'a> Prepared<'a> {
         }
         let mut warnings = Vec::new();
         let mut tries = 0;
+        let bty = adjoint_of(self.b, channels);
         let (lambda, mode) = match noise {
             NoiseSpec::Lambda(l) => (l * self.tau, "fixed regularisation".to_string()),
             NoiseSpec::Auto | NoiseSpec::Sigma(_) => {
                 let lead = self.lead_btb.nrows();
-                let normal = super::Normal { btb: self.lead_btb.clone(), bty: self.b.leading_bty(lead, channels), yty: super::squared_norms(channels), n_obs: self.b.rows() };
+                let normal = super::Normal { btb: self.lead_btb.clone(), bty: Mat::from_fn(lead, channels.len(), |i, c| bty[(i, c)] as f64), yty: super::squared_norms(channels), n_obs: self.b.rows() };
                 let sub = solve(normal, &self.variances[..lead], noise)?;
                 tries = sub.factorisations;
                 warnings.extend(sub.warnings.iter().cloned());
@@ -105,7 +106,7 @@ impl<'a> Prepared<'a> {
             return Err(Error::numerical("solve", "the transfer is zero or the regularisation is not finite; use --solver dense for this case"));
         }
         let (system, _) = CgSystem::new(self.b, &self.variances, &self.norms, lambda).with_leading_block(&self.lead_btb);
-        let rhs = system.rhs(channels);
+        let rhs = system.rhs_from(&bty);
         let mut directions = Directions::new(k, KEPT_DIRECTIONS);
         let opts = CgOptions { tolerance: effective_tolerance(opts.tolerance, lambda / self.tau), ..opts };
         let (g, outcome) = system.solve(&rhs, opts, Some(&mut directions));

@@ -245,22 +245,41 @@ fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Resul
     if !best_f.is_finite() {
         return Err(Error::numerical("solve", "no regularisation level gave a positive definite system"));
     }
-    // Golden-section refinement inside the neighbouring decades.
-    let (mut a, mut b) = (best_x - 1.0, best_x + 1.0);
-    let phi = 0.618_033_988_75;
-    let (mut x1, mut x2) = (b - phi * (b - a), a + phi * (b - a));
-    let (mut f1, mut f2) = (score(x1), score(x2));
-    for _ in 0..7 {
-        if f1 <= f2 {
-            b = x2;
-            (x2, f2) = (x1, f1);
-            x1 = b - phi * (b - a);
-            f1 = score(x1);
+    // Refinement inside the neighbouring decades by successive parabolic interpolation in
+    // log lambda (safeguarded: a golden-section step when the parabola is flat, points kept
+    // inside the bracket and apart from its best). The score is smooth there: 3 to 5
+    // factorisations reach the 0.02 decade that golden section took 9 for (measured on the
+    // paper's rig, docs/performance.md).
+    let known = |x: f64| seen.iter().find(|p| (p.0 - x).abs() < 1e-9).map(|p| p.1);
+    let mut at = |x: f64| known(x).unwrap_or_else(|| score(x));
+    let (mut a, mut b, mut c) = ((best_x - 1.0, at(best_x - 1.0)), (best_x, best_f), (best_x + 1.0, at(best_x + 1.0)));
+    for _ in 0..8 {
+        if c.0 - a.0 < 0.04 {
+            break;
+        }
+        let (d1, d3) = (b.0 - a.0, b.0 - c.0);
+        let (num, den) = (d1 * d1 * (b.1 - c.1) - d3 * d3 * (b.1 - a.1), d1 * (b.1 - c.1) - d3 * (b.1 - a.1));
+        let parabola = b.0 - 0.5 * num / den;
+        let golden = if b.0 - a.0 > c.0 - b.0 { b.0 - 0.382 * (b.0 - a.0) } else { b.0 + 0.382 * (c.0 - b.0) };
+        let mut x = if parabola.is_finite() && parabola > a.0 && parabola < c.0 { parabola } else { golden };
+        const APART: f64 = 0.01;
+        x = x.clamp(a.0 + APART, c.0 - APART);
+        if (x - b.0).abs() < APART {
+            // The parabola says the best is where it is: one step either side settles it.
+            x = if b.0 - a.0 > c.0 - b.0 { b.0 - APART } else { b.0 + APART };
+        }
+        let fx = at(x);
+        let converged = (x - b.0).abs() <= APART * 1.5;
+        if fx < b.1 {
+            if x < b.0 { c = b } else { a = b }
+            b = (x, fx);
+        } else if x < b.0 {
+            a = (x, fx);
         } else {
-            a = x1;
-            (x1, f1) = (x2, f2);
-            x2 = a + phi * (b - a);
-            f2 = score(x2);
+            c = (x, fx);
+        }
+        if converged {
+            break;
         }
     }
     let (_, x, e) = best.expect("a finite score was seen");

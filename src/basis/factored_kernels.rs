@@ -1,0 +1,140 @@
+//! The inner loops of the factored B's products along one line of the wall: for each pair,
+//! M_p = G(b_p, .) times the phases along the line, then the forward sum into the line's
+//! values or the adjoint's sums over the line, in 16-lane vectors (AVX-512 intrinsics, or
+//! loops the compiler vectorises for the other instruction sets).
+
+use super::{FactoredB, Pass, LANES};
+
+/// What the inner loops of one line read: G of the line's cells (bins x nlp, Re and Im) and
+/// the tables of the phases along the lines (distinct frequencies x nlp).
+pub(super) struct RowTables<'t> {
+    pub(super) gr: &'t [f32],
+    pub(super) gi: &'t [f32],
+    pub(super) pr: &'t [f32],
+    pub(super) pi: &'t [f32],
+}
+
+/// Per-line scratch of a pass: the folded coefficients and the accumulators of each pair, and
+/// the line's values (`row`) per channel.
+pub(super) struct RowScratch {
+    pub(super) zp: Vec<[f64; 2]>,
+    pub(super) z: Vec<[f32; 2]>,
+    pub(super) s: Vec<[f32; 2]>,
+    pub(super) row: Vec<f32>,
+    pub(super) m: Vec<f32>,
+}
+
+impl FactoredB {
+    /// The inner loops of one line on the best instruction set the processor has.
+    pub(super) fn dispatch_row<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the processor has AVX-512F (checked just above).
+                return unsafe { self.row_avx512::<CH>(tab, ws, which) };
+            }
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                // SAFETY: the processor has AVX2 and FMA (checked just above).
+                return unsafe { self.row_avx2::<CH>(tab, ws, which) };
+            }
+        }
+        self.row_loops::<CH>(tab, ws, which)
+    }
+
+    /// `row_loops` written with AVX-512 intrinsics: the compiler does not keep the adjoint's
+    /// accumulators in vector registers on its own (measured 4.6 s against 0.9 s per B^T B x at 4x).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn row_avx512<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
+        use std::arch::x86_64::*;
+        let nlp = self.nlp;
+        assert!(ws.row.len() >= CH * nlp && (which != Pass::Forward || ws.z.len() >= self.pair_bin.len() * CH) && ws.s.len() >= self.pair_bin.len() * CH);
+        if which == Pass::Forward {
+            ws.row.fill(0.0);
+        }
+        let row = ws.row.as_mut_ptr();
+        for (p, (&b, &a)) in self.pair_bin.iter().zip(&self.pair_fa).enumerate() {
+            let (g, u) = (b as usize * nlp, a as usize * nlp);
+            let (gr, gi, pr, pi) = (&tab.gr[g..g + nlp], &tab.gi[g..g + nlp], &tab.pr[u..u + nlp], &tab.pi[u..u + nlp]);
+            // SAFETY: every slice above holds nlp = (nlp / LANES) * LANES values and ws.row
+            // CH * nlp (asserted), so each 16-lane load and store at o * LANES is in bounds; the
+            // processor has AVX-512F (the caller checked).
+            unsafe {
+                let m_at = |o: usize| {
+                    let (vgr, vgi) = (_mm512_loadu_ps(gr.as_ptr().add(o)), _mm512_loadu_ps(gi.as_ptr().add(o)));
+                    let (vpr, vpi) = (_mm512_loadu_ps(pr.as_ptr().add(o)), _mm512_loadu_ps(pi.as_ptr().add(o)));
+                    (_mm512_fmsub_ps(vgr, vpr, _mm512_mul_ps(vgi, vpi)), _mm512_fmadd_ps(vgr, vpi, _mm512_mul_ps(vgi, vpr)))
+                };
+                if which == Pass::Forward {
+                    let zr: [__m512; CH] = std::array::from_fn(|ch| _mm512_set1_ps(ws.z[p * CH + ch][0]));
+                    let zi: [__m512; CH] = std::array::from_fn(|ch| _mm512_set1_ps(ws.z[p * CH + ch][1]));
+                    for o in (0..nlp).step_by(LANES) {
+                        let (mr, mi) = m_at(o);
+                        for ch in 0..CH {
+                            let out = row.add(ch * nlp + o);
+                            _mm512_storeu_ps(out, _mm512_fnmadd_ps(mi, zi[ch], _mm512_fmadd_ps(mr, zr[ch], _mm512_loadu_ps(out))));
+                        }
+                    }
+                } else {
+                    let mut ar = [_mm512_setzero_ps(); CH];
+                    let mut ai = [_mm512_setzero_ps(); CH];
+                    for o in (0..nlp).step_by(LANES) {
+                        let (mr, mi) = m_at(o);
+                        for ch in 0..CH {
+                            let r = _mm512_loadu_ps(row.add(ch * nlp + o));
+                            ar[ch] = _mm512_fmadd_ps(r, mr, ar[ch]);
+                            ai[ch] = _mm512_fmadd_ps(r, mi, ai[ch]);
+                        }
+                    }
+                    for ch in 0..CH {
+                        ws.s[p * CH + ch] = [_mm512_reduce_add_ps(ar[ch]), _mm512_reduce_add_ps(ai[ch])];
+                    }
+                }
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn row_avx2<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
+        self.row_loops::<CH>(tab, ws, which)
+    }
+
+    /// Forward: row(ch, i) = Re sum_p M_p(i) Z_p(ch), M_p(i) = G(b_p, i) e^{2 pi i f_p t_i} (f_p the pair's frequency along the line).
+    /// Adjoint: S_p(ch) = sum_i row(ch, i) M_p(i). M_p is formed once per pair into `ws.m`.
+    #[inline(always)]
+    fn row_loops<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
+        let nlp = self.nlp;
+        if which == Pass::Forward {
+            ws.row.fill(0.0);
+        }
+        let (mr, mi) = ws.m.split_at_mut(nlp);
+        for (p, (&b, &a)) in self.pair_bin.iter().zip(&self.pair_fa).enumerate() {
+            let (g, u) = (b as usize * nlp, a as usize * nlp);
+            let (gr, gi, pr, pi) = (&tab.gr[g..g + nlp], &tab.gi[g..g + nlp], &tab.pr[u..u + nlp], &tab.pi[u..u + nlp]);
+            for ((((mr, mi), gr), gi), (pr, pi)) in mr.iter_mut().zip(mi.iter_mut()).zip(gr).zip(gi).zip(pr.iter().zip(pi)) {
+                *mr = gr * pr - gi * pi;
+                *mi = gr * pi + gi * pr;
+            }
+            for (ch, row) in ws.row.chunks_exact_mut(nlp).enumerate() {
+                if which == Pass::Forward {
+                    let [zr, zi] = ws.z[p * CH + ch];
+                    for ((out, mr), mi) in row.iter_mut().zip(mr.iter()).zip(mi.iter()) {
+                        *out += mr * zr - mi * zi;
+                    }
+                } else {
+                    let (mut ar, mut ai) = ([0f32; LANES], [0f32; LANES]);
+                    for ((r, mr), mi) in row.chunks_exact(LANES).zip(mr.chunks_exact(LANES)).zip(mi.chunks_exact(LANES)) {
+                        let (r, mr, mi): (&[f32; LANES], &[f32; LANES], &[f32; LANES]) = (r.try_into().expect("lanes"), mr.try_into().expect("lanes"), mi.try_into().expect("lanes"));
+                        for l in 0..LANES {
+                            ar[l] += r[l] * mr[l];
+                            ai[l] += r[l] * mi[l];
+                        }
+                    }
+                    ws.s[p * CH + ch] = [ar.iter().sum(), ai.iter().sum()];
+                }
+            }
+        }
+    }
+
+}
