@@ -68,8 +68,9 @@ const DENSE_WORK_LIMIT: f64 = 1.0e11;
 
 impl SolverChoice {
     /// The path for N observations and K unknowns: `Auto` takes the dense path while forming
-    /// B^T B (N K^2 / 2) and about 13 factorisations (13 K^3 / 3) stay under DENSE_WORK_LIMIT
-    /// and its memory fits, the iterative path otherwise.
+    /// B^T B (N K^2 / 2) and 13 factorisations (13 K^3 / 3; the noise-level search takes 5 to
+    /// 8, the budget keeps the rule where it was) stay under DENSE_WORK_LIMIT and its memory
+    /// fits, the iterative path otherwise.
     pub fn path(self, wall: &Grid, basis: &Basis, fixed: u128) -> SolverPath {
         match self {
             SolverChoice::Dense => SolverPath::Dense,
