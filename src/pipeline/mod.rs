@@ -86,14 +86,16 @@ impl SolverChoice {
 }
 
 /// Bytes the solver itself holds: two K x K f64 matrices (dense), or the factored B plus the
-/// leading block's matrices (iterative).
+/// leading blocks' matrices (iterative; the grown block a stiff system may take).
 pub fn solver_bytes(path: SolverPath, wall: &Grid, basis: &Basis) -> u128 {
     let k = basis.n_real as u128;
     match path {
         SolverPath::Dense => 16 * k * k,
         SolverPath::Iterative => {
+            // The first leading block stays held while a stiff system's grown one is made.
             let l = solve::leading_for(basis.n_real) as u128;
-            FactoredB::bytes_for(wall, basis) + 32 * l * l + 64 * k
+            let grown = solve::grown_leading(basis.n_real.min(l as usize), basis.n_real) as u128;
+            FactoredB::bytes_for(wall, basis) + 8 * l * l + 32 * grown * grown + 64 * k
         }
     }
 }

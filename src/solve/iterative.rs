@@ -22,6 +22,15 @@ pub fn leading_for(k: usize) -> usize {
     (k * 3 / 10).clamp(LEADING_COMPONENTS, 2 * LEADING_COMPONENTS).min(k)
 }
 
+/// The leading block on which a stiff system's noise level is chosen again (`Prepared::solve`):
+/// twice the first, at most 6000 and K. The leading problem's lambda comes out low, more so the
+/// cleaner the data (paper rig, 25 spheres, 40 dB, K = 10^4: 4.7e-5 on 3000 components, 7.8e-5
+/// on 6000, 9.3e-5 dense; views 18.14, 19.17 and 19.59 dB), and a low lambda also means a stiff
+/// system: the larger block cut the iterations from 575 to 185, the same 36 s in all.
+pub fn grown_leading(l: usize, k: usize) -> usize {
+    (2 * l).min(3 * LEADING_COMPONENTS).max(l).min(k)
+}
+
 /// Search directions kept per solve for re-solves (K x this many, twice, f64).
 const KEPT_DIRECTIONS: usize = 240;
 
@@ -90,22 +99,37 @@ impl<'a> Prepared<'a> {
         let mut warnings = Vec::new();
         let mut tries = 0;
         let bty = adjoint_of(self.b, channels);
+        let mut grown: Option<Mat<f64>> = None;
         let (lambda, mode) = match noise {
             NoiseSpec::Lambda(l) => (l * self.tau, "fixed regularisation".to_string()),
             NoiseSpec::Auto | NoiseSpec::Sigma(_) => {
-                let lead = self.lead_btb.nrows();
-                let normal = super::Normal { btb: self.lead_btb.clone(), bty: Mat::from_fn(lead, channels.len(), |i, c| bty[(i, c)] as f64), yty: super::squared_norms(channels), n_obs: self.b.rows() };
-                let sub = solve(normal, &self.variances[..lead], noise)?;
+                let choose = |btb: &Mat<f64>| {
+                    let lead = btb.nrows();
+                    let normal = super::Normal { btb: btb.clone(), bty: Mat::from_fn(lead, channels.len(), |i, c| bty[(i, c)] as f64), yty: super::squared_norms(channels), n_obs: self.b.rows() };
+                    solve(normal, &self.variances[..lead], noise)
+                };
+                let mut sub = choose(&self.lead_btb)?;
                 tries = sub.factorisations;
+                let first = self.lead_btb.nrows();
+                let grow_to = grown_leading(first, k);
+                if sub.lambda_absolute / self.tau < STIFF_LAMBDA && grow_to > first {
+                    // A stiff system: its lambda again on a larger leading block (see `grown_leading`).
+                    let btb = self.b.leading_gram(grow_to);
+                    sub = choose(&btb)?;
+                    tries += sub.factorisations;
+                    grown = Some(btb);
+                }
                 warnings.extend(sub.warnings.iter().cloned());
-                let mode = if lead < k { format!("{} on the leading {lead} of {k} components", sub.noise_mode) } else { sub.noise_mode.clone() };
-                (sub.lambda_absolute, mode)
+                let lead = grown.as_ref().map_or(first, |b| b.nrows());
+                let on = if lead < k { format!(" on the leading {lead} of {k} components") } else if grown.is_some() { format!(" on all {k} components") } else { String::new() };
+                let why = if grown.is_some() { format!(" (grown from {first}: a stiff system)") } else { String::new() };
+                (sub.lambda_absolute, format!("{}{on}{why}", sub.noise_mode))
             }
         };
         if !(lambda > 0.0 && lambda.is_finite()) {
             return Err(Error::numerical("solve", "the transfer is zero or the regularisation is not finite; use --solver dense for this case"));
         }
-        let (system, _) = CgSystem::new(self.b, &self.variances, &self.norms, lambda).with_leading_block(&self.lead_btb);
+        let (system, _) = CgSystem::new(self.b, &self.variances, &self.norms, lambda).with_leading_block(grown.as_ref().unwrap_or(&self.lead_btb));
         let rhs = system.rhs_from(&bty);
         let mut directions = Directions::new(k, KEPT_DIRECTIONS);
         let opts = CgOptions { tolerance: effective_tolerance(opts.tolerance, lambda / self.tau), ..opts };
@@ -162,5 +186,38 @@ impl Recycled<'_, '_> {
             warnings,
             iterative: Some(outcome),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::basis::factored::FactoredB;
+    use crate::basis::Operator;
+    use crate::prior::{select, PriorParams};
+
+    /// A clean (40 dB) capture on the paper's rig with K = 3000 is stiff on the first leading
+    /// block (2000): its lambda is chosen again on all 3000 components, which then precondition
+    /// exactly (CG converges in a few iterations), while a 20 dB capture keeps the first block.
+    #[test]
+    fn stiff_systems_choose_lambda_on_a_grown_block() {
+        let rig = crate::app::bench::Scale::Paper.rig().unwrap();
+        let t = crate::transport::compute(&rig).unwrap();
+        let scene = crate::app::demo::demo_scene().unwrap();
+        let clean = crate::sim::observe_scene(&t, &scene, 2);
+        let basis = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), 3000);
+        let op = Operator::new(&t, &basis);
+        let b = FactoredB::build(&op);
+        let prepared = Prepared::new(&b, &basis.column_variances(), 0);
+        let k = basis.n_real;
+        let y = crate::sim::with_noise(clean.clone(), 40.0, 3).noisy;
+        let (stiff, _) = prepared.solve(&y, NoiseSpec::Auto, CgOptions::default()).unwrap();
+        assert!(stiff.lambda_relative < STIFF_LAMBDA, "40 dB is stiff here: {:e}", stiff.lambda_relative);
+        assert!(stiff.noise_mode.ends_with(&format!("on all {k} components (grown from 2000: a stiff system)")), "{}", stiff.noise_mode);
+        let outcome = stiff.iterative.as_ref().unwrap();
+        assert!(outcome.converged && outcome.iterations <= 3, "{outcome:?}");
+        let y = crate::sim::with_noise(clean, 20.0, 3).noisy;
+        let (plain, _) = prepared.solve(&y, NoiseSpec::Auto, CgOptions::default()).unwrap();
+        assert!(plain.lambda_relative >= STIFF_LAMBDA && plain.noise_mode.ends_with(&format!("on the leading 2000 of {k} components")), "{} at {:e}", plain.noise_mode, plain.lambda_relative);
     }
 }

@@ -17,7 +17,7 @@ pub mod iterative;
 pub mod spectral;
 
 use crate::basis::Operator;
-pub use iterative::{leading_for, Prepared, Recycled, LEADING_COMPONENTS};
+pub use iterative::{grown_leading, leading_for, Prepared, Recycled, LEADING_COMPONENTS};
 use spectral::Spectral;
 use crate::error::{Error, Result};
 
