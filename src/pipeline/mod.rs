@@ -94,7 +94,7 @@ pub fn solver_bytes(path: SolverPath, wall: &Grid, basis: &Basis) -> u128 {
         SolverPath::Iterative => {
             // The first leading block stays held while a stiff system's grown one is made.
             let l = solve::leading_for(basis.n_real) as u128;
-            let grown = solve::grown_leading(basis.n_real.min(l as usize), basis.n_real) as u128;
+            let grown = solve::grown_leading(l as usize, basis.n_real) as u128;
             FactoredB::bytes_for(wall, basis) + 8 * l * l + 32 * grown * grown + 64 * k
         }
     }

@@ -26,7 +26,9 @@ pub fn leading_for(k: usize) -> usize {
 /// twice the first, at most 6000 and K. The leading problem's lambda comes out low, more so the
 /// cleaner the data (paper rig, 25 spheres, 40 dB, K = 10^4: 4.7e-5 on 3000 components, 7.8e-5
 /// on 6000, 9.3e-5 dense; views 18.14, 19.17 and 19.59 dB), and a low lambda also means a stiff
-/// system: the larger block cut the iterations from 575 to 185, the same 36 s in all.
+/// system, which the larger block preconditions better: 185 iterations instead of 575 (with
+/// `--cg-leading 6000` from the start, the same 36 s; choosing on 3000 first and then on 6000
+/// costs 10 to 16 s more at the paper's scale).
 pub fn grown_leading(l: usize, k: usize) -> usize {
     (2 * l).min(3 * LEADING_COMPONENTS).max(l).min(k)
 }
