@@ -22,7 +22,7 @@ use rustfft::num_complex::Complex64;
 
 use super::{Operator, Products};
 
-/// What a pass over the wall rows computes.
+/// What a pass over the lines computes.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Pass {
     /// t = B x (one value per wall cell and channel).
@@ -33,7 +33,7 @@ enum Pass {
     Normal,
 }
 
-/// Lanes of the vectors along a wall row (rows are padded to a multiple).
+/// Lanes of the vectors along a line (lines are padded to a multiple).
 const LANES: usize = 16;
 /// Wall cells per block of the leading block's Gram matrix.
 const GRAM_ROWS: usize = 2048;
@@ -64,6 +64,14 @@ impl Lines {
         match self {
             Lines::Rows => (wall.nx, wall.ny),
             Lines::Columns => (wall.ny, wall.nx),
+        }
+    }
+
+    /// The wall cell at position p of line l, on a wall of `wall_nx` cells per row.
+    fn cell(self, wall_nx: usize, l: usize, p: usize) -> usize {
+        match self {
+            Lines::Rows => l * wall_nx + p,
+            Lines::Columns => p * wall_nx + l,
         }
     }
 }
@@ -119,10 +127,7 @@ impl FactoredB {
     pub fn build_along(op: &Operator<'_>, lines: Lines) -> FactoredB {
         let wall = op.transport.wall;
         let (nl, n_lines) = lines.shape(&wall);
-        let cell = |l: usize, p: usize| match lines {
-            Lines::Rows => l * wall.nx + p,
-            Lines::Columns => p * wall.nx + l,
-        };
+        let cell = |l: usize, p: usize| lines.cell(wall.nx, l, p);
         let nlp = nl.div_ceil(LANES) * LANES;
         let nf = op.basis.freqs.len();
         let n_bins = op.bin_runs.len();
@@ -222,10 +227,7 @@ impl FactoredB {
 
     /// The wall cell at position p of line l.
     fn cell(&self, l: usize, p: usize) -> usize {
-        match self.lines {
-            Lines::Rows => l * self.wall_nx + p,
-            Lines::Columns => p * self.wall_nx + l,
-        }
+        self.lines.cell(self.wall_nx, l, p)
     }
 
     /// t (line order, C values per cell) into out (N x C, wall order).
@@ -245,7 +247,7 @@ impl FactoredB {
         (0..self.rows()).flat_map(|n| (0..c).map(move |ch| (n, ch))).map(|(n, ch)| y[(self.cell(n / self.nl, n % self.nl), ch)]).collect()
     }
 
-    /// Distinct kept scene bins and pairs (bin, u frequency): the sizes behind the cost.
+    /// Distinct kept scene bins and pairs (bin, frequency along the lines): the sizes behind the cost.
     pub fn sizes(&self) -> (usize, usize) {
         (self.n_bins, self.pair_bin.len())
     }
@@ -263,7 +265,7 @@ impl FactoredB {
             .collect()
     }
 
-    /// One pass over the wall rows for channels c0..c0 + CH: `t` (N x C row-major) is written by
+    /// One pass over the lines for channels c0..c0 + CH: `t` (N x C, line order) is written by
     /// Forward and Normal (B x) and read by Adjoint; returns w_k = sum_u t(u) E_k(u) per
     /// frequency (in pair order) for Adjoint and Normal.
     fn pass<const CH: usize>(&self, z: &[[[f64; 2]; CH]], t: &mut [f32], c: usize, c0: usize, which: Pass) -> Vec<[[f64; 2]; CH]> {
@@ -295,7 +297,7 @@ impl FactoredB {
             })
     }
 
-    /// Wall row j of a pass.
+    /// Line j of a pass.
     #[allow(clippy::too_many_arguments)]
     fn row<const CH: usize>(&self, j: usize, z: &[[[f64; 2]; CH]], t_row: &mut [f32], c: usize, c0: usize, which: Pass, ws: &mut RowScratch, w: &mut [[[f64; 2]; CH]]) {
         let (nx, nlp) = (self.nl, self.nlp);
@@ -342,7 +344,7 @@ impl FactoredB {
         }
     }
 
-    /// The tables of wall row j.
+    /// The tables of line j.
     fn tables(&self, j: usize) -> RowTables<'_> {
         let slab = self.n_bins * self.nlp;
         RowTables { gr: &self.g_re[j * slab..(j + 1) * slab], gi: &self.g_im[j * slab..(j + 1) * slab], pr: &self.pa_re, pi: &self.pa_im }

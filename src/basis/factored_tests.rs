@@ -1,9 +1,6 @@
 //! Tests of the factored B against the dense B made row by row.
 
 use super::*;
-use crate::prior::{select, PriorParams};
-use crate::rig::Rig;
-use std::path::Path;
 
 /// Largest difference between a and b relative to b's largest entry.
 fn max_rel(a: MatRef<'_, f32>, b: &Mat<f64>) -> f64 {
@@ -17,12 +14,7 @@ fn max_rel(a: MatRef<'_, f32>, b: &Mat<f64>) -> f64 {
 /// 5 channels, the column norms, the leading Gram matrix and B^T y.
 #[test]
 fn products_match_the_dense_matrix() {
-    let text = r#"{"units":"inches","distance":10,"wall":{"width":8,"height":6,"cells":[37,11]},
-        "scene":{"width":4,"height":3,"center":[0.5,0],"cells":[7,5]},"depth_range":[0,0.5],
-        "occluders":[{"type":"sphere","center":[0.2,0.1,5],"radius":1}]}"#;
-    let rig = Rig::from_json(text, Path::new("t.json")).unwrap();
-    let t = crate::transport::compute(&rig).unwrap();
-    let basis = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), 301);
+    let (t, basis) = crate::basis::tests::sphere_rig([8.0, 6.0], [37, 11], "[0, 0.5]", 301);
     let op = Operator::new(&t, &basis);
     let dense = op.dense();
     for lines in [Lines::Rows, Lines::Columns] {

@@ -389,18 +389,26 @@ mod tests {
     use std::path::Path;
 
     fn setup(depths: &str) -> (Transport, Basis) {
+        sphere_rig([8.0, 6.0], [13, 10], depths, 60)
+    }
+
+    /// The basis tests' rig: a sphere between a wall of `wall_size` inches and `wall_cells`
+    /// cells and a 7 x 5 scene, with `k` components over `depths`.
+    pub(in crate::basis) fn sphere_rig(wall_size: [f64; 2], wall_cells: [usize; 2], depths: &str, k: usize) -> (Transport, Basis) {
+        let ([w, h], [nx, ny]) = (wall_size, wall_cells);
         let text = format!(
-            r#"{{"units":"inches","distance":10,"wall":{{"width":8,"height":6,"cells":[13,10]}},
+            r#"{{"units":"inches","distance":10,"wall":{{"width":{w},"height":{h},"cells":[{nx},{ny}]}},
             "scene":{{"width":4,"height":3,"center":[0.5,0],"cells":[7,5]}},"depth_range":{depths},
             "occluders":[{{"type":"sphere","center":[0.2,0.1,5],"radius":1}}]}}"#
         );
         let rig = Rig::from_json(&text, Path::new("t.json")).unwrap();
         let t = crate::transport::compute(&rig).unwrap();
-        let b = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), 60);
+        let b = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), k);
         (t, b)
     }
 
-    fn coefficients(k: usize, seed: u64) -> Vec<f64> {
+    /// Deterministic coefficients in [-1, 1) for K unknowns.
+    pub(in crate::basis) fn coefficients(k: usize, seed: u64) -> Vec<f64> {
         (0..k).map(|i| (((i as u64 + 1) * 2654435761 + seed) % 1000) as f64 / 500.0 - 1.0).collect()
     }
 

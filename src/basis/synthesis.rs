@@ -233,23 +233,15 @@ impl RowSynthesis<'_, '_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::prior::{select, PriorParams};
-    use crate::rig::Rig;
-    use std::path::Path;
+    use crate::basis::tests::{coefficients, sphere_rig};
 
     /// Every cell of a row 37 cells wide (two full chunks and a partial one, an odd number of
     /// views in the last FFT for 1 and 3 channels) against the single-cell, single-channel view.
     #[test]
     fn row_views_match_single_cell_views_across_chunks() {
-        let text = r#"{"units":"inches","distance":10,"wall":{"width":9,"height":2,"cells":[37,3]},
-            "scene":{"width":4,"height":3,"center":[0.5,0],"cells":[7,5]},"depth_range":[0,0.5],
-            "occluders":[{"type":"sphere","center":[0.2,0.1,5],"radius":1}]}"#;
-        let rig = Rig::from_json(text, Path::new("t.json")).unwrap();
-        let t = crate::transport::compute(&rig).unwrap();
-        let b = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), 60);
+        let (t, b) = sphere_rig([9.0, 2.0], [37, 3], "[0, 0.5]", 60);
         let op = Operator::new(&t, &b);
-        let coef = |seed: u64| (0..op.cols()).map(|i| (((i as u64 + 1) * 2654435761 + seed) % 1000) as f64 / 500.0 - 1.0).collect::<Vec<f64>>();
-        let cs: Vec<Vec<Complex64>> = (1..=3).map(|seed| op.complex_coefficients(&coef(seed))).collect();
+        let cs: Vec<Vec<Complex64>> = (1..=3).map(|seed| op.complex_coefficients(&coefficients(op.cols(), seed))).collect();
         let sorted = op.by_bin(&cs);
         let synth = op.row_synthesis();
         let (mut buf, mut scratch, mut ws, mut pairs) = (Vec::new(), Vec::new(), ViewWorkspace::default(), Vec::new());
