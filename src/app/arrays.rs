@@ -1,20 +1,62 @@
 //! Reading the arrays the commands take: observations (Nv, Nu[, C]) and ground-truth light fields
-//! (Nv, Nu, My, Mx, C), checked against the rig's grids.
+//! (Nv, Nu, My, Mx, C), checked against the rig's grids, from .npy or MATLAB .mat files.
 
 use std::path::Path;
 
 use crate::error::{Error, Result};
-use crate::io::npy;
+use crate::io::{mat, npy};
+use crate::io::orientation::Orientation;
 use crate::rig::Grid;
 use crate::sim::LightField;
 
-/// Reads an observation .npy of shape (Nv, Nu) or (Nv, Nu, C), C = 1 or 3, into per-channel rows.
+/// Reads a numeric array from a .npy or MATLAB .mat file (by extension, any case), as f64 in C
+/// order, with its leading axes of length 1 dropped (a (1, 128, 128, 3) MATLAB array becomes
+/// (128, 128, 3)). `variable` names the .mat variable to read (`None`: the file's only numeric
+/// variable); a .npy file holds one array and ignores it. Other extensions are refused.
+pub fn read_array(path: &Path, variable: Option<&str>) -> Result<npy::Array> {
+    Ok(read_array_as_stored(path, variable)?.drop_leading_singletons())
+}
+
+/// [`read_array`] without dropping the leading singleton axes.
+fn read_array_as_stored(path: &Path, variable: Option<&str>) -> Result<npy::Array> {
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("npy") => npy::read(path),
+        Some("mat") => mat::read(path, variable),
+        _ => Err(Error::bad_array(path, "unsupported array file type; use a NumPy .npy or a MATLAB .mat (v5/v7) file")),
+    }
+}
+
+/// The shape of `a` after dropping its leading singleton axes and putting back as many (up to
+/// `rank`) as make `fits` accept it, or the stripped shape when none does: a MATLAB (1, N, 3)
+/// array is a one-row wall's observation.
+fn fitted_shape(a: &npy::Array, rank: usize, fits: impl Fn(&[usize]) -> bool) -> Vec<usize> {
+    let stripped = &a.shape[a.shape.iter().take_while(|&&d| d == 1).count().min(a.shape.len().saturating_sub(1))..];
+    (0..=rank.saturating_sub(stripped.len()))
+        .map(|k| std::iter::repeat_n(1, k).chain(stripped.iter().copied()).collect::<Vec<usize>>())
+        .find(|s| fits(s))
+        .unwrap_or_else(|| stripped.to_vec())
+}
+
+/// Reads an observation .npy or .mat of shape (Nv, Nu) or (Nv, Nu, C), C = 1 or 3, into
+/// per-channel rows (leading singleton axes ignored, as [`read_array`] does; a .mat file's only
+/// numeric variable).
 pub fn read_observation(path: &Path, wall: &Grid) -> Result<Vec<Vec<f64>>> {
-    let a = npy::read(path)?;
-    let channels = match a.shape.as_slice() {
-        [v, u] if *v == wall.ny && *u == wall.nx => 1,
-        [v, u, c] if *v == wall.ny && *u == wall.nx && (*c == 1 || *c == 3) => *c,
-        s => {
+    read_observation_var(path, None, wall)
+}
+
+/// [`read_observation`] of the .mat variable `variable` (`None`: the only numeric one).
+pub fn read_observation_var(path: &Path, variable: Option<&str>, wall: &Grid) -> Result<Vec<Vec<f64>>> {
+    let a = read_array_as_stored(path, variable)?;
+    let channel_count = |s: &[usize]| match s {
+        [v, u] if *v == wall.ny && *u == wall.nx => Some(1),
+        [v, u, c] if *v == wall.ny && *u == wall.nx && (*c == 1 || *c == 3) => Some(*c),
+        _ => None,
+    };
+    let shape = fitted_shape(&a, 3, |s| channel_count(s).is_some());
+    let channels = match channel_count(&shape) {
+        Some(c) => c,
+        None => {
+            let s = &a.shape;
             return Err(Error::bad_array(path, format!(
                 "observation has shape {s:?} but the rig's wall is {} rows x {} columns: expected ({}, {}) or ({}, {}, 3)",
                 wall.ny, wall.nx, wall.ny, wall.nx, wall.ny, wall.nx
@@ -28,17 +70,30 @@ pub fn read_observation(path: &Path, wall: &Grid) -> Result<Vec<Vec<f64>>> {
     Ok(deinterleave(&a.data, channels))
 }
 
+/// [`read_observation_var`] of an array stored in `orientation`, returned on the rig's wall grid.
+pub fn read_observation_oriented(path: &Path, variable: Option<&str>, orientation: Orientation, wall: &Grid) -> Result<Vec<Vec<f64>>> {
+    let stored = orientation.stored_grid(wall);
+    let channels = read_observation_var(path, variable, &stored)?;
+    Ok(channels.iter().map(|c| orientation.to_rig(wall, c)).collect())
+}
+
 /// Splits channel-last interleaved values into one row per channel.
 fn deinterleave(data: &[f64], channels: usize) -> Vec<Vec<f64>> {
     (0..channels).map(|c| data.iter().skip(c).step_by(channels).copied().collect()).collect()
 }
 
-/// Reads a ground-truth light field .npy of shape (Nv, Nu, My, Mx, C).
+/// Reads a ground-truth light field .npy or .mat of shape (Nv, Nu, My, Mx, C) (leading
+/// singleton axes beyond those ignored; a .mat file's only numeric variable).
 pub fn read_lightfield(path: &Path, wall: &Grid, scene: &Grid) -> Result<LightField> {
-    let a = npy::read(path)?;
-    let c = match a.shape.as_slice() {
-        [v, u, y, x, c] if *v == wall.ny && *u == wall.nx && *y == scene.ny && *x == scene.nx && *c >= 1 => *c,
-        s => {
+    let a = read_array_as_stored(path, None)?;
+    let channel_count = |s: &[usize]| match s {
+        [v, u, y, x, c] if *v == wall.ny && *u == wall.nx && *y == scene.ny && *x == scene.nx && *c >= 1 => Some(*c),
+        _ => None,
+    };
+    let c = match channel_count(&fitted_shape(&a, 5, |s| channel_count(s).is_some())) {
+        Some(c) => c,
+        None => {
+            let s = &a.shape;
             return Err(Error::bad_array(path, format!(
                 "light field has shape {s:?}; the rig needs ({}, {}, {}, {}, C) = (Nv, Nu, My, Mx, channels)",
                 wall.ny, wall.nx, scene.ny, scene.nx
@@ -49,4 +104,50 @@ pub fn read_lightfield(path: &Path, wall: &Grid, scene: &Grid) -> Result<LightFi
         return Err(Error::bad_array(path, "light field holds NaN or Inf"));
     }
     Ok(LightField { wall: *wall, scene: *scene, channels: deinterleave(&a.data, c) })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::PlaneSpec;
+
+    fn grid(cols: usize, rows: usize) -> Grid {
+        Grid::from_spec(&PlaneSpec { width: 1.0, height: 1.0, center: [0.0, 0.0], cells: [cols, rows] })
+    }
+
+    /// .npy and .mat observations through one reader: leading singleton axes dropped (a MATLAB
+    /// (1, Nv, Nu, 3) array), a one-row wall still read, other extensions refused by name.
+    #[test]
+    fn observations_from_npy_and_mat_files() {
+        let dir = std::env::temp_dir().join(format!("penumbra-arrays-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // (1, 2, 3, 3) in C order: value 100 v + 10 u + c.
+        let value = |v: usize, u: usize, c: usize| (100 * v + 10 * u + c) as f64;
+        let c_order: Vec<f64> = (0..2).flat_map(|v| (0..3).flat_map(move |u| (0..3).map(move |c| value(v, u, c)))).collect();
+        let npy_path = dir.join("obs.npy");
+        npy::write_f64(&npy_path, &[1, 2, 3, 3], &c_order).unwrap();
+        let column_major: Vec<f64> = (0..3).flat_map(|c| (0..3).flat_map(move |u| (0..2).map(move |v| value(v, u, c)))).collect();
+        let mat_path = dir.join("obs.MAT");
+        std::fs::write(&mat_path, mat::tests::one_double("measurement", &[1, 2, 3, 3], &column_major)).unwrap();
+        for p in [&npy_path, &mat_path] {
+            let a = read_array(p, None).unwrap();
+            assert_eq!((a.shape.clone(), &a.data), (vec![2, 3, 3], &c_order), "{}", p.display());
+            let obs = read_observation(p, &grid(3, 2)).unwrap();
+            assert_eq!(obs.len(), 3);
+            assert_eq!(obs[2], vec![2.0, 12.0, 22.0, 102.0, 112.0, 122.0]);
+            assert_eq!(read_observation_var(p, Some("measurement"), &grid(3, 2)).unwrap(), obs);
+            let e = read_observation(p, &grid(2, 3)).unwrap_err().to_string();
+            assert!(e.contains("observation has shape [1, 2, 3, 3] but the rig's wall is 3 rows x 2 columns"), "{e}");
+        }
+        assert!(read_observation_var(&mat_path, Some("other"), &grid(3, 2)).unwrap_err().to_string().contains("has no variable `other`"));
+        // A one-row wall: (1, 3, 3) is its observation, not (3, 3).
+        npy::write_f64(&npy_path, &[1, 3, 3], &c_order[..9]).unwrap();
+        assert_eq!(read_array(&npy_path, None).unwrap().shape, vec![3, 3]);
+        assert_eq!(read_observation(&npy_path, &grid(3, 1)).unwrap()[0], vec![0.0, 10.0, 20.0]);
+        let txt = dir.join("obs.csv");
+        std::fs::write(&txt, "1,2").unwrap();
+        let e = read_array(&txt, None).unwrap_err().to_string();
+        assert!(e.contains("obs.csv") && e.contains(".npy") && e.contains(".mat"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }

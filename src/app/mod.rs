@@ -10,6 +10,7 @@ pub mod capture;
 pub mod demo;
 pub mod reconstruct;
 pub mod reproduce;
+pub mod score;
 pub mod session_reconstruct;
 pub mod simulate;
 pub mod simulate_session;

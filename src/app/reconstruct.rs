@@ -7,7 +7,8 @@ use std::time::Instant;
 use crate::error::{Error, Result};
 use crate::io::output::OutputDir;
 use crate::pipeline::report::{peak_rss_bytes, Report};
-use crate::pipeline::{self, write_lightfield_products, ReconstructOptions, Reconstruction, SolverChoice, MONTAGE_VIEWS};
+use crate::io::orientation::Orientation;
+use crate::pipeline::{self, write_lightfield_products, BackgroundChoice, ReconstructOptions, Reconstruction, SolverChoice, MONTAGE_VIEWS};
 use crate::solve::cg::CgOptions;
 use crate::views::ReferenceViews;
 use crate::rig::Rig;
@@ -24,6 +25,8 @@ pub struct SolveArgs {
     pub depth_range: Option<[f64; 2]>,
     /// Noise level.
     pub noise: NoiseSpec,
+    /// Wall background estimated with the scene.
+    pub background: BackgroundChoice,
     /// Prior texture exponent.
     pub gamma: f64,
     /// Ground-truth light field .npy, for PSNR.
@@ -40,7 +43,7 @@ impl SolveArgs {
     pub fn options(&self, rig: &Rig) -> Result<ReconstructOptions> {
         let depth_range = check_depth_range(self.depth_range.unwrap_or(rig.depth_range))?;
         crate::pipeline::check_memory(rig, self.components, self.solver)?;
-        Ok(ReconstructOptions { solver: self.solver, cg: self.cg, ..ReconstructOptions::new(self.components, depth_range, self.noise, self.gamma) })
+        Ok(ReconstructOptions { solver: self.solver, cg: self.cg, background: self.background, ..ReconstructOptions::new(self.components, depth_range, self.noise, self.gamma) })
     }
 }
 
@@ -49,8 +52,12 @@ impl SolveArgs {
 pub struct ReconstructArgs {
     /// Rig file.
     pub rig: PathBuf,
-    /// Observation .npy.
+    /// Observation (.npy or .mat).
     pub observation: PathBuf,
+    /// The .mat variable holding it (None: the only numeric one).
+    pub variable: Option<String>,
+    /// How its rows and columns lie on the wall.
+    pub orientation: Orientation,
     /// Output folder.
     pub out: PathBuf,
     /// The solve's choices.
@@ -90,6 +97,9 @@ pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, re
         condition_estimate: s.condition_estimate,
         factorisations: s.factorisations,
         fallback: s.fallback.clone(),
+        background_order: s.background_order,
+        background: s.background.clone(),
+        cross_validation: s.cross_validation.clone(),
         timings_s: rec.timings.clone(),
         peak_rss_bytes: peak_rss_bytes(),
         warnings: rec.warnings.clone(),
@@ -106,7 +116,11 @@ pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, trans
     }
     let t_write = Instant::now();
     let white = truth.map(ReferenceViews::white).unwrap_or_else(|| pipeline::white_of(&rec.lightfield));
-    write_lightfield_products(out, "", &rec.lightfield, white)?;
+    if rec.basis.single_depth {
+        pipeline::write_scene_products(out, &rec.lightfield, white)?;
+    } else {
+        write_lightfield_products(out, "", &rec.lightfield, white)?;
+    }
     rec.timings.synthesis += t_write.elapsed().as_secs_f64();
     rec.timings.transport = t_transport;
     rec.timings.total = t_transport + t0.elapsed().as_secs_f64();
@@ -124,7 +138,7 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
     let p = super::progress("reconstruct");
     let rig = Rig::load(&args.rig)?;
     let opts = args.solve.options(&rig)?;
-    let observation = super::arrays::read_observation(&args.observation, &rig.wall_grid())?;
+    let observation = super::arrays::read_observation_oriented(&args.observation, args.variable.as_deref(), args.orientation, &rig.wall_grid())?;
     let truth = match &args.solve.ground_truth {
         Some(g) => {
             let t = super::arrays::read_lightfield(g, &rig.wall_grid(), &rig.scene_grid())?;

@@ -256,14 +256,21 @@ impl<'a> Operator<'a> {
     }
 
     /// Fills `out` (rows n0..n0 + out.nrows(), all K columns) with that block of B.
-    pub fn fill_rows(&self, n0: usize, mut out: faer::MatMut<'_, f64>) {
+    pub fn fill_rows(&self, n0: usize, out: faer::MatMut<'_, f64>) {
+        let rows: Vec<usize> = (n0..n0 + out.nrows()).collect();
+        self.fill_rows_at(&rows, out);
+    }
+
+    /// Fills row r of `out` (all K columns) with row `wall_rows[r]` of B (wall cell index).
+    pub fn fill_rows_at(&self, wall_rows: &[usize], mut out: faer::MatMut<'_, f64>) {
+        assert_eq!(wall_rows.len(), out.nrows(), "one output row per wall row");
         let nf = self.basis.freqs.len();
-        let rows: Vec<Vec<f64>> = (0..out.nrows())
-            .into_par_iter()
+        let rows: Vec<Vec<f64>> = wall_rows
+            .par_iter()
             .map_init(
                 || (Vec::new(), Vec::new(), vec![Complex64::default(); nf]),
-                |(buf, scratch, g), r| {
-                    self.g_row(n0 + r, buf, scratch, g);
+                |(buf, scratch, g), &n| {
+                    self.g_row(n, buf, scratch, g);
                     let mut row = vec![0.0; self.cols()];
                     for (k, f) in self.basis.freqs.iter().enumerate() {
                         row[self.offsets[k]] = g[k].re;

@@ -7,7 +7,8 @@ use std::process::ExitCode;
 use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 use penumbra::app;
-use penumbra::pipeline::SolverChoice;
+use penumbra::io::orientation::Orientation;
+use penumbra::pipeline::{BackgroundChoice, SolverChoice};
 use penumbra::solve::cg::CgOptions;
 use penumbra::solve::NoiseSpec;
 
@@ -150,18 +151,34 @@ enum Command {
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
-        /// Real unknowns K (the K highest-variance components).
-        #[arg(long, default_value_t = app::reconstruct::DEFAULT_COMPONENTS)]
-        components: usize,
+        /// Real unknowns K (the K highest-variance components), or "all": every component the
+        /// grids allow.
+        #[arg(long, default_value_t = app::reconstruct::DEFAULT_COMPONENTS.to_string())]
+        components: String,
         /// Depth range a0,a1 of the prior (a0 = a1: one known depth, a 2-D reconstruction).
         #[arg(long = "depth-range", value_delimiter = ',', allow_hyphen_values = true)]
         depth_range: Option<Vec<f64>>,
-        /// Noise standard deviation in observation units, or "auto" to estimate it.
+        /// Noise level: "auto" (block cross-validation over the wall where it is affordable, the
+        /// marginal likelihood otherwise), "cv", "evidence", or a standard deviation in
+        /// observation units.
         #[arg(long, default_value = "auto")]
         noise: String,
+        /// Wall background estimated with the scene, per channel: "auto" (chosen by block
+        /// cross-validation among none and degrees 0-3), "none", or a polynomial degree 0-3.
+        #[arg(long, default_value = "auto")]
+        background: String,
         /// Texture exponent gamma of the prior (power ~ 1/f^gamma).
         #[arg(long, default_value = "2")]
         gamma: f64,
+        /// Variable of a MATLAB .mat observation (needed when it holds several arrays).
+        #[arg(long)]
+        variable: Option<String>,
+        /// How the observation's rows and columns lie on the wall: "rig" (row 0 at the wall's
+        /// smallest y, column 0 at its smallest x: the rig's own grid), "image" (row 0 at the
+        /// top, as cameras and image files store it), or either followed by "-transposed"
+        /// (rows and columns swapped first), "-mirrored" (columns reversed).
+        #[arg(long, default_value = "rig")]
+        orientation: String,
         /// Ground-truth light field (.npy, (Nv, Nu, My, Mx, C)) for the view PSNR.
         #[arg(long = "ground-truth")]
         ground_truth: Option<PathBuf>,
@@ -181,6 +198,20 @@ enum Command {
         /// Replace the output folder if it exists.
         #[arg(long)]
         force: bool,
+    },
+    /// Score a 2-D reconstruction (scene.npy) against a displayed picture of unknown radiometry:
+    /// correlation and PSNR after a per-channel affine fit (JSON on standard output).
+    Score {
+        /// The reconstruction's scene.npy, shape (My, Mx, 3).
+        #[arg(long)]
+        scene: PathBuf,
+        /// The picture that was displayed (PNG, JPEG, ...), resized to the scene grid.
+        #[arg(long)]
+        truth: PathBuf,
+        /// How the picture's rows lie on the scene plane: "image" (row 0 at the top, largest y)
+        /// or "rig" (row 0 at the smallest y).
+        #[arg(long = "truth-orientation", default_value = "image", value_parser = ["image", "rig"])]
+        truth_orientation: String,
     },
     /// Write a simulated recorded lab session (docs/dataset.md): impulse, dark, background and capture frames.
     SimulateSession {
@@ -223,12 +254,36 @@ fn parse_size(s: &str) -> Result<[usize; 2]> {
 }
 
 fn parse_noise(s: &str) -> Result<NoiseSpec> {
-    if s == "auto" {
-        return Ok(NoiseSpec::Auto);
+    match s {
+        "auto" => return Ok(NoiseSpec::Auto),
+        "cv" => return Ok(NoiseSpec::CrossValidation),
+        "evidence" => return Ok(NoiseSpec::Evidence),
+        _ => {}
     }
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() && v >= 0.0 => Ok(NoiseSpec::Sigma(v)),
-        _ => bail!("--noise: expected \"auto\" or a standard deviation >= 0, got {s:?}"),
+        _ => bail!("--noise: expected \"auto\", \"cv\", \"evidence\" or a standard deviation >= 0, got {s:?}"),
+    }
+}
+
+fn parse_background(s: &str) -> Result<BackgroundChoice> {
+    match s {
+        "auto" => Ok(BackgroundChoice::Auto),
+        "none" => Ok(BackgroundChoice::None),
+        _ => match s.parse::<usize>() {
+            Ok(d) if d <= penumbra::solve::background::MAX_ORDER => Ok(BackgroundChoice::Degree(d)),
+            _ => bail!("--background: expected \"auto\", \"none\" or a polynomial degree 0 to {}, got {s:?}", penumbra::solve::background::MAX_ORDER),
+        },
+    }
+}
+
+fn parse_components(s: &str) -> Result<usize> {
+    match s {
+        "all" => Ok(usize::MAX),
+        _ => match s.parse::<usize>() {
+            Ok(k) if k >= 1 => Ok(k),
+            _ => bail!("--components: expected a number of components K >= 1 or \"all\", got {s:?}"),
+        },
     }
 }
 
@@ -243,6 +298,10 @@ fn parse_solver(s: &str) -> SolverChoice {
 fn run(cli: Cli) -> Result<PathBuf> {
     match cli.command {
         Command::Demo { out, force } => Ok(app::demo::run(&out, force)?),
+        Command::Score { scene, truth, truth_orientation } => {
+            app::score::run(&app::score::ScoreArgs { scene, truth, truth_rows_up: truth_orientation == "rig" })?;
+            Ok(PathBuf::new())
+        }
         Command::Bench { scale, components, tolerances, dense_max, repeats, baseline, out, force } => {
             let scale = app::bench::Scale::parse(&scale).expect("clap checked the scale");
             if let Some(t) = tolerances.iter().flatten().find(|t| !(t.is_finite() && **t > 0.0 && **t < 1.0)) {
@@ -273,7 +332,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             }
             Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, out, force })?)
         }
-        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, gamma, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
+        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, background, gamma, variable, orientation, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
             if !(cg_tolerance.is_finite() && cg_tolerance > 0.0 && cg_tolerance < 1.0) {
                 bail!("--cg-tolerance: expected a relative residual between 0 and 1 (e.g. 1e-4), got {cg_tolerance}");
             }
@@ -283,9 +342,9 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let cg = CgOptions { tolerance: cg_tolerance, max_iterations: cg_max_iterations, leading: cg_leading };
             let solver = parse_solver(&solver);
             let noise = parse_noise(&noise)?;
-            if components == 0 {
-                bail!("--components: K must be at least 1");
-            }
+            let background = parse_background(&background)?;
+            let components = parse_components(&components)?;
+            let orientation: Orientation = orientation.parse().map_err(|m: String| anyhow::anyhow!("--orientation: {m}"))?;
             if !(gamma.is_finite() && (0.0..=8.0).contains(&gamma)) {
                 bail!("--gamma: expected an exponent between 0 and 8 (natural images: about 2)");
             }
@@ -294,13 +353,13 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 Some([a0, a1]) => Some([*a0, *a1]),
                 Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
             };
-            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, gamma, ground_truth, solver, cg };
+            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, background, gamma, ground_truth, solver, cg };
             if let Some(session) = session {
                 let args = app::session_reconstruct::SessionReconstructArgs { session, replay, out, solve, force };
                 return Ok(app::session_reconstruct::run(&args)?);
             }
             let (Some(rig), Some(observation)) = (rig, observation) else { bail!("give --rig and --observation, or --session") };
-            let args = app::reconstruct::ReconstructArgs { rig, observation, out, solve, force };
+            let args = app::reconstruct::ReconstructArgs { rig, observation, variable, orientation, out, solve, force };
             Ok(app::reconstruct::run(&args)?)
         }
         Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, force } => {

@@ -1,8 +1,10 @@
-//! File formats and output handling at the edge of the pipeline: .npy arrays, pictures (PNG, GIF)
+//! File formats and output handling at the edge of the pipeline: .npy and MATLAB .mat arrays, pictures (PNG, GIF)
 //! and output folders that are written atomically.
 
 pub mod figure;
+pub mod mat;
 pub mod npy;
+pub mod orientation;
 pub mod output;
 pub mod picture;
 pub mod plot;

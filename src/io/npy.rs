@@ -26,19 +26,62 @@ fn write<T: npyz::AutoSerialize + npyz::Serialize>(path: &Path, shape: &[usize],
     super::output::write_atomic(path, &bytes)
 }
 
-/// A numeric array read from a .npy file, converted to f64.
+/// A numeric array read from a .npy (or MATLAB .mat, [`super::mat`]) file, converted to f64.
 #[derive(Debug, Clone)]
 pub struct Array {
     /// Shape, C order.
     pub shape: Vec<usize>,
     /// Values, C order.
     pub data: Vec<f64>,
-    /// The dtype as stored (e.g. `<f8`, `<u2`).
+    /// The dtype as stored (e.g. `<f8`, `<u2`; for .mat files the MATLAB class, e.g. `single`).
     pub dtype: String,
 }
 
-/// Reads a .npy array of float or integer type as f64; refuses other dtypes, Fortran order and
-/// truncated files with a message naming the file.
+impl Array {
+    /// The array with its leading axes of length 1 dropped (a (1, 128, 128, 3) array becomes
+    /// (128, 128, 3)); at least one axis is kept. The values, in C order, are unchanged.
+    pub fn drop_leading_singletons(mut self) -> Self {
+        let k = self.shape.iter().take_while(|&&d| d == 1).count().min(self.shape.len().saturating_sub(1));
+        self.shape.drain(..k);
+        self
+    }
+}
+
+/// Reorders `data`, stored column-major (Fortran order: the first index varies fastest) with
+/// `shape`, into row-major (C) order of the same shape. `data.len()` must be the product of
+/// `shape`.
+pub fn fortran_to_c(shape: &[usize], data: &[f64]) -> Vec<f64> {
+    let n = shape.len();
+    if n < 2 || data.is_empty() {
+        return data.to_vec();
+    }
+    // strides[k]: distance in `data` between neighbours along axis k.
+    let mut strides = vec![1usize; n];
+    for k in 1..n {
+        strides[k] = strides[k - 1] * shape[k - 1];
+    }
+    let mut out = Vec::with_capacity(data.len());
+    let mut index = vec![0usize; n];
+    let mut at = 0usize;
+    for _ in 0..data.len() {
+        out.push(data[at]);
+        // Advance the C-order multi-index (last axis fastest) and its Fortran offset.
+        for k in (0..n).rev() {
+            index[k] += 1;
+            at += strides[k];
+            if index[k] < shape[k] {
+                break;
+            }
+            at -= strides[k] * shape[k];
+            index[k] = 0;
+        }
+    }
+    out
+}
+
+/// Reads a .npy array of float or integer type as f64, in C order (a Fortran-ordered file,
+/// `fortran_order: True`, is reordered); refuses other dtypes and truncated files with a
+/// message naming the file.
 pub fn read(path: &Path) -> Result<Array> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, "reading", e))?;
     from_bytes(&bytes, path)
@@ -48,9 +91,7 @@ pub fn read(path: &Path) -> Result<Array> {
 pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Array> {
     check_header(bytes).map_err(|m| Error::bad_array(path, format!("not a valid .npy file: {m}")))?;
     let npy = npyz::NpyFile::new(&bytes[..]).map_err(|e| Error::bad_array(path, format!("not a valid .npy file: {e}")))?;
-    if npy.order() == npyz::Order::Fortran {
-        return Err(Error::bad_array(path, "Fortran-ordered arrays are not supported; save with numpy.ascontiguousarray"));
-    }
+    let fortran = npy.order() == npyz::Order::Fortran;
     let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
     let dtype = npy.dtype().descr();
     let total = shape.iter().try_fold(1usize, |a, &b| a.checked_mul(b)).ok_or_else(|| Error::bad_array(path, "shape overflows"))?;
@@ -81,6 +122,7 @@ pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Array> {
     if data.len() != total {
         return Err(Error::bad_array(path, format!("holds {} values but its shape {shape:?} needs {total}", data.len())));
     }
+    let data = if fortran { fortran_to_c(&shape, &data) } else { data };
     Ok(Array { shape, data, dtype })
 }
 
@@ -221,6 +263,37 @@ mod tests {
         st.extend([0u8; 8]);
         let e = from_bytes(&st, Path::new("s.npy")).unwrap_err().to_string();
         assert!(e.contains("a structured dtype"), "{e}");
+    }
+
+    /// A hand-made Fortran-ordered file (as `numpy.save(np.asfortranarray(a))` writes it) reads
+    /// back in C order; the reordering matches a direct index computation in 3-D too.
+    #[test]
+    fn fortran_order_is_read_in_c_order() {
+        let file = |shape: &str, values: &[f64]| {
+            let h = format!("{{'descr': '<f8', 'fortran_order': True, 'shape': {shape}, }}");
+            let h = format!("{h:<117}\n");
+            let mut b = b"\x93NUMPY\x01\x00".to_vec();
+            b.extend((h.len() as u16).to_le_bytes());
+            b.extend(h.as_bytes());
+            values.iter().for_each(|v| b.extend(v.to_le_bytes()));
+            b
+        };
+        // a = [[1, 2, 3], [4, 5, 6]] stored column by column.
+        let a = from_bytes(&file("(2, 3)", &[1.0, 4.0, 2.0, 5.0, 3.0, 6.0]), Path::new("f.npy")).unwrap();
+        assert_eq!(a.shape, vec![2, 3]);
+        assert_eq!(a.data, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        // 3-D: value at (i, j, k) = 100 i + 10 j + k, stored with i fastest.
+        let (d0, d1, d2) = (2, 3, 4);
+        let stored: Vec<f64> = (0..d2).flat_map(|k| (0..d1).flat_map(move |j| (0..d0).map(move |i| (100 * i + 10 * j + k) as f64))).collect();
+        let b = from_bytes(&file("(2, 3, 4)", &stored), Path::new("g.npy")).unwrap();
+        let want: Vec<f64> = (0..d0).flat_map(|i| (0..d1).flat_map(move |j| (0..d2).map(move |k| (100 * i + 10 * j + k) as f64))).collect();
+        assert_eq!(b.data, want);
+        // 1-D and empty arrays are the same in both orders.
+        assert_eq!(from_bytes(&file("(3,)", &[1.0, 2.0, 3.0]), Path::new("h.npy")).unwrap().data, vec![1.0, 2.0, 3.0]);
+        assert!(from_bytes(&file("(0, 2)", &[]), Path::new("e.npy")).unwrap().data.is_empty());
+        let s = Array { shape: vec![1, 1, 4, 1], data: vec![0.0; 4], dtype: String::new() }.drop_leading_singletons();
+        assert_eq!(s.shape, vec![4, 1]);
+        assert_eq!(Array { shape: vec![1, 1], data: vec![0.0], dtype: String::new() }.drop_leading_singletons().shape, vec![1]);
     }
 
     /// Regression (the npy fuzz target): a shape whose product overflows u64 made npyz panic

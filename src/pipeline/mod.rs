@@ -14,7 +14,7 @@ use crate::io::{npy, picture};
 use crate::prior::{self, Basis, PriorParams};
 use crate::sim::LightField;
 use crate::solve::cg::CgOptions;
-use crate::solve::{self, NoiseSpec, Solution};
+use crate::solve::{self, background, NoiseSpec, Solution, WallFolds};
 use crate::rig::Grid;
 use crate::transport::Transport;
 use crate::views;
@@ -34,14 +34,44 @@ pub struct ReconstructOptions {
     pub solver: SolverChoice,
     /// Stopping rule of the iterative solver.
     pub cg: CgOptions,
+    /// The wall background estimated with the scene.
+    pub background: BackgroundChoice,
 }
 
 impl ReconstructOptions {
     /// Options with the solver chosen automatically and the default stopping rule.
     pub fn new(components: usize, depth_range: [f64; 2], noise: NoiseSpec, gamma: f64) -> ReconstructOptions {
-        ReconstructOptions { components, depth_range, noise, gamma, solver: SolverChoice::Auto, cg: CgOptions::default() }
+        ReconstructOptions { components, depth_range, noise, gamma, solver: SolverChoice::Auto, cg: CgOptions::default(), background: BackgroundChoice::Auto }
     }
 }
+
+/// The user's choice of wall background (`--background`): a polynomial per channel estimated
+/// jointly with the scene (ambient light, offsets, smooth misfit; `solve::background`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BackgroundChoice {
+    /// Where block cross-validation chooses the noise level, it also chooses among no
+    /// background and degrees 0 to 3; no background elsewhere.
+    Auto,
+    /// No background.
+    None,
+    /// A polynomial of this total degree (0 = a constant per channel).
+    Degree(usize),
+}
+
+/// Multiply-adds the cross-validated choice may spend (folds x levels x candidates x K^3 / 3)
+/// before `--noise auto` falls back to the marginal likelihood: about 20 s on 2 cores (K = 2000
+/// with the five background candidates; measured 19.6 s on the real 2-D case of docs/real-data.md).
+const CV_WORK_LIMIT: f64 = 1.5e12;
+
+/// Whether `--noise auto` cross-validates on a dense problem of `k` unknowns with `candidates`
+/// background models to compare (12 levels per candidate is what the search takes).
+pub fn cv_affordable(k: usize, candidates: usize) -> bool {
+    let kf = (k + crate::solve::background::count(crate::solve::background::MAX_ORDER)) as f64;
+    crate::solve::crossval::FOLDS as f64 * 12.0 * candidates.max(1) as f64 * kf * kf * kf / 3.0 <= CV_WORK_LIMIT
+}
+
+/// The background models block cross-validation compares under `BackgroundChoice::Auto`.
+const AUTO_BACKGROUNDS: [Option<usize>; 5] = [None, Some(0), Some(1), Some(2), Some(3)];
 
 /// The user's choice of solver (`--solver`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -261,14 +291,41 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     let variances = basis.column_variances();
     let (solution, t_basis, t_solve) = match path {
         SolverPath::Dense => {
-            let normal = solve::normal_equations(&op, observation)?;
+            let cv_wanted = matches!(opts.noise, NoiseSpec::Auto | NoiseSpec::CrossValidation);
+            let mut candidates: Vec<Option<usize>> = match opts.background {
+                BackgroundChoice::Auto => AUTO_BACKGROUNDS.to_vec(),
+                BackgroundChoice::None => vec![None],
+                BackgroundChoice::Degree(d) => vec![Some(d)],
+            };
+            let mut folds = None;
+            if cv_wanted && (opts.noise == NoiseSpec::CrossValidation || cv_affordable(basis.n_real, candidates.len())) {
+                folds = WallFolds::new(&transport.wall);
+            }
+            // Without occluders nothing tells a background from the scene's mean: it stays out.
+            if (folds.is_none() && opts.background == BackgroundChoice::Auto) || !transport.occluded {
+                if opts.background != BackgroundChoice::Auto && opts.background != BackgroundChoice::None {
+                    warnings.push("the rig has no occluder: a wall background cannot be told from the scene's mean; estimating none".into());
+                }
+                candidates = vec![None];
+            }
+            let nuisance_order = candidates.iter().flatten().copied().max();
+            let nuisance = nuisance_order.map(|o| background::columns(&transport.wall, o));
+            let (normal, fold_normals) = solve::normal_equations_with(&op, observation, nuisance.as_ref(), folds.as_ref())?;
             let t_basis = t0.elapsed().as_secs_f64();
-            progress(&format!("solve: choosing the noise level and factorising ({:.2} s so far)", t_basis));
+            progress(&format!("solve: choosing the noise level{} and factorising ({:.2} s so far)", if folds.is_some() { " by block cross-validation" } else { "" }, t_basis));
             let t1 = Instant::now();
-            let solution = solve::solve(normal, &variances, opts.noise)?;
+            let candidates = if candidates.len() > 1 { candidates } else { Vec::new() };
+            let system = solve::System { normal, folds: fold_normals, wall_folds: folds, candidates, nuisance_order };
+            let solution = solve::solve_system(system, &variances, opts.noise)?;
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }
         SolverPath::Iterative => {
+            if let BackgroundChoice::Degree(d) = opts.background {
+                warnings.push(format!("--background {d}: the iterative path estimates no background yet; solving without one (use --solver dense)"));
+            }
+            if opts.noise == NoiseSpec::CrossValidation {
+                warnings.push("--noise cv: the iterative path chooses the noise level by the marginal likelihood on its leading block (use --solver dense to cross-validate)".into());
+            }
             let b = FactoredB::build(&op);
             let t_basis = t0.elapsed().as_secs_f64();
             progress(&format!("solve: noise level on the leading components, then conjugate gradients ({:.2} s so far)", t_basis));
@@ -308,6 +365,21 @@ pub fn write_lightfield_products(out: &OutputDir, prefix: &str, lf: &LightField,
     epi.save_png(&out.file(&format!("{prefix}epi.png")), white, epi_zoom)?;
     let frames: Vec<_> = views::parallax_cells(&w, 16).iter().map(|&n| views::view_picture(lf, n)).collect();
     picture::save_gif(&out.file(&format!("{prefix}parallax.gif")), &frames, white, zoom, 120)?;
+    Ok(())
+}
+
+/// Writes the products of a scene at one known depth (a 2-D reconstruction, every view the same
+/// texture up to a shift): `scene.npy` (float32, shape (My, Mx, C), row 0 at the smallest y: the
+/// view from the wall's centre) and `scene.png` (row 0 at the top, as pictures are shown). The
+/// 4-D light field is left out: it would hold Nu x Nv copies of the same picture.
+pub fn write_scene_products(out: &OutputDir, lf: &LightField, white: f64) -> Result<()> {
+    let (s, c) = (lf.scene, lf.channels.len());
+    let centre = views::view_cells(&lf.wall, 1)[0];
+    let views_of: Vec<&[f64]> = (0..c).map(|ch| lf.view(ch, centre)).collect();
+    let data = (0..s.len()).flat_map(|k| views_of.iter().map(move |v| v[k] as f32));
+    npy::write_f32(&out.file("scene.npy"), &[s.ny, s.nx, c], data)?;
+    let zoom = picture::zoom_for(s.nx, s.ny, s.dx, s.dy, 384);
+    views::view_picture(lf, centre).save_png(&out.file("scene.png"), white, zoom)?;
     Ok(())
 }
 

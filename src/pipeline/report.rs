@@ -54,6 +54,19 @@ pub struct Report {
     pub factorisations: usize,
     /// Fallback taken by the solver, if any.
     pub fallback: Option<String>,
+    /// Total degree of the wall background estimated with the scene (null: none).
+    pub background_order: Option<usize>,
+    /// Its polynomial coefficients per channel (u^i v^j on the wall's normalised coordinates,
+    /// by total degree; observation units).
+    pub background: Vec<Vec<f64>>,
+    /// How block cross-validation chose the noise level and background, when it did: folds,
+    /// blocks, every candidate with its best level, held-out score and error.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cross_validation: Option<crate::solve::CvReport>,
+    /// Orientation of the observation on the wall (`--orientation`), and the fits of the others
+    /// when one of them explains the data clearly better.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub orientation: Option<String>,
     /// Observation PSNR of a simulated observation, dB.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub observation_psnr_db: Option<f64>,

@@ -1,5 +1,6 @@
 //! Triangles as occluder primitives: shadow rasterisation onto the wall grid, polygon
-//! triangulation and Wavefront OBJ loading.
+//! triangulation and mesh loading (Wavefront OBJ through tobj, binary and ASCII STL through
+//! stl_io), placed into the rig by a [`Placement`].
 //!
 //! The shadow of a triangle seen from a scene point is the triangle of its three vertices
 //! centrally projected onto the wall (every vertex lies strictly between the planes), so the
@@ -118,9 +119,147 @@ pub fn triangulate_polygon(vertices: &[[f64; 3]]) -> Result<Vec<Triangle>, Strin
     Ok(idx.chunks(3).map(|t| Triangle([vertices[t[0]], vertices[t[1]], vertices[t[2]]])).collect())
 }
 
+/// How a mesh file's coordinates become rig coordinates. A file point p becomes
+///
+/// `p_rig = R(rotate_deg) (A (scale p) - c) + c + translate`
+///
+/// where A is the axes map ([`parse_axes`]), c the centroid of the mapped and scaled vertices
+/// A (scale p) (the mean of the mesh's distinct vertex positions) and R the rotation about rig
+/// x, then y, then z by `rotate_deg` degrees (right-handed: +90 about z takes x to y), so the
+/// rotation turns the mesh in place before `translate` moves it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Placement {
+    /// Uniform scale, applied first (about the file's origin).
+    pub scale: f64,
+    /// Axes map A: rig coordinate i = sum over k of `axes[i][k]` * file coordinate k.
+    pub axes: [[f64; 3]; 3],
+    /// Rotation angles (degrees) about rig x, y, z, applied in that order about the centroid.
+    pub rotate_deg: [f64; 3],
+    /// Translation, applied last.
+    pub translate: [f64; 3],
+}
+
+impl Placement {
+    /// A placement from a rig file's mesh fields (`axes` as there, `None`: the file's axes are
+    /// the rig's), checked: a positive finite scale, finite angles and translation.
+    pub fn new(scale: f64, axes: Option<&[String; 3]>, rotate_deg: [f64; 3], translate: [f64; 3]) -> Result<Placement, String> {
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(format!("scale must be positive, got {scale}"));
+        }
+        if rotate_deg.iter().chain(&translate).any(|v| !v.is_finite()) {
+            return Err("rotate_deg and translate must be finite".into());
+        }
+        let axes = match axes {
+            Some(a) => parse_axes(a)?,
+            None => [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+        };
+        Ok(Placement { scale, axes, rotate_deg, translate })
+    }
+
+    /// Places file triangles (see the type's notes).
+    pub fn apply(&self, file_triangles: &[[[f64; 3]; 3]]) -> Vec<Triangle> {
+        let map = |p: [f64; 3]| -> [f64; 3] { std::array::from_fn(|i| (0..3).map(|k| self.axes[i][k] * self.scale * p[k]).sum()) };
+        let t = self.translate;
+        if self.rotate_deg == [0.0; 3] {
+            return file_triangles.iter().map(|tri| Triangle(tri.map(|p| {
+                let q = map(p);
+                [q[0] + t[0], q[1] + t[1], q[2] + t[2]]
+            }))).collect();
+        }
+        let mut seen = std::collections::HashSet::new();
+        let (mut sum, mut n) = ([0.0f64; 3], 0usize);
+        for p in file_triangles.iter().flatten() {
+            if seen.insert(p.map(f64::to_bits)) {
+                let q = map(*p);
+                (0..3).for_each(|k| sum[k] += q[k]);
+                n += 1;
+            }
+        }
+        let c = sum.map(|v| v / n.max(1) as f64);
+        let r = rotation(self.rotate_deg);
+        file_triangles.iter().map(|tri| Triangle(tri.map(|p| {
+            let q = map(p);
+            let d = [q[0] - c[0], q[1] - c[1], q[2] - c[2]];
+            std::array::from_fn(|i| r[i][0] * d[0] + r[i][1] * d[1] + r[i][2] * d[2] + c[i] + t[i])
+        }))).collect()
+    }
+}
+
+/// The axes map of a rig file's `axes`: entry i names the mesh-file axis that becomes rig axis
+/// i (x, y, z), one of "x", "y", "z", "-x", "-y", "-z"; together a signed permutation. E.g.
+/// `["x", "z", "-y"]`: rig x = file x, rig y = file z, rig z = -file y.
+pub fn parse_axes(axes: &[String; 3]) -> Result<[[f64; 3]; 3], String> {
+    let bad = || format!("axes {axes:?} must name, for rig x, y and z in turn, the mesh-file axis that becomes it: each of \"x\", \"y\", \"z\" once, each optionally negated with \"-\" (e.g. [\"x\", \"z\", \"-y\"])");
+    let mut a = [[0.0; 3]; 3];
+    let mut used = [false; 3];
+    for (i, name) in axes.iter().enumerate() {
+        let (sign, axis) = match name.trim().strip_prefix('-') {
+            Some(rest) => (-1.0, rest),
+            None => (1.0, name.trim().strip_prefix('+').unwrap_or(name.trim())),
+        };
+        let k = match axis {
+            "x" | "X" => 0,
+            "y" | "Y" => 1,
+            "z" | "Z" => 2,
+            _ => return Err(bad()),
+        };
+        if std::mem::replace(&mut used[k], true) {
+            return Err(bad());
+        }
+        a[i][k] = sign;
+    }
+    Ok(a)
+}
+
+/// The rotation by `deg` degrees about x, then y, then z (fixed rig axes): Rz Ry Rx.
+pub fn rotation(deg: [f64; 3]) -> [[f64; 3]; 3] {
+    let [(sx, cx), (sy, cy), (sz, cz)] = deg.map(|d| {
+        // Exact quarter turns, so that 90 degrees maps axes onto axes without rounding.
+        let d = d.rem_euclid(360.0);
+        match d {
+            0.0 => (0.0, 1.0),
+            90.0 => (1.0, 0.0),
+            180.0 => (0.0, -1.0),
+            270.0 => (-1.0, 0.0),
+            _ => d.to_radians().sin_cos(),
+        }
+    });
+    let rx = [[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]];
+    let ry = [[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]];
+    let rz = [[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]];
+    let mul = |a: [[f64; 3]; 3], b: [[f64; 3]; 3]| -> [[f64; 3]; 3] { std::array::from_fn(|i| std::array::from_fn(|j| (0..3).map(|k| a[i][k] * b[k][j]).sum())) };
+    mul(rz, mul(ry, rx))
+}
+
+/// Reads a mesh file's triangles in file coordinates, by extension: `.obj` (Wavefront, every
+/// model, polygons triangulated) or `.stl` (binary or ASCII). Errors name the file.
+pub fn read_mesh_file(path: &Path) -> Result<Vec<[[f64; 3]; 3]>, String> {
+    let tris = match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("obj") => read_obj(path)?,
+        Some("stl") => read_stl(path)?,
+        _ => return Err(format!("{}: unsupported mesh file type; use a Wavefront .obj or an .stl (binary or ASCII) file", path.display())),
+    };
+    if tris.is_empty() {
+        return Err(format!("{}: the mesh file holds no triangles", path.display()));
+    }
+    if tris.iter().flatten().flatten().any(|v| !v.is_finite()) {
+        return Err(format!("{}: the mesh has a vertex that is not finite (NaN or Inf)", path.display()));
+    }
+    Ok(tris)
+}
+
+/// Reads a mesh file ([`read_mesh_file`]) and places it in the rig.
+pub fn load_mesh(path: &Path, placement: &Placement) -> Result<Vec<Triangle>, String> {
+    Ok(placement.apply(&read_mesh_file(path)?))
+}
+
 /// Reads the triangles of every model in an OBJ file, scaled by `scale` about the origin and then
 /// translated by `translate` (rig units).
 pub fn load_obj(path: &Path, scale: f64, translate: [f64; 3]) -> Result<Vec<Triangle>, String> {
+    load_mesh(path, &Placement::new(scale, None, [0.0; 3], translate)?)
+}
+
+fn read_obj(path: &Path) -> Result<Vec<[[f64; 3]; 3]>, String> {
     let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
     let (models, _) = tobj::load_obj(path, &opts).map_err(|e| format!("{}: cannot read the OBJ mesh: {e}", path.display()))?;
     let mut tris = Vec::new();
@@ -129,17 +268,54 @@ pub fn load_obj(path: &Path, scale: f64, translate: [f64; 3]) -> Result<Vec<Tria
         let vertex = |i: u32| -> Result<[f64; 3], String> {
             let i = i as usize * 3;
             pos.get(i..i + 3)
-                .map(|p| std::array::from_fn(|k| p[k] as f64 * scale + translate[k]))
+                .map(|p| std::array::from_fn(|k| p[k] as f64))
                 .ok_or_else(|| format!("{}: face refers to a missing vertex", path.display()))
         };
         for f in m.mesh.indices.chunks_exact(3) {
-            tris.push(Triangle([vertex(f[0])?, vertex(f[1])?, vertex(f[2])?]));
+            tris.push([vertex(f[0])?, vertex(f[1])?, vertex(f[2])?]);
         }
     }
-    if tris.is_empty() {
-        return Err(format!("{}: the OBJ file holds no triangles", path.display()));
-    }
     Ok(tris)
+}
+
+/// Reads a binary or ASCII STL file. A file whose size is exactly that of a binary STL of the
+/// triangle count in its header (84 + 50 n bytes) is binary, even when its free-text header
+/// starts with `solid` as some exporters write; otherwise it must be ASCII (`solid name`,
+/// `facet normal ...`, ...).
+fn read_stl(path: &Path) -> Result<Vec<[[f64; 3]; 3]>, String> {
+    let mut bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read the STL mesh: {e}", path.display()))?;
+    let count = bytes.get(80..84).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64);
+    let binary_len = count.map(|n| 84 + 50 * n);
+    let as_binary = match (count, binary_len) {
+        (Some(n), Some(need)) => format!("; read as a binary STL its header says {n} triangles, which need {need} bytes, but the file has {}", bytes.len()),
+        _ => format!("; it is too short ({} bytes) for a binary STL", bytes.len()),
+    };
+    let binary = binary_len == Some(bytes.len() as u64);
+    if binary {
+        if bytes.starts_with(b"solid") {
+            bytes[0] = b'_'; // free text in a binary header: keep stl_io from reading it as ASCII
+        }
+    } else if bytes.starts_with(b"solid") {
+        if bytes.get(5) != Some(&b' ') {
+            bytes.insert(5, b' '); // stl_io wants "solid " even when the solid has no name
+        }
+    } else {
+        return Err(format!("{}: not an STL mesh: an ASCII STL starts with `solid`{as_binary}; the file may be truncated", path.display()));
+    }
+    let mut cursor = std::io::Cursor::new(bytes);
+    let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> std::io::Result<Vec<[[f64; 3]; 3]>> {
+        let mut tris = Vec::new();
+        for t in stl_io::create_stl_reader(&mut cursor)? {
+            tris.push(t?.vertices.map(|v| v.0.map(f64::from)));
+        }
+        Ok(tris)
+    }));
+    match read {
+        Ok(Ok(tris)) => Ok(tris),
+        Ok(Err(e)) if binary => Err(format!("{}: cannot read the binary STL mesh: {e}", path.display())),
+        Ok(Err(e)) => Err(format!("{}: cannot read the ASCII STL mesh: {e}{as_binary}", path.display())),
+        Err(_) => Err(format!("{}: cannot read the STL mesh: the reader failed on it (corrupt file)", path.display())),
+    }
 }
 
 #[cfg(test)]
@@ -219,5 +395,130 @@ mod tests {
         assert!((area - 4.0).abs() < 0.1, "area {area}");
         assert!(load_obj(&dir.join("missing.obj"), 1.0, [0.0; 3]).unwrap_err().contains("missing.obj"));
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// The real dataset's occluder (binary STL, world metres: x lateral, y depth from the
+    /// monitor, z height) mapped into a rig with the wall at z = 0 and the monitor at z = 1.076.
+    #[test]
+    fn real_stl_mesh_maps_into_the_rig() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real/snlls");
+        if !dir.exists() {
+            eprintln!("skipped: {} is not here (the real dataset)", dir.display());
+            return;
+        }
+        let axes = ["x", "z", "-y"].map(String::from);
+        let placement = Placement::new(1.0, Some(&axes), [0.0; 3], [0.0, 0.0, 1.076]).unwrap();
+        let tris = load_mesh(&dir.join("True_occluder_real_mesh.stl"), &placement).unwrap();
+        assert_eq!(tris.len(), 336);
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for p in tris.iter().flat_map(|t| t.0) {
+            (0..3).for_each(|k| (lo[k], hi[k]) = (lo[k].min(p[k]), hi[k].max(p[k])));
+        }
+        let want = [(0.553, 0.806), (0.08, 0.386), (0.478, 0.5135)];
+        for k in 0..3 {
+            assert!((lo[k] - want[k].0).abs() < 1e-3 && (hi[k] - want[k].1).abs() < 1e-3, "axis {k}: {} .. {}", lo[k], hi[k]);
+        }
+    }
+
+    /// An ASCII STL (also one whose `solid` has no name) loads; a binary STL whose free-text
+    /// header starts with `solid` is still read as binary; truncated and garbage files are
+    /// errors naming the file.
+    #[test]
+    fn ascii_and_binary_stl_load_and_bad_ones_are_refused() {
+        let dir = std::env::temp_dir().join(format!("penumbra-stl-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let facet = |v: [[f32; 3]; 3]| {
+            let mut s = "  facet normal 0 0 1\n    outer loop\n".to_string();
+            v.iter().for_each(|p| s += &format!("      vertex {} {} {}\n", p[0], p[1], p[2]));
+            s + "    endloop\n  endfacet\n"
+        };
+        let square = [[[-1.0, -1.0, 0.0], [1.0, -1.0, 0.0], [1.0, 1.0, 0.0]], [[-1.0, -1.0, 0.0], [1.0, 1.0, 0.0], [-1.0, 1.0, 0.0]]];
+        let ascii = format!("solid square\n{}{}endsolid square\n", facet(square[0]), facet(square[1]));
+        let path = dir.join("square.stl");
+        std::fs::write(&path, &ascii).unwrap();
+        let tris = load_obj(&path, 0.5, [0.0, 0.0, 5.0]).unwrap(); // load_obj dispatches by extension too
+        assert_eq!(tris.len(), 2);
+        assert_eq!(tris[1].0[2], [-0.5, 0.5, 5.0]);
+        let area = shadow_area(&tris, [0.3, 0.0], 10.0);
+        assert!((area - 4.0).abs() < 0.1, "area {area}");
+        std::fs::write(&path, ascii.replacen("solid square", "solid", 1)).unwrap();
+        assert_eq!(read_mesh_file(&path).unwrap().len(), 2);
+
+        let mut binary = format!("{:<80}", "solid exported by some CAD tool").into_bytes();
+        binary.extend(2u32.to_le_bytes());
+        for t in square {
+            binary.extend([0.0f32, 0.0, 1.0].iter().flat_map(|v| v.to_le_bytes()));
+            binary.extend(t.iter().flatten().flat_map(|&v: &f32| v.to_le_bytes()));
+            binary.extend([0u8; 2]);
+        }
+        let bin = dir.join("square-binary.STL");
+        std::fs::write(&bin, &binary).unwrap();
+        let raw = read_mesh_file(&bin).unwrap();
+        assert_eq!(raw.len(), 2);
+        assert_eq!(raw[0][1], [1.0, -1.0, 0.0]);
+
+        let refused = |bytes: &[u8]| {
+            std::fs::write(&bin, bytes).unwrap();
+            let e = read_mesh_file(&bin).unwrap_err();
+            assert!(e.starts_with(&format!("{}: ", bin.display())), "{e}");
+            e
+        };
+        let e = refused(&binary[..binary.len() - 7]);
+        assert!(e.contains("header says 2 triangles, which need 184 bytes, but the file has 177"), "{e}");
+        binary[0] = b'x';
+        refused(&binary[..binary.len() - 7]);
+        refused(b"");
+        refused(&[0xff; 300]);
+        refused(b"solid x\n  facet normal 0 0 1\n    outer loop\n      vertex 0 0 nan\n");
+        refused(b"solid x\n  facet normal 0 0\n");
+        let e = refused(b"solid x\nendsolid x\n");
+        assert!(e.contains("holds no triangles"), "{e}");
+        let mut nan = binary.clone();
+        nan[0] = b'x';
+        nan[96..100].copy_from_slice(&f32::NAN.to_le_bytes());
+        assert!(refused(&nan).contains("not finite"));
+        let e = read_mesh_file(&dir.join("mesh.ply")).unwrap_err();
+        assert!(e.contains("mesh.ply") && e.contains(".stl"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    /// rotate_deg turns the mapped, scaled mesh about its centroid before translate; the
+    /// rotations are right-handed and applied about x, then y, then z.
+    #[test]
+    fn rotation_is_about_the_centroid_before_translation() {
+        let tri = [[1.0, 0.0, 5.0], [3.0, 0.0, 5.0], [1.0, 3.0, 5.0]]; // centroid (5/3, 1, 5)
+        let p = Placement::new(1.0, None, [0.0, 0.0, 90.0], [0.5, 0.0, 1.0]).unwrap();
+        let got = p.apply(&[tri])[0].0;
+        let want = [[8.0 / 3.0 + 0.5, 1.0 / 3.0, 6.0], [8.0 / 3.0 + 0.5, 7.0 / 3.0, 6.0], [-1.0 / 3.0 + 0.5, 1.0 / 3.0, 6.0]];
+        for (g, w) in got.iter().zip(&want) {
+            assert!((0..3).all(|k| (g[k] - w[k]).abs() < 1e-12), "{got:?} vs {want:?}");
+        }
+        // Scale and axes come first: the centroid is that of the mapped mesh.
+        let axes = ["y", "-x", "z"].map(String::from);
+        let q = Placement::new(2.0, Some(&axes), [0.0, 0.0, -90.0], [0.0; 3]).unwrap().apply(&[tri])[0].0;
+        // Mapped: (y, -x, z) * 2 = (0, -2, 10), (0, -6, 10), (6, -2, 10); centroid (2, -10/3, 10);
+        // -90 about z: (dx, dy) -> (dy, -dx).
+        let want = [[2.0 + 4.0 / 3.0, -10.0 / 3.0 + 2.0, 10.0], [2.0 - 8.0 / 3.0, -10.0 / 3.0 + 2.0, 10.0], [2.0 + 4.0 / 3.0, -10.0 / 3.0 - 4.0, 10.0]];
+        for (g, w) in q.iter().zip(&want) {
+            assert!((0..3).all(|k| (g[k] - w[k]).abs() < 1e-12), "{q:?} vs {want:?}");
+        }
+        let apply = |r: [[f64; 3]; 3], v: [f64; 3]| -> [f64; 3] { std::array::from_fn(|i| (0..3).map(|k| r[i][k] * v[k]).sum()) };
+        assert_eq!(apply(rotation([90.0, 0.0, 0.0]), [0.0, 1.0, 0.0]), [0.0, 0.0, 1.0]);
+        assert_eq!(apply(rotation([0.0, 90.0, 0.0]), [0.0, 0.0, 1.0]), [1.0, 0.0, 0.0]);
+        // x first, then z: z -> -y -> x (the other order would give -y).
+        assert_eq!(apply(rotation([90.0, 0.0, 90.0]), [0.0, 0.0, 1.0]), [1.0, 0.0, 0.0]);
+        let r = rotation([30.0, -45.0, 200.0]);
+        let v = apply(r, [0.3, -1.2, 2.0]);
+        assert!(((v[0] * v[0] + v[1] * v[1] + v[2] * v[2]) - (0.09 + 1.44 + 4.0)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn axes_must_be_a_signed_permutation() {
+        let parse = |a: [&str; 3]| parse_axes(&a.map(String::from));
+        assert_eq!(parse(["x", "z", "-y"]).unwrap(), [[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]);
+        for bad in [["x", "x", "z"], ["x", "y", "w"], ["x", "-", "z"], ["x", "y", "--z"]] {
+            let e = parse(bad).unwrap_err();
+            assert!(e.contains("each of \"x\", \"y\", \"z\" once"), "{e}");
+        }
     }
 }

@@ -79,15 +79,26 @@ pub enum Occluder {
         /// Vertices (x, y, z), all in one plane.
         vertices: Vec<[f64; 3]>,
     },
-    /// A triangle mesh read from a Wavefront OBJ file (path relative to the rig file),
-    /// scaled about the origin then translated.
+    /// A triangle mesh read from a Wavefront OBJ or an STL (binary or ASCII) file (path
+    /// relative to the rig file), placed in the rig as [`mesh::Placement`] describes:
+    /// `p_rig = R(rotate_deg) (A (scale p_file) - c) + c + translate`, with A the `axes` map
+    /// and c the centroid of the mapped, scaled vertices.
     Mesh {
-        /// The OBJ file.
+        /// The mesh file (`.obj` or `.stl`); `file` is accepted for it too.
+        #[serde(alias = "file")]
         obj: PathBuf,
         /// Uniform scale applied first.
         #[serde(default = "unit_scale")]
         scale: f64,
-        /// Translation applied after scaling.
+        /// Which mesh-file axis becomes rig x, y and z, each one of "x", "y", "z", "-x", "-y",
+        /// "-z" (a signed permutation), e.g. `["x", "z", "-y"]`; absent: the file's axes.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        axes: Option<[String; 3]>,
+        /// Rotation in degrees about rig x, then y, then z, about the centroid of the mapped
+        /// and scaled vertices, applied before `translate`.
+        #[serde(default, skip_serializing_if = "is_zero3")]
+        rotate_deg: [f64; 3],
+        /// Translation applied last.
         #[serde(default)]
         translate: [f64; 3],
     },
@@ -98,6 +109,10 @@ pub enum Occluder {
 
 fn unit_scale() -> f64 {
     1.0
+}
+
+fn is_zero3(v: &[f64; 3]) -> bool {
+    *v == [0.0; 3]
 }
 
 /// A primitive that casts a shadow from a scene point onto the wall.
@@ -138,9 +153,10 @@ impl Occluder {
             }
             Occluder::Box { min, max } => vec![Shape::Aabb(*min, *max)],
             Occluder::Polygon { vertices } => mesh::triangulate_polygon(vertices)?.into_iter().map(Shape::Tri).collect(),
-            Occluder::Mesh { obj, scale, translate } => {
+            Occluder::Mesh { obj, scale, axes, rotate_deg, translate } => {
+                let placement = mesh::Placement::new(*scale, axes.as_ref(), *rotate_deg, *translate)?;
                 let path = if obj.is_absolute() { obj.clone() } else { base_dir.join(obj) };
-                mesh::load_obj(&path, *scale, *translate)?.into_iter().map(Shape::Tri).collect()
+                mesh::load_mesh(&path, &placement)?.into_iter().map(Shape::Tri).collect()
             }
             Occluder::Plant(spec) => plant::grow(spec)?.into_iter().map(Shape::Tri).collect(),
         })
@@ -175,7 +191,10 @@ impl Occluder {
                     return Err("box min must be below max on every axis".into());
                 }
             }
-            Occluder::Mesh { scale, .. } => positive("scale", *scale)?,
+            Occluder::Mesh { scale, axes, rotate_deg, translate, .. } => {
+                positive("scale", *scale)?;
+                mesh::Placement::new(*scale, axes.as_ref(), *rotate_deg, *translate)?;
+            }
             Occluder::Polygon { .. } | Occluder::Plant(_) => {}
         }
         let shapes = self.shapes(base_dir)?;
@@ -376,5 +395,40 @@ mod tests {
         let lit = mask.iter().filter(|&&m| !m).count() as f64 * w.cell_area();
         // The hole projects to a disc of radius 1 on the wall.
         assert!((lit - std::f64::consts::PI).abs() < 0.2, "lit area {lit}");
+    }
+
+    /// Mesh occluders: `obj` (older rigs) or `file`, optional `axes` and `rotate_deg` (absent
+    /// from the serialised form when unset, so old rigs round-trip unchanged); the real
+    /// dataset's STL, mapped into its rig, validates when the dataset is present.
+    #[test]
+    fn mesh_occluder_fields() {
+        let old: Occluder = serde_json::from_str(r#"{"type": "mesh", "obj": "leaf.obj", "scale": 0.5, "translate": [0, 0, 5]}"#).unwrap();
+        let Occluder::Mesh { ref obj, axes: None, rotate_deg: [0.0, 0.0, 0.0], .. } = old else { panic!("{old:?}") };
+        assert_eq!(obj, &PathBuf::from("leaf.obj"));
+        assert_eq!(serde_json::to_string(&old).unwrap(), r#"{"type":"mesh","obj":"leaf.obj","scale":0.5,"translate":[0.0,0.0,5.0]}"#);
+
+        let dir = std::env::temp_dir().join(format!("penumbra-mesh-occluder-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("tri.stl"), "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 0 1\nendloop\nendfacet\nendsolid t\n").unwrap();
+        // The triangle stands in the file's x-z plane; axes lay it in the rig's x-y plane at z = 2.
+        let new: Occluder = serde_json::from_str(r#"{"type": "mesh", "file": "tri.stl", "axes": ["x", "z", "-y"], "rotate_deg": [0, 0, 180], "translate": [0, 0, 2]}"#).unwrap();
+        let tris: Vec<[[f64; 3]; 3]> = new.shapes(&dir).unwrap().into_iter().map(|s| match s { Shape::Tri(t) => t.0, _ => unreachable!() }).collect();
+        let c = 1.0 / 3.0;
+        let want = [[2.0 * c, 2.0 * c, 2.0], [-c, 2.0 * c, 2.0], [2.0 * c, -c, 2.0]];
+        assert!(tris[0].iter().zip(&want).all(|(g, w)| (0..3).all(|k| (g[k] - w[k]).abs() < 1e-12)), "{tris:?}");
+        assert!(new.validate(4.0, &dir).is_ok());
+        assert!(new.validate(2.0, &dir).unwrap_err().contains("must lie strictly between"));
+        let bad: Occluder = serde_json::from_str(r#"{"type": "mesh", "file": "tri.stl", "axes": ["x", "x", "y"]}"#).unwrap();
+        assert!(bad.validate(4.0, &dir).unwrap_err().contains("mesh-file axis"));
+        assert!(serde_json::from_str::<Occluder>(r#"{"type": "mesh", "file": "a.stl", "axes": ["x", "y"]}"#).is_err());
+        std::fs::remove_dir_all(&dir).ok();
+
+        let real = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real/snlls");
+        if !real.exists() {
+            eprintln!("skipped the real mesh: {} is not here", real.display());
+            return;
+        }
+        let occ: Occluder = serde_json::from_str(r#"{"type": "mesh", "file": "True_occluder_real_mesh.stl", "axes": ["x", "z", "-y"], "translate": [0, 0, 1.076]}"#).unwrap();
+        assert!(occ.validate(1.076, &real).is_ok());
     }
 }

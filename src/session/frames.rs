@@ -1,13 +1,14 @@
 //! Loading one session frame into linear RGB with a saturation mask, whatever its file type:
 //! camera RAW / DNG (through `formats::raw`: black and white levels applied, colour by 2 x 2 Bayer
 //! binning, so the image has half the sensor's size), 16-bit PNG/TIFF, 8-bit PNG/JPEG (sRGB,
-//! linearised), or .npy ((H, W) or (H, W, 3), linear, never saturated).
+//! linearised), or .npy / MATLAB .mat ((H, W) or (H, W, 3), linear, never saturated; a .mat file's
+//! only numeric variable, leading singleton axes dropped).
 
 use std::path::Path;
 
 use crate::error::{Error, Result};
 use crate::formats::raw::{CfaFrame, decode_raw, decode_raw_bytes};
-use crate::io::npy;
+use crate::io::{mat, npy};
 
 /// A decoded frame: linear RGB per pixel, row 0 at the top of the picture.
 #[derive(Debug, Clone)]
@@ -28,6 +29,7 @@ pub struct FrameImage {
 fn kind(path: &Path) -> &'static str {
     match path.extension().and_then(|e| e.to_str()).map(|e| e.to_ascii_lowercase()).as_deref() {
         Some("npy") => "npy",
+        Some("mat") => "mat",
         Some("png") | Some("tif") | Some("tiff") | Some("jpg") | Some("jpeg") => "image",
         _ => "raw",
     }
@@ -37,6 +39,7 @@ fn kind(path: &Path) -> &'static str {
 pub fn load(path: &Path) -> Result<FrameImage> {
     match kind(path) {
         "npy" => from_npy(npy::read(path)?, path),
+        "mat" => from_npy(mat::read(path, None)?.drop_leading_singletons(), path),
         "image" => from_image(image::open(path).map_err(|e| bad_image(path, e))?, path),
         _ => from_raw(decode_raw(path)?, path),
     }
@@ -47,6 +50,7 @@ pub fn load(path: &Path) -> Result<FrameImage> {
 pub fn from_bytes(bytes: Vec<u8>, path: &Path) -> Result<FrameImage> {
     match kind(path) {
         "npy" => from_npy(npy::from_bytes(&bytes, path)?, path),
+        "mat" => from_npy(mat::from_bytes(&bytes, path, None)?.drop_leading_singletons(), path),
         "image" => {
             let format = image::ImageFormat::from_path(path).map_err(|e| bad_image(path, e))?;
             from_image(image::load_from_memory_with_format(&bytes, format).map_err(|e| bad_image(path, e))?, path)
@@ -193,6 +197,12 @@ mod tests {
         assert_eq!(g.rgb[4], [4.0; 3]);
         assert!(g.check_like(&q, (3, 2, 1.0)).is_ok());
         assert!(g.check_like(&q, (2, 3, 1.0)).is_err() && g.check_like(&q, (3, 2, 2.0)).is_err());
+        // A .mat frame: MATLAB size 1 x 2 x 3 (column-major values), read as the same 2 x 3 frame.
+        let m = dir.join("f.mat");
+        std::fs::write(&m, crate::io::mat::tests::one_double("frame", &[1, 2, 3], &[0.0, 3.0, 1.0, 4.0, 2.0, 5.0])).unwrap();
+        let h = load(&m).unwrap();
+        assert_eq!((h.width, h.height, h.rgb.clone()), (3, 2, g.rgb.clone()));
+        assert_eq!(from_bytes(std::fs::read(&m).unwrap(), &m).unwrap().rgb, g.rgb);
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -104,7 +104,7 @@ impl<'a> Prepared<'a> {
         let mut grown: Option<Mat<f64>> = None;
         let (lambda, mode) = match noise {
             NoiseSpec::Lambda(l) => (l * self.tau, "fixed regularisation".to_string()),
-            NoiseSpec::Auto | NoiseSpec::Sigma(_) => {
+            NoiseSpec::Auto | NoiseSpec::Evidence | NoiseSpec::CrossValidation | NoiseSpec::Sigma(_) => {
                 let choose = |btb: &Mat<f64>| {
                     let lead = btb.nrows();
                     let normal = super::Normal { btb: btb.clone(), bty: Mat::from_fn(lead, channels.len(), |i, c| bty[(i, c)] as f64), yty: super::squared_norms(channels), n_obs: self.b.rows() };
@@ -187,6 +187,9 @@ impl Recycled<'_, '_> {
             fallback: None,
             warnings,
             iterative: Some(outcome),
+            background_order: None,
+            background: vec![Vec::new(); channels.len()],
+            cross_validation: None,
         }
     }
 }

@@ -12,11 +12,14 @@ use faer::linalg::matmul::triangular::BlockStructure;
 use faer::{Accum, Mat, Par};
 use serde::Serialize;
 
+pub mod background;
 pub mod cg;
+pub mod crossval;
 pub mod iterative;
 pub mod spectral;
 
 use crate::basis::Operator;
+pub use crossval::{CvReport, WallFolds};
 pub use iterative::{grown_leading, leading_for, Prepared, Recycled, LEADING_COMPONENTS};
 use spectral::Spectral;
 use crate::error::{Error, Result};
@@ -24,8 +27,13 @@ use crate::error::{Error, Result};
 /// How the noise level is set.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum NoiseSpec {
-    /// Estimated with the prior scale from the data (marginal likelihood).
+    /// Chosen from the data: block cross-validation over the wall where the system carries its
+    /// folds (it survives model error), the marginal likelihood otherwise.
     Auto,
+    /// The marginal likelihood (type-II ML), whatever the system carries.
+    Evidence,
+    /// Block cross-validation over the wall (the system must carry its folds).
+    CrossValidation,
     /// Given by the user: the standard deviation of the observation noise, observation units.
     Sigma(f64),
     /// A fixed regularisation lambda = s^2 / sigma_p^2 relative to trace(M) / K (no search).
@@ -68,34 +76,87 @@ const ROW_BLOCK: usize = 512;
 /// Forms B^T B and B^T y block by block (B itself is never held whole).
 /// `channels[c][n]` is the observation of colour channel c at wall cell n.
 pub fn normal_equations(op: &Operator<'_>, channels: &[Vec<f64>]) -> Result<Normal> {
-    let (n, k) = (op.rows(), op.cols());
+    normal_equations_with(op, channels, None, None).map(|(normal, _)| normal)
+}
+
+/// `normal_equations` of B extended by unpenalised nuisance columns (N x E, after B's K), and,
+/// given folds, each fold's normal equations too (their sum is the whole system's).
+pub fn normal_equations_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>, folds: Option<&WallFolds>) -> Result<(Normal, Vec<Normal>)> {
+    let n = op.rows();
+    let k = op.cols() + nuisance.map_or(0, |p| p.ncols());
     let c = channels.len();
-    let mut btb = Mat::<f64>::zeros(k, k);
-    let mut bty = Mat::<f64>::zeros(k, c);
+    let groups: Vec<Vec<usize>> = match folds {
+        Some(f) => f.rows(),
+        None => vec![(0..n).collect()],
+    };
     let mut block = Mat::<f64>::zeros(ROW_BLOCK.min(n), k);
     let mut yb = Mat::<f64>::zeros(ROW_BLOCK.min(n), c);
-    let mut n0 = 0;
-    while n0 < n {
-        let rows = ROW_BLOCK.min(n - n0);
-        let mut bb = block.as_mut().subrows_mut(0, rows);
-        op.fill_rows(n0, bb.as_mut());
-        let mut yy = yb.as_mut().subrows_mut(0, rows);
-        for (ch, y) in channels.iter().enumerate() {
-            for r in 0..rows {
-                yy[(r, ch)] = y[n0 + r];
+    let mut parts = Vec::with_capacity(groups.len());
+    for rows in &groups {
+        let mut btb = Mat::<f64>::zeros(k, k);
+        let mut bty = Mat::<f64>::zeros(k, c);
+        for chunk in rows.chunks(ROW_BLOCK) {
+            let r = chunk.len();
+            let mut bb = block.as_mut().subrows_mut(0, r);
+            op.fill_rows_at(chunk, bb.as_mut().subcols_mut(0, op.cols()));
+            if let Some(p) = nuisance {
+                for (i, &row) in chunk.iter().enumerate() {
+                    for e in 0..p.ncols() {
+                        bb[(i, op.cols() + e)] = p[(row, e)];
+                    }
+                }
             }
+            let mut yy = yb.as_mut().subrows_mut(0, r);
+            for (ch, y) in channels.iter().enumerate() {
+                for (i, &row) in chunk.iter().enumerate() {
+                    yy[(i, ch)] = y[row];
+                }
+            }
+            // B^T B is symmetric: only its lower triangle is formed (half the work).
+            faer::linalg::matmul::triangular::matmul(btb.as_mut(), BlockStructure::TriangularLower, Accum::Add, bb.as_ref().transpose(), BlockStructure::Rectangular, bb.as_ref(), BlockStructure::Rectangular, 1.0, Par::rayon(0));
+            faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.as_ref().transpose(), yy.as_ref(), 1.0, Par::rayon(0));
         }
-        // B^T B is symmetric: only its lower triangle is formed (half the work).
-        faer::linalg::matmul::triangular::matmul(btb.as_mut(), BlockStructure::TriangularLower, Accum::Add, bb.as_ref().transpose(), BlockStructure::Rectangular, bb.as_ref(), BlockStructure::Rectangular, 1.0, Par::rayon(0));
-        faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.as_ref().transpose(), yy.as_ref(), 1.0, Par::rayon(0));
-        n0 += rows;
+        let yty = channels.iter().map(|y| rows.iter().map(|&r| y[r] * y[r]).sum()).collect();
+        parts.push(Normal { btb, bty, yty, n_obs: rows.len() });
     }
-    let yty = squared_norms(channels);
-    let normal = Normal { btb, bty, yty, n_obs: n };
-    if !(0..k).all(|i| (0..k).all(|j| normal.btb[(i, j)].is_finite())) {
+    let mut whole = if parts.len() == 1 { parts.pop().expect("one part") } else {
+        let mut w = Normal { btb: Mat::zeros(k, k), bty: Mat::zeros(k, c), yty: vec![0.0; c], n_obs: 0 };
+        for p in &parts {
+            for j in 0..k {
+                for i in j..k {
+                    w.btb[(i, j)] += p.btb[(i, j)];
+                }
+                for ch in 0..c {
+                    w.bty[(j, ch)] += p.bty[(j, ch)];
+                }
+            }
+            w.yty.iter_mut().zip(&p.yty).for_each(|(a, b)| *a += b);
+            w.n_obs += p.n_obs;
+        }
+        w
+    };
+    whole.yty = squared_norms(channels);
+    if !(0..k).all(|i| (0..k).all(|j| whole.btb[(i, j)].is_finite())) {
         return Err(Error::numerical("basis", "B^T B has non-finite entries (check the observation and the rig)"));
     }
-    Ok(normal)
+    Ok((whole, parts))
+}
+
+/// A system to solve: the normal equations of B (K penalised columns, then `nuisance`
+/// unpenalised background columns) and, for cross-validation, each fold's (empty without).
+pub struct System {
+    /// The whole system's normal equations.
+    pub normal: Normal,
+    /// Each fold's normal equations (same columns), or none.
+    pub folds: Vec<Normal>,
+    /// How the folds were cut (reported).
+    pub wall_folds: Option<WallFolds>,
+    /// Total degree of the background of each candidate model to compare by cross-validation
+    /// (None: no background), the system's nuisance columns holding the largest's. Empty: the
+    /// system as it is (with `nuisance_order`'s background, if any).
+    pub candidates: Vec<Option<usize>>,
+    /// Total degree of the background the system's nuisance columns hold (None: none).
+    pub nuisance_order: Option<usize>,
 }
 
 /// What the solve found, with the figures that report.json carries.
@@ -126,6 +187,13 @@ pub struct Solution {
     pub fallback: Option<String>,
     /// Warnings the user should read (e.g. a zero observation).
     pub warnings: Vec<String>,
+    /// Total degree of the wall background estimated with the scene (None: no background).
+    pub background_order: Option<usize>,
+    /// The background's polynomial coefficients per channel, observation units
+    /// (`solve::background`: u^i v^j on the wall's normalised coordinates).
+    pub background: Vec<Vec<f64>>,
+    /// How block cross-validation chose the noise level, when it did.
+    pub cross_validation: Option<CvReport>,
 }
 
 struct Eval {
@@ -135,9 +203,12 @@ struct Eval {
     cond: f64,
 }
 
-struct Standardised {
+pub(crate) struct Standardised {
     /// M = D^1/2 B^T B D^1/2, lower triangle (the upper one is not read).
     m: Mat<f64>,
+    /// Columns 0..pen are penalised by lambda; the rest (background nuisance) get a ridge of
+    /// NUISANCE_RIDGE tau only.
+    pen: usize,
     /// The one K x K buffer every factorisation reuses.
     work: std::cell::RefCell<Mat<f64>>,
     rhs: Mat<f64>,
@@ -147,10 +218,27 @@ struct Standardised {
     n_obs: usize,
 }
 
-/// Standardises the normal equations in place (B^T B becomes M, lower triangle).
-fn standardise(normal: Normal, variances: &[f64]) -> Standardised {
-    let k = variances.len();
-    let sd: Vec<f64> = variances.iter().map(|v| v.sqrt()).collect();
+/// Ridge on the unpenalised (nuisance) columns, relative to tau: enough to keep the factor
+/// positive definite, far below any lambda the search visits (1e-12 .. 1e4).
+const NUISANCE_RIDGE: f64 = 1e-10;
+
+/// The scaling of every column: the prior standard deviations of the K penalised columns, then
+/// for each nuisance column the one that puts its diagonal at tau (trace/K of the penalised
+/// block), so that the factorisation sees one scale. Also returns tau.
+fn column_scales(btb: &Mat<f64>, variances: &[f64]) -> (Vec<f64>, f64) {
+    let (k, total) = (variances.len(), btb.nrows());
+    let mut sd: Vec<f64> = variances.iter().map(|v| v.sqrt()).collect();
+    let tau = (0..k).map(|i| btb[(i, i)] * variances[i]).sum::<f64>() / k.max(1) as f64;
+    for j in k..total {
+        let d = btb[(j, j)];
+        sd.push(if d > 0.0 && tau > 0.0 { (tau / d).sqrt() } else { 1.0 });
+    }
+    (sd, tau)
+}
+
+/// Applies column scales to normal equations (B^T B becomes M, lower triangle).
+fn scaled(normal: Normal, sd: &[f64]) -> (Mat<f64>, Mat<f64>, Vec<f64>, usize) {
+    let k = sd.len();
     let mut m = normal.btb;
     for j in 0..k {
         for i in j..k {
@@ -158,23 +246,26 @@ fn standardise(normal: Normal, variances: &[f64]) -> Standardised {
         }
     }
     let rhs = Mat::from_fn(k, normal.bty.ncols(), |i, c| sd[i] * normal.bty[(i, c)]);
-    let tau = (0..k).map(|i| m[(i, i)]).sum::<f64>() / k as f64;
-    Standardised { m, work: std::cell::RefCell::new(Mat::zeros(k, k)), rhs, sd, tau, yty: normal.yty, n_obs: normal.n_obs }
+    (m, rhs, normal.yty, normal.n_obs)
 }
 
-/// Factorises M + lambda I in the work buffer (Cholesky, in place) and solves for every channel.
-fn factor_and_solve(s: &Standardised, lambda: f64) -> Option<Eval> {
+/// Standardises the normal equations in place (B^T B becomes M, lower triangle). `variances`
+/// covers the penalised columns; any further columns of `normal` are unpenalised nuisances.
+fn standardise(normal: Normal, variances: &[f64]) -> Standardised {
+    let (sd, tau) = column_scales(&normal.btb, variances);
+    let total = sd.len();
+    let (m, rhs, yty, n_obs) = scaled(normal, &sd);
+    Standardised { m, pen: variances.len(), work: std::cell::RefCell::new(Mat::zeros(total, total)), rhs, sd, tau, yty, n_obs }
+}
+
+/// Cholesky-factorises `a` in place (its lower triangle) and solves a x = rhs for every column.
+/// Returns x with (log det a, max L_ii, min L_ii); None when `a` is not positive definite or the
+/// result is not finite.
+pub(crate) fn cholesky_solve(mut a: faer::MatMut<'_, f64>, rhs: Mat<f64>) -> Option<(Mat<f64>, (f64, f64, f64))> {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::cholesky::llt;
-    let k = s.sd.len();
+    let k = a.nrows();
     let par = Par::rayon(0);
-    let mut a = s.work.borrow_mut();
-    for j in 0..k {
-        for i in j..k {
-            a[(i, j)] = s.m[(i, j)];
-        }
-        a[(j, j)] += lambda;
-    }
     let mut buf = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(k, par, Default::default()));
     llt::factor::cholesky_in_place(a.as_mut(), Default::default(), par, MemStack::new(&mut buf), Default::default()).ok()?;
     let (mut logdet, mut dmax, mut dmin) = (0.0, 0.0f64, f64::INFINITY);
@@ -184,18 +275,32 @@ fn factor_and_solve(s: &Standardised, lambda: f64) -> Option<Eval> {
         dmax = dmax.max(d);
         dmin = dmin.min(d);
     }
-    let mut g = s.rhs.clone();
+    let mut g = rhs;
     let mut buf = MemBuffer::new(llt::solve::solve_in_place_scratch::<f64>(k, g.ncols(), par));
     llt::solve::solve_in_place_with_conj(a.as_ref(), faer::Conj::No, g.as_mut(), par, MemStack::new(&mut buf));
+    if !logdet.is_finite() || !(0..k).all(|i| (0..g.ncols()).all(|c| g[(i, c)].is_finite())) {
+        return None;
+    }
+    Some((g, (logdet, dmax, dmin)))
+}
+
+/// Factorises M + lambda I in the work buffer (Cholesky, in place) and solves for every channel.
+fn factor_and_solve(s: &Standardised, lambda: f64) -> Option<Eval> {
+    let k = s.sd.len();
+    let mut a = s.work.borrow_mut();
+    for j in 0..k {
+        for i in j..k {
+            a[(i, j)] = s.m[(i, j)];
+        }
+        a[(j, j)] += if j < s.pen { lambda } else { NUISANCE_RIDGE * s.tau };
+    }
+    let (g, (logdet, dmax, dmin)) = cholesky_solve(a.as_mut(), s.rhs.clone())?;
     let q = (0..s.rhs.ncols())
         .map(|c| {
             let fit: f64 = (0..k).map(|i| g[(i, c)] * s.rhs[(i, c)]).sum();
             (s.yty[c] - fit).max(s.yty[c] * 1e-15).max(f64::MIN_POSITIVE)
         })
         .collect();
-    if !logdet.is_finite() || !(0..k).all(|i| (0..s.rhs.ncols()).all(|c| g[(i, c)].is_finite())) {
-        return None;
-    }
     Some(Eval { g, logdet, q, cond: (dmax / dmin).powi(2) })
 }
 
@@ -203,12 +308,12 @@ fn factor_and_solve(s: &Standardised, lambda: f64) -> Option<Eval> {
 /// channel (`Auto`) or with s fixed (`Sigma`). Returns log10 of it with the factorisation made
 /// there, so that the caller need not factorise again.
 fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Result<(f64, Eval)> {
-    let (n, cf, kf) = (s.n_obs as f64, s.rhs.ncols() as f64, s.sd.len() as f64);
+    let (n, cf, kf) = (s.n_obs as f64, s.rhs.ncols() as f64, s.pen as f64);
     let objective = |e: &Eval, lam_rel: f64| -> f64 {
         let ld = cf * (e.logdet - kf * (lam_rel * s.tau).ln());
         match noise {
             NoiseSpec::Sigma(sig) => e.q.iter().map(|q| q / (sig * sig)).sum::<f64>() + ld,
-            NoiseSpec::Auto | NoiseSpec::Lambda(_) => e.q.iter().map(|q| n * (q / n).ln()).sum::<f64>() + ld,
+            _ => e.q.iter().map(|q| n * (q / n).ln()).sum::<f64>() + ld,
         }
     };
     // The lowest score seen, at which log10 lambda, with its factorisation.
@@ -223,6 +328,16 @@ fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Resul
         }
         f
     };
+    search_log_lambda(&mut score, 0.04)?;
+    let (_, x, e) = best.expect("a finite score was seen");
+    Ok((x, e))
+}
+
+/// The search for the best log10 lambda (relative to trace(M)/K) of a score that is smooth and
+/// unimodal in practice: a walk downhill by decades from 1e-2 within [1e-12, 1e4], then
+/// safeguarded parabolic refinement until the bracket is narrower than `min_bracket` decades.
+/// `score` keeps what it needs of its best evaluation; an infinite score marks a failure.
+pub(crate) fn search_log_lambda(score: &mut dyn FnMut(f64) -> f64, min_bracket: f64) -> Result<()> {
     // Walk downhill by decades from lambda = 1e-2 trace/K (the evidence is unimodal in
     // log lambda in practice), within [1e-12, 1e4].
     let mut seen: Vec<(f64, f64)> = [-2.0, -3.0, -1.0].iter().map(|&x| (x, score(x))).collect();
@@ -254,7 +369,7 @@ fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Resul
     let mut at = |x: f64| known(x).unwrap_or_else(|| score(x));
     let (mut a, mut b, mut c) = ((best_x - 1.0, at(best_x - 1.0)), (best_x, best_f), (best_x + 1.0, at(best_x + 1.0)));
     for _ in 0..8 {
-        if c.0 - a.0 < 0.04 {
+        if c.0 - a.0 < min_bracket {
             break;
         }
         let (d1, d3) = (b.0 - a.0, b.0 - c.0);
@@ -282,8 +397,7 @@ fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Resul
             break;
         }
     }
-    let (_, x, e) = best.expect("a finite score was seen");
-    Ok((x, e))
+    Ok(())
 }
 
 /// The dense path's name in reports.
@@ -320,6 +434,9 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
             factorisations: 0,
             fallback: None,
             warnings,
+            background_order: None,
+            background: vec![Vec::new(); channels],
+            cross_validation: None,
         });
     }
     if s.yty.iter().all(|&y| y == 0.0) {
@@ -331,7 +448,7 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
     // The chosen lambda, how it was chosen, and the factorisation already made there (if any).
     let (lam_rel, mode, chosen) = match noise {
         NoiseSpec::Lambda(l) => (l, "fixed regularisation".to_string(), None),
-        NoiseSpec::Auto => {
+        NoiseSpec::Auto | NoiseSpec::Evidence | NoiseSpec::CrossValidation => {
             let (x, e) = choose_lambda(&s, NoiseSpec::Auto, &mut tries)?;
             (10f64.powf(x), "auto (marginal likelihood)".to_string(), Some(e))
         }
@@ -378,7 +495,73 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
     let prior_scale = noise_sigma.iter().zip(&e.q).map(|(sig, q)| {
         if *sig > 0.0 { sig / (lam * s.tau).sqrt() } else { (q / n).sqrt() / (lam * s.tau).sqrt() }
     }).collect();
-    Ok(Solution { coef, lambda_relative: lam, lambda_absolute: lam * s.tau, solver: DENSE.into(), iterative: None, noise_sigma, prior_scale, condition_estimate: e.cond, noise_mode: mode, factorisations: tries, fallback, warnings })
+    let total = s.sd.len();
+    let background: Vec<Vec<f64>> = (0..channels).map(|c| (k..total).map(|i| s.sd[i] * e.g[(i, c)]).collect()).collect();
+    let background_order = (0..=background::MAX_ORDER).find(|&o| total > k && background::count(o) == total - k);
+    Ok(Solution { coef, lambda_relative: lam, lambda_absolute: lam * s.tau, solver: DENSE.into(), iterative: None, noise_sigma, prior_scale, condition_estimate: e.cond, noise_mode: mode, factorisations: tries, fallback, warnings, background_order, background, cross_validation: None })
+}
+
+/// The normal equations restricted to their first `cols` columns.
+fn truncated(n: &Normal, cols: usize) -> Normal {
+    Normal { btb: n.btb.subrows(0, cols).subcols(0, cols).to_owned(), bty: n.bty.subrows(0, cols).to_owned(), yty: n.yty.clone(), n_obs: n.n_obs }
+}
+
+/// Solves a system, choosing the noise level (and, among the system's candidates, the
+/// background's order) by block cross-validation when the noise is `Auto` or
+/// `CrossValidation` and the system carries folds; as `solve` otherwise.
+pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<Solution> {
+    let k = variances.len();
+    let use_cv = matches!(noise, NoiseSpec::Auto | NoiseSpec::CrossValidation) && !sys.folds.is_empty();
+    if !use_cv {
+        let cross = noise == NoiseSpec::CrossValidation;
+        let mut sol = solve(sys.normal, variances, if cross { NoiseSpec::Evidence } else { noise })?;
+        if cross {
+            sol.warnings.push("--noise cv needs wall folds, which this run does not carry (the iterative path, or a wall too small to cut into blocks): the marginal likelihood chose the noise level".into());
+        }
+        return Ok(sol);
+    }
+    let candidates = if sys.candidates.is_empty() { vec![sys.nuisance_order] } else { sys.candidates.clone() };
+    let mut tried = Vec::new();
+    let mut tries = 0;
+    for &cand in &candidates {
+        let cols = k + cand.map_or(0, background::count);
+        let s = standardise(truncated(&sys.normal, cols), variances);
+        if !(s.tau > 0.0 && s.tau.is_finite()) {
+            return solve(sys.normal, variances, NoiseSpec::Evidence);
+        }
+        let folds = crossval::standardise_folds(sys.folds.iter().map(|f| truncated(f, cols)).collect(), &s.sd);
+        let mut best: Option<(f64, f64, Vec<f64>)> = None;
+        let mut score = |x: f64| {
+            tries += folds.len();
+            match crossval::held_out_error(&s, &folds, 10f64.powf(x) * s.tau) {
+                Some(err) => {
+                    let sc = crossval::score_of(&err, s.n_obs);
+                    if best.as_ref().is_none_or(|b| sc < b.0) {
+                        best = Some((sc, x, err));
+                    }
+                    sc
+                }
+                None => f64::INFINITY,
+            }
+        };
+        search_log_lambda(&mut score, crossval::BRACKET_DECADES)?;
+        let (score, x, err) = best.expect("a finite score was seen");
+        let n = s.n_obs as f64;
+        tried.push(crossval::CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error: err.iter().map(|e| (e / n).sqrt()).collect() });
+    }
+    let chosen = crossval::parsimonious(&tried, sys.normal.bty.ncols(), sys.normal.n_obs);
+    let c = &tried[chosen];
+    let cols = k + c.background_order.map_or(0, background::count);
+    let mut sol = solve(truncated(&sys.normal, cols), variances, NoiseSpec::Lambda(c.lambda_relative))?;
+    let wf = sys.wall_folds.as_ref();
+    sol.noise_mode = format!(
+        "auto (block cross-validation: {} folds of {} x {} wall blocks; background {})",
+        sys.folds.len(), wf.map_or(0, |f| f.blocks[0]), wf.map_or(0, |f| f.blocks[1]),
+        c.background_order.map_or("none".to_string(), |o| format!("of degree {o}"))
+    );
+    sol.factorisations += tries;
+    sol.cross_validation = Some(CvReport { folds: sys.folds.len(), blocks: wf.map_or([0, 0], |f| f.blocks), candidates: tried, chosen });
+    Ok(sol)
 }
 
 #[cfg(test)]

@@ -1,0 +1,203 @@
+//! Block cross-validation over the wall: the regularisation level (and the background's order)
+//! that best predicts wall blocks left out of the fit.
+//!
+//! When the misfit is model error (an emitter profile, the occluder's pose, ambient light)
+//! rather than noise, the marginal likelihood reads it as signal and picks a far too small
+//! noise level, and so does cross-validation over random wall cells, because neighbouring cells
+//! share the misfit. Leaving out whole blocks of the wall does not: a level that fits the
+//! misfit of the cells it sees predicts the unseen blocks badly. The wall is cut into
+//! BLOCKS x BLOCKS rectangles (fewer along an axis with fewer cells), dealt to FOLDS folds so
+//! that neighbouring blocks fall in different folds.
+//!
+//! Each fold's normal equations are accumulated beside the whole system's (B^T B = sum of the
+//! folds'), so a level costs one factorisation of (M - M_f + lambda I) per fold, and the
+//! held-out error |y_f - B_f g|^2 = y_f^T y_f - 2 g^T B_f^T y_f + g^T M_f g needs no row of B.
+
+use faer::{Accum, Mat, Par};
+use serde::Serialize;
+
+use super::{Normal, Standardised, NUISANCE_RIDGE};
+use crate::rig::Grid;
+
+/// Blocks per wall axis.
+pub const BLOCKS: usize = 6;
+/// Folds the blocks are dealt to.
+pub const FOLDS: usize = 9;
+/// Width in decades of the bracket at which the cross-validation search stops refining.
+pub const BRACKET_DECADES: f64 = 0.1;
+
+/// The assignment of wall cells to cross-validation folds.
+#[derive(Debug, Clone)]
+pub struct WallFolds {
+    /// Fold of every wall cell (wall-major, n = j * Nu + i).
+    pub fold_of: Vec<usize>,
+    /// Number of folds that hold cells.
+    pub folds: usize,
+    /// Blocks along [u, v].
+    pub blocks: [usize; 2],
+}
+
+impl WallFolds {
+    /// The folds of a wall grid: BLOCKS x BLOCKS blocks (at most one per cell along an axis),
+    /// block (bi, bj) in fold (bi + 3 bj) mod FOLDS, so that blocks side by side or one above
+    /// the other are in different folds. None when fewer than 3 folds would hold cells.
+    pub fn new(wall: &Grid) -> Option<WallFolds> {
+        let (bu, bv) = (BLOCKS.min(wall.nx), BLOCKS.min(wall.ny));
+        let fold_of: Vec<usize> = (0..wall.len())
+            .map(|n| {
+                let (bi, bj) = ((n % wall.nx) * bu / wall.nx, (n / wall.nx) * bv / wall.ny);
+                (bi + 3 * bj) % FOLDS
+            })
+            .collect();
+        let mut used = [false; FOLDS];
+        fold_of.iter().for_each(|&f| used[f] = true);
+        let folds = used.iter().filter(|&&u| u).count();
+        if folds < 3 {
+            return None;
+        }
+        // Renumber the folds that hold cells 0..folds.
+        let mut index = [0usize; FOLDS];
+        let mut next = 0;
+        for f in 0..FOLDS {
+            if used[f] {
+                index[f] = next;
+                next += 1;
+            }
+        }
+        Some(WallFolds { fold_of: fold_of.into_iter().map(|f| index[f]).collect(), folds, blocks: [bu, bv] })
+    }
+
+    /// The wall cells of every fold, in wall order.
+    pub fn rows(&self) -> Vec<Vec<usize>> {
+        let mut rows = vec![Vec::new(); self.folds];
+        for (n, &f) in self.fold_of.iter().enumerate() {
+            rows[f].push(n);
+        }
+        rows
+    }
+}
+
+/// What the cross-validation found for one candidate model (a background order).
+#[derive(Debug, Clone, Serialize)]
+pub struct CvCandidate {
+    /// Total degree of the background polynomial; None for no background.
+    pub background_order: Option<usize>,
+    /// The lambda (relative to trace(M)/K) with the smallest held-out error.
+    pub lambda_relative: f64,
+    /// Held-out score there: sum over channels of N ln(error_c / N) (lower is better).
+    pub score: f64,
+    /// Root-mean-square held-out error per channel, observation units.
+    pub rms_error: Vec<f64>,
+}
+
+/// How the noise level was chosen by cross-validation, for report.json.
+#[derive(Debug, Clone, Serialize)]
+pub struct CvReport {
+    /// Folds used.
+    pub folds: usize,
+    /// Wall blocks along [u, v].
+    pub blocks: [usize; 2],
+    /// Every candidate model tried, with its best level.
+    pub candidates: Vec<CvCandidate>,
+    /// Index of the chosen candidate.
+    pub chosen: usize,
+}
+
+/// One fold's normal equations, standardised like the whole system's, with the lower triangle
+/// mirrored so that products with it are plain.
+pub(crate) struct StdFold {
+    m: Mat<f64>,
+    rhs: Mat<f64>,
+    yty: Vec<f64>,
+}
+
+/// Standardises the folds' normal equations with the whole system's column scales.
+pub(crate) fn standardise_folds(folds: Vec<Normal>, sd: &[f64]) -> Vec<StdFold> {
+    folds
+        .into_iter()
+        .map(|f| {
+            let (mut m, rhs, yty, _) = super::scaled(f, sd);
+            for j in 0..m.ncols() {
+                for i in j + 1..m.nrows() {
+                    m[(j, i)] = m[(i, j)];
+                }
+            }
+            StdFold { m, rhs, yty }
+        })
+        .collect()
+}
+
+/// The held-out squared error per channel summed over the folds at lambda (absolute,
+/// standardised units); None when a training system is not positive definite.
+pub(crate) fn held_out_error(s: &Standardised, folds: &[StdFold], lambda: f64) -> Option<Vec<f64>> {
+    let (k, channels) = (s.sd.len(), s.rhs.ncols());
+    let mut err = vec![0.0; channels];
+    let mut a = s.work.borrow_mut();
+    for f in folds {
+        for j in 0..k {
+            for i in j..k {
+                a[(i, j)] = s.m[(i, j)] - f.m[(i, j)];
+            }
+            a[(j, j)] += if j < s.pen { lambda } else { NUISANCE_RIDGE * s.tau };
+        }
+        let rhs = Mat::from_fn(k, channels, |i, c| s.rhs[(i, c)] - f.rhs[(i, c)]);
+        let (g, _) = super::cholesky_solve(a.as_mut(), rhs)?;
+        let mut mg = Mat::<f64>::zeros(k, channels);
+        faer::linalg::matmul::matmul(mg.as_mut(), Accum::Replace, f.m.as_ref(), g.as_ref(), 1.0, Par::rayon(0));
+        for (c, e) in err.iter_mut().enumerate() {
+            let (mut gb, mut gmg) = (0.0, 0.0);
+            for i in 0..k {
+                gb += g[(i, c)] * f.rhs[(i, c)];
+                gmg += g[(i, c)] * mg[(i, c)];
+            }
+            *e += (f.yty[c] - 2.0 * gb + gmg).max(0.0);
+        }
+    }
+    Some(err)
+}
+
+/// Relative improvement of the held-out error per channel that a more complex background must
+/// bring to be chosen over a simpler one: differences below it are the folds' own scatter
+/// (measured on simulated rigs without any background: 0.1 to 0.5 %; on a real photo with
+/// ambient light and an unmodelled emitter profile, degree 3 against none: 88 %).
+pub const PARSIMONY: f64 = 0.02;
+
+/// The candidate to choose (candidates ordered from the simplest): the simplest whose score is
+/// within the parsimony margin of the best, C N ln(1 + PARSIMONY) for C channels.
+pub(crate) fn parsimonious(tried: &[CvCandidate], channels: usize, n_obs: usize) -> usize {
+    let best = tried.iter().map(|c| c.score).fold(f64::INFINITY, f64::min);
+    let margin = channels as f64 * n_obs as f64 * (1.0 + PARSIMONY).ln();
+    tried.iter().position(|c| c.score <= best + margin).unwrap_or(0)
+}
+
+/// The score of held-out errors: sum over channels of N ln(error_c / N), which does not depend
+/// on each channel's scale (the marginal likelihood's profiled form).
+pub(crate) fn score_of(err: &[f64], n_obs: usize) -> f64 {
+    let n = n_obs as f64;
+    err.iter().map(|e| n * (e.max(f64::MIN_POSITIVE) / n).ln()).sum()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::PlaneSpec;
+
+    #[test]
+    fn folds_deal_neighbouring_blocks_apart() {
+        let wall = Grid::from_spec(&PlaneSpec { width: 1.0, height: 1.0, center: [0.0, 0.0], cells: [24, 18] });
+        let f = WallFolds::new(&wall).unwrap();
+        assert_eq!((f.folds, f.blocks), (9, [6, 6]));
+        let rows = f.rows();
+        assert!(rows.iter().all(|r| r.len() == 24 * 18 / 9), "{:?}", rows.iter().map(Vec::len).collect::<Vec<_>>());
+        // Blocks are 4 x 3 cells; the cell right of a block edge and the one above are in other folds.
+        let at = |i: usize, j: usize| f.fold_of[j * 24 + i];
+        assert_eq!(at(0, 0), at(3, 2));
+        assert_ne!(at(3, 0), at(4, 0));
+        assert_ne!(at(0, 2), at(0, 3));
+        // A one-row wall has 6 blocks, 6 folds; a 2 x 1 wall too few.
+        let strip = Grid::from_spec(&PlaneSpec { width: 1.0, height: 1.0, center: [0.0, 0.0], cells: [60, 1] });
+        assert_eq!(WallFolds::new(&strip).unwrap().folds, 6);
+        let tiny = Grid::from_spec(&PlaneSpec { width: 1.0, height: 1.0, center: [0.0, 0.0], cells: [2, 1] });
+        assert!(WallFolds::new(&tiny).is_none());
+    }
+}

@@ -1,0 +1,45 @@
+//! The real measurement of docs/real-data.md end to end, with the defaults: the SNLLS wall photo
+//! (MATLAB .mat), its STL occluder and the displayed picture as ground truth. Measured: with
+//! the defaults (block cross-validation choosing the noise level and a degree-3 background)
+//! correlation 0.846 and 14.37 dB after an affine fit, against 9.18 dB for a constant image;
+//! the marginal likelihood without a background gave 0.19 and 9.34 dB. Skips without ../shared.
+
+mod common;
+use common::{bin, run_ok, tmp};
+use serde_json::Value;
+use std::path::PathBuf;
+
+fn data() -> Option<PathBuf> {
+    let d = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real/snlls");
+    if d.join("real.mat").is_file() && d.join("True_occluder_real_mesh.stl").is_file() { Some(d) } else { None }
+}
+
+fn score(scene: &std::path::Path, truth: &std::path::Path) -> Value {
+    let o = run_ok(bin().args(["score", "--scene"]).arg(scene).arg("--truth").arg(truth));
+    serde_json::from_slice(&o.stdout).expect("score prints JSON")
+}
+
+#[test]
+fn real_snlls_measurement_with_the_defaults() {
+    let Some(d) = data() else {
+        eprintln!("skipping: ../shared/data/real/snlls is absent");
+        return;
+    };
+    let dir = tmp("snlls");
+    let rig = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/snlls-rig.json");
+    let rec = dir.join("rec");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(d.join("real.mat")).args(["--orientation", "image", "--out"]).arg(&rec));
+    assert!(rec.join("scene.npy").is_file() && rec.join("scene.png").is_file());
+    assert!(!rec.join("lightfield.npy").exists(), "one known depth: no 4-D light field");
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(rec.join("report.json")).unwrap()).unwrap();
+    assert!(report["noise_mode"].as_str().unwrap().contains("cross-validation"), "{}", report["noise_mode"]);
+    assert!(report["background_order"].as_u64().is_some(), "a background is chosen on this photo");
+    let s = score(&rec.join("scene.npy"), &d.join("smile.jpg"));
+    let (r, psnr, flat) = (s["correlation"].as_f64().unwrap(), s["psnr_affine_db"].as_f64().unwrap(), s["psnr_constant_db"].as_f64().unwrap());
+    eprintln!("real case: r {r:.3}, {psnr:.2} dB (constant image {flat:.2} dB)");
+    // Measured 0.846 / 14.37 dB; the targets of the issue are 0.8 and 13 dB.
+    assert!(r >= 0.8, "correlation {r}");
+    assert!(psnr >= 13.0, "PSNR {psnr}");
+    assert!(psnr > flat + 4.0, "{psnr} against a constant image's {flat}");
+    std::fs::remove_dir_all(&dir).ok();
+}
