@@ -6,7 +6,7 @@ use serde::Serialize;
 
 use crate::app::simulate::simulate_in_memory;
 use crate::error::Result;
-use crate::pipeline::{reconstruct, ReconstructOptions, SolverChoice, MONTAGE_VIEWS};
+use crate::pipeline::{reconstruct, BackgroundChoice, ReconstructOptions, SolverChoice, MONTAGE_VIEWS};
 use crate::solve::cg::CgOptions;
 use crate::rig::{Occluder, Rig};
 use crate::sim::Scene;
@@ -175,7 +175,9 @@ pub fn run_case(case: &Case, scene: &Scene) -> Outcome {
         for ch in s.observation.noisy.iter_mut().chain(s.truth.channels.iter_mut()) {
             ch.iter_mut().for_each(|v| *v *= scale);
         }
-        let opts = ReconstructOptions::new(case.components, case.depth_range, case.noise, case.gamma);
+        // No wall background: the iterative path below estimates none, and it is compared with
+        // this solve at the same lambda (the noise level is still chosen as `--noise auto` does).
+        let opts = ReconstructOptions { background: BackgroundChoice::None, ..ReconstructOptions::new(case.components, case.depth_range, case.noise, case.gamma) };
         let rec = reconstruct(&s.transport, &s.observation.noisy, &opts, &|_| {})?;
         let (mut num, mut den) = (0.0, 0.0);
         for (lf, y) in rec.lightfield.channels.iter().zip(&s.observation.noisy) {

@@ -271,8 +271,10 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
         warnings.push("the rig has no occluder: only the mean of the light field can be recovered; reconstructing the mean (DC term) alone".into());
         Basis::mean_only(&transport.scene, &params)
     };
-    if basis.n_real + 1 < opts.components && transport.occluded {
+    if basis.n_real + 1 < opts.components && transport.occluded && opts.components != usize::MAX {
         warnings.push(format!("only {} components have non-zero prior variance; using them (asked for {})", basis.n_real, opts.components));
+    } else if basis.n_real != opts.components && opts.components != usize::MAX && transport.occluded {
+        warnings.push(format!("K = {} rounded to {}: a frequency's cosine and sine come as a pair", opts.components, basis.n_real));
     }
     if basis.n_real > transport.n_wall() {
         warnings.push(format!("K = {} exceeds the {} observations: the prior alone fixes the remaining directions", basis.n_real, transport.n_wall()));
