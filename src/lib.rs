@@ -23,3 +23,16 @@ pub mod app;
 pub mod formats;
 pub mod stability;
 pub mod session;
+
+/// The shared test data at `../shared/data/<rel>` beside the checkout, or None with a printed
+/// reason (tests that use it skip cleanly where it is absent).
+#[cfg(test)]
+pub(crate) fn shared_data(rel: &str) -> Option<std::path::PathBuf> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data").join(rel);
+    if path.exists() {
+        Some(path)
+    } else {
+        eprintln!("skipped: {} is not here (the shared test data)", path.display());
+        None
+    }
+}

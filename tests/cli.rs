@@ -112,6 +112,23 @@ fn bad_inputs_end_in_one_clear_error() {
     // Bad option values.
     let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--noise", "loud", "--out"]).arg(&out));
     assert_clean_error(&o, &["--noise"]);
+    for (flag, value) in [("--background", "7"), ("--orientation", "upside-down"), ("--components", "many")] {
+        let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args([flag, value, "--out"]).arg(&out));
+        assert_clean_error(&o, &[flag]);
+    }
+    // A transposed orientation expects the array transposed (30 x 20 here): the shape is named.
+    penumbra::io::npy::write_f64(&obs, &[20, 30, 3], &vec![0.5; 1800]).unwrap();
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--orientation", "image-transposed", "--out"]).arg(&out));
+    assert_clean_error(&o, &["obs.npy", "shape"]);
+    // score: a scene of the wrong shape, a picture that is not one.
+    let flat = dir.join("flat.npy");
+    penumbra::io::npy::write_f64(&flat, &[20, 30], &vec![0.5; 600]).unwrap();
+    let o = run(bin().args(["score", "--scene"]).arg(&flat).arg("--truth").arg(&obs));
+    assert_clean_error(&o, &["flat.npy", "(My, Mx, 3)"]);
+    let scene_npy = dir.join("scene.npy");
+    penumbra::io::npy::write_f64(&scene_npy, &[4, 4, 3], &vec![0.5; 48]).unwrap();
+    let o = run(bin().args(["score", "--scene"]).arg(&scene_npy).arg("--truth").arg(&obs));
+    assert_clean_error(&o, &["obs.npy", "picture"]);
     // Unwritable output path.
     penumbra::io::npy::write_f64(&obs, &[20, 30, 3], &vec![0.5; 1800]).unwrap();
     let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--out", "/proc/penumbra-cannot-write/out"]));

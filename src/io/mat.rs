@@ -473,11 +473,7 @@ pub(crate) mod tests {
     /// The real dataset's `measurement` (float32, MATLAB size 1 x 128 x 128 x 3), when present.
     #[test]
     fn real_dataset_measurement() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real/snlls/real.mat");
-        if !path.exists() {
-            eprintln!("skipped: {} is not here", path.display());
-            return;
-        }
+        let Some(path) = crate::shared_data("real/snlls/real.mat") else { return };
         let a = read(&path, None).unwrap();
         assert_eq!((a.shape.clone(), a.dtype.as_str()), (vec![1, 128, 128, 3], "single"));
         let (lo, hi) = a.data.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), &v| (l.min(v), h.max(v)));

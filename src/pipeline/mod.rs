@@ -316,8 +316,7 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             let t_basis = t0.elapsed().as_secs_f64();
             progress(&format!("solve: choosing the noise level{} and factorising ({:.2} s so far)", if folds.is_some() { " by block cross-validation" } else { "" }, t_basis));
             let t1 = Instant::now();
-            let candidates = if candidates.len() > 1 { candidates } else { Vec::new() };
-            let system = solve::System { normal, folds: fold_normals, wall_folds: folds, candidates, nuisance_order };
+            let system = solve::System { normal, folds: fold_normals, wall_folds: folds, candidates };
             let solution = solve::solve_system(system, &variances, opts.noise)?;
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }

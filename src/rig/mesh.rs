@@ -401,11 +401,7 @@ mod tests {
     /// monitor, z height) mapped into a rig with the wall at z = 0 and the monitor at z = 1.076.
     #[test]
     fn real_stl_mesh_maps_into_the_rig() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real/snlls");
-        if !dir.exists() {
-            eprintln!("skipped: {} is not here (the real dataset)", dir.display());
-            return;
-        }
+        let Some(dir) = crate::shared_data("real/snlls") else { return };
         let axes = ["x", "z", "-y"].map(String::from);
         let placement = Placement::new(1.0, Some(&axes), [0.0; 3], [0.0, 0.0, 1.076]).unwrap();
         let tris = load_mesh(&dir.join("True_occluder_real_mesh.stl"), &placement).unwrap();

@@ -423,11 +423,7 @@ mod tests {
         assert!(serde_json::from_str::<Occluder>(r#"{"type": "mesh", "file": "a.stl", "axes": ["x", "y"]}"#).is_err());
         std::fs::remove_dir_all(&dir).ok();
 
-        let real = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/real/snlls");
-        if !real.exists() {
-            eprintln!("skipped the real mesh: {} is not here", real.display());
-            return;
-        }
+        let Some(real) = crate::shared_data("real/snlls") else { return };
         let occ: Occluder = serde_json::from_str(r#"{"type": "mesh", "file": "True_occluder_real_mesh.stl", "axes": ["x", "z", "-y"], "translate": [0, 0, 1.076]}"#).unwrap();
         assert!(occ.validate(1.076, &real).is_ok());
     }

@@ -152,11 +152,9 @@ pub struct System {
     /// How the folds were cut (reported).
     pub wall_folds: Option<WallFolds>,
     /// Total degree of the background of each candidate model to compare by cross-validation
-    /// (None: no background), the system's nuisance columns holding the largest's. Empty: the
-    /// system as it is (with `nuisance_order`'s background, if any).
+    /// (None: no background), simplest first; the system's nuisance columns hold the largest's
+    /// (`background::columns` of that degree). One candidate: the system as it is.
     pub candidates: Vec<Option<usize>>,
-    /// Total degree of the background the system's nuisance columns hold (None: none).
-    pub nuisance_order: Option<usize>,
 }
 
 /// What the solve found, with the figures that report.json carries.
@@ -520,10 +518,11 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
         }
         return Ok(sol);
     }
-    let candidates = if sys.candidates.is_empty() { vec![sys.nuisance_order] } else { sys.candidates.clone() };
     let mut tried = Vec::new();
     let mut tries = 0;
-    for &cand in &candidates {
+    // No candidate listed: the system as it is, without a background.
+    let candidates: &[Option<usize>] = if sys.candidates.is_empty() { &[None] } else { &sys.candidates };
+    for &cand in candidates {
         let cols = k + cand.map_or(0, background::count);
         let s = standardise(truncated(&sys.normal, cols), variances);
         if !(s.tau > 0.0 && s.tau.is_finite()) {
@@ -618,6 +617,43 @@ mod tests {
             assert!(off < 0.03, "seed {seed}: chosen {:.4e}, evidence minimum {best:.4e} ({off:.3} decades)", sol.lambda_relative);
             assert!(sol.factorisations <= 9, "seed {seed}: {} factorisations", sol.factorisations);
         }
+    }
+
+    /// A drawn problem with a constant offset per channel on every observation, its rows dealt to
+    /// 9 folds of 100: the system with a ones column (a degree-0 background) beside B.
+    fn offset_system(offsets: [f64; 3], candidates: Vec<Option<usize>>) -> System {
+        let (b, d, ys) = drawn(900, 60, 0.3, 2.0, 5);
+        assert_eq!(d.len(), 60);
+        let ys: Vec<Vec<f64>> = ys.iter().zip(offsets).map(|(y, o)| y.iter().map(|v| v + o).collect()).collect();
+        let bx = Mat::from_fn(900, 61, |r, c| if c < 60 { b[(r, c)] } else { 1.0 });
+        let folds = (0..9)
+            .map(|f| {
+                let part: Vec<Vec<f64>> = ys.iter().map(|y| y[f * 100..(f + 1) * 100].to_vec()).collect();
+                Normal::from_dense(bx.as_ref().subrows(f * 100, 100), &part)
+            })
+            .collect();
+        System { normal: Normal::from_dense(bx.as_ref(), &ys), folds, wall_folds: None, candidates }
+    }
+
+    /// Block cross-validation keeps an offset the data show (and recovers it to the noise's
+    /// standard error, 0.3 / sqrt(900) = 0.01) and leaves out one they do not show; the noise
+    /// level it implies is the drawn one.
+    #[test]
+    fn cross_validation_chooses_and_recovers_a_background() {
+        let d: Vec<f64> = (0..60).map(|i| 1.0 / (1.0 + i as f64)).collect();
+        let offsets = [5.0, -3.0, 1.0];
+        let sol = solve_system(offset_system(offsets, vec![None, Some(0)]), &d, NoiseSpec::Auto).unwrap();
+        assert_eq!(sol.background_order, Some(0), "{}", sol.noise_mode);
+        for c in 0..3 {
+            assert!((sol.background[c][0] - offsets[c]).abs() < 0.05, "offset {c}: {:?}", sol.background);
+            assert!((sol.noise_sigma[c] / 0.3 - 1.0).abs() < 0.15, "sigma {:?}", sol.noise_sigma);
+        }
+        let cv = sol.cross_validation.as_ref().unwrap();
+        assert_eq!((cv.folds, cv.candidates.len(), cv.chosen), (9, 2, 1));
+        // Without an offset the constant column brings nothing: the simpler model is kept.
+        let plain = solve_system(offset_system([0.0; 3], vec![None, Some(0)]), &d, NoiseSpec::Auto).unwrap();
+        assert_eq!(plain.background_order, None, "{:?}", plain.cross_validation);
+        assert!(plain.noise_mode.contains("cross-validation"));
     }
 
     #[test]
