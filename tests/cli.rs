@@ -45,6 +45,16 @@ fn simulate_then_reconstruct_reports_every_figure() {
     // The estimated noise level is the right order of magnitude (model error adds to it).
     let est = r["noise_sigma"][0].as_f64().unwrap();
     assert!(est > 0.5 * sigma && est < 20.0 * sigma, "estimated {est} vs true {sigma}");
+    // The block cross-validation chose the level, and the orientation check found nothing; the
+    // same file read as an image (rows reversed) is caught, and its pictures are worse.
+    assert!(r["noise_mode"].as_str().unwrap().contains("cross-validation"), "{}", r["noise_mode"]);
+    let said = |r: &serde_json::Value| r["warnings"].as_array().unwrap().iter().any(|w| w.as_str().unwrap().contains("--orientation"));
+    assert!(!said(&r), "{}", r["warnings"]);
+    let flipped = dir.join("flipped");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).arg("--ground-truth").arg(sim.join("lightfield.npy")).args(["--components", "600", "--orientation", "image", "--out"]).arg(&flipped));
+    let f = report(&flipped);
+    assert!(said(&f) && f["warnings"].to_string().contains("rows reversed"), "{}", f["warnings"]);
+    assert!(f["psnr_db"].as_f64().unwrap() < psnr - 1.0, "flipped {} vs {psnr}", f["psnr_db"]);
     // lightfield.npy is (Nv, Nu, My, Mx, 3).
     let lf = penumbra::io::npy::read(&rec.join("lightfield.npy")).unwrap();
     assert_eq!(lf.shape, vec![20, 30, 8, 8, 3]);

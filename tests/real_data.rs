@@ -34,6 +34,7 @@ fn real_snlls_measurement_with_the_defaults() {
     let report: Value = serde_json::from_str(&std::fs::read_to_string(rec.join("report.json")).unwrap()).unwrap();
     assert!(report["noise_mode"].as_str().unwrap().contains("cross-validation"), "{}", report["noise_mode"]);
     assert!(report["background_order"].as_u64().is_some(), "a background is chosen on this photo");
+    assert!(!report["warnings"].to_string().contains("--orientation"), "the orientation is right: {}", report["warnings"]);
     let s = score(&rec.join("scene.npy"), &d.join("smile.jpg"));
     let (r, psnr, flat) = (s["correlation"].as_f64().unwrap(), s["psnr_affine_db"].as_f64().unwrap(), s["psnr_constant_db"].as_f64().unwrap());
     eprintln!("real case: r {r:.3}, {psnr:.2} dB (constant image {flat:.2} dB)");

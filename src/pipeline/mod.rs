@@ -2,6 +2,7 @@
 //! the FFT-structured B, solve once for every colour channel, and synthesise the light field.
 //! Also the products written for people (arrays and pictures) and the run report.
 
+pub mod orientation_check;
 pub mod report;
 
 use std::time::Instant;
@@ -316,8 +317,13 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             let t_basis = t0.elapsed().as_secs_f64();
             progress(&format!("solve: choosing the noise level{} and factorising ({:.2} s so far)", if folds.is_some() { " by block cross-validation" } else { "" }, t_basis));
             let t1 = Instant::now();
+            // The orientation check runs where cross-validation does (its cost is of that order).
+            let kept = folds.is_some().then(|| normal.clone());
             let system = solve::System { normal, folds: fold_normals, wall_folds: folds, candidates };
             let solution = solve::solve_system(system, &variances, opts.noise)?;
+            if let Some(w) = kept.and_then(|normal| orientation_check::warning(&op, &normal, &transport.wall, observation, &variances, &solution)) {
+                warnings.push(w);
+            }
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }
         SolverPath::Iterative => {

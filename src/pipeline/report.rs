@@ -63,10 +63,7 @@ pub struct Report {
     /// blocks, every candidate with its best level, held-out score and error.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cross_validation: Option<crate::solve::CvReport>,
-    /// Orientation of the observation on the wall (`--orientation`), and the fits of the others
-    /// when one of them explains the data clearly better.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub orientation: Option<String>,
+
     /// Observation PSNR of a simulated observation, dB.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub observation_psnr_db: Option<f64>,

@@ -41,6 +41,7 @@ pub enum NoiseSpec {
 }
 
 /// The normal equations of one problem: B^T B, B^T y per channel, y^T y per channel.
+#[derive(Clone)]
 pub struct Normal {
     /// B^T B (K x K); only the lower triangle is read (normal_equations forms only that).
     pub btb: Mat<f64>,
@@ -79,6 +80,33 @@ pub fn normal_equations(op: &Operator<'_>, channels: &[Vec<f64>]) -> Result<Norm
     normal_equations_with(op, channels, None, None).map(|(normal, _)| normal)
 }
 
+/// Walks `rows` of B (extended by the `nuisance` columns) in blocks of ROW_BLOCK: `f` gets each
+/// block of B and the matching block of the observations (one column per channel).
+fn for_each_block(op: &Operator<'_>, rows: &[usize], channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>, mut f: impl FnMut(faer::MatRef<'_, f64>, faer::MatRef<'_, f64>)) {
+    let k = op.cols() + nuisance.map_or(0, |p| p.ncols());
+    let mut block = Mat::<f64>::zeros(ROW_BLOCK.min(rows.len()), k);
+    let mut yb = Mat::<f64>::zeros(ROW_BLOCK.min(rows.len()), channels.len());
+    for chunk in rows.chunks(ROW_BLOCK) {
+        let r = chunk.len();
+        let mut bb = block.as_mut().subrows_mut(0, r);
+        op.fill_rows_at(chunk, bb.as_mut().subcols_mut(0, op.cols()));
+        if let Some(p) = nuisance {
+            for (i, &row) in chunk.iter().enumerate() {
+                for e in 0..p.ncols() {
+                    bb[(i, op.cols() + e)] = p[(row, e)];
+                }
+            }
+        }
+        let mut yy = yb.as_mut().subrows_mut(0, r);
+        for (ch, y) in channels.iter().enumerate() {
+            for (i, &row) in chunk.iter().enumerate() {
+                yy[(i, ch)] = y[row];
+            }
+        }
+        f(bb.as_ref(), yy.as_ref());
+    }
+}
+
 /// `normal_equations` of B extended by unpenalised nuisance columns (N x E, after B's K), and,
 /// given folds, each fold's normal equations too (their sum is the whole system's).
 pub fn normal_equations_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>, folds: Option<&WallFolds>) -> Result<(Normal, Vec<Normal>)> {
@@ -89,33 +117,15 @@ pub fn normal_equations_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance:
         Some(f) => f.rows(),
         None => vec![(0..n).collect()],
     };
-    let mut block = Mat::<f64>::zeros(ROW_BLOCK.min(n), k);
-    let mut yb = Mat::<f64>::zeros(ROW_BLOCK.min(n), c);
     let mut parts = Vec::with_capacity(groups.len());
     for rows in &groups {
         let mut btb = Mat::<f64>::zeros(k, k);
         let mut bty = Mat::<f64>::zeros(k, c);
-        for chunk in rows.chunks(ROW_BLOCK) {
-            let r = chunk.len();
-            let mut bb = block.as_mut().subrows_mut(0, r);
-            op.fill_rows_at(chunk, bb.as_mut().subcols_mut(0, op.cols()));
-            if let Some(p) = nuisance {
-                for (i, &row) in chunk.iter().enumerate() {
-                    for e in 0..p.ncols() {
-                        bb[(i, op.cols() + e)] = p[(row, e)];
-                    }
-                }
-            }
-            let mut yy = yb.as_mut().subrows_mut(0, r);
-            for (ch, y) in channels.iter().enumerate() {
-                for (i, &row) in chunk.iter().enumerate() {
-                    yy[(i, ch)] = y[row];
-                }
-            }
+        for_each_block(op, rows, channels, nuisance, |bb, yy| {
             // B^T B is symmetric: only its lower triangle is formed (half the work).
-            faer::linalg::matmul::triangular::matmul(btb.as_mut(), BlockStructure::TriangularLower, Accum::Add, bb.as_ref().transpose(), BlockStructure::Rectangular, bb.as_ref(), BlockStructure::Rectangular, 1.0, Par::rayon(0));
-            faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.as_ref().transpose(), yy.as_ref(), 1.0, Par::rayon(0));
-        }
+            faer::linalg::matmul::triangular::matmul(btb.as_mut(), BlockStructure::TriangularLower, Accum::Add, bb.transpose(), BlockStructure::Rectangular, bb, BlockStructure::Rectangular, 1.0, Par::rayon(0));
+            faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.transpose(), yy, 1.0, Par::rayon(0));
+        });
         let yty = channels.iter().map(|y| rows.iter().map(|&r| y[r] * y[r]).sum()).collect();
         parts.push(Normal { btb, bty, yty, n_obs: rows.len() });
     }
@@ -140,6 +150,28 @@ pub fn normal_equations_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance:
         return Err(Error::numerical("basis", "B^T B has non-finite entries (check the observation and the rig)"));
     }
     Ok((whole, parts))
+}
+
+/// B^T y (B extended by the `nuisance` columns) of every channel: (K + E) x C.
+pub fn adjoint_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>) -> Mat<f64> {
+    let k = op.cols() + nuisance.map_or(0, |p| p.ncols());
+    let mut bty = Mat::<f64>::zeros(k, channels.len());
+    let rows: Vec<usize> = (0..op.rows()).collect();
+    for_each_block(op, &rows, channels, nuisance, |bb, yy| {
+        faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.transpose(), yy, 1.0, Par::rayon(0));
+    });
+    bty
+}
+
+/// The MAP objective at its minimum, |y - B g|^2 + lambda |g|^2 (standardised g), of
+/// observations given only by B^T y and y^T y, each solved at the relative level
+/// `lambda_relative` on the normal equations' first `cols` columns (`variances` covering the
+/// penalised ones). None when the system is not positive definite.
+pub fn misfits_at(normal: &Normal, cols: usize, variances: &[f64], lambda_relative: f64, bty: &Mat<f64>, yty: &[f64]) -> Option<Vec<f64>> {
+    let s = standardise(truncated(normal, cols), variances);
+    let rhs = Mat::from_fn(cols, bty.ncols(), |i, c| s.sd[i] * bty[(i, c)]);
+    let s = Standardised { rhs, yty: yty.to_vec(), ..s };
+    factor_and_solve(&s, lambda_relative * s.tau).map(|e| e.q)
 }
 
 /// A system to solve: the normal equations of B (K penalised columns, then `nuisance`
