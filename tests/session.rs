@@ -282,3 +282,33 @@ fn bad_sessions_fail_with_one_line_naming_the_file() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A display the rig file calls Lambertian but that emits cos^1 along x and cos^18 along y (a
+/// published LCD model): calibration measures the profile from its impulse frames (measured on
+/// the small rig: 0.92 and 17.79) and the reconstruction uses it.
+#[test]
+fn calibration_measures_a_directional_display() {
+    let dir = tmp("emitter");
+    let rig = dir.join("rig.json");
+    let directed = TINY_RIG.replace("\"depth_range\"", "\"emitter\":{\"exponent_x\":1,\"exponent_y\":18},\"depth_range\"");
+    std::fs::write(&rig, directed).unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/two-squares.scene.json");
+    let sess = dir.join("sess");
+    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", "png", "--camera", "256x192", "--out"]).arg(&sess));
+    // The session's rig states no emitter profile.
+    let mut manifest = json(&sess.join("session.json"));
+    manifest["rig"].as_object_mut().unwrap().remove("emitter");
+    std::fs::write(sess.join("session.json"), serde_json::to_string(&manifest).unwrap()).unwrap();
+    let cal = dir.join("cal");
+    run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&cal));
+    let fit = &json(&cal.join("calibration.json"))["emitter"];
+    let (px, py) = (fit["profile"]["exponent_x"].as_f64().unwrap(), fit["profile"]["exponent_y"].as_f64().unwrap());
+    eprintln!("measured emitter: cos^{px:.2} x, cos^{py:.2} y, log residual {}", fit["rms_log_residual"]);
+    assert!((px - 1.0).abs() < 0.4 && (py - 18.0).abs() < 1.8, "px {px}, py {py}");
+    let gains = fit["gains"].as_array().unwrap();
+    assert_eq!(gains.len(), 64);
+    assert!(gains.iter().all(|g| (g.as_f64().unwrap() - 1.0).abs() < 0.1), "{gains:?}");
+    // The finished calibration loads with the same profile (a second run has nothing to do).
+    run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&cal));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -20,6 +20,8 @@ use crate::session::frames::{self, FrameImage};
 use crate::session::homography::Resampler;
 use crate::session::journal::Entry;
 use crate::session::runner::{devices, run_frames, Store};
+use crate::rig::Rig;
+use crate::session::emitter_fit::{self, CellSums, EmitterFit};
 use crate::session::threshold::{dark_cells, visibility_row, CellVisibility};
 use crate::session::{Role, Session};
 use crate::transport::{self, Transport};
@@ -53,6 +55,9 @@ pub struct CalibrationReport {
     pub agreement_with_rig_model: f64,
     /// Unoccluded level per scene cell (response / geometry).
     pub levels: Vec<f64>,
+    /// The emitter profile and per-cell gains measured from the impulse frames (the weights
+    /// use them); null when the frames do not pin them.
+    pub emitter: Option<EmitterFit>,
     /// Seconds.
     pub seconds: f64,
 }
@@ -111,24 +116,59 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     let dark = mean_dark(session, &mut store, display.as_mut(), camera.as_mut(), progress)?
         .ok_or_else(|| Error::invalid(&session.path, "frames", "calibration needs at least one dark frame (role \"dark\")"))?;
     let resampler = Resampler::new(&session.homography(), dark.width, dark.height, dark.scale, &wall, &session.manifest.ignore);
-    let ones = vec![1.0; wall.len() * grid.len()];
-    let geometry = Transport::from_visibility(rig, &ones)?.weights;
     let m = grid.len();
     let spec = session.manifest.threshold;
-    let process = |i: usize, path: &Path| -> Result<(CellVisibility, Vec<bool>)> {
+    let process = |i: usize, path: &Path| -> Result<(Vec<f64>, Vec<bool>)> {
         let mut f = frames::load(path)?;
         f.check_like(&session.dir.join(&session.manifest.frames[i].file), dark.shape())?;
         f.subtract(&dark);
         let valid: Vec<bool> = f.saturated.iter().map(|s| !s).collect();
         let (rgb, ok) = resampler.rectify(&f.rgb, &valid);
-        let response: Vec<f64> = rgb.iter().map(|p| (p[0] + p[1] + p[2]) / 3.0).collect();
-        let Role::Impulse { row, col } = session.manifest.frames[i].role else { unreachable!("impulse frames only") };
-        let cell = row * grid.nx + col;
-        let g: Vec<f64> = (0..wall.len()).map(|n| geometry[n * m + cell] as f64).collect();
-        Ok((visibility_row(&wall, &response, &ok, &g, &spec), ok))
+        Ok((rgb.iter().map(|p| (p[0] + p[1] + p[2]) / 3.0).collect(), ok))
     };
     progress(&format!("impulse frames: {} scene cells, camera {} x {} (after binning)", m, dark.width, dark.height));
-    let rows = run_frames(session, &mut store, &impulses, display.as_mut(), camera.as_mut(), &process, "impulse frames", progress)?;
+    let responses = run_frames(session, &mut store, &impulses, display.as_mut(), camera.as_mut(), &process, "impulse frames", progress)?;
+    // Thresholding against the rig's geometry, then against the emitter profile the frames show
+    // (measured twice: the first fit sees only the pairs the rig's geometry let through).
+    let threshold_all = |geometry: &[f32], gains: Option<&[f64]>| -> Vec<(CellVisibility, Vec<bool>)> {
+        responses
+            .iter()
+            .enumerate()
+            .map(|(cell, (response, ok))| {
+                let gain = gains.map_or(1.0, |g| g[cell]);
+                let g: Vec<f64> = (0..wall.len()).map(|n| geometry[n * m + cell] as f64 * gain).collect();
+                (visibility_row(&wall, response, ok, &g, &spec), ok.clone())
+            })
+            .collect()
+    };
+    let mut rows = threshold_all(&geometric_weights(rig)?, None);
+    let lambertian = geometric_weights(&without_emitter(rig))?;
+    let mut emitter: Option<EmitterFit> = None;
+    for _ in 0..2 {
+        let sums: Vec<CellSums> = rows
+            .iter()
+            .zip(&responses)
+            .enumerate()
+            .map(|(cell, ((vis, ok), (response, _)))| {
+                let g: Vec<f64> = (0..wall.len()).map(|n| lambertian[n * m + cell] as f64).collect();
+                // Lit pairs away from the shadow's edges (the cell and its four neighbours lit):
+                // a partly shadowed wall cell would read as a weaker emitter.
+                let lit = |n: usize| ok[n] && vis.visible[n];
+                let interior = |n: usize| {
+                    let (i, j) = (n % wall.nx, n / wall.nx);
+                    lit(n) && (i == 0 || lit(n - 1)) && (i + 1 == wall.nx || lit(n + 1)) && (j == 0 || lit(n - wall.nx)) && (j + 1 == wall.ny || lit(n + wall.nx))
+                };
+                CellSums::of(&wall, grid.center(cell % grid.nx, cell / grid.nx), rig.distance, response, &g, interior)
+            })
+            .collect();
+        let Some(fit) = emitter_fit::fit(&sums) else { break };
+        rows = threshold_all(&geometric_weights(&with_emitter(rig, &fit))?, Some(&fit.gains));
+        emitter = Some(fit);
+    }
+    match &emitter {
+        Some(f) => progress(&format!("emitter profile measured: cos^{:.2} along x, cos^{:.2} along y, cell gains {:.3} to {:.3} (log residual {:.3} over {} pairs)", f.profile.exponent_x, f.profile.exponent_y, f.gains.iter().copied().fold(f64::INFINITY, f64::min), f.gains.iter().copied().fold(0.0, f64::max), f.rms_log_residual, f.pairs)),
+        None => progress("emitter profile: the impulse frames do not pin it (too few visible pairs or angles); the rig's is kept"),
+    }
     let levels: Vec<f64> = rows.iter().map(|(r, _)| r.level).collect();
     let dark_cell = dark_cells(&levels, 0.25);
     let wall_valid: Vec<bool> = (0..wall.len()).map(|n| rows.iter().all(|(_, ok)| ok[n])).collect();
@@ -144,7 +184,7 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
             }
         }
     }
-    let transport = Transport::from_visibility(rig, &visibility)?;
+    let transport = measured_transport(rig, &visibility, emitter.as_ref())?;
     let model = transport::compute(rig)?;
     let agree = agreement(&model, &visibility, &wall_valid);
     let seconds = t0.elapsed().as_secs_f64();
@@ -157,12 +197,40 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
         visible_fraction: visibility.iter().sum::<f64>() / visibility.len() as f64,
         agreement_with_rig_model: agree,
         levels,
+        emitter,
         seconds,
     };
     progress(&format!("visibility agrees with the rig's occluder model on {:.2}% of pairs; {} wall cells without data", 100.0 * agree, report.invalid_wall_cells));
     write_products(out, &transport, &visibility, &wall_valid, &report)?;
     store.journal.append(&Entry::Complete)?;
     Ok(Calibration { transport, wall_valid, seconds })
+}
+
+/// The rig without any emitter factor: the Lambertian cos^2 / r^2 the fit measures against.
+fn without_emitter(rig: &Rig) -> Rig {
+    Rig { emitter: None, emitter_directivity: 0.0, ..rig.clone() }
+}
+
+/// The rig with the measured emitter profile in place of its own.
+fn with_emitter(rig: &Rig, fit: &EmitterFit) -> Rig {
+    Rig { emitter: Some(fit.profile.clone()), emitter_directivity: 0.0, ..rig.clone() }
+}
+
+/// The geometric weights of a rig, occlusion ignored (wall-major, like the transport's).
+fn geometric_weights(rig: &Rig) -> Result<Vec<f32>> {
+    Ok(Transport::from_visibility(rig, &vec![1.0; rig.wall_grid().len() * rig.scene_grid().len()])?.weights)
+}
+
+/// The transport of a measured visibility: geometry with the measured emitter profile, each
+/// scene cell's weights times its measured gain (the rig's own geometry without a fit).
+fn measured_transport(rig: &Rig, visibility: &[f64], fit: Option<&EmitterFit>) -> Result<Transport> {
+    let Some(fit) = fit else { return Transport::from_visibility(rig, visibility) };
+    let mut t = Transport::from_visibility(&with_emitter(rig, fit), visibility)?;
+    let m = t.n_scene();
+    for row in t.weights.chunks_mut(m) {
+        row.iter_mut().zip(&fit.gains).for_each(|(w, g)| *w = (*w as f64 * g) as f32);
+    }
+    Ok(t)
 }
 
 /// Refuses a wall that no frame pixel covers (corners outside the frame, everything ignored).
@@ -201,7 +269,14 @@ fn load(session: &Session, out: &Path) -> Result<Calibration> {
     if vis.data.len() != wall.len() * grid.len() || mask.data.len() != wall.len() {
         return Err(Error::bad_array(out.join("visibility.npy"), "does not match the session's rig; pass --force to calibrate again"));
     }
-    let transport = Transport::from_visibility(rig, &vis.data)?;
+    let report = out.join("calibration.json");
+    let text = std::fs::read_to_string(&report).map_err(|e| Error::io(&report, "reading the calibration report", e))?;
+    let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::Json { path: report.clone(), what: "calibration report", message: e.to_string() })?;
+    let emitter: Option<EmitterFit> = serde_json::from_value(value["emitter"].clone()).map_err(|e| Error::Json { path: report.clone(), what: "calibration report's emitter", message: e.to_string() })?;
+    if emitter.as_ref().is_some_and(|f| f.gains.len() != grid.len() || f.profile.check().is_err()) {
+        return Err(Error::bad_array(&report, "its emitter fit does not match the session's rig; pass --force to calibrate again"));
+    }
+    let transport = measured_transport(rig, &vis.data, emitter.as_ref())?;
     Ok(Calibration { transport, wall_valid: mask.data.iter().map(|&v| v > 0.5).collect(), seconds: 0.0 })
 }
 

@@ -116,12 +116,19 @@ impl SolverChoice {
     }
 }
 
-/// Bytes the solver itself holds: two K x K f64 matrices (dense), or the factored B plus the
-/// leading blocks' matrices (iterative; the grown block a stiff system may take).
+/// Bytes the solver itself holds: two K x K f64 matrices (dense), and where `--noise auto`
+/// cross-validates, each fold's normal equations, the kept copy for the orientation check and a
+/// candidate's standardised system with its work buffer (FOLDS + 4 more, K + 10 columns); or
+/// the factored B plus the leading blocks' matrices (iterative; the grown block a stiff system
+/// may take).
 pub fn solver_bytes(path: SolverPath, wall: &Grid, basis: &Basis) -> u128 {
     let k = basis.n_real as u128;
     match path {
-        SolverPath::Dense => 16 * k * k,
+        SolverPath::Dense => {
+            let kb = k + background::count(background::MAX_ORDER) as u128;
+            let cv = if cv_affordable(basis.n_real, AUTO_BACKGROUNDS.len()) { (crate::solve::crossval::FOLDS as u128 + 4) * 8 * kb * kb } else { 0 };
+            16 * k * k + cv
+        }
         SolverPath::Iterative => {
             // The first leading block stays held while a stiff system's grown one is made.
             let l = solve::leading_for(basis.n_real) as u128;

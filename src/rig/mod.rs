@@ -5,6 +5,7 @@
 //! rig's `units` (inches or metres). The wall is sampled on Nu x Nv cell centres, the scene plane on
 //! Mx x My; cell (i, j) of a grid has centre `origin + ((i + 0.5) dx, (j + 0.5) dy)`.
 
+pub mod emitter;
 pub mod occluder;
 pub mod mesh;
 pub mod plant;
@@ -153,6 +154,10 @@ pub struct Rig {
     /// Emitter directivity exponent p: weights gain a factor cos^p(theta) (0 = Lambertian).
     #[serde(default)]
     pub emitter_directivity: f64,
+    /// The scene plane's anisotropic emission profile (per-axis exponents, a tabulated
+    /// profile); none: uniform. See `rig::emitter`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub emitter: Option<emitter::EmitterProfile>,
     /// Sub-samples per scene-cell axis for fractional (penumbra) visibility; 1 = cell centres.
     #[serde(default = "one")]
     pub visibility_supersample: usize,
@@ -208,6 +213,9 @@ impl Rig {
         }
         if !(self.emitter_directivity.is_finite() && self.emitter_directivity >= 0.0) {
             return bad("emitter_directivity", "must be a finite exponent >= 0".into());
+        }
+        if let Some(e) = &self.emitter {
+            e.check().map_err(|m| Error::invalid(path, "emitter", m))?;
         }
         if self.visibility_supersample == 0 || self.visibility_supersample > 16 {
             return bad("visibility_supersample", "must be between 1 and 16".into());

@@ -7,6 +7,7 @@ pub mod frames;
 pub mod homography;
 pub mod journal;
 pub mod runner;
+pub mod emitter_fit;
 pub mod threshold;
 #[cfg(feature = "window")]
 pub mod window;

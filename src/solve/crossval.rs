@@ -88,6 +88,9 @@ pub struct CvCandidate {
     pub score: f64,
     /// Root-mean-square held-out error per channel, observation units.
     pub rms_error: Vec<f64>,
+    /// Held-out squared error per fold and channel there (for the one-standard-error rule).
+    #[serde(skip)]
+    pub fold_errors: Vec<Vec<f64>>,
 }
 
 /// How the noise level was chosen by cross-validation, for report.json.
@@ -127,13 +130,14 @@ pub(crate) fn standardise_folds(folds: Vec<Normal>, sd: &[f64]) -> Vec<StdFold> 
         .collect()
 }
 
-/// The held-out squared error per channel summed over the folds at lambda (absolute,
-/// standardised units); None when a training system is not positive definite.
-pub(crate) fn held_out_error(s: &Standardised, folds: &[StdFold], lambda: f64) -> Option<Vec<f64>> {
+/// The held-out squared error of every fold and channel (`[fold][channel]`) at lambda
+/// (absolute, standardised units); None when a training system is not positive definite.
+pub(crate) fn held_out_error(s: &Standardised, folds: &[StdFold], lambda: f64) -> Option<Vec<Vec<f64>>> {
     let (k, channels) = (s.sd.len(), s.rhs.ncols());
-    let mut err = vec![0.0; channels];
+    let mut errors = Vec::with_capacity(folds.len());
     let mut a = s.work.borrow_mut();
     for f in folds {
+        let mut err = vec![0.0; channels];
         for j in 0..k {
             for i in j..k {
                 a[(i, j)] = s.m[(i, j)] - f.m[(i, j)];
@@ -150,24 +154,42 @@ pub(crate) fn held_out_error(s: &Standardised, folds: &[StdFold], lambda: f64) -
                 gb += g[(i, c)] * f.rhs[(i, c)];
                 gmg += g[(i, c)] * mg[(i, c)];
             }
-            *e += (f.yty[c] - 2.0 * gb + gmg).max(0.0);
+            *e = (f.yty[c] - 2.0 * gb + gmg).max(0.0);
         }
+        errors.push(err);
     }
-    Some(err)
+    Some(errors)
 }
 
-/// Relative improvement of the held-out error per channel that a more complex background must
-/// bring to be chosen over a simpler one: differences below it are the folds' own scatter
-/// (measured on simulated rigs without any background: 0.1 to 0.5 %; on a real photo with
-/// ambient light and an unmodelled emitter profile, degree 3 against none: 88 %).
+/// Per channel, the held-out error summed over the folds.
+pub(crate) fn total_error(errors: &[Vec<f64>]) -> Vec<f64> {
+    (0..errors.first().map_or(0, Vec::len)).map(|c| errors.iter().map(|f| f[c]).sum()).collect()
+}
+
+/// Relative improvement of the held-out error that a more complex background must bring, at
+/// least, to be chosen over a simpler one (besides one standard error of the folds): smaller
+/// differences are the folds' own scatter (measured on simulated rigs without any background:
+/// 0.1 to 0.5 %; on a real photo with ambient light and an unmodelled emitter profile, degree 3
+/// against none: 88 %).
 pub const PARSIMONY: f64 = 0.02;
 
-/// The candidate to choose (candidates ordered from the simplest): the simplest whose score is
-/// within the parsimony margin of the best, C N ln(1 + PARSIMONY) for C channels.
-pub(crate) fn parsimonious(tried: &[CvCandidate], channels: usize, n_obs: usize) -> usize {
-    let best = tried.iter().map(|c| c.score).fold(f64::INFINITY, f64::min);
-    let margin = channels as f64 * n_obs as f64 * (1.0 + PARSIMONY).ln();
-    tried.iter().position(|c| c.score <= best + margin).unwrap_or(0)
+/// The candidate to choose (candidates ordered from the simplest), by the one-standard-error
+/// rule on paired folds: the simplest whose held-out error exceeds the best candidate's by no
+/// more than one standard error of the fold-by-fold difference (the mean over channels of
+/// ln(err / best err) per fold), nor by more than the parsimony margin ln(1 + PARSIMONY).
+pub(crate) fn parsimonious(tried: &[CvCandidate]) -> usize {
+    let best = (0..tried.len()).min_by(|&a, &b| tried[a].score.total_cmp(&tried[b].score)).unwrap_or(0);
+    let b = &tried[best].fold_errors;
+    tried
+        .iter()
+        .position(|c| {
+            let d: Vec<f64> = c.fold_errors.iter().zip(b).map(|(f, g)| f.iter().zip(g).map(|(x, y)| (x.max(f64::MIN_POSITIVE) / y.max(f64::MIN_POSITIVE)).ln()).sum::<f64>() / f.len().max(1) as f64).collect();
+            let n = d.len() as f64;
+            let mean = d.iter().sum::<f64>() / n;
+            let se = if d.len() > 1 { (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt() } else { 0.0 };
+            mean <= se.max((1.0 + PARSIMONY).ln())
+        })
+        .unwrap_or(best)
 }
 
 /// The score of held-out errors: sum over channels of N ln(error_c / N), which does not depend

@@ -561,14 +561,14 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
             return solve(sys.normal, variances, NoiseSpec::Evidence);
         }
         let folds = crossval::standardise_folds(sys.folds.iter().map(|f| truncated(f, cols)).collect(), &s.sd);
-        let mut best: Option<(f64, f64, Vec<f64>)> = None;
+        let mut best: Option<(f64, f64, Vec<Vec<f64>>)> = None;
         let mut score = |x: f64| {
             tries += folds.len();
             match crossval::held_out_error(&s, &folds, 10f64.powf(x) * s.tau) {
-                Some(err) => {
-                    let sc = crossval::score_of(&err, s.n_obs);
+                Some(errors) => {
+                    let sc = crossval::score_of(&crossval::total_error(&errors), s.n_obs);
                     if best.as_ref().is_none_or(|b| sc < b.0) {
-                        best = Some((sc, x, err));
+                        best = Some((sc, x, errors));
                     }
                     sc
                 }
@@ -576,11 +576,12 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
             }
         };
         search_log_lambda(&mut score, crossval::BRACKET_DECADES)?;
-        let (score, x, err) = best.expect("a finite score was seen");
+        let (score, x, fold_errors) = best.expect("a finite score was seen");
         let n = s.n_obs as f64;
-        tried.push(crossval::CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error: err.iter().map(|e| (e / n).sqrt()).collect() });
+        let rms_error = crossval::total_error(&fold_errors).iter().map(|e| (e / n).sqrt()).collect();
+        tried.push(crossval::CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error, fold_errors });
     }
-    let chosen = crossval::parsimonious(&tried, sys.normal.bty.ncols(), sys.normal.n_obs);
+    let chosen = crossval::parsimonious(&tried);
     let c = &tried[chosen];
     let cols = k + c.background_order.map_or(0, background::count);
     let mut sol = solve(truncated(&sys.normal, cols), variances, NoiseSpec::Lambda(c.lambda_relative))?;

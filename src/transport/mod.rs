@@ -98,13 +98,15 @@ struct Geometry {
     d: f64,
     directivity: f64,
     area: f64,
+    emitter: Option<crate::rig::emitter::EmitterProfile>,
 }
 
 impl Geometry {
     fn new(rig: &Rig, scene: &Grid) -> Geometry {
         let centres = (0..scene.len()).map(|k| scene.center(k % scene.nx, k / scene.nx));
         let (xs, ys) = centres.map(|c| (c[0], c[1])).unzip();
-        Geometry { xs, ys, d: rig.distance, directivity: rig.emitter_directivity, area: scene.cell_area() }
+        let emitter = rig.emitter.clone().filter(|e| !e.is_uniform());
+        Geometry { xs, ys, d: rig.distance, directivity: rig.emitter_directivity, area: scene.cell_area(), emitter }
     }
 
     /// The weights seen from wall point u, one per scene cell. cos(theta) = D / r, so a
@@ -122,6 +124,11 @@ impl Geometry {
             for ((w, &x), &y) in row.iter_mut().zip(&self.xs).zip(&self.ys) {
                 let r2 = r2(x, y);
                 *w = (d2 / (r2 * r2) * self.area * (d2 / r2).powf(p / 2.0)) as f32;
+            }
+        }
+        if let Some(e) = &self.emitter {
+            for ((w, &x), &y) in row.iter_mut().zip(&self.xs).zip(&self.ys) {
+                *w = (*w as f64 * e.factor(u[0] - x, u[1] - y, self.d)) as f32;
             }
         }
     }
@@ -211,6 +218,18 @@ mod tests {
         let expect = 100.0 / (r2 * r2) * 1.0;
         assert!((t.row(0)[0] as f64 - expect).abs() < 1e-7 * expect, "{} vs {expect}", t.row(0)[0]);
         assert_eq!(t.visible_fraction(), 1.0);
+    }
+
+    #[test]
+    fn emitter_profile_multiplies_the_weights() {
+        let mut r = rig("");
+        r.emitter = Some(crate::rig::emitter::EmitterProfile { exponent_x: 2.0, exponent_y: 18.0, table: None });
+        let (plain, directed) = (compute(&rig("")).unwrap(), compute(&r).unwrap());
+        // Wall cell (0,0) centre (-3.75, -2.75), scene cell (0,0) centre (-1.5, -1.5): offsets
+        // (-2.25, -1.25) across D = 10.
+        let expect = (100.0 / (100.0 + 2.25f64 * 2.25)) * (100.0 / (100.0f64 + 1.25 * 1.25)).powi(9);
+        let ratio = directed.row(0)[0] as f64 / plain.row(0)[0] as f64;
+        assert!((ratio / expect - 1.0).abs() < 1e-6, "{ratio} vs {expect}");
     }
 
     #[test]
