@@ -167,7 +167,9 @@ mod tests {
         for (got, g) in f.gains.iter().zip(gains) {
             assert!((got - g / mean).abs() < 1e-9, "{:?}", f.gains);
         }
-        assert!(f.rms_log_residual < 1e-9 && f.cells == 5);
+        // The residual comes from expanded sums of squares: exact data leave only their rounding
+        // (the square root of 1e-16 of the sums, about 1e-7 here).
+        assert!(f.rms_log_residual < 1e-5 && f.cells == 5, "{} over {} cells", f.rms_log_residual, f.cells);
         assert!(fit(&[CellSums::default()]).is_none());
     }
 }
