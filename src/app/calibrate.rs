@@ -223,7 +223,7 @@ fn geometric_weights(rig: &Rig) -> Result<Vec<f32>> {
 
 /// The transport of a measured visibility: geometry with the measured emitter profile, each
 /// scene cell's weights times its measured gain (the rig's own geometry without a fit).
-fn measured_transport(rig: &Rig, visibility: &[f64], fit: Option<&EmitterFit>) -> Result<Transport> {
+pub(crate) fn measured_transport(rig: &Rig, visibility: &[f64], fit: Option<&EmitterFit>) -> Result<Transport> {
     let Some(fit) = fit else { return Transport::from_visibility(rig, visibility) };
     let mut t = Transport::from_visibility(&with_emitter(rig, fit), visibility)?;
     let m = t.n_scene();

@@ -8,6 +8,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod capture;
 pub mod demo;
+pub mod mismatch;
 pub mod reconstruct;
 pub mod reproduce;
 pub mod score;

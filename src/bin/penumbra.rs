@@ -77,6 +77,17 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
+    /// What a real rig's departures from its rig file cost, with the simulator: ambient light,
+    /// a directional display, the noise level under model error, the occluder's pose; the PSNR
+    /// lost and what each mitigation wins back (a table and mismatch.json).
+    CheckMismatch {
+        /// Output folder.
+        #[arg(long, default_value = "penumbra-mismatch")]
+        out: PathBuf,
+        /// Replace the output folder if it exists.
+        #[arg(long)]
+        force: bool,
+    },
     /// Error against run time: a sweep of K and solvers on one simulated scene (bench.json, error_vs_time.png).
     Bench {
         /// Problem size: small (the demo's rig), paper (wall 225 x 150, scene 30 x 30) or 4x.
@@ -322,6 +333,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let scale = app::reproduce::Scale::parse(&scale).expect("clap checked the scale");
             Ok(app::reproduce::run(&app::reproduce::ReproduceArgs { scale, textures, out, force })?)
         }
+        Command::CheckMismatch { out, force } => Ok(app::mismatch::run(&out, force)?),
         Command::CheckStability { out, force } => {
             penumbra::stability::run(&out, force)?;
             Ok(out)

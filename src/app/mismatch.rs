@@ -1,0 +1,186 @@
+//! `penumbra check-mismatch`: what a real rig's departures from its rig file cost, measured with
+//! the simulator, and how much each mitigation wins back. For every mismatch the observation is
+//! simulated with the true set-up and reconstructed three ways: with the true model (matched),
+//! with the rig file's model and no mitigation, and with the mitigation; the table gives the view
+//! PSNR of each and the fraction of the loss won back. Printed, and written as `mismatch.json`.
+//!
+//! Mismatches (demo rig and scene, 30 dB, K = 600):
+//! - ambient light: a constant of 20 % of the mean observation plus a gradient of 10 % across the
+//!   wall, per channel; mitigation: the jointly estimated background (`--background auto`).
+//! - emitter: a display emitting cos^1 along x and cos^18 along y, the rig file Lambertian;
+//!   mitigation: the profile and cell gains `calibrate` measures from impulse frames (simulated
+//!   here as the true transfer's columns with 2 % noise).
+//! - regularisation under model error: the emitter mismatch left unmodelled, the noise level by
+//!   the marginal likelihood (no mitigation) or by block cross-validation (mitigation).
+//! - occluder pose: the occluder 1 cm (0.39 in) off laterally; no mitigation yet (fitting the
+//!   pose is its own issue), the loss is reported.
+
+use std::path::{Path, PathBuf};
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::Serialize;
+
+use crate::error::Result;
+use crate::io::output::{write_atomic, OutputDir};
+use crate::pipeline::{reconstruct, BackgroundChoice, ReconstructOptions};
+use crate::rig::emitter::EmitterProfile;
+use crate::rig::{Occluder, Rig};
+use crate::session::emitter_fit::{self, CellSums};
+use crate::solve::NoiseSpec;
+use crate::transport::{self, Transport};
+use crate::views::ReferenceViews;
+
+/// Observation PSNR of every case, dB.
+pub const OBS_PSNR_DB: f64 = 30.0;
+/// Real components K of every reconstruction.
+pub const COMPONENTS: usize = 600;
+
+/// One row of the table.
+#[derive(Debug, Clone, Serialize)]
+pub struct MismatchRow {
+    /// Short name.
+    pub name: String,
+    /// What differs between the set-up and the rig file.
+    pub mismatch: String,
+    /// What wins it back ("none" when nothing does yet).
+    pub mitigation: String,
+    /// View PSNR with the true model, dB.
+    pub matched_db: f64,
+    /// View PSNR with the rig file's model, unmitigated, dB.
+    pub mismatched_db: f64,
+    /// View PSNR with the mitigation, dB (None without one).
+    pub mitigated_db: Option<f64>,
+    /// Fraction of the loss (matched - mismatched) the mitigation wins back.
+    pub recovered_fraction: Option<f64>,
+}
+
+/// The view PSNR (montage mean) of a reconstruction with `opts` on `transport`.
+fn psnr(transport: &Transport, observation: &[Vec<f64>], truth: &ReferenceViews, opts: &ReconstructOptions) -> Result<f64> {
+    let rec = reconstruct(transport, observation, opts, &|_| {})?;
+    let v = truth.psnr_db(&rec.lightfield);
+    Ok(v.iter().sum::<f64>() / v.len() as f64)
+}
+
+fn row(name: &str, mismatch: &str, mitigation: &str, matched: f64, mismatched: f64, mitigated: Option<f64>) -> MismatchRow {
+    let loss = matched - mismatched;
+    MismatchRow {
+        name: name.into(),
+        mismatch: mismatch.into(),
+        mitigation: mitigation.into(),
+        matched_db: matched,
+        mismatched_db: mismatched,
+        mitigated_db: mitigated,
+        recovered_fraction: mitigated.map(|m| if loss > 0.0 { (m - mismatched) / loss } else { 1.0 }),
+    }
+}
+
+/// The emitter profile and gains measured from simulated impulse frames of the true rig: its
+/// transfer's columns with `noise` relative Gaussian noise, against the rig file's geometry.
+fn measured_emitter(truth: &Transport, model: &Rig, noise: f64, seed: u64) -> Result<Option<emitter_fit::EmitterFit>> {
+    let lambert = Transport::from_visibility(&Rig { emitter: None, emitter_directivity: 0.0, ..model.clone() }, &vec![1.0; truth.weights.len()])?;
+    let (wall, scene, m) = (truth.wall, truth.scene, truth.n_scene());
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let gauss = Normal::new(0.0, noise).expect("a finite noise level");
+    let sums: Vec<CellSums> = (0..m)
+        .map(|cell| {
+            let response: Vec<f64> = (0..wall.len()).map(|n| truth.weights[n * m + cell] as f64 * (1.0 + gauss.sample(&mut rng))).collect();
+            let g: Vec<f64> = (0..wall.len()).map(|n| lambert.weights[n * m + cell] as f64).collect();
+            let lit = |n: usize| truth.weights[n * m + cell] > 0.0;
+            let interior = |n: usize| {
+                let (i, j) = (n % wall.nx, n / wall.nx);
+                lit(n) && (i == 0 || lit(n - 1)) && (i + 1 == wall.nx || lit(n + 1)) && (j == 0 || lit(n - wall.nx)) && (j + 1 == wall.ny || lit(n + wall.nx))
+            };
+            CellSums::of(&wall, scene.center(cell % scene.nx, cell / scene.nx), model.distance, &response, &g, interior)
+        })
+        .collect();
+    Ok(emitter_fit::fit(&sums))
+}
+
+/// Runs every case (progress: one line each).
+pub fn cases(progress: &dyn Fn(&str)) -> Result<Vec<MismatchRow>> {
+    let rig = super::demo::demo_rig()?;
+    let scene = super::demo::demo_scene()?;
+    let defaults = ReconstructOptions::new(COMPONENTS, rig.depth_range, NoiseSpec::Auto, 2.0);
+    let plain = ReconstructOptions { background: BackgroundChoice::None, ..defaults.clone() };
+    let mut rows = Vec::new();
+
+    // Ambient light.
+    let s = super::simulate::simulate_in_memory(&rig, &scene, OBS_PSNR_DB, 1, &|_| {})?;
+    let truth = ReferenceViews::montage_of(&s.truth);
+    let wall = s.transport.wall;
+    let lit: Vec<Vec<f64>> = s.observation.noisy.iter().map(|y| {
+        let mean = y.iter().sum::<f64>() / y.len() as f64;
+        (0..y.len()).map(|n| y[n] + mean * (0.2 + 0.1 * ((n % wall.nx) as f64 / wall.nx as f64 - 0.5))).collect()
+    }).collect();
+    let matched = psnr(&s.transport, &s.observation.noisy, &truth, &defaults)?;
+    let mismatched = psnr(&s.transport, &lit, &truth, &plain)?;
+    let mitigated = psnr(&s.transport, &lit, &truth, &defaults)?;
+    rows.push(row("ambient", "ambient light: 20 % of the mean + a 10 % gradient, per channel", "background estimated with the scene (--background auto)", matched, mismatched, Some(mitigated)));
+    progress(&format!("ambient: matched {matched:.2} dB, unmitigated {mismatched:.2}, mitigated {mitigated:.2}"));
+
+    // A directional display the rig file calls Lambertian.
+    let directed = Rig { emitter: Some(EmitterProfile { exponent_x: 1.0, exponent_y: 18.0, table: None }), ..rig.clone() };
+    let s = super::simulate::simulate_in_memory(&directed, &scene, OBS_PSNR_DB, 2, &|_| {})?;
+    let truth = ReferenceViews::montage_of(&s.truth);
+    let model = transport::compute(&rig)?;
+    let matched = psnr(&s.transport, &s.observation.noisy, &truth, &defaults)?;
+    let mismatched = psnr(&model, &s.observation.noisy, &truth, &defaults)?;
+    let fit = measured_emitter(&s.transport, &rig, 0.02, 3)?;
+    let mitigated = match &fit {
+        Some(f) => {
+            let geometry = Transport::from_visibility(&rig, &vec![1.0; model.weights.len()])?;
+            let visibility: Vec<f64> = model.weights.iter().zip(&geometry.weights).map(|(w, g)| if *g > 0.0 { (*w / *g) as f64 } else { 0.0 }).collect();
+            let measured = super::calibrate::measured_transport(&rig, &visibility, Some(f))?;
+            Some(psnr(&measured, &s.observation.noisy, &truth, &defaults)?)
+        }
+        None => None,
+    };
+    let what = fit.as_ref().map_or("the emitter fit from impulse frames (it failed)".to_string(), |f| format!("emitter profile measured from impulse frames (cos^{:.2} x, cos^{:.2} y)", f.profile.exponent_x, f.profile.exponent_y));
+    rows.push(row("emitter", "display cos^1 along x, cos^18 along y; rig file Lambertian", &what, matched, mismatched, mitigated));
+    progress(&format!("emitter: matched {matched:.2} dB, unmitigated {mismatched:.2}, mitigated {:.2}", mitigated.unwrap_or(f64::NAN)));
+
+    // The same unmodelled emitter: the noise level under model error.
+    let evidence = ReconstructOptions { noise: NoiseSpec::Evidence, ..plain.clone() };
+    let by_evidence = psnr(&model, &s.observation.noisy, &truth, &evidence)?;
+    let by_cv = psnr(&model, &s.observation.noisy, &truth, &plain)?;
+    rows.push(row("regularisation", "the emitter mismatch left unmodelled (structured misfit)", "noise level by block cross-validation instead of the marginal likelihood", matched, by_evidence, Some(by_cv)));
+    progress(&format!("regularisation: evidence {by_evidence:.2} dB, block cross-validation {by_cv:.2}"));
+
+    // The occluder 1 cm off.
+    let mut moved = rig.clone();
+    for occ in &mut moved.occluders {
+        if let Occluder::Plant(p) = occ {
+            p.center[0] += 0.3937;
+        }
+    }
+    let s = super::simulate::simulate_in_memory(&moved, &scene, OBS_PSNR_DB, 4, &|_| {})?;
+    let truth = ReferenceViews::montage_of(&s.truth);
+    let matched = psnr(&s.transport, &s.observation.noisy, &truth, &defaults)?;
+    let mismatched = psnr(&transport::compute(&rig)?, &s.observation.noisy, &truth, &defaults)?;
+    rows.push(row("pose", "occluder 1 cm (0.39 in) off laterally", "none yet (fitting the pose: issue 14)", matched, mismatched, None));
+    progress(&format!("pose: matched {matched:.2} dB, unmitigated {mismatched:.2}"));
+    Ok(rows)
+}
+
+/// Runs `check-mismatch` into `out`: prints the table, writes mismatch.json.
+pub fn run(out_dir: &Path, force: bool) -> Result<PathBuf> {
+    let p = super::progress("check-mismatch");
+    let out = OutputDir::create(out_dir, force)?;
+    let rows = cases(&p)?;
+    println!("{:<15} {:>9} {:>11} {:>10} {:>10}  mitigation", "mismatch", "matched", "mismatched", "mitigated", "won back");
+    for r in &rows {
+        println!(
+            "{:<15} {:>9.2} {:>11.2} {:>10} {:>10}  {}",
+            r.name, r.matched_db, r.mismatched_db,
+            r.mitigated_db.map_or("-".into(), |v| format!("{v:.2}")),
+            r.recovered_fraction.map_or("-".into(), |v| format!("{:.0} %", 100.0 * v)),
+            r.mitigation
+        );
+    }
+    write_atomic(&out.file("mismatch.json"), serde_json::to_string_pretty(&rows).expect("rows serialise").as_bytes())?;
+    let dir = out.commit()?;
+    p(&format!("wrote {}", dir.display()));
+    Ok(dir)
+}
