@@ -151,13 +151,7 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
             .enumerate()
             .map(|(cell, ((vis, ok), (response, _)))| {
                 let g: Vec<f64> = (0..wall.len()).map(|n| lambertian[n * m + cell] as f64).collect();
-                // Lit pairs away from the shadow's edges (the cell and its four neighbours lit):
-                // a partly shadowed wall cell would read as a weaker emitter.
-                let lit = |n: usize| ok[n] && vis.visible[n];
-                let interior = |n: usize| {
-                    let (i, j) = (n % wall.nx, n / wall.nx);
-                    lit(n) && (i == 0 || lit(n - 1)) && (i + 1 == wall.nx || lit(n + 1)) && (j == 0 || lit(n - wall.nx)) && (j + 1 == wall.ny || lit(n + wall.nx))
-                };
+                let interior = emitter_fit::interior(&wall, |n| ok[n] && vis.visible[n]);
                 CellSums::of(&wall, grid.center(cell % grid.nx, cell / grid.nx), rig.distance, response, &g, interior)
             })
             .collect();

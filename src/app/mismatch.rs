@@ -87,11 +87,7 @@ fn measured_emitter(truth: &Transport, model: &Rig, noise: f64, seed: u64) -> Re
         .map(|cell| {
             let response: Vec<f64> = (0..wall.len()).map(|n| truth.weights[n * m + cell] as f64 * (1.0 + gauss.sample(&mut rng))).collect();
             let g: Vec<f64> = (0..wall.len()).map(|n| lambert.weights[n * m + cell] as f64).collect();
-            let lit = |n: usize| truth.weights[n * m + cell] > 0.0;
-            let interior = |n: usize| {
-                let (i, j) = (n % wall.nx, n / wall.nx);
-                lit(n) && (i == 0 || lit(n - 1)) && (i + 1 == wall.nx || lit(n + 1)) && (j == 0 || lit(n - wall.nx)) && (j + 1 == wall.ny || lit(n + wall.nx))
-            };
+            let interior = emitter_fit::interior(&wall, |n| truth.weights[n * m + cell] > 0.0);
             CellSums::of(&wall, scene.center(cell % scene.nx, cell / scene.nx), model.distance, &response, &g, interior)
         })
         .collect();

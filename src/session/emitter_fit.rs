@@ -65,6 +65,16 @@ impl CellSums {
     }
 }
 
+/// The wall cells away from a shadow's edges: lit, and their four neighbours lit (a partly
+/// shadowed wall cell would read as a weaker emitter).
+pub fn interior(wall: &Grid, lit: impl Fn(usize) -> bool) -> impl Fn(usize) -> bool {
+    let (nx, ny) = (wall.nx, wall.ny);
+    move |n| {
+        let (i, j) = (n % nx, n / nx);
+        lit(n) && (i == 0 || lit(n - 1)) && (i + 1 == nx || lit(n + 1)) && (j == 0 || lit(n - nx)) && (j + 1 == ny || lit(n + nx))
+    }
+}
+
 /// Visible pairs a scene cell needs for its own gain (fewer: gain 1, and its pairs still
 /// count towards the exponents).
 pub const MIN_PAIRS: usize = 10;
