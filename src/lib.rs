@@ -19,6 +19,7 @@ pub mod sim;
 pub mod io;
 pub mod views;
 pub mod pipeline;
+pub mod fit;
 pub mod app;
 pub mod formats;
 pub mod stability;

@@ -1,5 +1,6 @@
 //! `penumbra check-mismatch` end to end: the table's numbers (measured: ambient 19.68 -> 20.28 dB
-//! against 20.29 matched, emitter 18.95 -> 20.03 against 20.03, pose 1 cm 20.26 -> 16.61, the
+//! against 20.29 matched, emitter 18.95 -> 20.03 against 20.03, pose 1 cm 20.26 -> 16.61 and
+//! 20.25 with the fitted pose, the
 //! noise level by cross-validation 18.95 against the evidence's 18.97 under the unmodelled
 //! emitter).
 
@@ -14,14 +15,13 @@ fn mitigations_win_back_what_their_mismatches_cost() {
     let rows: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("mismatch.json")).unwrap()).unwrap();
     let get = |name: &str| rows.as_array().unwrap().iter().find(|r| r["name"] == name).unwrap_or_else(|| panic!("{name} missing")).clone();
     let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
-    for name in ["ambient", "emitter"] {
+    for name in ["ambient", "emitter", "pose"] {
         let r = get(name);
         assert!(f(&r, "matched_db") - f(&r, "mismatched_db") > 0.3, "{name}: the mismatch costs something: {r}");
         assert!(f(&r, "recovered_fraction") >= 0.5, "{name}: at least half won back: {r}");
     }
     let pose = get("pose");
     assert!(f(&pose, "matched_db") - f(&pose, "mismatched_db") > 1.0, "1 cm of pose costs more than 1 dB: {pose}");
-    assert!(pose["mitigated_db"].is_null());
     // Under a structured misfit cross-validation is no worse than the evidence (on the real
     // photo it is far better: docs/real-data.md).
     let reg = get("regularisation");

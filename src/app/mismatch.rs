@@ -12,8 +12,8 @@
 //!   here as the true transfer's columns with 2 % noise).
 //! - regularisation under model error: the emitter mismatch left unmodelled, the noise level by
 //!   the marginal likelihood (no mitigation) or by block cross-validation (mitigation).
-//! - occluder pose: the occluder 1 cm (0.39 in) off laterally; no mitigation yet (fitting the
-//!   pose is its own issue), the loss is reported.
+//! - occluder pose: the occluder 1 cm (0.39 in) off laterally; mitigation: the pose fitted to
+//!   the capture (`fit-occluder`, translation only).
 
 use std::path::{Path, PathBuf};
 
@@ -155,8 +155,12 @@ pub fn cases(progress: &dyn Fn(&str)) -> Result<Vec<MismatchRow>> {
     let truth = ReferenceViews::montage_of(&s.truth);
     let matched = psnr(&s.transport, &s.observation.noisy, &truth, &defaults)?;
     let mismatched = psnr(&transport::compute(&rig)?, &s.observation.noisy, &truth, &defaults)?;
-    rows.push(row("pose", "occluder 1 cm (0.39 in) off laterally", "none yet (fitting the pose: issue 14)", matched, mismatched, None));
-    progress(&format!("pose: matched {matched:.2} dB, unmitigated {mismatched:.2}"));
+    let fitted = crate::fit::fit_pose(&rig, &s.observation.noisy, &crate::fit::PoseFitOptions::for_rig(&rig, false), &|_| {})?;
+    let mitigated = psnr(&transport::compute(&rig.with_extra_pose(&fitted.pose()))?, &s.observation.noisy, &truth, &defaults)?;
+    let t = fitted.translate;
+    let what = format!("pose fitted to the capture (fit-occluder): [{:+.3}, {:+.3}, {:+.3}] in against [+0.394, 0, 0]", t[0], t[1], t[2]);
+    rows.push(row("pose", "occluder 1 cm (0.39 in) off laterally", &what, matched, mismatched, Some(mitigated)));
+    progress(&format!("pose: matched {matched:.2} dB, unmitigated {mismatched:.2}, fitted {mitigated:.2} ({what})"));
     Ok(rows)
 }
 

@@ -62,6 +62,8 @@ pub struct ReconstructArgs {
     pub out: PathBuf,
     /// The solve's choices.
     pub solve: SolveArgs,
+    /// Fit the occluders' pose to the observation first (`reconstruct --fit-occluder`).
+    pub fit_occluder: Option<super::fit_occluder::FitChoice>,
     /// Replace an existing output folder.
     pub force: bool,
 }
@@ -154,6 +156,14 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
         None => None,
     };
     let out = OutputDir::create(&args.out, args.force)?;
+    let rig = match &args.fit_occluder {
+        Some(choice) => {
+            let (fitted, moved) = super::fit_occluder::fit(&rig, &observation, choice, &p)?;
+            super::fit_occluder::write_fit(&out, &fitted, &moved)?;
+            moved
+        }
+        None => rig,
+    };
     let t0 = Instant::now();
     p("transport: visibility and weights");
     let transport = transport::compute(&rig)?;

@@ -42,6 +42,33 @@ impl SessionRun {
     }
 }
 
+/// What a pose fit searches (`fit-occluder`, `reconstruct --fit-occluder`).
+#[derive(clap::Args)]
+struct FitFlags {
+    /// Half-widths X,Y,Z (or one for all) of the coarse search grid, rig units (default: 5 % of
+    /// the wall-to-scene distance).
+    #[arg(long, value_delimiter = ',')]
+    search: Option<Vec<f64>>,
+    /// Fit a rotation about each axis too (+-5 degrees coarse grid).
+    #[arg(long)]
+    rotate: bool,
+    /// What a pose is scored by: "map" (the MAP objective at the cross-validated level) or
+    /// "cv" (the block cross-validated held-out error).
+    #[arg(long = "pose-score", default_value = "map", value_parser = ["map", "cv"])]
+    pose_score: String,
+}
+
+impl FitFlags {
+    fn choice(&self, depth_range: Option<[f64; 2]>, background: BackgroundChoice) -> Result<app::fit_occluder::FitChoice> {
+        let search = match &self.search {
+            Some(v) => Some(app::fit_occluder::parse_search(v, std::path::Path::new("<command line>"))?),
+            None => None,
+        };
+        let score = if self.pose_score == "cv" { penumbra::fit::PoseScore::HeldOut } else { penumbra::fit::PoseScore::Map };
+        Ok(app::fit_occluder::FitChoice { search, rotate: self.rotate, depth_range, background: Some(background), score: Some(score) })
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Simulate and reconstruct the paper's two-squares scene behind a plant occluder (built in).
@@ -83,6 +110,66 @@ enum Command {
     CheckMismatch {
         /// Output folder.
         #[arg(long, default_value = "penumbra-mismatch")]
+        out: PathBuf,
+        /// Replace the output folder if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+    /// How well fit-occluder finds a displaced occluder, with the simulator: random offsets of
+    /// 1-2 cm (and up to 5 degrees with --rotate), the pose error and the PSNR with the fitted
+    /// against the true pose (a table and check-pose.json).
+    CheckPose {
+        /// Rig: small (the demo's) or paper.
+        #[arg(long, default_value = "small", value_parser = ["small", "paper"])]
+        scale: String,
+        /// Occluder: the rig's plant, or a cloud of 12 spheres.
+        #[arg(long, default_value = "plant", value_parser = ["plant", "spheres"])]
+        occluder: String,
+        /// Random offsets per observation PSNR.
+        #[arg(long, default_value = "20")]
+        trials: usize,
+        /// Observation PSNRs in dB.
+        #[arg(long = "obs-psnr", value_delimiter = ',', default_value = "20,30")]
+        obs_psnr: Vec<f64>,
+        /// Displace and fit rotations too.
+        #[arg(long)]
+        rotate: bool,
+        /// Seed of the offsets.
+        #[arg(long, default_value = "1")]
+        seed: u64,
+        /// Output folder.
+        #[arg(long, default_value = "penumbra-check-pose")]
+        out: PathBuf,
+        /// Replace the output folder if it exists.
+        #[arg(long)]
+        force: bool,
+    },
+    /// Estimate the rigid pose of the rig's occluders from one capture by block cross-validation
+    /// over the wall: fitted-rig.json, pose.json (translation, rotation, score, uncertainty) and
+    /// score-curves.png.
+    FitOccluder {
+        /// Rig description (JSON).
+        #[arg(long)]
+        rig: PathBuf,
+        /// Observation (.npy or .mat).
+        #[arg(long)]
+        observation: PathBuf,
+        /// Variable of a MATLAB .mat observation.
+        #[arg(long)]
+        variable: Option<String>,
+        /// How the observation's rows and columns lie on the wall (as for reconstruct).
+        #[arg(long, default_value = "rig")]
+        orientation: String,
+        #[command(flatten)]
+        fit: FitFlags,
+        /// Depth range a0,a1 of the prior (default: the rig's).
+        #[arg(long = "depth-range", value_delimiter = ',', allow_hyphen_values = true)]
+        depth_range: Option<Vec<f64>>,
+        /// Wall background: "auto", "none" or a degree 0-3 (as for reconstruct).
+        #[arg(long, default_value = "auto")]
+        background: String,
+        /// Output folder.
+        #[arg(long)]
         out: PathBuf,
         /// Replace the output folder if it exists.
         #[arg(long)]
@@ -190,6 +277,12 @@ enum Command {
         /// (rows and columns swapped first), "-mirrored" (columns reversed).
         #[arg(long, default_value = "rig")]
         orientation: String,
+        /// Fit the occluders' pose to the observation first (as fit-occluder; fitted-rig.json
+        /// and pose.json are written beside the reconstruction).
+        #[arg(long = "fit-occluder", conflicts_with = "session")]
+        fit_occluder: bool,
+        #[command(flatten)]
+        fit: FitFlags,
         /// Ground-truth light field (.npy, (Nv, Nu, My, Mx, C)) for the view PSNR.
         #[arg(long = "ground-truth")]
         ground_truth: Option<PathBuf>,
@@ -334,6 +427,22 @@ fn run(cli: Cli) -> Result<PathBuf> {
             Ok(app::reproduce::run(&app::reproduce::ReproduceArgs { scale, textures, out, force })?)
         }
         Command::CheckMismatch { out, force } => Ok(app::mismatch::run(&out, force)?),
+        Command::CheckPose { scale, occluder, trials, obs_psnr, rotate, seed, out, force } => {
+            if let Some(v) = obs_psnr.iter().find(|v| !(v.is_finite() || **v == f64::INFINITY)) {
+                bail!("--obs-psnr: expected numbers of dB, got {v}");
+            }
+            Ok(app::check_pose::run(&app::check_pose::CheckPoseArgs { scale, occluder, trials, obs_psnr_db: obs_psnr, rotate, seed, out, force })?)
+        }
+        Command::FitOccluder { rig, observation, variable, orientation, fit, depth_range, background, out, force } => {
+            let orientation: Orientation = orientation.parse().map_err(|m: String| anyhow::anyhow!("--orientation: {m}"))?;
+            let depth_range = match depth_range.as_deref() {
+                None => None,
+                Some([a0, a1]) => Some(app::reconstruct::check_depth_range([*a0, *a1])?),
+                Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
+            };
+            let fit = fit.choice(depth_range, parse_background(&background)?)?;
+            Ok(app::fit_occluder::run(&app::fit_occluder::FitOccluderArgs { rig, observation, variable, orientation, fit, out, force })?)
+        }
         Command::CheckStability { out, force } => {
             penumbra::stability::run(&out, force)?;
             Ok(out)
@@ -344,7 +453,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             }
             Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, out, force })?)
         }
-        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, background, gamma, variable, orientation, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
+        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, background, gamma, variable, orientation, fit_occluder, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
             if !(cg_tolerance.is_finite() && cg_tolerance > 0.0 && cg_tolerance < 1.0) {
                 bail!("--cg-tolerance: expected a relative residual between 0 and 1 (e.g. 1e-4), got {cg_tolerance}");
             }
@@ -371,7 +480,11 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 return Ok(app::session_reconstruct::run(&args)?);
             }
             let (Some(rig), Some(observation)) = (rig, observation) else { bail!("give --rig and --observation, or --session") };
-            let args = app::reconstruct::ReconstructArgs { rig, observation, variable, orientation, out, solve, force };
+            if !fit_occluder && (fit.search.is_some() || fit.rotate) {
+                bail!("--search and --rotate choose what --fit-occluder searches; add --fit-occluder");
+            }
+            let fit_occluder = if fit_occluder { Some(fit.choice(depth_range, background)?) } else { None };
+            let args = app::reconstruct::ReconstructArgs { rig, observation, variable, orientation, out, solve, fit_occluder, force };
             Ok(app::reconstruct::run(&args)?)
         }
         Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, force } => {

@@ -8,8 +8,14 @@
 
 use std::path::Path;
 
-use super::occluder::project_to_wall;
 use super::Grid;
+
+/// Where the ray from scene point `x` (at height `d`) through point `p` (height p[2] < d) meets the wall.
+#[inline]
+pub fn project_to_wall(x: [f64; 2], d: f64, p: [f64; 3]) -> [f64; 2] {
+    let s = d / (d - p[2]);
+    [x[0] + (p[0] - x[0]) * s, x[1] + (p[1] - x[1]) * s]
+}
 
 /// A triangle in rig coordinates (x, y, z).
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -9,6 +9,7 @@ pub mod emitter;
 pub mod occluder;
 pub mod mesh;
 pub mod plant;
+pub mod pose;
 
 use std::path::{Path, PathBuf};
 
@@ -158,6 +159,10 @@ pub struct Rig {
     /// profile); none: uniform. See `rig::emitter`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub emitter: Option<emitter::EmitterProfile>,
+    /// A rigid motion of all occluders together, applied after each is placed (what
+    /// `fit-occluder` writes); none: the occluders as given. See `rig::pose`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub occluder_pose: Option<pose::Pose>,
     /// Sub-samples per scene-cell axis for fractional (penumbra) visibility; 1 = cell centres.
     #[serde(default = "one")]
     pub visibility_supersample: usize,
@@ -224,7 +229,39 @@ impl Rig {
             occ.validate(self.distance, &self.base_dir)
                 .map_err(|msg| Error::invalid(path, format!("occluders[{i}]"), msg))?;
         }
+        if let Some(pose) = &self.occluder_pose {
+            pose.check().map_err(|m| Error::invalid(path, "occluder_pose", m))?;
+            let shapes = self.occluder_shapes().map_err(|m| Error::invalid(path, "occluder_pose", m))?;
+            for s in &shapes {
+                let (lo, hi) = s.z_span();
+                if !(lo > 0.0 && hi < self.distance) {
+                    return Err(Error::invalid(path, "occluder_pose", format!(
+                        "the posed occluders span z in [{lo:.4}, {hi:.4}] but must lie strictly between the wall (z = 0) and the scene plane (z = {}); reduce the translation or rotation",
+                        self.distance
+                    )));
+                }
+            }
+        }
         Ok(())
+    }
+
+    /// Every occluder's primitives, posed by `occluder_pose`: what casts the shadows. Errors say
+    /// which occluder could not be built.
+    pub fn occluder_shapes(&self) -> Result<Vec<occluder::Shape>, String> {
+        let mut shapes = Vec::new();
+        for (i, occ) in self.occluders.iter().enumerate() {
+            shapes.extend(occ.shapes(&self.base_dir).map_err(|m| format!("occluders[{i}]: {m}"))?);
+        }
+        match &self.occluder_pose {
+            Some(p) => p.apply(shapes),
+            None => Ok(shapes),
+        }
+    }
+
+    /// This rig with `extra` applied after its own occluder pose (`Pose::after`).
+    pub fn with_extra_pose(&self, extra: &pose::Pose) -> Rig {
+        let pose = extra.after(&self.occluder_pose.unwrap_or_default());
+        Rig { occluder_pose: (!pose.is_identity()).then_some(pose), ..self.clone() }
     }
 
     /// The wall's sampling grid (u, v).

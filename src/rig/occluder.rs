@@ -8,6 +8,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+pub use super::mesh::project_to_wall;
 use super::mesh::{self, Triangle};
 use super::plant::{self, PlantSpec};
 use super::Grid;
@@ -213,12 +214,6 @@ impl Occluder {
     }
 }
 
-/// Where the ray from scene point `x` (at height `d`) through point `p` (height p[2] < d) meets the wall.
-#[inline]
-pub fn project_to_wall(x: [f64; 2], d: f64, p: [f64; 3]) -> [f64; 2] {
-    let s = d / (d - p[2]);
-    [x[0] + (p[0] - x[0]) * s, x[1] + (p[1] - x[1]) * s]
-}
 
 impl Shape {
     /// The range of heights z this primitive occupies.

@@ -536,6 +536,77 @@ fn truncated(n: &Normal, cols: usize) -> Normal {
     Normal { btb: n.btb.subrows(0, cols).subcols(0, cols).to_owned(), bty: n.bty.subrows(0, cols).to_owned(), yty: n.yty.clone(), n_obs: n.n_obs }
 }
 
+/// The level block cross-validation chooses for one candidate model (background `cand`, None
+/// for none) of a system that carries folds, with the factorisations it took; None when the
+/// transfer is zero (nothing to cross-validate).
+pub fn cross_validate(sys: &System, variances: &[f64], cand: Option<usize>) -> Result<Option<(crossval::CvCandidate, usize)>> {
+    let cols = variances.len() + cand.map_or(0, background::count);
+    let s = standardise(truncated(&sys.normal, cols), variances);
+    if !(s.tau > 0.0 && s.tau.is_finite()) {
+        return Ok(None);
+    }
+    let folds = crossval::standardise_folds(sys.folds.iter().map(|f| truncated(f, cols)).collect(), &s.sd);
+    let mut tries = 0;
+    let mut best: Option<(f64, f64, Vec<Vec<f64>>)> = None;
+    let mut score = |x: f64| {
+        tries += folds.len();
+        match crossval::held_out_error(&s, &folds, 10f64.powf(x) * s.tau) {
+            Some(errors) => {
+                let sc = crossval::score_of(&crossval::total_error(&errors), s.n_obs);
+                if best.as_ref().is_none_or(|b| sc < b.0) {
+                    best = Some((sc, x, errors));
+                }
+                sc
+            }
+            None => f64::INFINITY,
+        }
+    };
+    search_log_lambda(&mut score, crossval::BRACKET_DECADES)?;
+    let (score, x, fold_errors) = best.expect("a finite score was seen");
+    let n = s.n_obs as f64;
+    let rms_error = crossval::total_error(&fold_errors).iter().map(|e| (e / n).sqrt()).collect();
+    Ok(Some((crossval::CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error, fold_errors }, tries)))
+}
+
+/// The held-out score (sum over channels of N ln(error_c / N), lower is better) of one
+/// candidate model at one level (relative to trace(M)/K): what a model-selection search over
+/// something besides the level (the occluder's pose) compares. None when a training system is
+/// not positive definite or the transfer is zero.
+pub fn held_out_score(sys: &System, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
+    let cols = variances.len() + cand.map_or(0, background::count);
+    let s = standardise(truncated(&sys.normal, cols), variances);
+    if !(s.tau > 0.0 && s.tau.is_finite()) {
+        return None;
+    }
+    let folds = crossval::standardise_folds(sys.folds.iter().map(|f| truncated(f, cols)).collect(), &s.sd);
+    let errors = crossval::held_out_error(&s, &folds, lambda_relative * s.tau)?;
+    Some(crossval::score_of(&crossval::total_error(&errors), s.n_obs))
+}
+
+/// The MAP objective at its minimum, |y - B g|^2 + lambda |g|^2, of one candidate model at one
+/// level (relative to trace(M)/K), as sum over channels of N ln(q_c / N): a score of the whole
+/// fit (lower is better). None when the system is not positive definite.
+pub fn map_score(normal: &Normal, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
+    let cols = variances.len() + cand.map_or(0, background::count);
+    let q = misfits_at(normal, cols, variances, lambda_relative, &normal.bty.subrows(0, cols).to_owned(), &normal.yty)?;
+    Some(crossval::score_of(&q, normal.n_obs))
+}
+
+/// The candidate model and level block cross-validation chooses for a system (the one-standard-
+/// error rule among its candidates, as `solve_system`); None when the transfer is zero.
+pub fn choose_by_cross_validation(sys: &System, variances: &[f64]) -> Result<Option<crossval::CvCandidate>> {
+    let candidates: &[Option<usize>] = if sys.candidates.is_empty() { &[None] } else { &sys.candidates };
+    let mut tried = Vec::new();
+    for &cand in candidates {
+        match cross_validate(sys, variances, cand)? {
+            Some((c, _)) => tried.push(c),
+            None => return Ok(None),
+        }
+    }
+    let chosen = crossval::parsimonious(&tried);
+    Ok(Some(tried.swap_remove(chosen)))
+}
+
 /// Solves a system, choosing the noise level (and, among the system's candidates, the
 /// background's order) by block cross-validation when the noise is `Auto` or
 /// `CrossValidation` and the system carries folds; as `solve` otherwise.
@@ -555,31 +626,13 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
     // No candidate listed: the system as it is, without a background.
     let candidates: &[Option<usize>] = if sys.candidates.is_empty() { &[None] } else { &sys.candidates };
     for &cand in candidates {
-        let cols = k + cand.map_or(0, background::count);
-        let s = standardise(truncated(&sys.normal, cols), variances);
-        if !(s.tau > 0.0 && s.tau.is_finite()) {
-            return solve(sys.normal, variances, NoiseSpec::Evidence);
-        }
-        let folds = crossval::standardise_folds(sys.folds.iter().map(|f| truncated(f, cols)).collect(), &s.sd);
-        let mut best: Option<(f64, f64, Vec<Vec<f64>>)> = None;
-        let mut score = |x: f64| {
-            tries += folds.len();
-            match crossval::held_out_error(&s, &folds, 10f64.powf(x) * s.tau) {
-                Some(errors) => {
-                    let sc = crossval::score_of(&crossval::total_error(&errors), s.n_obs);
-                    if best.as_ref().is_none_or(|b| sc < b.0) {
-                        best = Some((sc, x, errors));
-                    }
-                    sc
-                }
-                None => f64::INFINITY,
+        match cross_validate(&sys, variances, cand)? {
+            Some((c, n)) => {
+                tried.push(c);
+                tries += n;
             }
-        };
-        search_log_lambda(&mut score, crossval::BRACKET_DECADES)?;
-        let (score, x, fold_errors) = best.expect("a finite score was seen");
-        let n = s.n_obs as f64;
-        let rms_error = crossval::total_error(&fold_errors).iter().map(|e| (e / n).sqrt()).collect();
-        tried.push(crossval::CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error, fold_errors });
+            None => return solve(sys.normal, variances, NoiseSpec::Evidence),
+        }
     }
     let chosen = crossval::parsimonious(&tried);
     let c = &tried[chosen];

@@ -138,10 +138,7 @@ impl Geometry {
 /// `rig.visibility_supersample` times per axis for fractional penumbra visibility), then the weights.
 pub fn compute(rig: &Rig) -> Result<Transport> {
     let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
-    let mut shapes: Vec<Shape> = Vec::new();
-    for (i, occ) in rig.occluders.iter().enumerate() {
-        shapes.extend(occ.shapes(&rig.base_dir).map_err(|m| Error::invalid("<rig>", format!("occluders[{i}]"), m))?);
-    }
+    let shapes: Vec<Shape> = rig.occluder_shapes().map_err(|m| Error::invalid("<rig>", "occluders", m))?;
     let (n, m) = (wall.len(), scene.len());
     let s = rig.visibility_supersample.max(1);
     // Scene-major counts of the sub-samples that see each wall cell (at most 16^2), one scene

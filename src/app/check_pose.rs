@@ -1,0 +1,226 @@
+//! `penumbra check-pose`: how well `fit-occluder` finds a displaced occluder, measured with the
+//! simulator. Every trial moves the rig's occluders by a random offset (1 to 2 cm in a random
+//! direction, and with `--rotate` up to 5 degrees about each axis), simulates a capture of the
+//! demo scene through the moved rig, fits the pose starting from the rig file, and reconstructs
+//! with the fitted and with the true pose. Printed as a table and written as `check-pose.json`
+//! with the error distribution (median, 90th percentile, largest).
+
+use std::path::PathBuf;
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::fit::{self, PoseFitOptions};
+use crate::io::output::{write_atomic, OutputDir};
+use crate::pipeline::{reconstruct, ReconstructOptions};
+use crate::rig::pose::Pose;
+use crate::rig::{Occluder, Rig, Units};
+use crate::solve::NoiseSpec;
+use crate::transport;
+use crate::views::ReferenceViews;
+
+/// Arguments of `check-pose`.
+#[derive(Debug, Clone)]
+pub struct CheckPoseArgs {
+    /// "small" (the demo rig) or "paper".
+    pub scale: String,
+    /// "plant" (the rig's) or "spheres" (a cloud of 12 balls in its place).
+    pub occluder: String,
+    /// Random offsets tried.
+    pub trials: usize,
+    /// Observation PSNRs, dB.
+    pub obs_psnr_db: Vec<f64>,
+    /// Fit (and displace by) rotations too.
+    pub rotate: bool,
+    /// Seed of the offsets.
+    pub seed: u64,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Replace an existing output folder.
+    pub force: bool,
+}
+
+/// One trial.
+#[derive(Debug, Clone, Serialize)]
+pub struct PoseTrial {
+    /// Observation PSNR, dB.
+    pub obs_psnr_db: f64,
+    /// The true offset: translation (rig units) and rotation (degrees).
+    pub true_pose: Pose,
+    /// The fitted one.
+    pub fitted_pose: Pose,
+    /// Distance between them, millimetres.
+    pub translation_error_mm: f64,
+    /// Largest angle difference, degrees.
+    pub rotation_error_deg: f64,
+    /// View PSNR with the fitted pose, dB.
+    pub fitted_psnr_db: f64,
+    /// View PSNR with the true pose, dB.
+    pub true_psnr_db: f64,
+    /// View PSNR with the rig file's pose, dB.
+    pub unfitted_psnr_db: f64,
+    /// Seconds of the fit, and poses it scored.
+    pub fit_seconds: f64,
+    /// Poses scored.
+    pub evaluations: usize,
+}
+
+/// The distribution of one figure over the trials.
+#[derive(Debug, Clone, Serialize)]
+pub struct Spread {
+    /// Median.
+    pub median: f64,
+    /// 90th percentile.
+    pub p90: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+impl Spread {
+    fn of(mut v: Vec<f64>) -> Spread {
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| v.get(((v.len() as f64 - 1.0) * q).round() as usize).copied().unwrap_or(f64::NAN);
+        Spread { median: at(0.5), p90: at(0.9), max: v.last().copied().unwrap_or(f64::NAN) }
+    }
+}
+
+/// What `check-pose` writes.
+#[derive(Debug, Clone, Serialize)]
+pub struct CheckPoseReport {
+    /// Rig, occluder, whether rotations were fitted.
+    pub case: String,
+    /// Every trial.
+    pub trials: Vec<PoseTrial>,
+    /// Translation error, mm.
+    pub translation_error_mm: Spread,
+    /// Rotation error, degrees.
+    pub rotation_error_deg: Spread,
+    /// True-pose PSNR minus fitted-pose PSNR, dB.
+    pub psnr_loss_db: Spread,
+    /// Fit seconds.
+    pub fit_seconds: Spread,
+}
+
+/// Millimetres per rig unit.
+fn mm_per_unit(units: Units) -> f64 {
+    match units {
+        Units::Inches => 25.4,
+        Units::Metres => 1000.0,
+    }
+}
+
+/// The rig of a scale, with the occluder asked for.
+pub fn rig_of(scale: &str, occluder: &str) -> Result<Rig> {
+    let mut rig = match scale {
+        "small" => super::demo::demo_rig()?,
+        "paper" => super::bench::Scale::Paper.rig()?,
+        _ => return Err(Error::invalid("<command line>", "--scale", format!("expected small or paper, got {scale:?}"))),
+    };
+    match occluder {
+        "plant" => {}
+        "spheres" => {
+            let d = rig.distance;
+            rig.occluders = vec![Occluder::SphereCloud { count: 12, radius: 0.04 * d, min: [-0.12 * d, -0.08 * d, 0.4 * d], max: [0.12 * d, 0.08 * d, 0.6 * d], seed: 3 }];
+        }
+        _ => return Err(Error::invalid("<command line>", "--occluder", format!("expected plant or spheres, got {occluder:?}"))),
+    }
+    Ok(rig)
+}
+
+/// The view PSNR of the default reconstruction of `observation` through `rig`.
+fn psnr(rig: &Rig, observation: &[Vec<f64>], truth: &ReferenceViews, components: usize) -> Result<f64> {
+    let t = transport::compute(rig)?;
+    let rec = reconstruct(&t, observation, &ReconstructOptions::new(components, rig.depth_range, NoiseSpec::Auto, 2.0), &|_| {})?;
+    let v = truth.psnr_db(&rec.lightfield);
+    Ok(v.iter().sum::<f64>() / v.len() as f64)
+}
+
+/// Runs one trial with the offset `truth_pose`.
+pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, seed: u64, components: usize, progress: &dyn Fn(&str)) -> Result<PoseTrial> {
+    let scene = super::demo::demo_scene()?;
+    // The capture: the moved occluder, penumbrae sampled finer than the model's.
+    let moved = Rig { visibility_supersample: rig.visibility_supersample.max(3), ..rig.with_extra_pose(truth_pose) };
+    let s = super::simulate::simulate_in_memory(&moved, &scene, obs_psnr_db, seed, &|_| {})?;
+    let truth = ReferenceViews::montage_of(&s.truth);
+    let y = &s.observation.noisy;
+    let opts = PoseFitOptions::for_rig(rig, rotate);
+    let fitted = fit::fit_pose(rig, y, &opts, progress)?;
+    let f = fitted.pose();
+    let mm = mm_per_unit(rig.units);
+    let translation_error_mm = (0..3).map(|i| (f.translate[i] - truth_pose.translate[i]).powi(2)).sum::<f64>().sqrt() * mm;
+    let rotation_error_deg = (0..3).map(|i| (f.rotate_deg[i] - truth_pose.rotate_deg[i]).abs()).fold(0.0, f64::max);
+    Ok(PoseTrial {
+        obs_psnr_db,
+        true_pose: *truth_pose,
+        fitted_pose: f,
+        translation_error_mm,
+        rotation_error_deg,
+        fitted_psnr_db: psnr(&rig.with_extra_pose(&f), y, &truth, components)?,
+        true_psnr_db: psnr(&rig.with_extra_pose(truth_pose), y, &truth, components)?,
+        unfitted_psnr_db: psnr(rig, y, &truth, components)?,
+        fit_seconds: fitted.seconds,
+        evaluations: fitted.evaluations,
+    })
+}
+
+/// A random offset: 1 to 2 cm in a random direction, and up to 5 degrees about each axis.
+pub fn random_offset(rng: &mut ChaCha8Rng, units: Units, rotate: bool) -> Pose {
+    let cm = 10.0 / mm_per_unit(units);
+    let dir: [f64; 3] = loop {
+        let v: [f64; 3] = std::array::from_fn(|_| 2.0 * rng.random::<f64>() - 1.0);
+        let n = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if n > 0.1 && n <= 1.0 {
+            break v.map(|a| a / n);
+        }
+    };
+    let r = cm * (1.0 + rng.random::<f64>());
+    let rotate_deg = if rotate { std::array::from_fn(|_| 10.0 * rng.random::<f64>() - 5.0) } else { [0.0; 3] };
+    Pose { translate: dir.map(|a| a * r), rotate_deg }
+}
+
+/// Runs `check-pose`.
+pub fn run(args: &CheckPoseArgs) -> Result<PathBuf> {
+    let p = super::progress("check-pose");
+    let rig = rig_of(&args.scale, &args.occluder)?;
+    if args.trials == 0 {
+        return Err(Error::invalid("<command line>", "--trials", "need at least one trial"));
+    }
+    let out = OutputDir::create(&args.out, args.force)?;
+    let components = if args.scale == "small" { 600 } else { 2000 };
+    let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
+    let mut trials = Vec::new();
+    println!("{:>6} {:>28} {:>10} {:>9} {:>9} {:>9} {:>9} {:>7}", "obs dB", "true offset (mm)", "err mm", "err deg", "fitted", "true", "unfitted", "fit s");
+    for k in 0..args.trials {
+        for &db in &args.obs_psnr_db {
+            let pose = random_offset(&mut rng, rig.units, args.rotate);
+            let t = trial(&rig, &pose, db, args.rotate, args.seed * 1000 + k as u64, components, &p)?;
+            let mm = mm_per_unit(rig.units);
+            println!(
+                "{:>6.0} {:>28} {:>10.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>7.1}",
+                db, format!("[{:+.1}, {:+.1}, {:+.1}]", pose.translate[0] * mm, pose.translate[1] * mm, pose.translate[2] * mm),
+                t.translation_error_mm, t.rotation_error_deg, t.fitted_psnr_db, t.true_psnr_db, t.unfitted_psnr_db, t.fit_seconds
+            );
+            trials.push(t);
+        }
+    }
+    let report = CheckPoseReport {
+        case: format!("{} rig, {} occluder{}", args.scale, args.occluder, if args.rotate { ", rotations fitted" } else { "" }),
+        translation_error_mm: Spread::of(trials.iter().map(|t| t.translation_error_mm).collect()),
+        rotation_error_deg: Spread::of(trials.iter().map(|t| t.rotation_error_deg).collect()),
+        psnr_loss_db: Spread::of(trials.iter().map(|t| t.true_psnr_db - t.fitted_psnr_db).collect()),
+        fit_seconds: Spread::of(trials.iter().map(|t| t.fit_seconds).collect()),
+        trials,
+    };
+    let s = |x: &Spread| format!("median {:.2}, 90 % {:.2}, max {:.2}", x.median, x.p90, x.max);
+    println!("translation error mm: {}", s(&report.translation_error_mm));
+    println!("rotation error deg:   {}", s(&report.rotation_error_deg));
+    println!("PSNR loss dB:         {}", s(&report.psnr_loss_db));
+    println!("fit seconds:          {}", s(&report.fit_seconds));
+    write_atomic(&out.file("check-pose.json"), serde_json::to_string_pretty(&report).expect("report serialises").as_bytes())?;
+    let dir = out.commit()?;
+    p(&format!("wrote {}", dir.display()));
+    Ok(dir)
+}
+

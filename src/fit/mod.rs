@@ -1,0 +1,351 @@
+//! Fitting the rig's uncertain geometry to the data: the rigid pose of the occluders from one
+//! capture (`fit-occluder`, `reconstruct --fit-occluder`).
+//!
+//! A pose is scored by what issue "Real measurements" made the default model-selection
+//! criterion: block cross-validation over the wall. For a candidate pose the transport is
+//! recomputed (visibility moves with the occluder; the prior's components and the wall folds
+//! do not) and the held-out score sum_c N ln(err_c / N) of the MAP reconstruction at a fixed
+//! level and background model is returned: a pose that casts the shadows where the photo has
+//! them predicts the left-out wall blocks better. The level and background are chosen by cross-
+//! validation at the starting pose and chosen again before the refinement. The held-out score is
+//! -2 ln L of the held-out residuals up to a constant (their variance profiled out), so its
+//! curvature gives each parameter's standard deviation, sqrt(2 / S''): conditional on the other
+//! parameters, and optimistic where neighbouring wall cells share the misfit.
+//!
+//! The search (`search`): coordinate sweeps over a coarse grid, then Nelder-Mead (argmin) from
+//! the best grid point, then a sweep along every axis for the curvature and the plot.
+//!
+//! The fit scores poses with the rig's own visibility model (`visibility_supersample`): measured
+//! on the small rig, a capture formed with the same sampling as the model is fitted to 0.04 mm
+//! (1 cm lateral offset, 30 dB), while one formed with finer penumbrae (3 x 3 sub-samples against
+//! the model's 1 or 2) biased the fit by 3 to 17 mm, mostly in depth: the discretised
+//! visibility's own error moves with the pose. Sample penumbrae in the rig as finely as the
+//! data show them.
+//!
+//! Cost: an evaluation is one transport (shadow casting) and one pass over the wall forming the
+//! folds' normal equations at K_fit components, plus FOLDS + 1 factorisations of K_fit. K_fit is
+//! at most FIT_COMPONENTS and walls of more than FIT_WALL_CELLS cells are subsampled (every s-th
+//! cell centre on both axes, so the kept cells see exactly the observation's values).
+
+pub mod search;
+
+use std::cell::{Cell, RefCell};
+use std::collections::HashMap;
+use std::time::Instant;
+
+use faer::Mat;
+use serde::Serialize;
+
+use crate::basis::Operator;
+use crate::error::{Error, Result};
+use crate::pipeline::BackgroundChoice;
+use crate::prior::{self, Basis, PriorParams};
+use crate::rig::pose::Pose;
+use crate::rig::{Grid, PlaneSpec, Rig};
+use crate::solve::{self, background, System, WallFolds};
+use crate::transport;
+
+/// Components the refinement keeps at most: the pose shows in the shadows' edges on the wall,
+/// which every component's pattern carries; more components sharpen the scene, not the pose,
+/// and cost K^3 per factorisation.
+pub const FIT_COMPONENTS: usize = 400;
+/// Components of the coarse search: a coarser scene makes the score smoother in the pose (its
+/// basin wider), which is what a coarse grid needs.
+pub const COARSE_COMPONENTS: usize = 100;
+/// Wall cells above which the fit subsamples the wall.
+pub const FIT_WALL_CELLS: usize = 10_000;
+/// Background models compared when the user leaves the choice to the data (as `reconstruct`).
+const AUTO_BACKGROUNDS: [Option<usize>; 5] = [None, Some(0), Some(1), Some(2), Some(3)];
+
+/// What the user chose for a pose fit.
+#[derive(Debug, Clone)]
+pub struct PoseFitOptions {
+    /// Half-widths of the coarse grid along x, y, z, rig units.
+    pub search: [f64; 3],
+    /// Fit a rotation about each axis too.
+    pub rotate: bool,
+    /// Half-width of the coarse grid of each angle, degrees.
+    pub rotate_search_deg: f64,
+    /// Components of the reconstruction the fit scores (capped at FIT_COMPONENTS).
+    pub components: usize,
+    /// Depth range of the prior.
+    pub depth_range: [f64; 2],
+    /// Texture exponent of the prior.
+    pub gamma: f64,
+    /// Wall background estimated with the scene.
+    pub background: BackgroundChoice,
+    /// What poses are scored by.
+    pub score: PoseScore,
+}
+
+impl PoseFitOptions {
+    /// The defaults for `rig`: a coarse grid of +-5 % of the wall-to-scene distance on every
+    /// axis (5.7 cm on the paper's 45-inch rig), +-5 degrees where rotations are fitted.
+    pub fn for_rig(rig: &Rig, rotate: bool) -> PoseFitOptions {
+        let h = 0.05 * rig.distance;
+        PoseFitOptions { search: [h; 3], rotate, rotate_search_deg: 5.0, components: FIT_COMPONENTS, depth_range: rig.depth_range, gamma: 2.0, background: BackgroundChoice::Auto, score: PoseScore::Map }
+    }
+}
+
+/// The score along one parameter's axis through the optimum (the others held there).
+#[derive(Debug, Clone, Serialize)]
+pub struct AxisCurve {
+    /// "x", "y", "z" (rig units) or "rx", "ry", "rz" (degrees).
+    pub parameter: String,
+    /// Offsets from the optimum.
+    pub offsets: Vec<f64>,
+    /// Held-out score at each offset (lower is better).
+    pub scores: Vec<f64>,
+}
+
+/// What a pose fit found (`pose.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct PoseFit {
+    /// Translation, rig units, relative to the input rig's occluders.
+    pub translate: [f64; 3],
+    /// Rotation, degrees, about the occluders' centroid, relative to the input rig.
+    pub rotate_deg: [f64; 3],
+    /// Units of `translate`.
+    pub units: String,
+    /// Held-out score at the optimum (sum over channels of N ln(err_c / N); lower is better).
+    pub score: f64,
+    /// The same score at the input rig's pose, at the optimum's level and background.
+    pub start_score: f64,
+    /// Standard deviation per parameter from the score's curvature (x, y, z in rig units, then
+    /// the angles in degrees when fitted); None where the curve is not convex there.
+    pub sigma: Vec<Option<f64>>,
+    /// The score along every parameter's axis through the optimum.
+    pub curves: Vec<AxisCurve>,
+    /// Level (relative to trace(M)/K) and background degree the scores were taken at.
+    pub lambda_relative: f64,
+    /// Background degree (None: no background).
+    pub background_order: Option<usize>,
+    /// What the poses were scored by.
+    pub scored_by: PoseScore,
+    /// Components of the refinement's evaluations (the coarse search's: COARSE_COMPONENTS).
+    pub components: usize,
+    /// Wall cells [columns, rows] each evaluation used (every `wall_step`-th of the rig's).
+    pub wall_cells: [usize; 2],
+    /// Wall subsampling step.
+    pub wall_step: usize,
+    /// Poses scored (coarse search and refinement).
+    pub evaluations: usize,
+    /// Median seconds of one evaluation of the refinement.
+    pub seconds_per_evaluation: f64,
+    /// Median seconds of one evaluation of the coarse search.
+    pub coarse_seconds_per_evaluation: f64,
+    /// Seconds of the whole fit.
+    pub seconds: f64,
+}
+
+impl PoseFit {
+    /// The fitted pose, relative to the input rig.
+    pub fn pose(&self) -> Pose {
+        Pose { translate: self.translate, rotate_deg: self.rotate_deg }
+    }
+}
+
+/// Scores candidate poses of one rig against one observation.
+pub struct PoseScorer {
+    rig: Rig,
+    observation: Vec<Vec<f64>>,
+    basis: Basis,
+    variances: Vec<f64>,
+    folds: WallFolds,
+    nuisance: Option<Mat<f64>>,
+    candidates: Vec<Option<usize>>,
+    /// Background model and level scores are taken at.
+    chosen: Cell<(Option<usize>, f64)>,
+    cache: RefCell<HashMap<Vec<u64>, f64>>,
+    seconds: RefCell<Vec<f64>>,
+    /// Wall subsampling step.
+    pub wall_step: usize,
+    kind: PoseScore,
+}
+
+/// What a pose is scored by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PoseScore {
+    /// The MAP objective |y - B g|^2 + lambda |g|^2 at its minimum over the scene (the joint MAP
+    /// of pose and scene under a flat prior on the pose), as sum_c N ln(q_c / N), at the level
+    /// block cross-validation chose: every wall cell counts, so it is the smoother of the two.
+    Map,
+    /// The block cross-validated held-out score at that level.
+    HeldOut,
+}
+
+/// The rig's wall subsampled to every `step`-th cell centre on both axes (the kept centres are
+/// the rig's own) and the observation at those cells.
+pub fn subsample_wall(rig: &Rig, observation: &[Vec<f64>], step: usize) -> (Rig, Vec<Vec<f64>>) {
+    if step <= 1 {
+        return (rig.clone(), observation.to_vec());
+    }
+    let g = rig.wall_grid();
+    let (nx, ny) = (g.nx.div_ceil(step), g.ny.div_ceil(step));
+    let (dx, dy) = (g.dx * step as f64, g.dy * step as f64);
+    let (width, height) = (nx as f64 * dx, ny as f64 * dy);
+    let wall = PlaneSpec { width, height, center: [g.x0 - dx / 2.0 + width / 2.0, g.y0 - dy / 2.0 + height / 2.0], cells: [nx, ny] };
+    let obs = observation.iter().map(|y| (0..nx * ny).map(|k| y[(k / nx) * step * g.nx + (k % nx) * step]).collect()).collect();
+    (Rig { wall, ..rig.clone() }, obs)
+}
+
+impl PoseScorer {
+    /// A scorer for `rig` and `observation` (`observation[c][n]`, the rig's wall cells). Refuses
+    /// a rig without occluders (nothing to fit) or a wall too small to cut into folds.
+    pub fn new(rig: &Rig, observation: &[Vec<f64>], opts: &PoseFitOptions, components: usize, kind: PoseScore) -> Result<PoseScorer> {
+        if rig.occluders.is_empty() {
+            return Err(Error::Refused("the rig has no occluder: there is no pose to fit".into()));
+        }
+        let n = rig.wall_grid().len();
+        for ch in observation {
+            crate::pipeline::check_finite("observation", "the observation", ch)?;
+            if ch.len() != n {
+                return Err(Error::Refused(format!("observation has {} wall cells, the rig has {n}", ch.len())));
+            }
+        }
+        let step = (n as f64 / FIT_WALL_CELLS as f64).sqrt().ceil().max(1.0) as usize;
+        let (rig, observation) = subsample_wall(rig, observation, step);
+        let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
+        let folds = WallFolds::new(&wall).ok_or_else(|| Error::Refused(format!("a wall of {} x {} cells is too small to cut into cross-validation blocks; the pose cannot be scored", wall.nx, wall.ny)))?;
+        let mut params = PriorParams::for_depths(opts.depth_range);
+        params.gamma = opts.gamma;
+        let basis = prior::select(&scene, &wall, &params, components.clamp(2, opts.components.max(2)));
+        let variances = basis.column_variances();
+        let candidates: Vec<Option<usize>> = match opts.background {
+            BackgroundChoice::Auto => AUTO_BACKGROUNDS.to_vec(),
+            BackgroundChoice::None => vec![None],
+            BackgroundChoice::Degree(d) => vec![Some(d)],
+        };
+        let nuisance = candidates.iter().flatten().copied().max().map(|o| background::columns(&wall, o));
+        Ok(PoseScorer {
+            rig, observation, basis, variances, folds, nuisance, candidates, kind,
+            chosen: Cell::new((None, 1.0)), cache: RefCell::new(HashMap::new()), seconds: RefCell::new(Vec::new()),
+            wall_step: step,
+        })
+    }
+
+    /// The (subsampled) rig the scores are taken on.
+    pub fn rig(&self) -> &Rig {
+        &self.rig
+    }
+
+    /// Components each evaluation uses.
+    pub fn components(&self) -> usize {
+        self.basis.n_real
+    }
+
+    /// The wall grid each evaluation uses.
+    pub fn wall(&self) -> Grid {
+        self.rig.wall_grid()
+    }
+
+    /// The background model and level the scores are taken at.
+    pub fn chosen(&self) -> (Option<usize>, f64) {
+        self.chosen.get()
+    }
+
+    /// Poses scored so far.
+    pub fn evaluations(&self) -> usize {
+        self.seconds.borrow().len()
+    }
+
+    /// Median seconds of one evaluation so far.
+    pub fn median_seconds(&self) -> f64 {
+        let mut s = self.seconds.borrow().clone();
+        s.sort_by(f64::total_cmp);
+        s.get(s.len() / 2).copied().unwrap_or(0.0)
+    }
+
+    /// The system (with folds) of the rig moved by `pose`; None when the pose puts an occluder
+    /// outside the space between the planes (or its shadows cannot be cast).
+    fn system(&self, pose: &Pose) -> Result<Option<System>> {
+        let rig = self.rig.with_extra_pose(pose);
+        let Ok(shapes) = rig.occluder_shapes() else { return Ok(None) };
+        if shapes.iter().any(|s| { let (lo, hi) = s.z_span(); !(lo > 0.0 && hi < rig.distance) }) {
+            return Ok(None);
+        }
+        let t = transport::compute(&rig)?;
+        let op = Operator::new(&t, &self.basis);
+        let (normal, folds) = solve::normal_equations_with(&op, &self.observation, self.nuisance.as_ref(), Some(&self.folds))?;
+        Ok(Some(System { normal, folds, wall_folds: Some(self.folds.clone()), candidates: self.candidates.clone() }))
+    }
+
+    /// Chooses the background model and level by cross-validation at `pose` (what later scores
+    /// are taken at) and returns the score there. Clears the score cache.
+    pub fn choose_at(&self, pose: &Pose) -> Result<f64> {
+        let sys = self.system(pose)?.ok_or_else(|| Error::Refused("the starting pose puts an occluder outside the space between the wall and the scene plane".into()))?;
+        let c = solve::choose_by_cross_validation(&sys, &self.variances)?
+            .ok_or_else(|| Error::Refused("the transfer is zero at the starting pose (a fully opaque occluder?): there is no pose to fit".into()))?;
+        self.chosen.set((c.background_order, c.lambda_relative));
+        self.cache.borrow_mut().clear();
+        self.score(&pose_params(pose, 6))
+    }
+
+    /// The held-out score of the pose with parameters (tx, ty, tz[, rx, ry, rz]) relative to the
+    /// rig; +inf where the pose is not admissible. Cached by the exact parameters.
+    pub fn score(&self, params: &[f64]) -> Result<f64> {
+        let key: Vec<u64> = params.iter().map(|v| v.to_bits()).collect();
+        if let Some(&s) = self.cache.borrow().get(&key) {
+            return Ok(s);
+        }
+        let t0 = Instant::now();
+        let (cand, lambda) = self.chosen.get();
+        let value = match self.system(&Pose::from_params(params))? {
+            Some(sys) => match self.kind {
+                PoseScore::Map => solve::map_score(&sys.normal, &self.variances, cand, lambda),
+                PoseScore::HeldOut => solve::held_out_score(&sys, &self.variances, cand, lambda),
+            }
+            .unwrap_or(f64::INFINITY),
+            None => f64::INFINITY,
+        };
+        self.seconds.borrow_mut().push(t0.elapsed().as_secs_f64());
+        self.cache.borrow_mut().insert(key, value);
+        Ok(value)
+    }
+}
+
+/// The parameters (tx, ty, tz, rx, ry, rz) of a pose, the first `dims` of them.
+pub fn pose_params(pose: &Pose, dims: usize) -> Vec<f64> {
+    pose.translate.iter().chain(&pose.rotate_deg).copied().take(dims).collect()
+}
+
+/// Fits the pose of the rig's occluders to one observation (`observation[c][n]`). `progress`
+/// gets a line per stage.
+pub fn fit_pose(rig: &Rig, observation: &[Vec<f64>], opts: &PoseFitOptions, progress: &dyn Fn(&str)) -> Result<PoseFit> {
+    let t0 = Instant::now();
+    let coarse = PoseScorer::new(rig, observation, opts, COARSE_COMPONENTS, opts.score)?;
+    let fine = PoseScorer::new(rig, observation, opts, FIT_COMPONENTS, opts.score)?;
+    let w = fine.wall();
+    progress(&format!(
+        "pose fit: K = {} (coarse search {}), wall {} x {} cells (every {} of the rig's), {} parameters, scored by the {}",
+        fine.components(), coarse.components(), w.nx, w.ny, fine.wall_step, if opts.rotate { 6 } else { 3 },
+        if opts.score == PoseScore::Map { "MAP objective at the cross-validated level" } else { "block cross-validated held-out error" }
+    ));
+    let result = search::run(&coarse, &fine, opts, progress)?;
+    Ok(PoseFit { seconds: t0.elapsed().as_secs_f64(), ..result })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn subsampled_walls_keep_the_rigs_cell_centres() {
+        let text = r#"{"units":"inches","distance":10,"wall":{"width":9,"height":6,"center":[1,0],"cells":[9,6]},
+            "scene":{"width":2,"height":2,"cells":[2,2]},"depth_range":[0,0]}"#;
+        let rig = Rig::from_json(text, std::path::Path::new("r.json")).unwrap();
+        let obs = vec![(0..54).map(|n| n as f64).collect::<Vec<f64>>()];
+        let (sub, o) = subsample_wall(&rig, &obs, 2);
+        let (g, s) = (rig.wall_grid(), sub.wall_grid());
+        assert_eq!((s.nx, s.ny), (5, 3));
+        for k in 0..s.len() {
+            let (i, j) = (k % s.nx, k / s.nx);
+            let (a, b) = (s.center(i, j), g.center(2 * i, 2 * j));
+            assert!((a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12, "{a:?} vs {b:?}");
+            assert_eq!(o[0][k], (2 * j * 9 + 2 * i) as f64);
+        }
+    }
+}
+
+
