@@ -70,6 +70,12 @@ pub enum Error {
         /// What failed and what would fix it.
         message: String,
     },
+    /// Another run holds the advisory lock on a session folder.
+    #[error("{path}: another penumbra run holds this folder (it is locked); wait for that run to finish, or choose another --out")]
+    Locked {
+        /// The locked folder.
+        path: PathBuf,
+    },
     /// An output folder exists already.
     #[error("{path}: output folder exists and is not empty; pass --force to replace it or choose another --out")]
     OutputExists {

@@ -107,7 +107,7 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     let rig = &session.rig;
     let (wall, grid) = (rig.wall_grid(), rig.scene_grid());
     let impulses = session.impulse_frames()?;
-    let mut store = Store::open(out, session, "calibrate", force)?;
+    let mut store = Store::open(out, session, "calibrate", force, progress)?;
     if store.journal.complete {
         progress(&format!("{} holds a finished calibration of this session: nothing to do (pass --force to calibrate again)", out.display()));
         return load(session, out);

@@ -80,7 +80,7 @@ pub fn capture(session: &Session, out: &Path, replay: Option<&Path>, force: bool
     if caps.is_empty() {
         return Err(Error::invalid(&session.path, "frames", "no capture frames (role \"capture\") to average"));
     }
-    let mut store = Store::open(out, session, "capture", force)?;
+    let mut store = Store::open(out, session, "capture", force, progress)?;
     if store.journal.complete {
         progress(&format!("{} holds a finished capture of this session: nothing to do (pass --force to capture again)", out.display()));
         return load(out, &wall);

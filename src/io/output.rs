@@ -80,6 +80,27 @@ impl Drop for OutputDir {
     }
 }
 
+/// An advisory lock (`flock`, through `fs4`) on a folder itself, held until dropped, so that a
+/// second run on the same session folder is refused instead of interleaving its frames. The
+/// kernel releases it when the process dies, however it dies, so a killed run never leaves a
+/// stale lock behind.
+pub struct FolderLock {
+    _dir: std::fs::File,
+}
+
+impl FolderLock {
+    /// Locks the existing folder `dir`, or fails with [`Error::Locked`] when another open
+    /// handle (another run) holds it.
+    pub fn acquire(dir: &Path) -> Result<FolderLock> {
+        let file = std::fs::File::open(dir).map_err(|e| Error::io(dir, "opening the folder to lock it", e))?;
+        match fs4::FileExt::try_lock(&file) {
+            Ok(()) => Ok(FolderLock { _dir: file }),
+            Err(fs4::TryLockError::WouldBlock) => Err(Error::Locked { path: dir.into() }),
+            Err(fs4::TryLockError::Error(e)) => Err(Error::io(dir, "locking the folder", e)),
+        }
+    }
+}
+
 /// True when `dir` holds anything (or cannot be listed, which counts as holding something).
 fn non_empty(dir: &Path) -> bool {
     std::fs::read_dir(dir).map(|mut d| d.next().is_some()).unwrap_or(true)
@@ -123,5 +144,18 @@ mod tests {
             assert!(OutputDir::create(Path::new(bad), true).is_err(), "{bad}");
         }
         std::fs::remove_dir_all(&root).unwrap();
+    }
+
+    #[test]
+    fn a_locked_folder_is_refused_until_its_holder_lets_go() {
+        let dir = std::env::temp_dir().join(format!("penumbra-lock-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let held = FolderLock::acquire(&dir).unwrap();
+        let e = FolderLock::acquire(&dir).err().expect("a second lock on a held folder");
+        assert!(matches!(e, Error::Locked { .. }));
+        assert_eq!(e.to_string(), format!("{}: another penumbra run holds this folder (it is locked); wait for that run to finish, or choose another --out", dir.display()));
+        drop(held);
+        assert!(FolderLock::acquire(&dir).is_ok());
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -14,6 +14,7 @@ use std::time::Instant;
 use crossbeam_channel::unbounded;
 
 use crate::error::{Error, Result};
+use crate::io::output::FolderLock;
 use crate::session::devices::{shown_for, Camera, Display, ExternalCommandCamera, ExternalCommandDisplay, ReplayCamera, ReplayDisplay};
 use crate::session::journal::{Entry, Journal};
 use crate::session::{fnv64, Session};
@@ -23,44 +24,59 @@ pub const ABORT_ENV: &str = "PENUMBRA_ABORT_AFTER_FRAMES";
 
 static CAPTURED_HERE: AtomicUsize = AtomicUsize::new(0);
 
-/// A session's working folder: `frames/` (every captured frame) and `journal.jsonl`.
+/// A session's working folder: `frames/` (every captured frame) and `journal.jsonl`, locked
+/// (advisory, [`FolderLock`]) for as long as the store is open.
 pub struct Store {
     /// The folder.
     pub dir: PathBuf,
     /// Its journal.
     pub journal: Journal,
+    /// Held while the store is open: a second run on the folder is refused.
+    _lock: FolderLock,
 }
 
 impl Store {
     /// Opens the working folder `dir` of `command` for `session`: resumes an unfinished run of the
     /// same manifest, starts a new one in an absent or empty folder, and refuses anything else
-    /// (a finished run, another folder) unless `force`, which starts over.
-    pub fn open(dir: &Path, session: &Session, command: &str, force: bool) -> Result<Store> {
+    /// (a finished run, another folder) unless `force`, which starts over. Another run holding
+    /// the folder is refused ([`Error::Locked`]) before anything in it is read or changed. A
+    /// journal's dropped last line is reported through `progress` (a `warning:` line).
+    pub fn open(dir: &Path, session: &Session, command: &str, force: bool, progress: &dyn Fn(&str)) -> Result<Store> {
         let named = dir.components().next_back().is_some_and(|c| matches!(c, std::path::Component::Normal(_)));
         if !named {
             return Err(Error::invalid(dir, "--out", "name a new folder (not ., .. or /)"));
         }
+        if dir.exists() && !dir.is_dir() {
+            return Err(Error::invalid(dir, "--out", "exists and is not a folder; choose another --out"));
+        }
+        // The lock is on the folder itself, so the folder stays (only its contents go on --force).
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "creating the session folder", e))?;
+        let lock = FolderLock::acquire(dir)?;
         let journal = dir.join("journal.jsonl");
-        if dir.exists() {
-            let non_empty = std::fs::read_dir(dir).map(|mut d| d.next().is_some()).unwrap_or(true);
-            if force {
-                std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, "removing the old session folder (--force)", e))?;
-            } else if non_empty && !journal.exists() {
-                return Err(Error::OutputExists { path: dir.into() });
+        let list = |dir: &Path| std::fs::read_dir(dir).map_err(|e| Error::io(dir, "listing the session folder", e));
+        if force {
+            for entry in list(dir)?.flatten() {
+                let p = entry.path();
+                let gone = if entry.file_type().is_ok_and(|t| t.is_dir()) { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+                gone.map_err(|e| Error::io(&p, "removing the old session's files (--force)", e))?;
             }
+        } else if list(dir)?.next().is_some() && !journal.exists() {
+            return Err(Error::OutputExists { path: dir.into() });
         }
         // The journal comes first: a folder killed before it exists is still empty.
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "creating the session folder", e))?;
         let journal = Journal::open(&journal, &session.fingerprint, command)?;
+        if let Some(w) = &journal.warning {
+            progress(&format!("warning: {w}"));
+        }
         std::fs::create_dir_all(dir.join("frames")).map_err(|e| Error::io(dir, "creating the frames folder", e))?;
         // Products half-written by a killed run (write_atomic's temporary files) are stale.
-        for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, "listing the session folder", e))?.flatten() {
+        for entry in list(dir)?.flatten() {
             let p = entry.path();
             if p.is_file() && p.extension().and_then(|e| e.to_str()).is_some_and(|e| e.starts_with("tmp-")) {
                 let _ = std::fs::remove_file(&p);
             }
         }
-        Ok(Store { dir: dir.into(), journal })
+        Ok(Store { dir: dir.into(), journal, _lock: lock })
     }
 
     /// Where frame `file` is stored.

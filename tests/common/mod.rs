@@ -2,7 +2,7 @@
 //! failed run ended in one clear error line. Each test file uses the part it needs.
 #![allow(dead_code)]
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 /// The `penumbra` binary under test.
@@ -48,4 +48,32 @@ pub fn assert_clean_error(out: &Output, needles: &[&str]) {
     for n in needles {
         assert!(errors[0].contains(n), "error line lacks {n:?}: {}", errors[0]);
     }
+}
+
+/// A 6 x 4 wall and a 2 x 2 scene behind one sphere: the rig of [`hand_session`].
+pub const SMALL_RIG: &str = r#"{"units":"inches","distance":45,"wall":{"width":36,"height":24,"cells":[6,4]},
+  "scene":{"width":14,"height":14,"cells":[2,2]},"depth_range":[0,0.5],
+  "occluders":[{"type":"sphere","center":[0,0,20],"radius":3}]}"#;
+
+/// A hand-written session of .npy frames (40 x 30 pixels) for a 2 x 2 scene; `edit` changes the
+/// manifest before it is written.
+pub fn hand_session(dir: &Path, impulse_size: [usize; 2], edit: impl FnOnce(&mut serde_json::Value)) -> PathBuf {
+    let mut frames = vec![serde_json::json!({"role": "dark", "file": "dark.npy"})];
+    penumbra::io::npy::write_f64(&dir.join("dark.npy"), &[30, 40], &vec![0.0; 1200]).unwrap();
+    for (row, col) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
+        let f = format!("imp-{row}-{col}.npy");
+        let [w, h] = if (row, col) == (1, 1) { impulse_size } else { [40, 30] };
+        penumbra::io::npy::write_f64(&dir.join(&f), &[h, w], &vec![1.0; w * h]).unwrap();
+        frames.push(serde_json::json!({"role": "impulse", "row": row, "col": col, "file": f}));
+    }
+    let mut m = serde_json::json!({
+        "format": "penumbra-session/1", "rig": serde_json::from_str::<serde_json::Value>(SMALL_RIG).unwrap(),
+        "camera": {"backend": "recorded"}, "wall_corners": [[4, 27], [36, 28], [37, 2], [3, 3]],
+        "impulse_grid": {"lcd": [20, 20], "origin": [0, 0], "pitch": [10, 10], "cell": [10, 10]},
+        "frames": frames
+    });
+    edit(&mut m);
+    let p = dir.join("session.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&m).unwrap()).unwrap();
+    p
 }
