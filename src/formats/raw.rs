@@ -314,7 +314,7 @@ fn one_line(s: &str) -> String {
 /// becomes a [`RawError`]. See the module documentation for the visible-area,
 /// CFA and black-level conventions (all chosen to match LibRaw).
 pub fn decode_raw(path: &Path) -> Result<CfaFrame, RawError> {
-    let bytes = std::fs::read(path).map_err(|cause| RawError::Io { path: path.to_owned(), cause })?;
+    let bytes = crate::io::input::read(path).map_err(|cause| RawError::Io { path: path.to_owned(), cause })?;
     decode_raw_bytes(bytes, path)
 }
 

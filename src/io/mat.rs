@@ -25,7 +25,7 @@ const MI_COMPRESSED: u32 = 15;
 /// integer types, logical) are read; complex, char, cell, struct, sparse and object variables
 /// are refused, as are v7.3 (HDF5) files, naming the file and the variable.
 pub fn read(path: &Path, variable: Option<&str>) -> Result<Array> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, "reading", e))?;
+    let bytes = super::input::read(path).map_err(|e| Error::io(path, "reading", e))?;
     from_bytes(&bytes, path, variable)
 }
 

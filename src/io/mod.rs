@@ -1,7 +1,8 @@
-//! File formats and output handling at the edge of the pipeline: .npy and MATLAB .mat arrays, pictures (PNG, GIF)
-//! and output folders that are written atomically.
+//! File formats and output handling at the edge of the pipeline: .npy and MATLAB .mat arrays, pictures (PNG, GIF),
+//! input files refused unless regular, and output folders that are written atomically.
 
 pub mod figure;
+pub mod input;
 pub mod mat;
 pub mod npy;
 pub mod orientation;

@@ -173,7 +173,7 @@ fn one() -> usize {
 impl Rig {
     /// Reads and validates a rig file.
     pub fn load(path: &Path) -> Result<Rig> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "reading the rig", e))?;
+        let text = crate::io::input::read_to_string(path).map_err(|e| Error::io(path, "reading the rig", e))?;
         Rig::from_json(&text, path)
     }
 
