@@ -18,6 +18,15 @@ pub enum Error {
         /// The operating system's error.
         cause: std::io::Error,
     },
+    /// A write failed because the disk is full (ENOSPC). Nothing half-written is kept (writes
+    /// are atomic and the journal drops a cut line), so the same command resumes.
+    #[error("{path}: {action} failed: the disk is full; free some space and run the same command again (a session resumes where it stopped)")]
+    DiskFull {
+        /// The file being written.
+        path: PathBuf,
+        /// What was being done.
+        action: &'static str,
+    },
     /// A JSON file (rig, scene, manifest) could not be parsed.
     /// (Messages quote the input, e.g. an unknown field's name: control characters in them are
     /// escaped, so the error stays one line.)
@@ -98,8 +107,11 @@ pub fn one_line(s: &str) -> std::borrow::Cow<'_, str> {
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
 impl Error {
-    /// An I/O error on `path` while doing `action`.
+    /// An I/O error on `path` while doing `action` ([`Error::DiskFull`] when the disk is full).
     pub fn io(path: impl Into<PathBuf>, action: &'static str, source: std::io::Error) -> Self {
+        if source.kind() == std::io::ErrorKind::StorageFull {
+            return Error::DiskFull { path: path.into(), action };
+        }
         Error::Io { path: path.into(), action, cause: source }
     }
 

@@ -16,10 +16,10 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 use crate::io::output::write_atomic;
 use crate::io::{npy, picture};
-use crate::session::frames::{self, FrameImage};
+use crate::session::frames::FrameImage;
 use crate::session::homography::Resampler;
 use crate::session::journal::Entry;
-use crate::session::runner::{devices, run_frames, Store};
+use crate::session::runner::{devices, run_frames, Store, StoredFrame};
 use crate::rig::Rig;
 use crate::session::emitter_fit::{self, CellSums, EmitterFit};
 use crate::session::threshold::{dark_cells, visibility_row, CellVisibility};
@@ -76,13 +76,19 @@ pub fn agreement(model: &Transport, visibility: &[f64], valid: &[bool]) -> f64 {
     same as f64 / total.max(1) as f64
 }
 
-/// Checks that loaded frames all have one shape; returns them with their exposures.
-pub fn load_same_size(session: &Session, items: Vec<(usize, FrameImage)>) -> Result<Vec<(FrameImage, f64)>> {
-    let shape = items[0].1.shape();
+/// Loads a stored frame for [`load_same_size`]: its index, the path messages name, the image.
+pub fn load_frame(i: usize, f: &StoredFrame) -> Result<(usize, PathBuf, FrameImage)> {
+    Ok((i, f.shown.clone(), f.load()?))
+}
+
+/// Checks that loaded frames ([`load_frame`]) all have one shape, naming the first that has
+/// not; returns them with their exposures.
+pub fn load_same_size(session: &Session, items: Vec<(usize, PathBuf, FrameImage)>) -> Result<Vec<(FrameImage, f64)>> {
+    let shape = items[0].2.shape();
     items
         .into_iter()
-        .map(|(i, f)| {
-            f.check_like(&session.dir.join(&session.manifest.frames[i].file), shape)?;
+        .map(|(i, shown, f)| {
+            f.check_like(&shown, shape)?;
             Ok((f, session.manifest.frames[i].exposure_s.unwrap_or(1.0)))
         })
         .collect()
@@ -94,7 +100,7 @@ pub fn mean_dark(session: &Session, store: &mut Store, display: &mut dyn crate::
     if darks.is_empty() {
         return Ok(None);
     }
-    let loaded = run_frames(session, store, &darks, display, camera, &|i, p| Ok((i, frames::load(p)?)), "dark frames", progress)?;
+    let loaded = run_frames(session, store, &darks, display, camera, &load_frame, "dark frames", progress)?;
     let darks: Vec<(FrameImage, f64)> = load_same_size(session, loaded)?.into_iter().map(|(f, _)| (f, 1.0)).collect();
     Ok(Some(FrameImage::mean(&darks)))
 }
@@ -118,9 +124,9 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     let resampler = Resampler::new(&session.homography(), dark.width, dark.height, dark.scale, &wall, &session.manifest.ignore);
     let m = grid.len();
     let spec = session.manifest.threshold;
-    let process = |i: usize, path: &Path| -> Result<(Vec<f64>, Vec<bool>)> {
-        let mut f = frames::load(path)?;
-        f.check_like(&session.dir.join(&session.manifest.frames[i].file), dark.shape())?;
+    let process = |_: usize, frame: &StoredFrame| -> Result<(Vec<f64>, Vec<bool>)> {
+        let mut f = frame.load()?;
+        f.check_like(&frame.shown, dark.shape())?;
         f.subtract(&dark);
         let valid: Vec<bool> = f.saturated.iter().map(|s| !s).collect();
         let (rgb, ok) = resampler.rectify(&f.rgb, &valid);
@@ -264,7 +270,7 @@ fn load(session: &Session, out: &Path) -> Result<Calibration> {
         return Err(Error::bad_array(out.join("visibility.npy"), "does not match the session's rig; pass --force to calibrate again"));
     }
     let report = out.join("calibration.json");
-    let text = std::fs::read_to_string(&report).map_err(|e| Error::io(&report, "reading the calibration report", e))?;
+    let text = crate::io::input::read_to_string(&report).map_err(|e| Error::io(&report, "reading the calibration report", e))?;
     let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::Json { path: report.clone(), what: "calibration report", message: e.to_string() })?;
     let emitter: Option<EmitterFit> = serde_json::from_value(value["emitter"].clone()).map_err(|e| Error::Json { path: report.clone(), what: "calibration report's emitter", message: e.to_string() })?;
     if emitter.as_ref().is_some_and(|f| f.gains.len() != grid.len() || f.profile.check().is_err()) {

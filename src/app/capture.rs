@@ -18,7 +18,7 @@ use crate::error::{Error, Result};
 use crate::io::output::write_atomic;
 use crate::io::{npy, picture};
 use crate::rig::Grid;
-use crate::session::frames::{self, FrameImage};
+use crate::session::frames::FrameImage;
 use crate::session::homography::Resampler;
 use crate::session::journal::Entry;
 use crate::session::runner::{devices, run_frames, Store};
@@ -88,7 +88,8 @@ pub fn capture(session: &Session, out: &Path, replay: Option<&Path>, force: bool
     let (mut display, mut camera) = devices(session, replay)?;
     let dark = if bgs.is_empty() { super::calibrate::mean_dark(session, &mut store, display.as_mut(), camera.as_mut(), progress)? } else { None };
     let all: Vec<usize> = caps.iter().chain(&bgs).copied().collect();
-    let loaded = run_frames(session, &mut store, &all, display.as_mut(), camera.as_mut(), &|i, p| Ok((i, frames::load(p)?)), "capture frames", progress)?;
+    let loaded = run_frames(session, &mut store, &all, display.as_mut(), camera.as_mut(), &super::calibrate::load_frame, "capture frames", progress)?;
+    let first_capture = loaded[0].1.clone();
     let loaded = super::calibrate::load_same_size(session, loaded)?;
     let (cap_frames, bg_frames) = loaded.split_at(caps.len());
     let mut mean = FrameImage::mean(cap_frames);
@@ -96,7 +97,7 @@ pub fn capture(session: &Session, out: &Path, replay: Option<&Path>, force: bool
         mean.subtract(&FrameImage::mean(bg_frames));
         "mean background"
     } else if let Some(d) = &dark {
-        d.check_like(&session.dir.join(&session.manifest.frames[caps[0]].file), mean.shape())?;
+        d.check_like(&first_capture, mean.shape())?;
         mean.subtract(d);
         "mean dark (no background frames)"
     } else {

@@ -106,14 +106,53 @@ fn non_empty(dir: &Path) -> bool {
     std::fs::read_dir(dir).map(|mut d| d.next().is_some()).unwrap_or(true)
 }
 
-/// Writes `bytes` to `path` atomically (temporary file in the same folder, then rename).
+/// Writes `bytes` to `path` atomically: a temporary file in the same folder, synced, then
+/// renamed into place. On failure (a full disk included) the temporary file is removed, so
+/// nothing half-written is left under any name.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(|e| Error::io(&tmp, "writing", e))?;
+    let written = std::fs::File::create(&tmp).and_then(|mut f| {
+        write_all_budgeted(&mut f, bytes)?;
+        f.sync_all()
+    });
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(path, "writing", e));
+    }
     std::fs::rename(&tmp, path).map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
         Error::io(path, "renaming into place", e)
     })
+}
+
+/// The environment variable of the full-disk test hook: the session's writes (stored frames,
+/// journal lines, products) fail with ENOSPC once this many bytes have been written by the
+/// process, the write that crosses the limit writing only what fits, as a full disk does.
+pub const DISK_FULL_ENV: &str = "PENUMBRA_DISK_FULL_AFTER_BYTES";
+
+/// How many of the next `len` bytes the full-disk hook ([`DISK_FULL_ENV`]) lets through (all
+/// of them without the hook).
+pub fn disk_budget(len: usize) -> usize {
+    static LIMIT: std::sync::OnceLock<Option<u64>> = std::sync::OnceLock::new();
+    static USED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let Some(limit) = *LIMIT.get_or_init(|| std::env::var(DISK_FULL_ENV).ok().and_then(|v| v.parse().ok())) else { return len };
+    let before = USED.fetch_add(len as u64, std::sync::atomic::Ordering::SeqCst);
+    limit.saturating_sub(before).min(len as u64) as usize
+}
+
+/// The error a full disk gives (ENOSPC).
+pub fn disk_full() -> std::io::Error {
+    std::io::Error::from(std::io::ErrorKind::StorageFull)
+}
+
+/// `write_all` through the full-disk hook: writes what fits, then fails with ENOSPC.
+pub fn write_all_budgeted(out: &mut impl std::io::Write, bytes: &[u8]) -> std::io::Result<()> {
+    let n = disk_budget(bytes.len());
+    out.write_all(&bytes[..n])?;
+    if n < bytes.len() {
+        return Err(disk_full());
+    }
+    Ok(())
 }
 
 #[cfg(test)]

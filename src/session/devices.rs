@@ -36,6 +36,12 @@ pub trait Display: Send {
 pub trait Camera: Send {
     /// Captures the frame `entry` into `dest` (a new file).
     fn capture(&mut self, entry: &FrameEntry, dest: &Path) -> Result<()>;
+
+    /// The user's file that the frame `entry` is a copy of, when there is one (a replay): what
+    /// messages about the frame name. `None` (live cameras): the stored frame is the original.
+    fn source(&self, _entry: &FrameEntry) -> Option<PathBuf> {
+        None
+    }
 }
 
 /// A display for replays: shows nothing, remembers what it was asked to show.
@@ -63,13 +69,15 @@ pub struct ReplayCamera {
 impl Camera for ReplayCamera {
     fn capture(&mut self, entry: &FrameEntry, dest: &Path) -> Result<()> {
         let src = self.dir.join(&entry.file);
-        if !src.is_file() {
-            return Err(Error::io(&src, "reading the recorded frame", std::io::Error::new(std::io::ErrorKind::NotFound, "no such file")));
-        }
+        crate::io::input::check_regular(&src).map_err(|e| Error::io(&src, "reading the recorded frame", e))?;
         if std::fs::hard_link(&src, dest).is_err() {
             std::fs::copy(&src, dest).map_err(|e| Error::io(&src, "reading the recorded frame", e))?;
         }
         Ok(())
+    }
+
+    fn source(&self, entry: &FrameEntry) -> Option<PathBuf> {
+        Some(self.dir.join(&entry.file))
     }
 }
 

@@ -7,7 +7,7 @@
 use std::path::Path;
 
 use crate::error::{Error, Result};
-use crate::formats::raw::{CfaFrame, decode_raw, decode_raw_bytes};
+use crate::formats::raw::{CfaFrame, decode_raw_bytes};
 use crate::io::{mat, npy};
 
 /// A decoded frame: linear RGB per pixel, row 0 at the top of the picture.
@@ -35,14 +35,17 @@ fn kind(path: &Path) -> &'static str {
     }
 }
 
-/// Loads a frame file (see the module notes for the conventions per type).
+/// Loads a frame file (see the module notes for the conventions per type); anything but a
+/// regular file is refused before reading.
 pub fn load(path: &Path) -> Result<FrameImage> {
-    match kind(path) {
-        "npy" => from_npy(npy::read(path)?, path),
-        "mat" => from_npy(mat::read(path, None)?.drop_leading_singletons(), path),
-        "image" => from_image(image::open(path).map_err(|e| bad_image(path, e))?, path),
-        _ => from_raw(decode_raw(path)?, path),
-    }
+    load_named(path, path)
+}
+
+/// [`load`] of the file at `stored` whose messages name `shown` (the user's file that `stored`
+/// is a copy of; its extension picks the loader).
+pub fn load_named(stored: &Path, shown: &Path) -> Result<FrameImage> {
+    let bytes = crate::io::input::read(stored).map_err(|e| Error::io(shown, "reading the frame", e))?;
+    from_bytes(bytes, shown)
 }
 
 /// [`load`] on the bytes of a frame file already in memory: `path` names it in error messages and

@@ -5,7 +5,6 @@
 //! captures a journaled frame again. A torn last line (killed mid-write) is dropped on reopening.
 
 use std::collections::BTreeMap;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -135,7 +134,7 @@ impl Journal {
     pub fn append(&mut self, entry: &Entry) -> Result<()> {
         let mut line = serde_json::to_string(entry).expect("journal entries serialise");
         line.push('\n');
-        self.file.write_all(line.as_bytes()).map_err(|e| Error::io(&self.path, "appending to the journal", e))?;
+        crate::io::output::write_all_budgeted(&mut self.file, line.as_bytes()).map_err(|e| Error::io(&self.path, "appending to the journal", e))?;
         self.file.sync_data().map_err(|e| Error::io(&self.path, "syncing the journal", e))?;
         if let Entry::Frame { index, .. } = entry {
             self.frames.insert(*index, entry.clone());
@@ -150,6 +149,7 @@ impl Journal {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::io::Write;
 
     #[test]
     fn torn_last_line_is_dropped_and_other_manifests_refused() {

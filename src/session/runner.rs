@@ -15,6 +15,7 @@ use crossbeam_channel::unbounded;
 
 use crate::error::{Error, Result};
 use crate::io::output::FolderLock;
+use crate::session::frames::{self, FrameImage};
 use crate::session::devices::{shown_for, Camera, Display, ExternalCommandCamera, ExternalCommandDisplay, ReplayCamera, ReplayDisplay};
 use crate::session::journal::{Entry, Journal};
 use crate::session::{fnv64, Session};
@@ -153,7 +154,11 @@ fn take(store: &mut Store, session: &Session, index: usize, display: &mut dyn Di
     let tmp = dest.with_file_name(format!(".capturing-{name}"));
     let _ = std::fs::remove_file(&tmp);
     camera.capture(entry, &tmp)?;
-    let bytes = std::fs::read(&tmp).map_err(|e| Error::io(&tmp, "reading the captured frame", e))?;
+    let bytes = crate::io::input::read(&tmp).map_err(|e| Error::io(&tmp, "reading the captured frame", e))?;
+    if crate::io::output::disk_budget(bytes.len()) < bytes.len() {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(&dest, "storing the captured frame", crate::io::output::disk_full()));
+    }
     std::fs::File::open(&tmp).and_then(|f| f.sync_all()).map_err(|e| Error::io(&tmp, "syncing the captured frame", e))?;
     std::fs::rename(&tmp, &dest).map_err(|e| Error::io(&dest, "moving the captured frame into place", e))?;
     // Make the rename durable before the journal says the frame exists.
@@ -179,8 +184,25 @@ fn check_stored(store: &Store, index: usize) -> Result<PathBuf> {
     }
 }
 
+/// A frame in the session folder, as processing sees it.
+#[derive(Debug, Clone)]
+pub struct StoredFrame {
+    /// The file in the session folder's `frames/`.
+    pub stored: PathBuf,
+    /// What messages about the frame name: the user's file it is a copy of (a replay), else
+    /// the stored file itself (a live capture's original).
+    pub shown: PathBuf,
+}
+
+impl StoredFrame {
+    /// Decodes the stored frame ([`frames::load_named`]); errors name [`StoredFrame::shown`].
+    pub fn load(&self) -> Result<FrameImage> {
+        frames::load_named(&self.stored, &self.shown)
+    }
+}
+
 /// Takes (or reuses from the journal) the frames `indices` and processes each with `process`
-/// (manifest index, stored file) on worker threads. Returns the results in `indices` order.
+/// (manifest index, stored frame) on worker threads. Returns the results in `indices` order.
 #[allow(clippy::too_many_arguments)]
 pub fn run_frames<T: Send>(
     session: &Session,
@@ -188,14 +210,15 @@ pub fn run_frames<T: Send>(
     indices: &[usize],
     display: &mut dyn Display,
     camera: &mut dyn Camera,
-    process: &(dyn Fn(usize, &Path) -> Result<T> + Sync),
+    process: &(dyn Fn(usize, &StoredFrame) -> Result<T> + Sync),
     label: &str,
     progress: &dyn Fn(&str),
 ) -> Result<Vec<T>> {
     let total = indices.len();
     let stop = AtomicBool::new(false);
     let t0 = Instant::now();
-    let (work_tx, work_rx) = unbounded::<(usize, PathBuf)>();
+    let (work_tx, work_rx) = unbounded::<(usize, StoredFrame)>();
+    let shown: Vec<Option<PathBuf>> = indices.iter().map(|&i| camera.source(&session.manifest.frames[i])).collect();
     let (done_tx, done_rx) = unbounded::<(usize, Result<T>)>();
     let workers = std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(1, 4);
     let already = indices.iter().filter(|i| store.journal.frames.contains_key(i)).count();
@@ -212,7 +235,9 @@ pub fn run_frames<T: Send>(
                 if !store.journal.frames.contains_key(&i) {
                     take(store, session, i, display, camera)?;
                 }
-                if work_tx.send((k, check_stored(store, i)?)).is_err() {
+                let stored = check_stored(store, i)?;
+                let shown = shown[k].clone().unwrap_or_else(|| stored.clone());
+                if work_tx.send((k, StoredFrame { stored, shown })).is_err() {
                     break;
                 }
             }
@@ -221,11 +246,11 @@ pub fn run_frames<T: Send>(
         for _ in 0..workers {
             let (rx, tx) = (work_rx.clone(), done_tx.clone());
             s.spawn(move || {
-                for (k, path) in rx.iter() {
+                for (k, frame) in rx.iter() {
                     if stop.load(Ordering::SeqCst) {
                         break;
                     }
-                    if tx.send((k, process(indices[k], &path))).is_err() {
+                    if tx.send((k, process(indices[k], &frame))).is_err() {
                         break;
                     }
                 }
