@@ -2,10 +2,10 @@
 //! cut or garbled mid-line, paths naming devices, FIFOs and folders, a broken frame named by the
 //! user's file, and a disk that fills up mid-session (docs/reliability.md).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 mod common;
-use common::{assert_clean_error, bin, hand_session, run_ok, tmp};
+use common::{assert_clean_error, bin, hand_session, journal_frames, run_ok, same_files, tmp, CALIBRATION_PRODUCTS};
 
 fn calibrate(session: &Path, out: &Path) -> std::process::Command {
     let mut c = bin();
@@ -34,30 +34,19 @@ fn a_second_run_on_a_held_folder_is_refused_naming_it() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-/// The frame indices a session folder's journal records, in order.
-fn journal_frames(dir: &Path) -> Vec<u64> {
-    std::fs::read_to_string(dir.join("journal.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
-        .filter(|v| v["event"] == "frame")
-        .map(|v| v["index"].as_u64().unwrap())
-        .collect()
-}
-
-/// Asserts that two calibration folders hold the same products, byte for byte.
-fn same_products(a: &Path, b: &Path) {
-    for f in ["transfer.npy", "visibility.npy", "wall-mask.npy", "masks.png"] {
-        assert!(std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(), "{f} differs between {} and {}", a.display(), b.display());
-    }
+/// A hand-written session in a fresh folder `name` and its uninterrupted calibration: (folder,
+/// manifest, calibration).
+fn calibrated(name: &str) -> (PathBuf, PathBuf, PathBuf) {
+    let dir = tmp(name);
+    let session = hand_session(&dir, [40, 30], |_| {});
+    let reference = dir.join("reference");
+    run_ok(&mut calibrate(&session, &reference));
+    (dir, session, reference)
 }
 
 #[test]
 fn a_journal_cut_mid_line_is_reported_and_its_frame_captured_again() {
-    let dir = tmp("journal");
-    let session = hand_session(&dir, [40, 30], |_| {});
-    let reference = dir.join("reference");
-    run_ok(&mut calibrate(&session, &reference));
+    let (dir, session, reference) = calibrated("journal");
     // Killed after 3 frames, then the journal's last line (frame 2) cut in the middle.
     let cal = dir.join("cal");
     let killed = calibrate(&session, &cal).env("PENUMBRA_ABORT_AFTER_FRAMES", "3").output().unwrap();
@@ -71,7 +60,7 @@ fn a_journal_cut_mid_line_is_reported_and_its_frame_captured_again() {
     let warning = format!("[calibrate] warning: {}: line 4 is cut short or garbled (a run stopped mid-write); dropped it, and frame 2 it names will be captured again", journal.display());
     assert!(err.lines().any(|l| l == warning), "{err}");
     assert_eq!(journal_frames(&cal), vec![0, 1, 2, 3, 4]);
-    same_products(&cal, &reference);
+    same_files(&cal, &reference, CALIBRATION_PRODUCTS, "");
     // A garbled line before the last one is refused, naming it.
     let text = std::fs::read_to_string(&journal).unwrap().replacen("\"event\":\"frame\"", "\"event\":\"fr", 1);
     std::fs::write(&journal, text).unwrap();
@@ -170,10 +159,7 @@ fn files(dir: &Path) -> Vec<(String, u64)> {
 
 #[test]
 fn a_full_disk_stops_the_session_resumably_and_keeps_nothing_half_written() {
-    let dir = tmp("enospc");
-    let session = hand_session(&dir, [40, 30], |_| {});
-    let reference = dir.join("reference");
-    run_ok(&mut calibrate(&session, &reference));
+    let (dir, session, reference) = calibrated("enospc");
     let total: u64 = files(&reference).iter().map(|(_, s)| s).sum();
     assert!(total > 50_000, "{total} bytes");
     // The disk fills at six points spread over the run: in the journal's first line, in frames,
@@ -194,7 +180,7 @@ fn a_full_disk_stops_the_session_resumably_and_keeps_nothing_half_written() {
         }
         // Space freed: the same command finishes with the products of an uninterrupted run.
         run_ok(&mut calibrate(&session, &cal));
-        same_products(&cal, &reference);
+        same_files(&cal, &reference, CALIBRATION_PRODUCTS, &format!("after the disk filled at {limit} bytes"));
         assert_eq!(journal_frames(&cal), vec![0, 1, 2, 3, 4], "at {limit} bytes");
     }
     std::fs::remove_dir_all(&dir).ok();

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Output;
 
 mod common;
-use common::{assert_clean_error, bin, hand_session, run_ok, tmp, TINY_RIG};
+use common::{assert_clean_error, bin, hand_session, journal_frames, run_ok, same_files, tmp, CALIBRATION_PRODUCTS, TINY_RIG};
 
 use penumbra::io::npy;
 use penumbra::rig::Rig;
@@ -99,16 +99,6 @@ fn replayed_session_calibrates_and_reconstructs_like_the_analytic_transfer() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-fn journal_frames(dir: &Path) -> Vec<usize> {
-    std::fs::read_to_string(dir.join("journal.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
-        .filter(|v| v["event"] == "frame")
-        .map(|v| v["index"].as_u64().unwrap() as usize)
-        .collect()
-}
-
 #[test]
 fn interrupted_live_calibration_resumes_and_captures_nothing_twice() {
     let dir = tmp("resume");
@@ -160,9 +150,7 @@ fn interrupted_live_calibration_resumes_and_captures_nothing_twice() {
     // Identical products to an uninterrupted replay.
     let replay = dir.join("cal-replay");
     run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&replay));
-    for f in ["transfer.npy", "visibility.npy", "wall-mask.npy", "masks.png"] {
-        assert!(std::fs::read(cal.join(f)).unwrap() == std::fs::read(replay.join(f)).unwrap(), "{f} differs");
-    }
+    same_files(&cal, &replay, CALIBRATION_PRODUCTS, "after the interrupted live calibration");
     // Killed from outside at arbitrary moments until it finishes: the same products, and every
     // frame journaled exactly once.
     let killed = dir.join("cal-killed");
@@ -185,9 +173,7 @@ fn interrupted_live_calibration_resumes_and_captures_nothing_twice() {
     journaled.sort();
     journaled.dedup();
     assert_eq!(journaled.len(), frames, "a frame was journaled twice");
-    for f in ["transfer.npy", "visibility.npy", "wall-mask.npy", "masks.png"] {
-        assert!(std::fs::read(killed.join(f)).unwrap() == std::fs::read(replay.join(f)).unwrap(), "{f} differs after kills");
-    }
+    same_files(&killed, &replay, CALIBRATION_PRODUCTS, "after kills");
 
     // The capture stage through the same stub camera.
     let cap = dir.join("cap");

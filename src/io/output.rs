@@ -1,6 +1,8 @@
 //! Output folders that never look complete when they are not: files are written into a staging
 //! folder beside the target and the folder is renamed into place only when the run succeeds. An
-//! existing non-empty folder is replaced only with `--force`.
+//! existing non-empty folder is replaced only with `--force`. Also: atomic single-file writes,
+//! the advisory lock a session folder is held by, and the full-disk test hook
+//! ([`DISK_FULL_ENV`]).
 
 use std::path::{Path, PathBuf};
 

@@ -261,8 +261,10 @@ pub fn load_obj(path: &Path, scale: f64, translate: [f64; 3]) -> Result<Vec<Tria
 
 fn read_obj(path: &Path) -> Result<Vec<[[f64; 3]; 3]>, String> {
     let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
-    crate::io::input::check_regular(path).map_err(|e| format!("{}: cannot read the OBJ mesh: {e}", path.display()))?;
-    let (models, _) = tobj::load_obj(path, &opts).map_err(|e| format!("{}: cannot read the OBJ mesh: {e}", path.display()))?;
+    let bytes = crate::io::input::read(path).map_err(|e| format!("{}: cannot read the OBJ mesh: {e}", path.display()))?;
+    // Materials (`mtllib`) are never opened: penumbra does not use them, and the file they
+    // name could be anything (a device).
+    let (models, _) = tobj::load_obj_buf(&mut std::io::Cursor::new(bytes), &opts, |_| Err(tobj::LoadError::OpenFileFailed)).map_err(|e| format!("{}: cannot read the OBJ mesh: {e}", path.display()))?;
     let mut tris = Vec::new();
     for m in &models {
         let pos = &m.mesh.positions;
@@ -395,6 +397,10 @@ mod tests {
         let area = shadow_area(&tris, [0.3, 0.0], 10.0);
         assert!((area - 4.0).abs() < 0.1, "area {area}");
         assert!(load_obj(&dir.join("missing.obj"), 1.0, [0.0; 3]).unwrap_err().contains("missing.obj"));
+        // A material library is never opened (this one would read forever).
+        let with_mtl = dir.join("mtl.obj");
+        std::fs::write(&with_mtl, "mtllib /dev/zero\nv -1 -1 0\nv 1 -1 0\nv 1 1 0\nf 1 2 3\n").unwrap();
+        assert_eq!(load_obj(&with_mtl, 1.0, [0.0; 3]).unwrap().len(), 1);
         std::fs::remove_dir_all(&dir).ok();
     }
 

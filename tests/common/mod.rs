@@ -77,3 +77,24 @@ pub fn hand_session(dir: &Path, impulse_size: [usize; 2], edit: impl FnOnce(&mut
     std::fs::write(&p, serde_json::to_string_pretty(&m).unwrap()).unwrap();
     p
 }
+
+/// The frame indices a session folder's journal records, in order.
+pub fn journal_frames(dir: &Path) -> Vec<usize> {
+    std::fs::read_to_string(dir.join("journal.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
+        .filter(|v| v["event"] == "frame")
+        .map(|v| v["index"].as_u64().unwrap() as usize)
+        .collect()
+}
+
+/// Asserts that the files `names` are byte-identical in folders `a` and `b` (`what` says when).
+pub fn same_files(a: &Path, b: &Path, names: &[&str], what: &str) {
+    for f in names {
+        assert!(std::fs::read(a.join(f)).unwrap() == std::fs::read(b.join(f)).unwrap(), "{f} differs between {} and {} {what}", a.display(), b.display());
+    }
+}
+
+/// The products of a calibration folder.
+pub const CALIBRATION_PRODUCTS: &[&str] = &["transfer.npy", "visibility.npy", "wall-mask.npy", "masks.png"];
