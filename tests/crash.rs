@@ -91,6 +91,23 @@ fn same_as(kind: &Kind, out: &Path, reference: &Path, what: &str) {
     assert_eq!(frames, want, "{}: frames lost {what}", kind.name);
 }
 
+/// Runs the command `make` gives to its end. A run killed while it was starting a camera
+/// command can leave that child, between its fork and its exec, holding the folder's lock for
+/// an instant: such a refusal is counted in `waits` and the run tried again (up to 5 s).
+fn resume(make: &mut dyn FnMut() -> Command, waits: &mut usize) {
+    for _ in 0..50 {
+        let out = make().output().unwrap();
+        if out.status.success() {
+            return;
+        }
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains("another penumbra run holds this folder"), "{err}");
+        *waits += 1;
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    panic!("the folder stayed locked for 5 s after its run was killed");
+}
+
 #[test]
 fn sessions_killed_at_random_instants_resume_to_identical_products() {
     let trials: usize = std::env::var("PENUMBRA_CRASH_TRIALS").ok().and_then(|v| v.parse().ok()).unwrap_or(12);
@@ -117,7 +134,7 @@ fn sessions_killed_at_random_instants_resume_to_identical_products() {
         .collect();
     same_as(&kinds[2], &references[2].0, &references[0].0, "between the command camera and the replay");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let (mut kills, mut ended_first) = (vec![0usize; kinds.len()], 0usize);
+    let (mut kills, mut ended_first, mut lock_waits) = (vec![0usize; kinds.len()], 0usize, 0usize);
     for trial in 0..trials {
         let k = trial % kinds.len();
         let (kind, (reference, took)) = (&kinds[k], &references[k]);
@@ -134,12 +151,12 @@ fn sessions_killed_at_random_instants_resume_to_identical_products() {
             }
             child.wait().unwrap();
         }
-        run_ok(&mut (kind.command)(&out));
+        resume(&mut || (kind.command)(&out), &mut lock_waits);
         same_as(kind, &out, reference, &format!("after trial {trial} (seed {seed})"));
         std::fs::remove_dir_all(&out).unwrap();
     }
     let names: Vec<String> = kinds.iter().zip(&kills).map(|(k, n)| format!("{} {n}", k.name)).collect();
-    eprintln!("{trials} trials (seed {seed}): {} SIGKILLs ({}), {ended_first} runs ended before their kill; 0 lost or duplicated frames, products identical", kills.iter().sum::<usize>(), names.join(", "));
+    eprintln!("{trials} trials (seed {seed}): {} SIGKILLs ({}), {ended_first} runs ended before their kill, {lock_waits} reruns found the folder still locked for an instant; 0 lost or duplicated frames, products identical", kills.iter().sum::<usize>(), names.join(", "));
     assert!(kills.iter().sum::<usize>() * 2 >= trials, "too few kills landed: {kills:?}");
     std::fs::remove_dir_all(&dir).ok();
 }
