@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::Output;
 
 mod common;
-use common::{assert_clean_error, bin, run_ok, tmp, TINY_RIG};
+use common::{assert_clean_error, bin, hand_session, journal_frames, run_ok, same_files, tmp, CALIBRATION_PRODUCTS, TINY_RIG};
 
 use penumbra::io::npy;
 use penumbra::rig::Rig;
@@ -99,16 +99,6 @@ fn replayed_session_calibrates_and_reconstructs_like_the_analytic_transfer() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-fn journal_frames(dir: &Path) -> Vec<usize> {
-    std::fs::read_to_string(dir.join("journal.jsonl"))
-        .unwrap()
-        .lines()
-        .map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap())
-        .filter(|v| v["event"] == "frame")
-        .map(|v| v["index"].as_u64().unwrap() as usize)
-        .collect()
-}
-
 #[test]
 fn interrupted_live_calibration_resumes_and_captures_nothing_twice() {
     let dir = tmp("resume");
@@ -160,9 +150,7 @@ fn interrupted_live_calibration_resumes_and_captures_nothing_twice() {
     // Identical products to an uninterrupted replay.
     let replay = dir.join("cal-replay");
     run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&replay));
-    for f in ["transfer.npy", "visibility.npy", "wall-mask.npy", "masks.png"] {
-        assert!(std::fs::read(cal.join(f)).unwrap() == std::fs::read(replay.join(f)).unwrap(), "{f} differs");
-    }
+    same_files(&cal, &replay, CALIBRATION_PRODUCTS, "after the interrupted live calibration");
     // Killed from outside at arbitrary moments until it finishes: the same products, and every
     // frame journaled exactly once.
     let killed = dir.join("cal-killed");
@@ -185,9 +173,7 @@ fn interrupted_live_calibration_resumes_and_captures_nothing_twice() {
     journaled.sort();
     journaled.dedup();
     assert_eq!(journaled.len(), frames, "a frame was journaled twice");
-    for f in ["transfer.npy", "visibility.npy", "wall-mask.npy", "masks.png"] {
-        assert!(std::fs::read(killed.join(f)).unwrap() == std::fs::read(replay.join(f)).unwrap(), "{f} differs after kills");
-    }
+    same_files(&killed, &replay, CALIBRATION_PRODUCTS, "after kills");
 
     // The capture stage through the same stub camera.
     let cap = dir.join("cap");
@@ -200,33 +186,6 @@ fn interrupted_live_calibration_resumes_and_captures_nothing_twice() {
 fn ok(o: Output) -> Output {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     o
-}
-
-const SMALL_RIG: &str = r#"{"units":"inches","distance":45,"wall":{"width":36,"height":24,"cells":[6,4]},
-  "scene":{"width":14,"height":14,"cells":[2,2]},"depth_range":[0,0.5],
-  "occluders":[{"type":"sphere","center":[0,0,20],"radius":3}]}"#;
-
-/// A hand-written session of .npy frames (40 x 30 pixels) for a 2 x 2 scene; `edit` changes the
-/// manifest before it is written.
-fn hand_session(dir: &Path, impulse_size: [usize; 2], edit: impl FnOnce(&mut serde_json::Value)) -> PathBuf {
-    let mut frames = vec![serde_json::json!({"role": "dark", "file": "dark.npy"})];
-    npy::write_f64(&dir.join("dark.npy"), &[30, 40], &vec![0.0; 1200]).unwrap();
-    for (row, col) in [(0, 0), (0, 1), (1, 0), (1, 1)] {
-        let f = format!("imp-{row}-{col}.npy");
-        let [w, h] = if (row, col) == (1, 1) { impulse_size } else { [40, 30] };
-        npy::write_f64(&dir.join(&f), &[h, w], &vec![1.0; w * h]).unwrap();
-        frames.push(serde_json::json!({"role": "impulse", "row": row, "col": col, "file": f}));
-    }
-    let mut m = serde_json::json!({
-        "format": "penumbra-session/1", "rig": serde_json::from_str::<serde_json::Value>(SMALL_RIG).unwrap(),
-        "camera": {"backend": "recorded"}, "wall_corners": [[4, 27], [36, 28], [37, 2], [3, 3]],
-        "impulse_grid": {"lcd": [20, 20], "origin": [0, 0], "pitch": [10, 10], "cell": [10, 10]},
-        "frames": frames
-    });
-    edit(&mut m);
-    let p = dir.join("session.json");
-    std::fs::write(&p, serde_json::to_string_pretty(&m).unwrap()).unwrap();
-    p
 }
 
 #[test]

@@ -14,6 +14,8 @@ use std::time::Instant;
 use crossbeam_channel::unbounded;
 
 use crate::error::{Error, Result};
+use crate::io::output::FolderLock;
+use crate::session::frames::{self, FrameImage};
 use crate::session::devices::{shown_for, Camera, Display, ExternalCommandCamera, ExternalCommandDisplay, ReplayCamera, ReplayDisplay};
 use crate::session::journal::{Entry, Journal};
 use crate::session::{fnv64, Session};
@@ -23,44 +25,59 @@ pub const ABORT_ENV: &str = "PENUMBRA_ABORT_AFTER_FRAMES";
 
 static CAPTURED_HERE: AtomicUsize = AtomicUsize::new(0);
 
-/// A session's working folder: `frames/` (every captured frame) and `journal.jsonl`.
+/// A session's working folder: `frames/` (every captured frame) and `journal.jsonl`, locked
+/// (advisory, [`FolderLock`]) for as long as the store is open.
 pub struct Store {
     /// The folder.
     pub dir: PathBuf,
     /// Its journal.
     pub journal: Journal,
+    /// Held while the store is open: a second run on the folder is refused.
+    _lock: FolderLock,
 }
 
 impl Store {
     /// Opens the working folder `dir` of `command` for `session`: resumes an unfinished run of the
     /// same manifest, starts a new one in an absent or empty folder, and refuses anything else
-    /// (a finished run, another folder) unless `force`, which starts over.
-    pub fn open(dir: &Path, session: &Session, command: &str, force: bool) -> Result<Store> {
+    /// (a finished run, another folder) unless `force`, which starts over. Another run holding
+    /// the folder is refused ([`Error::Locked`]) before anything in it is read or changed. A
+    /// journal's dropped last line is reported through `progress` (a `warning:` line).
+    pub fn open(dir: &Path, session: &Session, command: &str, force: bool, progress: &dyn Fn(&str)) -> Result<Store> {
         let named = dir.components().next_back().is_some_and(|c| matches!(c, std::path::Component::Normal(_)));
         if !named {
             return Err(Error::invalid(dir, "--out", "name a new folder (not ., .. or /)"));
         }
+        if dir.exists() && !dir.is_dir() {
+            return Err(Error::invalid(dir, "--out", "exists and is not a folder; choose another --out"));
+        }
+        // The lock is on the folder itself, so the folder stays (only its contents go on --force).
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "creating the session folder", e))?;
+        let lock = FolderLock::acquire(dir)?;
         let journal = dir.join("journal.jsonl");
-        if dir.exists() {
-            let non_empty = std::fs::read_dir(dir).map(|mut d| d.next().is_some()).unwrap_or(true);
-            if force {
-                std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, "removing the old session folder (--force)", e))?;
-            } else if non_empty && !journal.exists() {
-                return Err(Error::OutputExists { path: dir.into() });
+        let list = |dir: &Path| std::fs::read_dir(dir).map_err(|e| Error::io(dir, "listing the session folder", e));
+        if force {
+            for entry in list(dir)?.flatten() {
+                let p = entry.path();
+                let gone = if entry.file_type().is_ok_and(|t| t.is_dir()) { std::fs::remove_dir_all(&p) } else { std::fs::remove_file(&p) };
+                gone.map_err(|e| Error::io(&p, "removing the old session's files (--force)", e))?;
             }
+        } else if list(dir)?.next().is_some() && !journal.exists() {
+            return Err(Error::OutputExists { path: dir.into() });
         }
         // The journal comes first: a folder killed before it exists is still empty.
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, "creating the session folder", e))?;
         let journal = Journal::open(&journal, &session.fingerprint, command)?;
+        if let Some(w) = &journal.warning {
+            progress(&format!("warning: {w}"));
+        }
         std::fs::create_dir_all(dir.join("frames")).map_err(|e| Error::io(dir, "creating the frames folder", e))?;
         // Products half-written by a killed run (write_atomic's temporary files) are stale.
-        for entry in std::fs::read_dir(dir).map_err(|e| Error::io(dir, "listing the session folder", e))?.flatten() {
+        for entry in list(dir)?.flatten() {
             let p = entry.path();
             if p.is_file() && p.extension().and_then(|e| e.to_str()).is_some_and(|e| e.starts_with("tmp-")) {
                 let _ = std::fs::remove_file(&p);
             }
         }
-        Ok(Store { dir: dir.into(), journal })
+        Ok(Store { dir: dir.into(), journal, _lock: lock })
     }
 
     /// Where frame `file` is stored.
@@ -137,7 +154,11 @@ fn take(store: &mut Store, session: &Session, index: usize, display: &mut dyn Di
     let tmp = dest.with_file_name(format!(".capturing-{name}"));
     let _ = std::fs::remove_file(&tmp);
     camera.capture(entry, &tmp)?;
-    let bytes = std::fs::read(&tmp).map_err(|e| Error::io(&tmp, "reading the captured frame", e))?;
+    let bytes = crate::io::input::read(&tmp).map_err(|e| Error::io(&tmp, "reading the captured frame", e))?;
+    if crate::io::output::disk_budget(bytes.len()) < bytes.len() {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(&dest, "storing the captured frame", crate::io::output::disk_full()));
+    }
     std::fs::File::open(&tmp).and_then(|f| f.sync_all()).map_err(|e| Error::io(&tmp, "syncing the captured frame", e))?;
     std::fs::rename(&tmp, &dest).map_err(|e| Error::io(&dest, "moving the captured frame into place", e))?;
     // Make the rename durable before the journal says the frame exists.
@@ -163,8 +184,25 @@ fn check_stored(store: &Store, index: usize) -> Result<PathBuf> {
     }
 }
 
+/// A frame in the session folder, as processing sees it.
+#[derive(Debug, Clone)]
+pub struct StoredFrame {
+    /// The file in the session folder's `frames/`.
+    pub stored: PathBuf,
+    /// What messages about the frame name: the user's file it is a copy of (a replay), else
+    /// the stored file itself (a live capture's original).
+    pub shown: PathBuf,
+}
+
+impl StoredFrame {
+    /// Decodes the stored frame ([`frames::load_named`]); errors name [`StoredFrame::shown`].
+    pub fn load(&self) -> Result<FrameImage> {
+        frames::load_named(&self.stored, &self.shown)
+    }
+}
+
 /// Takes (or reuses from the journal) the frames `indices` and processes each with `process`
-/// (manifest index, stored file) on worker threads. Returns the results in `indices` order.
+/// (manifest index, stored frame) on worker threads. Returns the results in `indices` order.
 #[allow(clippy::too_many_arguments)]
 pub fn run_frames<T: Send>(
     session: &Session,
@@ -172,14 +210,15 @@ pub fn run_frames<T: Send>(
     indices: &[usize],
     display: &mut dyn Display,
     camera: &mut dyn Camera,
-    process: &(dyn Fn(usize, &Path) -> Result<T> + Sync),
+    process: &(dyn Fn(usize, &StoredFrame) -> Result<T> + Sync),
     label: &str,
     progress: &dyn Fn(&str),
 ) -> Result<Vec<T>> {
     let total = indices.len();
     let stop = AtomicBool::new(false);
     let t0 = Instant::now();
-    let (work_tx, work_rx) = unbounded::<(usize, PathBuf)>();
+    let (work_tx, work_rx) = unbounded::<(usize, StoredFrame)>();
+    let shown: Vec<Option<PathBuf>> = indices.iter().map(|&i| camera.source(&session.manifest.frames[i])).collect();
     let (done_tx, done_rx) = unbounded::<(usize, Result<T>)>();
     let workers = std::thread::available_parallelism().map_or(2, |n| n.get()).clamp(1, 4);
     let already = indices.iter().filter(|i| store.journal.frames.contains_key(i)).count();
@@ -196,7 +235,9 @@ pub fn run_frames<T: Send>(
                 if !store.journal.frames.contains_key(&i) {
                     take(store, session, i, display, camera)?;
                 }
-                if work_tx.send((k, check_stored(store, i)?)).is_err() {
+                let stored = check_stored(store, i)?;
+                let shown = shown[k].clone().unwrap_or_else(|| stored.clone());
+                if work_tx.send((k, StoredFrame { stored, shown })).is_err() {
                     break;
                 }
             }
@@ -205,11 +246,11 @@ pub fn run_frames<T: Send>(
         for _ in 0..workers {
             let (rx, tx) = (work_rx.clone(), done_tx.clone());
             s.spawn(move || {
-                for (k, path) in rx.iter() {
+                for (k, frame) in rx.iter() {
                     if stop.load(Ordering::SeqCst) {
                         break;
                     }
-                    if tx.send((k, process(indices[k], &path))).is_err() {
+                    if tx.send((k, process(indices[k], &frame))).is_err() {
                         break;
                     }
                 }
