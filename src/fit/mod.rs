@@ -259,7 +259,9 @@ impl PoseScorer {
 
     /// The system (with folds) of the rig moved by `pose`; None when the pose puts an occluder
     /// outside the space between the planes (or its shadows cannot be cast).
-    fn system(&self, pose: &Pose) -> Result<Option<System>> {
+    /// `with_folds`: also each fold's normal equations (cross-validation needs them; the MAP
+    /// objective does not).
+    fn system(&self, pose: &Pose, with_folds: bool) -> Result<Option<System>> {
         let rig = self.rig.with_extra_pose(pose);
         let Ok(shapes) = rig.occluder_shapes() else { return Ok(None) };
         if shapes.iter().any(|s| { let (lo, hi) = s.z_span(); !(lo > 0.0 && hi < rig.distance) }) {
@@ -267,17 +269,17 @@ impl PoseScorer {
         }
         let t = transport::compute(&rig)?;
         let op = Operator::new(&t, &self.basis);
-        let (normal, folds) = solve::normal_equations_with(&op, &self.observation, self.nuisance.as_ref(), Some(&self.folds))?;
-        Ok(Some(System { normal, folds, wall_folds: Some(self.folds.clone()), candidates: self.candidates.clone() }))
+        let (normal, folds) = solve::normal_equations_with(&op, &self.observation, self.nuisance.as_ref(), with_folds.then_some(&self.folds))?;
+        Ok(Some(System { normal, folds, wall_folds: None, candidates: self.candidates.clone() }))
     }
 
     /// Chooses the background model and level by cross-validation at `pose` (what later scores
     /// are taken at) and returns the score there. Clears the score cache.
     pub fn choose_at(&self, pose: &Pose) -> Result<f64> {
-        let sys = self.system(pose)?.ok_or_else(|| Error::Refused("the starting pose puts an occluder outside the space between the wall and the scene plane".into()))?;
-        let c = solve::choose_by_cross_validation(&sys, &self.variances)?
+        let sys = self.system(pose, true)?.ok_or_else(|| Error::Refused("the starting pose puts an occluder outside the space between the wall and the scene plane".into()))?;
+        let (tried, chosen, _) = solve::choose_by_cross_validation(&sys, &self.variances)?
             .ok_or_else(|| Error::Refused("the transfer is zero at the starting pose (a fully opaque occluder?): there is no pose to fit".into()))?;
-        self.chosen.set((c.background_order, c.lambda_relative));
+        self.chosen.set((tried[chosen].background_order, tried[chosen].lambda_relative));
         self.cache.borrow_mut().clear();
         self.score(&pose_params(pose, 6))
     }
@@ -291,7 +293,7 @@ impl PoseScorer {
         }
         let t0 = Instant::now();
         let (cand, lambda) = self.chosen.get();
-        let value = match self.system(&Pose::from_params(params))? {
+        let value = match self.system(&Pose::from_params(params), self.kind == PoseScore::HeldOut)? {
             Some(sys) => match self.kind {
                 PoseScore::Map => solve::map_score(&sys.normal, &self.variances, cand, lambda),
                 PoseScore::HeldOut => solve::held_out_score(&sys, &self.variances, cand, lambda),

@@ -540,12 +540,7 @@ fn truncated(n: &Normal, cols: usize) -> Normal {
 /// for none) of a system that carries folds, with the factorisations it took; None when the
 /// transfer is zero (nothing to cross-validate).
 pub fn cross_validate(sys: &System, variances: &[f64], cand: Option<usize>) -> Result<Option<(crossval::CvCandidate, usize)>> {
-    let cols = variances.len() + cand.map_or(0, background::count);
-    let s = standardise(truncated(&sys.normal, cols), variances);
-    if !(s.tau > 0.0 && s.tau.is_finite()) {
-        return Ok(None);
-    }
-    let folds = crossval::standardise_folds(sys.folds.iter().map(|f| truncated(f, cols)).collect(), &s.sd);
+    let Some((s, folds)) = standardised_with_folds(sys, variances, cand) else { return Ok(None) };
     let mut tries = 0;
     let mut best: Option<(f64, f64, Vec<Vec<f64>>)> = None;
     let mut score = |x: f64| {
@@ -568,17 +563,24 @@ pub fn cross_validate(sys: &System, variances: &[f64], cand: Option<usize>) -> R
     Ok(Some((crossval::CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error, fold_errors }, tries)))
 }
 
-/// The held-out score (sum over channels of N ln(error_c / N), lower is better) of one
-/// candidate model at one level (relative to trace(M)/K): what a model-selection search over
-/// something besides the level (the occluder's pose) compares. None when a training system is
-/// not positive definite or the transfer is zero.
-pub fn held_out_score(sys: &System, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
+/// The whole system and its folds restricted to candidate `cand`'s columns and standardised
+/// with the whole system's scales; None when the transfer is zero.
+fn standardised_with_folds(sys: &System, variances: &[f64], cand: Option<usize>) -> Option<(Standardised, Vec<crossval::StdFold>)> {
     let cols = variances.len() + cand.map_or(0, background::count);
     let s = standardise(truncated(&sys.normal, cols), variances);
     if !(s.tau > 0.0 && s.tau.is_finite()) {
         return None;
     }
     let folds = crossval::standardise_folds(sys.folds.iter().map(|f| truncated(f, cols)).collect(), &s.sd);
+    Some((s, folds))
+}
+
+/// The held-out score (sum over channels of N ln(error_c / N), lower is better) of one
+/// candidate model at one level (relative to trace(M)/K): what a model-selection search over
+/// something besides the level (the occluder's pose) compares. None when a training system is
+/// not positive definite or the transfer is zero.
+pub fn held_out_score(sys: &System, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
+    let (s, folds) = standardised_with_folds(sys, variances, cand)?;
     let errors = crossval::held_out_error(&s, &folds, lambda_relative * s.tau)?;
     Some(crossval::score_of(&crossval::total_error(&errors), s.n_obs))
 }
@@ -588,23 +590,28 @@ pub fn held_out_score(sys: &System, variances: &[f64], cand: Option<usize>, lamb
 /// fit (lower is better). None when the system is not positive definite.
 pub fn map_score(normal: &Normal, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
     let cols = variances.len() + cand.map_or(0, background::count);
-    let q = misfits_at(normal, cols, variances, lambda_relative, &normal.bty.subrows(0, cols).to_owned(), &normal.yty)?;
+    let q = misfits_at(normal, cols, variances, lambda_relative, &normal.bty, &normal.yty)?;
     Some(crossval::score_of(&q, normal.n_obs))
 }
 
-/// The candidate model and level block cross-validation chooses for a system (the one-standard-
-/// error rule among its candidates, as `solve_system`); None when the transfer is zero.
-pub fn choose_by_cross_validation(sys: &System, variances: &[f64]) -> Result<Option<crossval::CvCandidate>> {
+/// Every candidate model of a system cross-validated at its best level, the index of the one
+/// the one-standard-error rule chooses, and the factorisations it took; None when the transfer
+/// is zero.
+pub fn choose_by_cross_validation(sys: &System, variances: &[f64]) -> Result<Option<(Vec<crossval::CvCandidate>, usize, usize)>> {
+    // No candidate listed: the system as it is, without a background.
     let candidates: &[Option<usize>] = if sys.candidates.is_empty() { &[None] } else { &sys.candidates };
-    let mut tried = Vec::new();
+    let (mut tried, mut tries) = (Vec::new(), 0);
     for &cand in candidates {
         match cross_validate(sys, variances, cand)? {
-            Some((c, _)) => tried.push(c),
+            Some((c, n)) => {
+                tried.push(c);
+                tries += n;
+            }
             None => return Ok(None),
         }
     }
     let chosen = crossval::parsimonious(&tried);
-    Ok(Some(tried.swap_remove(chosen)))
+    Ok(Some((tried, chosen, tries)))
 }
 
 /// Solves a system, choosing the noise level (and, among the system's candidates, the
@@ -621,20 +628,9 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
         }
         return Ok(sol);
     }
-    let mut tried = Vec::new();
-    let mut tries = 0;
-    // No candidate listed: the system as it is, without a background.
-    let candidates: &[Option<usize>] = if sys.candidates.is_empty() { &[None] } else { &sys.candidates };
-    for &cand in candidates {
-        match cross_validate(&sys, variances, cand)? {
-            Some((c, n)) => {
-                tried.push(c);
-                tries += n;
-            }
-            None => return solve(sys.normal, variances, NoiseSpec::Evidence),
-        }
-    }
-    let chosen = crossval::parsimonious(&tried);
+    let Some((tried, chosen, tries)) = choose_by_cross_validation(&sys, variances)? else {
+        return solve(sys.normal, variances, NoiseSpec::Evidence);
+    };
     let c = &tried[chosen];
     let cols = k + c.background_order.map_or(0, background::count);
     let mut sol = solve(truncated(&sys.normal, cols), variances, NoiseSpec::Lambda(c.lambda_relative))?;
