@@ -271,3 +271,56 @@ fn calibration_measures_a_directional_display() {
     run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&cal));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Few-impulse calibration: a session of five impulse frames (the scene's corners and centre),
+/// photographed with the occluder 7.6 mm, -5.1 mm and 6.4 mm off the rig file's pose (small rig,
+/// plant). `calibrate` fits the pose to the frames (measured: within 0.2 mm) and the
+/// reconstruction with it beats the stated pose's (measured: 15.53 against 14.54 dB at K = 600;
+/// 15.49 with the true pose).
+#[test]
+fn few_impulse_calibration_fits_the_occluders_pose() {
+    let dir = tmp("few-impulses");
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let rig = root.join("calibration/small-rig.json");
+    let scene = root.join("fixtures/two-squares.scene.json");
+    let sess = dir.join("sess");
+    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", "png", "--camera", "320x240", "--impulses", "corners", "--pose-error=0.30,-0.20,0.25", "--out"]).arg(&sess));
+    let manifest = json(&sess.join("session.json"));
+    assert_eq!(manifest["calibration"], "fit");
+    let impulses = manifest["frames"].as_array().unwrap().iter().filter(|f| f["role"] == "impulse").count();
+    assert_eq!(impulses, 5);
+
+    let out = dir.join("rec");
+    run_ok(bin().args(["reconstruct", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--ground-truth").arg(sess.join("lightfield.npy")).args(["--components", "600", "--out"]).arg(&out));
+    let report = json(&out.join("calibration/calibration.json"));
+    assert_eq!(report["mode"], "fit");
+    assert_eq!(report["impulse_frames"], 5);
+    let pose = &report["pose"];
+    let t: Vec<f64> = pose["translate"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let err = ((t[0] - 0.30).powi(2) + (t[1] + 0.20).powi(2) + (t[2] - 0.25).powi(2)).sqrt();
+    eprintln!("fitted pose {t:?}: {:.2} mm from the truth; sigma {}", err * 25.4, pose["sigma"]);
+    assert!(err * 25.4 < 1.0, "fitted {t:?}: {:.2} mm off", err * 25.4);
+    assert!(pose["score"].as_f64().unwrap() < pose["start_score"].as_f64().unwrap());
+    let vis = npy::read(&out.join("calibration/visibility.npy")).unwrap();
+    assert_eq!(vis.shape, vec![40, 60, 14, 14]);
+
+    // The stated pose on the same processed capture.
+    let stated = dir.join("stated");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(out.join("capture/observation.npy")).arg("--ground-truth").arg(sess.join("lightfield.npy")).args(["--components", "600", "--out"]).arg(&stated));
+    let p_fit = json(&out.join("reconstruction/report.json"))["psnr_db"].as_f64().unwrap();
+    let p_stated = json(&stated.join("report.json"))["psnr_db"].as_f64().unwrap();
+    eprintln!("view PSNR: fitted pose {p_fit:.2} dB, stated pose {p_stated:.2} dB");
+    assert!(p_fit > p_stated + 0.5, "fitted {p_fit:.2} dB, stated {p_stated:.2} dB");
+
+    // A finished calibration loads its pose again (nothing to do), and a per-cell session
+    // missing cells still says what to do.
+    let cal = out.join("calibration");
+    let again = run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&cal));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("nothing to do"));
+    let mut per_cell = manifest.clone();
+    per_cell.as_object_mut().unwrap().remove("calibration");
+    std::fs::write(sess.join("session.json"), serde_json::to_string(&per_cell).unwrap()).unwrap();
+    let refused = bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(dir.join("cal2")).output().unwrap();
+    assert_clean_error(&refused, &["session.json", "no impulse frame for scene cell", "\"calibration\": \"fit\""]);
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -3,8 +3,14 @@
 //! rectified to the wall grid by area averaging and thresholded into a visibility row; then
 //! W = v * cos^2(theta)/r^2 * dA from geometry. Resumable (see `session::runner`).
 //!
+//! A session whose manifest says `"calibration": "fit"` holds only a few impulse frames (the
+//! scene's corners and centre, say): the emitter profile is measured from them as above, the
+//! rig's occluder model is moved to the pose the frames show (`fit::impulses`; calibration.json's
+//! `pose`) and the visibility is cast from it, for every scene cell.
+//!
 //! Products in the session folder: `transfer.npy` (float64, (Nv, Nu, My, Mx), the weights
-//! W(x, u); rows of wall cells without valid data are 0), `visibility.npy` (same shape, 0/1),
+//! W(x, u); rows of wall cells without valid data are 0), `visibility.npy` (same shape, 0/1; the
+//! model's visible fractions in mode "fit"),
 //! `wall-mask.npy` ((Nv, Nu), 1 = valid data in every impulse frame), `masks.png` (one tile per
 //! scene cell, placed like the cells, y up; red = no data) and `calibration.json`.
 
@@ -23,7 +29,9 @@ use crate::session::runner::{devices, run_frames, Store, StoredFrame};
 use crate::rig::Rig;
 use crate::session::emitter_fit::{self, CellSums, EmitterFit};
 use crate::session::threshold::{dark_cells, visibility_row, CellVisibility};
-use crate::session::{Role, Session};
+use crate::fit::impulses::{fit_pose_to_impulses, ImpulsePoseFit, ImpulseResponse};
+use crate::fit::PoseFitOptions;
+use crate::session::{CalibrationMode, Role, Session};
 use crate::transport::{self, Transport};
 
 /// A finished calibration.
@@ -39,8 +47,12 @@ pub struct Calibration {
 /// The `calibration.json` report.
 #[derive(Debug, Serialize)]
 pub struct CalibrationReport {
-    /// Scene cells (impulse frames).
+    /// Per-cell thresholding or a pose fit to a few impulse frames.
+    pub mode: CalibrationMode,
+    /// Scene cells.
     pub scene_cells: usize,
+    /// Impulse frames used (every scene cell's in per-cell mode).
+    pub impulse_frames: usize,
     /// Wall cells.
     pub wall_cells: usize,
     /// Wall cells without valid data in some impulse frame (their rows are dropped).
@@ -53,11 +65,13 @@ pub struct CalibrationReport {
     pub visible_fraction: f64,
     /// Agreement with the visibility the rig's occluder model predicts, over valid wall cells.
     pub agreement_with_rig_model: f64,
-    /// Unoccluded level per scene cell (response / geometry).
+    /// Unoccluded level per impulse frame (response / geometry).
     pub levels: Vec<f64>,
     /// The emitter profile and per-cell gains measured from the impulse frames (the weights
     /// use them); null when the frames do not pin them.
     pub emitter: Option<EmitterFit>,
+    /// Mode "fit": the occluders' pose fitted to the impulse frames, relative to the rig's.
+    pub pose: Option<ImpulsePoseFit>,
     /// Seconds.
     pub seconds: f64,
 }
@@ -112,7 +126,15 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     let t0 = Instant::now();
     let rig = &session.rig;
     let (wall, grid) = (rig.wall_grid(), rig.scene_grid());
-    let impulses = session.impulse_frames()?;
+    let mode = session.manifest.calibration;
+    // (scene cell, frame): every cell's for per-cell calibration, those the session holds to fit.
+    let cells: Vec<(usize, usize)> = match mode {
+        CalibrationMode::PerCell => session.impulse_frames()?.into_iter().enumerate().collect(),
+        CalibrationMode::Fit => session.impulse_cells()?,
+    };
+    if cells.is_empty() {
+        return Err(Error::invalid(&session.path, "frames", "calibration needs impulse frames (role \"impulse\"); this session has none"));
+    }
     let mut store = Store::open(out, session, "calibrate", force, progress)?;
     if store.journal.complete {
         progress(&format!("{} holds a finished calibration of this session: nothing to do (pass --force to calibrate again)", out.display()));
@@ -132,16 +154,18 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
         let (rgb, ok) = resampler.rectify(&f.rgb, &valid);
         Ok((rgb.iter().map(|p| (p[0] + p[1] + p[2]) / 3.0).collect(), ok))
     };
-    progress(&format!("impulse frames: {} scene cells, camera {} x {} (after binning)", m, dark.width, dark.height));
-    let responses = run_frames(session, &mut store, &impulses, display.as_mut(), camera.as_mut(), &process, "impulse frames", progress)?;
+    progress(&format!("impulse frames: {} of {} scene cells, camera {} x {} (after binning)", cells.len(), m, dark.width, dark.height));
+    let frames: Vec<usize> = cells.iter().map(|c| c.1).collect();
+    let responses = run_frames(session, &mut store, &frames, display.as_mut(), camera.as_mut(), &process, "impulse frames", progress)?;
     // Thresholding against the rig's geometry, then against the emitter profile the frames show
     // (measured twice: the first fit sees only the pairs the rig's geometry let through).
     let threshold_all = |geometry: &[f32], gains: Option<&[f64]>| -> Vec<(CellVisibility, Vec<bool>)> {
         responses
             .iter()
+            .zip(&cells)
             .enumerate()
-            .map(|(cell, (response, ok))| {
-                let gain = gains.map_or(1.0, |g| g[cell]);
+            .map(|(i, ((response, ok), &(cell, _)))| {
+                let gain = gains.map_or(1.0, |g| g[i]);
                 let g: Vec<f64> = (0..wall.len()).map(|n| geometry[n * m + cell] as f64 * gain).collect();
                 (visibility_row(&wall, response, ok, &g, &spec), ok.clone())
             })
@@ -154,8 +178,8 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
         let sums: Vec<CellSums> = rows
             .iter()
             .zip(&responses)
-            .enumerate()
-            .map(|(cell, ((vis, ok), (response, _)))| {
+            .zip(&cells)
+            .map(|(((vis, ok), (response, _)), &(cell, _))| {
                 let g: Vec<f64> = (0..wall.len()).map(|n| lambertian[n * m + cell] as f64).collect();
                 let interior = emitter_fit::interior(&wall, |n| ok[n] && vis.visible[n]);
                 CellSums::of(&wall, grid.center(cell % grid.nx, cell / grid.nx), rig.distance, response, &g, interior)
@@ -176,34 +200,63 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     if dark_cell.iter().all(|d| *d) || !levels.iter().any(|l| *l > 0.0) {
         return Err(Error::invalid(&session.path, "frames", "the impulse frames show no light above the dark frame; check the display, the exposure and the dark frames"));
     }
-    let mut visibility = vec![0.0; wall.len() * m];
-    for (cell, (row, _)) in rows.iter().enumerate() {
-        for n in 0..wall.len() {
-            if wall_valid[n] && !dark_cell[cell] {
-                visibility[n * m + cell] = if row.fraction.is_empty() { row.visible[n] as u8 as f64 } else { row.fraction[n] };
+    let (transport, visibility, emitter, pose) = match mode {
+        CalibrationMode::PerCell => {
+            let mut visibility = vec![0.0; wall.len() * m];
+            for (cell, (row, _)) in rows.iter().enumerate() {
+                for n in 0..wall.len() {
+                    if wall_valid[n] && !dark_cell[cell] {
+                        visibility[n * m + cell] = if row.fraction.is_empty() { row.visible[n] as u8 as f64 } else { row.fraction[n] };
+                    }
+                }
             }
+            (measured_transport(rig, &visibility, emitter.as_ref())?, visibility, emitter, None)
         }
-    }
-    let transport = measured_transport(rig, &visibility, emitter.as_ref())?;
+        CalibrationMode::Fit => {
+            let frames: Vec<ImpulseResponse> = responses.into_iter().zip(&cells).map(|((response, valid), &(cell, _))| ImpulseResponse { cell, response, valid }).collect();
+            // The fitted cells' own gains do not carry to the others: the profile only.
+            let emitter = emitter.map(|f| EmitterFit { gains: vec![1.0; m], ..f });
+            let profiled = emitter.as_ref().map_or_else(|| rig.clone(), |f| with_emitter(rig, f));
+            let opts = PoseFitOptions::for_rig(rig, session.manifest.fit_rotation);
+            let pose = fit_pose_to_impulses(&profiled, &frames, &opts, progress)?;
+            let (transport, visibility) = fitted_transport(rig, &pose, emitter.as_ref())?;
+            (transport, visibility, emitter, Some(pose))
+        }
+    };
     let model = transport::compute(rig)?;
     let agree = agreement(&model, &visibility, &wall_valid);
     let seconds = t0.elapsed().as_secs_f64();
     let report = CalibrationReport {
+        mode,
         scene_cells: m,
+        impulse_frames: cells.len(),
         wall_cells: wall.len(),
         invalid_wall_cells: wall_valid.iter().filter(|v| !**v).count(),
-        dark_scene_cells: (0..m).filter(|&c| dark_cell[c]).collect(),
+        dark_scene_cells: (0..cells.len()).filter(|&i| dark_cell[i]).map(|i| cells[i].0).collect(),
         threshold: spec,
         visible_fraction: visibility.iter().sum::<f64>() / visibility.len() as f64,
         agreement_with_rig_model: agree,
         levels,
         emitter,
+        pose,
         seconds,
     };
     progress(&format!("visibility agrees with the rig's occluder model on {:.2}% of pairs; {} wall cells without data", 100.0 * agree, report.invalid_wall_cells));
     write_products(out, &transport, &visibility, &wall_valid, &report)?;
     store.journal.append(&Entry::Complete)?;
     Ok(Calibration { transport, wall_valid, seconds })
+}
+
+/// The transport of a few-impulse calibration: the rig's occluder model moved by the fitted
+/// pose, with the measured emitter profile; and its visible fraction per pair (weights over
+/// geometry) for visibility.npy.
+fn fitted_transport(rig: &Rig, pose: &ImpulsePoseFit, emitter: Option<&EmitterFit>) -> Result<(Transport, Vec<f64>)> {
+    let profiled = emitter.map_or_else(|| rig.clone(), |f| with_emitter(rig, f));
+    let posed = profiled.with_extra_pose(&pose.pose());
+    let transport = transport::compute(&posed)?;
+    let geometry = geometric_weights(&posed)?;
+    let visibility = transport.weights.iter().zip(&geometry).map(|(&w, &g)| if g > 0.0 { (w / g).clamp(0.0, 1.0) as f64 } else { 0.0 }).collect();
+    Ok((transport, visibility))
 }
 
 /// The rig without any emitter factor: the Lambertian cos^2 / r^2 the fit measures against.
@@ -276,7 +329,12 @@ fn load(session: &Session, out: &Path) -> Result<Calibration> {
     if emitter.as_ref().is_some_and(|f| f.gains.len() != grid.len() || f.profile.check().is_err()) {
         return Err(Error::bad_array(&report, "its emitter fit does not match the session's rig; pass --force to calibrate again"));
     }
-    let transport = measured_transport(rig, &vis.data, emitter.as_ref())?;
+    let pose: Option<ImpulsePoseFit> = serde_json::from_value(value["pose"].clone()).map_err(|e| Error::Json { path: report.clone(), what: "calibration report's pose", message: e.to_string() })?;
+    let transport = match (&pose, session.manifest.calibration) {
+        (Some(pose), CalibrationMode::Fit) => fitted_transport(rig, pose, emitter.as_ref())?.0,
+        (None, CalibrationMode::PerCell) => measured_transport(rig, &vis.data, emitter.as_ref())?,
+        _ => return Err(Error::bad_array(&report, "was made in another calibration mode than the session's; pass --force to calibrate again")),
+    };
     Ok(Calibration { transport, wall_valid: mask.data.iter().map(|&v| v > 0.5).collect(), seconds: 0.0 })
 }
 

@@ -9,6 +9,11 @@
 //! real wall does. `lightfield.npy` is the ground truth on the rig's grids in the units of the
 //! processed capture (normalised sensor units per second), and `observation-ideal.npy` the rig
 //! model's noise-free observation in the same units, so reconstructions can be scored.
+//!
+//! `--impulses corners` writes impulse frames of the four corner cells and the centre only and
+//! asks for a few-impulse calibration (`"calibration": "fit"`); `--pose-error` photographs the
+//! occluders moved from where the manifest's rig states them. Impulses are photographed with at
+//! least `PHOTO_SCENE_SUPERSAMPLE`^2 points per LCD cell.
 
 use std::path::{Path, PathBuf};
 
@@ -24,7 +29,8 @@ use crate::io::output::{write_atomic, OutputDir};
 use crate::pipeline::{white_of, write_lightfield_products};
 use crate::rig::Rig;
 use crate::session::homography::{Homography, Resampler};
-use crate::session::{CameraSpec, FrameEntry, ImpulseGrid, Manifest, RigRef, Role, ThresholdSpec, FORMAT};
+use crate::rig::pose::Pose;
+use crate::session::{CalibrationMode, CameraSpec, FrameEntry, ImpulseGrid, Manifest, RigRef, Role, ThresholdSpec, FORMAT};
 use crate::sim::{self, LightField, Scene};
 use crate::transport;
 
@@ -55,9 +61,43 @@ pub struct SimulateSessionArgs {
     /// The photographed wall is rendered on a grid this many times finer per axis than the rig's
     /// (the real wall is continuous; 1 = exactly the rig's wall cells).
     pub wall_supersample: usize,
+    /// Which scene cells get an impulse frame.
+    pub impulses: ImpulseSet,
+    /// The occluders' true pose relative to the rig file's: the photos are taken with them
+    /// moved, the manifest states the rig as it is (a tape-measure error to calibrate away).
+    pub pose_error: Option<Pose>,
     /// Replace an existing output folder.
     pub force: bool,
 }
+
+/// The impulse frames of a simulated session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ImpulseSet {
+    /// One per scene cell (per-cell calibration).
+    All,
+    /// The four corner cells and the centre one; the manifest asks for `"calibration": "fit"`.
+    Corners,
+}
+
+impl ImpulseSet {
+    /// The scene cells (m = row * Mx + col) that get a frame, in row-major order.
+    pub fn cells(&self, scene: &crate::rig::Grid) -> Vec<usize> {
+        match self {
+            ImpulseSet::All => (0..scene.len()).collect(),
+            ImpulseSet::Corners => {
+                let (nx, ny) = (scene.nx, scene.ny);
+                let mut cells = vec![0, nx - 1, (ny / 2) * nx + nx / 2, (ny - 1) * nx, ny * nx - 1];
+                cells.sort_unstable();
+                cells.dedup();
+                cells
+            }
+        }
+    }
+}
+
+/// Sub-samples per scene-cell axis of the photographed impulses at least: a real LCD cell is
+/// an area, whatever the rig's model samples.
+pub const PHOTO_SCENE_SUPERSAMPLE: usize = 4;
 
 /// Where the wall's corners land, as fractions of the sensor size: a camera looking at the wall
 /// from below and to the left.
@@ -144,8 +184,12 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     if !(1..=8).contains(&s) {
         return Err(Error::invalid("<command line>", "--wall-supersample", "expected 1 to 8"));
     }
-    let mut fine_rig = rig.clone();
+    // The world photographed: the occluders where they really are, the LCD cells and the wall
+    // sampled finely.
+    let world = args.pose_error.map_or_else(|| rig.clone(), |p| rig.with_extra_pose(&p));
+    let mut fine_rig = world.clone();
     fine_rig.wall.cells = [rig.wall.cells[0] * s, rig.wall.cells[1] * s];
+    fine_rig.visibility_supersample = rig.visibility_supersample.max(PHOTO_SCENE_SUPERSAMPLE);
     crate::pipeline::check_memory(&fine_rig, 0, crate::pipeline::SolverChoice::Dense)?;
     let fine_wall = fine_rig.wall_grid();
     p(&format!("transport: {} scene cells x {} wall cells ({s} x {s} finer than the rig's for the photographs)", grid.len(), fine_wall.len()));
@@ -157,7 +201,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
         (truth_fine, clean.clone())
     } else {
         let truth = sim::render(&scene, &wall, &grid, super::simulate::TRUTH_SUPERSAMPLE);
-        let tc = transport::compute(&rig)?;
+        let tc = transport::compute(&world)?;
         let y = truth.channels.iter().map(|ch| tc.apply(ch)).collect();
         (truth, y)
     };
@@ -194,16 +238,15 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
         let k = entry(Role::Dark, f.clone(), None);
         cam.frame(&dark, 1.0, seed(k), args.format, &out.file(&f))?;
     }
-    p(&format!("impulse frames: {} scene cells, camera {width}x{height}", grid.len()));
+    let lit = args.impulses.cells(&grid);
+    p(&format!("impulse frames: {} of {} scene cells, camera {width}x{height}", lit.len(), grid.len()));
     let m = grid.len();
-    for row in 0..grid.ny {
-        for col in 0..grid.nx {
-            let cell = row * grid.nx + col;
-            let img: Vec<[f64; 3]> = (0..fine_wall.len()).map(|n| [k_impulse * t.weights[n * m + cell] as f64; 3]).collect();
-            let f = format!("impulse/r{row:03}-c{col:03}.{ext}");
-            let k = entry(Role::Impulse { row, col }, f.clone(), None);
-            cam.frame(&img, 1.0, seed(k), args.format, &out.file(&f))?;
-        }
+    for &cell in &lit {
+        let (row, col) = (cell / grid.nx, cell % grid.nx);
+        let img: Vec<[f64; 3]> = (0..fine_wall.len()).map(|n| [k_impulse * t.weights[n * m + cell] as f64; 3]).collect();
+        let f = format!("impulse/r{row:03}-c{col:03}.{ext}");
+        let k = entry(Role::Impulse { row, col }, f.clone(), None);
+        cam.frame(&img, 1.0, seed(k), args.format, &out.file(&f))?;
     }
     let scene_img: Vec<[f64; 3]> = (0..fine_wall.len()).map(|n| std::array::from_fn(|c| k_capture * clean[c][n])).collect();
     for (role, name, img) in [(Role::Background, "background", &dark), (Role::Capture, "capture", &scene_img)] {
@@ -224,6 +267,11 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
         impulse_grid: ImpulseGrid { lcd: [grid.nx * lcd_cell, grid.ny * lcd_cell], origin: [0, 0], pitch: [lcd_cell, lcd_cell], cell: [lcd_cell, lcd_cell] },
         ignore,
         threshold: ThresholdSpec::default(),
+        calibration: match args.impulses {
+            ImpulseSet::All => CalibrationMode::PerCell,
+            ImpulseSet::Corners => CalibrationMode::Fit,
+        },
+        fit_rotation: args.pose_error.is_some_and(|p| p.rotate_deg != [0.0; 3]),
         frames,
     };
     write_atomic(&out.file("session.json"), serde_json::to_string_pretty(&manifest).expect("manifests serialise").as_bytes())?;

@@ -340,6 +340,14 @@ enum Command {
         /// Render the photographed wall this many times finer per axis than the rig's grid.
         #[arg(long = "wall-supersample", default_value = "3")]
         wall_supersample: usize,
+        /// Impulse frames: all (one per scene cell, per-cell calibration) or corners (the four
+        /// corner cells and the centre; the session asks calibrate to fit the occluder's pose).
+        #[arg(long, default_value = "all", value_parser = ["all", "corners"])]
+        impulses: String,
+        /// Photograph the occluders moved by X,Y,Z rig units (and rotated RX,RY,RZ degrees about
+        /// their centroid) from where the session's rig states them.
+        #[arg(long = "pose-error", value_delimiter = ',', allow_hyphen_values = true)]
+        pose_error: Option<Vec<f64>>,
         /// Replace the output folder if it exists.
         #[arg(long)]
         force: bool,
@@ -487,9 +495,15 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let args = app::reconstruct::ReconstructArgs { rig, observation, variable, orientation, out, solve, fit_occluder, force };
             Ok(app::reconstruct::run(&args)?)
         }
-        Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, force } => {
+        Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, impulses, pose_error, force } => {
+            let impulses = if impulses == "corners" { app::simulate_session::ImpulseSet::Corners } else { app::simulate_session::ImpulseSet::All };
+            let pose_error = match pose_error.as_deref() {
+                None => None,
+                Some(v) if (v.len() == 3 || v.len() == 6) && v.iter().all(|x| x.is_finite()) => Some(penumbra::rig::pose::Pose::from_params(v)),
+                Some(v) => bail!("--pose-error: expected X,Y,Z or X,Y,Z,RX,RY,RZ (finite numbers), got {v:?}"),
+            };
             let format = if raw == "png" { app::simulate_session::FrameFormat::Png } else { app::simulate_session::FrameFormat::Dng };
-            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, force };
+            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, impulses, pose_error, force };
             Ok(app::simulate_session::run(&args)?)
         }
         Command::Calibrate(a) => Ok(app::calibrate::run(&a.args())?),

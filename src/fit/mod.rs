@@ -27,6 +27,7 @@
 //! at most FIT_COMPONENTS and walls of more than FIT_WALL_CELLS cells are subsampled (every s-th
 //! cell centre on both axes, so the kept cells see exactly the observation's values).
 
+pub mod impulses;
 pub mod search;
 
 use std::cell::{Cell, RefCell};
@@ -88,7 +89,7 @@ impl PoseFitOptions {
 }
 
 /// The score along one parameter's axis through the optimum (the others held there).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
 pub struct AxisCurve {
     /// "x", "y", "z" (rig units) or "rx", "ry", "rz" (degrees).
     pub parameter: String,

@@ -202,6 +202,27 @@ pub struct FrameEntry {
     pub exposure_s: Option<f64>,
 }
 
+/// What `calibrate` does with a session's impulse frames (docs/dataset.md, "Calibration modes").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CalibrationMode {
+    /// One impulse frame per scene cell, each thresholded into that cell's visibility: works for
+    /// any occluder, modelled or not.
+    #[default]
+    PerCell,
+    /// A few impulse frames (the scene's corners and centre, say): the occluders' pose and the
+    /// emitter profile are fitted to them and the visibility is cast from the rig's occluder
+    /// model (`fit::impulses`). Needs an occluder in the rig.
+    Fit,
+}
+
+impl CalibrationMode {
+    /// True for the default, per-cell calibration.
+    pub fn is_per_cell(&self) -> bool {
+        *self == CalibrationMode::PerCell
+    }
+}
+
 /// The `session.json` manifest.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -226,6 +247,13 @@ pub struct Manifest {
     /// Thresholding of impulse frames.
     #[serde(default)]
     pub threshold: ThresholdSpec,
+    /// What `calibrate` does with the impulse frames (default: one per scene cell, thresholded).
+    #[serde(default, skip_serializing_if = "CalibrationMode::is_per_cell")]
+    pub calibration: CalibrationMode,
+    /// With `"calibration": "fit"`: fit a rotation of the occluders about each axis as well as
+    /// their translation.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fit_rotation: bool,
     /// Every frame.
     pub frames: Vec<FrameEntry>,
 }
@@ -315,6 +343,12 @@ impl Session {
                 return Err(self.bad(format!("ignore[{i}]"), "expected [x0, y0, x1, y1] with x0 <= x1, y0 <= y1"));
             }
         }
+        if m.calibration == CalibrationMode::Fit && self.rig.occluders.is_empty() {
+            return Err(self.bad("calibration", "\"fit\" fits the pose of the rig's occluder model, and this rig has no occluder; use \"per-cell\" (one impulse frame per scene cell)"));
+        }
+        if m.fit_rotation && m.calibration != CalibrationMode::Fit {
+            return Err(self.bad("fit_rotation", "only applies with \"calibration\": \"fit\""));
+        }
         let t = &m.threshold;
         if !(t.level > 0.0 && t.level < 1.0) {
             return Err(self.bad("threshold.level", "must lie strictly between 0 and 1"));
@@ -346,10 +380,12 @@ impl Session {
         self.manifest.frames.iter().enumerate().filter(|(_, f)| keep(&f.role)).map(|(i, _)| i).collect()
     }
 
-    /// The impulse frame of every scene cell (m = row * Mx + col), or an error naming a missing one.
-    pub fn impulse_frames(&self) -> Result<Vec<usize>> {
+    /// The impulse frames the session holds, as (scene cell m = row * Mx + col, frame index) in
+    /// manifest order, or an error naming a cell with two.
+    pub fn impulse_cells(&self) -> Result<Vec<(usize, usize)>> {
         let scene = self.rig.scene_grid();
         let mut by_cell = vec![None; scene.len()];
+        let mut cells = Vec::new();
         for (i, f) in self.manifest.frames.iter().enumerate() {
             if let Role::Impulse { row, col } = f.role {
                 let m = row * scene.nx + col;
@@ -357,9 +393,20 @@ impl Session {
                     return Err(self.bad(format!("frames[{i}]"), format!("scene cell ({row}, {col}) has two impulse frames")));
                 }
                 by_cell[m] = Some(i);
+                cells.push((m, i));
             }
         }
-        by_cell.iter().enumerate().map(|(m, f)| f.ok_or_else(|| self.bad("frames", format!("no impulse frame for scene cell (row {}, col {})", m / scene.nx, m % scene.nx)))).collect()
+        Ok(cells)
+    }
+
+    /// The impulse frame of every scene cell (m = row * Mx + col), or an error naming a missing one.
+    pub fn impulse_frames(&self) -> Result<Vec<usize>> {
+        let scene = self.rig.scene_grid();
+        let mut by_cell = vec![None; scene.len()];
+        for (m, i) in self.impulse_cells()? {
+            by_cell[m] = Some(i);
+        }
+        by_cell.iter().enumerate().map(|(m, f)| f.ok_or_else(|| self.bad("frames", format!("no impulse frame for scene cell (row {}, col {}); a session with only a few impulse frames needs \"calibration\": \"fit\"", m / scene.nx, m % scene.nx)))).collect()
     }
 
     /// The homography from wall coordinates to camera pixels.

@@ -103,7 +103,12 @@ struct Geometry {
 
 impl Geometry {
     fn new(rig: &Rig, scene: &Grid) -> Geometry {
-        let centres = (0..scene.len()).map(|k| scene.center(k % scene.nx, k / scene.nx));
+        Geometry::of_cells(rig, scene, 0..scene.len())
+    }
+
+    /// The geometry of the scene cells `cells` only.
+    fn of_cells(rig: &Rig, scene: &Grid, cells: impl Iterator<Item = usize>) -> Geometry {
+        let centres = cells.map(|k| scene.center(k % scene.nx, k / scene.nx));
         let (xs, ys) = centres.map(|c| (c[0], c[1])).unzip();
         let emitter = rig.emitter.clone().filter(|e| !e.is_uniform());
         Geometry { xs, ys, d: rig.distance, directivity: rig.emitter_directivity, area: scene.cell_area(), emitter }
@@ -132,6 +137,51 @@ impl Geometry {
             }
         }
     }
+}
+
+/// One column of the weights before occlusion: cos^2(theta)/r^2 dA (times the rig's emitter
+/// profile) from scene cell `cell` to every wall cell (wall-major), as [`compute`] forms them.
+pub fn geometric_column(rig: &Rig, cell: usize) -> Vec<f64> {
+    let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
+    let geometry = Geometry::of_cells(rig, &scene, std::iter::once(cell));
+    let mut w = [0.0f32];
+    (0..wall.len())
+        .map(|n| {
+            geometry.row(wall.center(n % wall.nx, n / wall.nx), &mut w);
+            w[0] as f64
+        })
+        .collect()
+}
+
+/// The visible fraction of every wall cell's area (wall-major) from the area of scene cell
+/// `cell`: `scene_samples`^2 points over the scene cell, each casting `shapes`' shadows on a
+/// wall grid `wall_samples` times finer per axis than `wall`. This is what an impulse frame of
+/// the cell shows once divided by its geometry, since a photo integrates over the wall cell as
+/// the LCD cell's light integrates over its area; unlike [`compute`]'s cell-centre visibility
+/// it moves smoothly with the occluder (to within 1 / (scene_samples wall_samples)^2).
+pub fn area_visibility(shapes: &[Shape], distance: f64, wall: &Grid, scene: &Grid, cell: usize, scene_samples: usize, wall_samples: usize) -> Vec<f64> {
+    let (s, w) = (scene_samples.max(1), wall_samples.max(1));
+    let fine = Grid { nx: wall.nx * w, ny: wall.ny * w, dx: wall.dx / w as f64, dy: wall.dy / w as f64, x0: wall.x0 - 0.5 * wall.dx + 0.5 * wall.dx / w as f64, y0: wall.y0 - 0.5 * wall.dy + 0.5 * wall.dy / w as f64 };
+    let c = scene.center(cell % scene.nx, cell / scene.nx);
+    let mut seen = vec![0u32; wall.len()];
+    let mut mask = vec![false; fine.len()];
+    for a in 0..s {
+        for b in 0..s {
+            let x = scene.sub_sample(c, a, b, s);
+            mask.fill(false);
+            for sh in shapes {
+                sh.cast_shadow(x, distance, &fine, &mut mask);
+            }
+            for (j, fine_row) in mask.chunks_exact(fine.nx).enumerate() {
+                let row = &mut seen[j / w * wall.nx..(j / w + 1) * wall.nx];
+                for (v, block) in row.iter_mut().zip(fine_row.chunks_exact(w)) {
+                    *v += block.iter().filter(|h| !**h).count() as u32;
+                }
+            }
+        }
+    }
+    let share = 1.0 / (s * s * w * w) as f64;
+    seen.iter().map(|&v| v as f64 * share).collect()
 }
 
 /// Computes visibility by casting every occluder's shadow from every scene cell (sub-sampled
@@ -215,6 +265,50 @@ mod tests {
         let expect = 100.0 / (r2 * r2) * 1.0;
         assert!((t.row(0)[0] as f64 - expect).abs() < 1e-7 * expect, "{} vs {expect}", t.row(0)[0]);
         assert_eq!(t.visible_fraction(), 1.0);
+    }
+
+    #[test]
+    fn columns_match_the_transport() {
+        let mut r = rig(r#"{"type":"sphere","center":[0.3,-0.2,5],"radius":1.2}"#);
+        r.emitter = Some(crate::rig::emitter::EmitterProfile { exponent_x: 1.0, exponent_y: 6.0, table: None });
+        r.visibility_supersample = 3;
+        let t = compute(&r).unwrap();
+        let shapes = r.occluder_shapes().unwrap();
+        let (wall, scene) = (r.wall_grid(), r.scene_grid());
+        for cell in [0, 5, 15] {
+            let g = geometric_column(&r, cell);
+            // One wall sample per cell: the transport's own visibility.
+            let v = area_visibility(&shapes, r.distance, &wall, &scene, cell, 3, 1);
+            for n in 0..wall.len() {
+                let w = t.row(n)[cell] as f64;
+                assert!((g[n] * v[n] - w).abs() <= 1e-6 * w.abs().max(1e-12), "cell {cell} wall {n}: {} vs {w}", g[n] * v[n]);
+            }
+            // Finer wall sampling: fractions in [0, 1], the same total shadow area to within the
+            // sampling's resolution.
+            let fine = area_visibility(&shapes, r.distance, &wall, &scene, cell, 3, 4);
+            assert!(fine.iter().all(|f| (0.0..=1.0).contains(f)));
+            let (a, b): (f64, f64) = (v.iter().map(|x| 1.0 - x).sum(), fine.iter().map(|x| 1.0 - x).sum());
+            assert!(a > 1.0 && (a - b).abs() < 0.1 * a, "shadow area {a} vs {b} wall cells");
+        }
+    }
+
+    #[test]
+    fn area_visibility_moves_smoothly_with_the_occluder() {
+        // A disc's shadow slid across the wall by a fifth of a wall cell at a time: the total
+        // visible area changes by about the same amount at every step (no jumps).
+        let mut totals = Vec::new();
+        for k in 0..6 {
+            let r = rig(&format!(r#"{{"type":"sphere","center":[{},0,5],"radius":1.0}}"#, 0.05 * k as f64));
+            let shapes = r.occluder_shapes().unwrap();
+            let v = area_visibility(&shapes, r.distance, &r.wall_grid(), &r.scene_grid(), 5, 4, 4);
+            // The visible area left of x = 0, in wall cells.
+            let wall = r.wall_grid();
+            totals.push((0..wall.len()).filter(|n| wall.center(n % wall.nx, n / wall.nx)[0] < 0.0).map(|n| v[n]).sum::<f64>());
+        }
+        let steps: Vec<f64> = totals.windows(2).map(|p| p[1] - p[0]).collect();
+        let mean = steps.iter().sum::<f64>() / steps.len() as f64;
+        assert!(mean.abs() > 0.01, "{totals:?}");
+        assert!(steps.iter().all(|s| (s - mean).abs() < 0.35 * mean.abs()), "steps {steps:?}");
     }
 
     #[test]
