@@ -2,16 +2,20 @@
 //! simulator. Every trial moves the rig's occluders by a random offset (1 to 2 cm in a random
 //! direction, and with `--rotate` up to 5 degrees about each axis), simulates a capture of the
 //! demo scene through the moved rig, fits the pose starting from the rig file, and reconstructs
-//! with the fitted and with the true pose. Printed as a table and written as `check-pose.json`
+//! with the fitted and with the true pose. With `--from impulses` the pose is fitted instead to
+//! five simulated impulse frames (corner cells and centre; few-impulse calibration), sampled
+//! 6 x 6 per LCD cell and per wall cell, at the same PSNR below each frame's peak. Printed as a table and written as `check-pose.json`
 //! with the error distribution (median, 90th percentile, largest).
 
 use std::path::PathBuf;
 
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
+use crate::fit::impulses::{fit_pose_to_impulses, ImpulseResponse};
 use crate::fit::{self, PoseFitOptions};
 use crate::io::output::{write_atomic, OutputDir};
 use crate::pipeline::{reconstruct, ReconstructOptions};
@@ -36,10 +40,47 @@ pub struct CheckPoseArgs {
     pub rotate: bool,
     /// Seed of the offsets.
     pub seed: u64,
+    /// What the pose is fitted to.
+    pub from: FitSource,
     /// Output folder.
     pub out: PathBuf,
     /// Replace an existing output folder.
     pub force: bool,
+}
+
+/// What a trial fits the pose to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FitSource {
+    /// One capture of the demo scene (`fit-occluder`).
+    Capture,
+    /// Five impulse frames, the scene's corner cells and centre one (few-impulse calibration).
+    Impulses,
+}
+
+/// Points per axis over the LCD cell and the wall cell of simulated impulse frames: finer than
+/// the fit's model (`fit::impulses::SCENE_SAMPLES`, `WALL_SAMPLES`), as a real photo is.
+const IMPULSE_TRUTH_SAMPLES: usize = 6;
+
+/// Five impulse frames (corners and centre) of the occluders moved by `truth_pose`, with a gain,
+/// an offset and Gaussian noise `obs_psnr_db` below each frame's peak.
+pub fn simulated_impulses(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, seed: u64) -> Result<Vec<ImpulseResponse>> {
+    let moved = rig.with_extra_pose(truth_pose);
+    let shapes = moved.occluder_shapes().map_err(|m| Error::invalid("<rig>", "occluders", m))?;
+    let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let cells = super::simulate_session::ImpulseSet::Corners.cells(&scene);
+    Ok(cells
+        .into_iter()
+        .map(|cell| {
+            let v = transport::area_visibility(&shapes, rig.distance, &wall, &scene, cell, IMPULSE_TRUTH_SAMPLES, IMPULSE_TRUTH_SAMPLES);
+            let clean: Vec<f64> = transport::geometric_column(rig, cell).iter().zip(&v).map(|(g, v)| g * v).collect();
+            let peak = clean.iter().fold(0.0f64, |a, &b| a.max(b));
+            let sigma = peak * 10f64.powf(-obs_psnr_db / 20.0);
+            let response = clean.iter().map(|c| 2.0 * c + 1e-3 * peak + 2.0 * sigma * rng.sample::<f64, _>(StandardNormal)).collect();
+            ImpulseResponse { cell, response, valid: vec![true; wall.len()] }
+        })
+        .collect())
 }
 
 /// One trial.
@@ -138,7 +179,7 @@ fn psnr(rig: &Rig, observation: &[Vec<f64>], truth: &ReferenceViews, components:
 }
 
 /// Runs one trial with the offset `truth_pose`.
-pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, seed: u64, components: usize, progress: &dyn Fn(&str)) -> Result<PoseTrial> {
+pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, from: FitSource, seed: u64, components: usize, progress: &dyn Fn(&str)) -> Result<PoseTrial> {
     let scene = super::demo::demo_scene()?;
     // The capture: the moved occluder, penumbrae sampled finer than the model's.
     let moved = Rig { visibility_supersample: rig.visibility_supersample.max(3), ..rig.with_extra_pose(truth_pose) };
@@ -146,8 +187,17 @@ pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, seed:
     let truth = ReferenceViews::montage_of(&s.truth);
     let y = &s.observation.noisy;
     let opts = PoseFitOptions::for_rig(rig, rotate);
-    let fitted = fit::fit_pose(rig, y, &opts, progress)?;
-    let f = fitted.pose();
+    let (f, fit_seconds, evaluations) = match from {
+        FitSource::Capture => {
+            let fitted = fit::fit_pose(rig, y, &opts, progress)?;
+            (fitted.pose(), fitted.seconds, fitted.evaluations)
+        }
+        FitSource::Impulses => {
+            let frames = simulated_impulses(rig, truth_pose, obs_psnr_db, seed ^ 0x5EED)?;
+            let fitted = fit_pose_to_impulses(rig, &frames, &opts, progress)?;
+            (fitted.pose(), fitted.seconds, fitted.evaluations)
+        }
+    };
     let mm = mm_per_unit(rig.units);
     let translation_error_mm = (0..3).map(|i| (f.translate[i] - truth_pose.translate[i]).powi(2)).sum::<f64>().sqrt() * mm;
     let rotation_error_deg = (0..3).map(|i| (f.rotate_deg[i] - truth_pose.rotate_deg[i]).abs()).fold(0.0, f64::max);
@@ -160,8 +210,8 @@ pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, seed:
         fitted_psnr_db: psnr(&rig.with_extra_pose(&f), y, &truth, components)?,
         true_psnr_db: psnr(&rig.with_extra_pose(truth_pose), y, &truth, components)?,
         unfitted_psnr_db: psnr(rig, y, &truth, components)?,
-        fit_seconds: fitted.seconds,
-        evaluations: fitted.evaluations,
+        fit_seconds,
+        evaluations,
     })
 }
 
@@ -195,7 +245,7 @@ pub fn run(args: &CheckPoseArgs) -> Result<PathBuf> {
     for k in 0..args.trials {
         for &db in &args.obs_psnr_db {
             let pose = random_offset(&mut rng, rig.units, args.rotate);
-            let t = trial(&rig, &pose, db, args.rotate, args.seed * 1000 + k as u64, components, &p)?;
+            let t = trial(&rig, &pose, db, args.rotate, args.from, args.seed * 1000 + k as u64, components, &p)?;
             let mm = mm_per_unit(rig.units);
             println!(
                 "{:>6.0} {:>28} {:>10.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>7.1}",
@@ -206,7 +256,7 @@ pub fn run(args: &CheckPoseArgs) -> Result<PathBuf> {
         }
     }
     let report = CheckPoseReport {
-        case: format!("{} rig, {} occluder{}", args.scale, args.occluder, if args.rotate { ", rotations fitted" } else { "" }),
+        case: format!("{} rig, {} occluder, fitted to {}{}", args.scale, args.occluder, match args.from { FitSource::Capture => "a capture", FitSource::Impulses => "five impulse frames" }, if args.rotate { ", rotations fitted" } else { "" }),
         translation_error_mm: Spread::of(trials.iter().map(|t| t.translation_error_mm).collect()),
         rotation_error_deg: Spread::of(trials.iter().map(|t| t.rotation_error_deg).collect()),
         psnr_loss_db: Spread::of(trials.iter().map(|t| t.true_psnr_db - t.fitted_psnr_db).collect()),

@@ -13,6 +13,7 @@ use crate::io::orientation::Orientation;
 use crate::io::output::{write_atomic, OutputDir};
 use crate::io::plot::{save_line_plot_linear, Series};
 use crate::pipeline::BackgroundChoice;
+use crate::rig::pose::Pose;
 use crate::rig::{Occluder, Rig};
 
 /// Arguments of `fit-occluder`.
@@ -86,7 +87,7 @@ pub fn with_absolute_paths(rig: &Rig) -> Rig {
 /// Fits the pose of `rig`'s occluders to `observation`, reporting progress; returns the fit and
 /// the fitted rig.
 pub fn fit(rig: &Rig, observation: &[Vec<f64>], choice: &FitChoice, progress: &dyn Fn(&str)) -> Result<(PoseFit, Rig)> {
-    let fitted = fit::fit_pose(rig, observation, &choice.options(rig), progress)?;
+    let mut fitted = fit::fit_pose(rig, observation, &choice.options(rig), progress)?;
     let s = |i: usize| fitted.sigma.get(i).copied().flatten().map_or("-".to_string(), |v| format!("{v:.4}"));
     progress(&format!(
         "pose: translate [{:+.4}, {:+.4}, {:+.4}] {} (sigma {}, {}, {}), rotate [{:+.2}, {:+.2}, {:+.2}] deg; score {:.2} (stated pose {:.2}); {} poses in {:.1} s ({:.3} s each)",
@@ -94,8 +95,29 @@ pub fn fit(rig: &Rig, observation: &[Vec<f64>], choice: &FitChoice, progress: &d
         fitted.rotate_deg[0], fitted.rotate_deg[1], fitted.rotate_deg[2], fitted.score, fitted.start_score,
         fitted.evaluations, fitted.seconds, fitted.seconds_per_evaluation
     ));
+    if let Some(w) = beyond_search(&fitted.pose(), &fitted.units, &choice.options(rig)) {
+        progress(&w);
+        fitted.warnings.push(w);
+    }
     let moved = rig.with_extra_pose(&fitted.pose());
     Ok((fitted, moved))
+}
+
+/// A warning when the fitted pose lies beyond the search's half-widths (the uncertainty the
+/// user stated, or 5 % of the distance): a score that keeps improving that far is more often
+/// absorbing model error than finding the occluder. Measured on the real case of
+/// docs/real-data.md: the fit moved the mesh 8.4 cm (MAP score) or 4.8 cm (cv score) and the
+/// reconstruction's correlation with the truth fell from 0.85 to 0.42 or 0.60.
+pub fn beyond_search(pose: &Pose, units: &str, opts: &PoseFitOptions) -> Option<String> {
+    let names = ["x", "y", "z"];
+    let mut far: Vec<String> = (0..3).filter(|&i| pose.translate[i].abs() > opts.search[i]).map(|i| format!("{} {:+.4} {units} (searched +-{:.4})", names[i], pose.translate[i], opts.search[i])).collect();
+    if opts.rotate {
+        far.extend((0..3).filter(|&i| pose.rotate_deg[i].abs() > opts.rotate_search_deg).map(|i| format!("r{} {:+.2} deg (searched +-{:.1})", names[i], pose.rotate_deg[i], opts.rotate_search_deg)));
+    }
+    (!far.is_empty()).then(|| format!(
+        "warning: the fitted pose lies beyond the search range ({}): the score may be absorbing model error (emitter, background, geometry) rather than finding the occluder; compare with a reconstruction at the stated pose, or calibrate the pose from a few impulse frames (docs/dataset.md, \"Calibration modes\")",
+        far.join(", ")
+    ))
 }
 
 /// Writes `fitted-rig.json`, `pose.json` and the score curves into `out`.
@@ -140,5 +162,22 @@ pub fn parse_search(values: &[f64], origin: &Path) -> Result<[f64; 3]> {
         Ok(v)
     } else {
         Err(Error::invalid(origin, "--search", format!("half-widths must be positive lengths in rig units, got {v:?}")))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_pose_beyond_the_search_range_is_warned_about() {
+        let rig = crate::app::demo::demo_rig().unwrap();
+        let opts = PoseFitOptions::for_rig(&rig, false);
+        let h = opts.search[0];
+        let inside = Pose { translate: [0.9 * h, -0.5 * h, 0.0], rotate_deg: [9.0, 0.0, 0.0] };
+        assert_eq!(beyond_search(&inside, "inches", &opts), None, "rotations are not fitted here");
+        let outside = Pose { translate: [0.0, -1.5 * h, 0.0], rotate_deg: [0.0; 3] };
+        let w = beyond_search(&outside, "inches", &opts).unwrap();
+        assert!(w.starts_with("warning: the fitted pose lies beyond the search range (y -") && w.contains("Calibration modes"), "{w}");
     }
 }

@@ -137,6 +137,10 @@ enum Command {
         /// Seed of the offsets.
         #[arg(long, default_value = "1")]
         seed: u64,
+        /// What the pose is fitted to: capture (one capture of the demo scene, as fit-occluder)
+        /// or impulses (five impulse frames, as a few-impulse calibration).
+        #[arg(long, default_value = "capture", value_parser = ["capture", "impulses"])]
+        from: String,
         /// Output folder.
         #[arg(long, default_value = "penumbra-check-pose")]
         out: PathBuf,
@@ -435,11 +439,12 @@ fn run(cli: Cli) -> Result<PathBuf> {
             Ok(app::reproduce::run(&app::reproduce::ReproduceArgs { scale, textures, out, force })?)
         }
         Command::CheckMismatch { out, force } => Ok(app::mismatch::run(&out, force)?),
-        Command::CheckPose { scale, occluder, trials, obs_psnr, rotate, seed, out, force } => {
+        Command::CheckPose { scale, occluder, trials, obs_psnr, rotate, seed, from, out, force } => {
+            let from = if from == "impulses" { app::check_pose::FitSource::Impulses } else { app::check_pose::FitSource::Capture };
             if let Some(v) = obs_psnr.iter().find(|v| !(v.is_finite() || **v == f64::INFINITY)) {
                 bail!("--obs-psnr: expected numbers of dB, got {v}");
             }
-            Ok(app::check_pose::run(&app::check_pose::CheckPoseArgs { scale, occluder, trials, obs_psnr_db: obs_psnr, rotate, seed, out, force })?)
+            Ok(app::check_pose::run(&app::check_pose::CheckPoseArgs { scale, occluder, trials, obs_psnr_db: obs_psnr, rotate, seed, from, out, force })?)
         }
         Command::FitOccluder { rig, observation, variable, orientation, fit, depth_range, background, out, force } => {
             let orientation: Orientation = orientation.parse().map_err(|m: String| anyhow::anyhow!("--orientation: {m}"))?;

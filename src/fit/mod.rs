@@ -137,6 +137,8 @@ pub struct PoseFit {
     pub coarse_seconds_per_evaluation: f64,
     /// Seconds of the whole fit.
     pub seconds: f64,
+    /// Warnings about the fit (e.g. a pose beyond the search range).
+    pub warnings: Vec<String>,
 }
 
 impl PoseFit {

@@ -235,6 +235,7 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
         seconds_per_evaluation: scorer.median_seconds(),
         coarse_seconds_per_evaluation: coarse.median_seconds(),
         seconds: 0.0,
+        warnings: Vec::new(),
     })
 }
 
