@@ -9,3 +9,4 @@ pub mod orientation;
 pub mod output;
 pub mod picture;
 pub mod plot;
+pub mod text;

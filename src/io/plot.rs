@@ -1,16 +1,19 @@
-//! Line plots as PNG (the error-against-run-time report): axes with ticks, labelled with the
-//! 8 x 8 bitmap font of `font8x8` (no system font needed), one coloured polyline with markers
-//! per series and a legend. The x axis is logarithmic (run times span decades) in
-//! [`save_line_plot`] and linear in [`save_line_plot_linear`] (e.g. dB against dB).
+//! Line plots as PNG (the error-against-run-time report, Fig. 6, score curves) drawn with
+//! `plotters` into an RGB buffer: axes with ticks and a mesh, labels, title and legend in the
+//! embedded DejaVu Sans of [`super::text`], one coloured polyline with markers per series. The x
+//! axis is logarithmic (run times span decades) in [`save_line_plot`] and linear in
+//! [`save_line_plot_linear`] (e.g. dB against dB).
 
+use std::ops::Range;
 use std::path::Path;
 
-use font8x8::{UnicodeFonts, BASIC_FONTS};
 use image::{Rgb, RgbImage};
-use imageproc::drawing::{draw_filled_circle_mut, draw_hollow_rect_mut, draw_line_segment_mut};
-use imageproc::rect::Rect;
+use plotters::coord::ranged1d::{AsRangedCoord, Ranged, ValueFormatter};
+use plotters::coord::Shift;
+use plotters::prelude::*;
 
-use crate::error::Result;
+use super::text;
+use crate::error::{Error, Result};
 
 /// One curve: a label and its (x, y) points, joined in the order given (e.g. increasing K).
 #[derive(Debug, Clone)]
@@ -21,52 +24,19 @@ pub struct Series {
     pub points: Vec<(f64, f64)>,
 }
 
-const WIDTH: u32 = 960;
-const HEIGHT: u32 = 600;
-const LEFT: f32 = 80.0;
-const RIGHT: f32 = 230.0;
-const TOP: f32 = 40.0;
-const BOTTOM: f32 = 60.0;
+/// Width of every plot, pixels.
+pub const WIDTH: u32 = 960;
+/// Height of every plot, pixels.
+pub const HEIGHT: u32 = 600;
+/// Width of the legend strip at the right.
+const RIGHT: u32 = 230;
+/// Height of the title strip at the top.
+const TOP: u32 = 40;
 const COLOURS: [[u8; 3]; 6] = [[0, 0, 0], [31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189]];
 
-/// Draws `text` with its top-left corner at (x, y), each font pixel `scale` pixels.
-pub fn draw_text(img: &mut RgbImage, x: i32, y: i32, text: &str, scale: i32, colour: Rgb<u8>) {
-    for (ci, ch) in text.chars().enumerate() {
-        let Some(glyph) = BASIC_FONTS.get(ch) else { continue };
-        for (row, bits) in glyph.iter().enumerate() {
-            for col in 0..8 {
-                if bits & (1 << col) != 0 {
-                    for dy in 0..scale {
-                        for dx in 0..scale {
-                            let (px, py) = (x + (ci as i32 * 8 + col) * scale + dx, y + row as i32 * scale + dy);
-                            if px >= 0 && py >= 0 && (px as u32) < img.width() && (py as u32) < img.height() {
-                                img.put_pixel(px as u32, py as u32, colour);
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-}
-
-/// "Nice" tick values covering [lo, hi] (about five).
-fn ticks(lo: f64, hi: f64) -> Vec<f64> {
-    let span = (hi - lo).max(1e-12);
-    let raw = span / 5.0;
-    let mag = 10f64.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
-    let mut t = (lo / step).ceil() * step;
-    let mut out = Vec::new();
-    while t <= hi + 1e-9 * span {
-        out.push(t);
-        t += step;
-    }
-    out
-}
-
+/// A tick label: two decimals at most with trailing zeros cut, `-0` printed as `0`, and an
+/// exponent for very small or large values.
 fn format_tick(v: f64) -> String {
-    // Ticks computed as ceil(lo / step) * step can be -0.0: print it as 0.
     let v = if v == 0.0 { 0.0 } else { v };
     if v == 0.0 || (v.abs() >= 0.01 && v.abs() < 1e5) {
         let s = format!("{v:.2}");
@@ -86,70 +56,86 @@ pub fn save_line_plot_linear(path: &Path, title: &str, x_label: &str, y_label: &
     draw_plot(path, title, x_label, y_label, series, false)
 }
 
-fn draw_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series], log_x: bool) -> Result<()> {
-    let mut img = RgbImage::from_pixel(WIDTH, HEIGHT, Rgb([255, 255, 255]));
+/// The axis ranges covering every usable point: x in data units (decades rounded out on a log
+/// axis), y padded by a tenth of its span (at least 0.5).
+fn ranges(series: &[Series], log_x: bool) -> (Range<f64>, Range<f64>) {
     let fx = |x: f64| if log_x { x.log10() } else { x };
-    let usable = |p: &(f64, f64)| (!log_x || p.0 > 0.0) && p.0.is_finite() && p.1.is_finite();
     let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
-    for &(x, y) in series.iter().flat_map(|s| s.points.iter()).filter(|p| usable(p)) {
+    for &(x, y) in series.iter().flat_map(|s| s.points.iter()).filter(|p| usable(p, log_x)) {
         (x0, x1, y0, y1) = (x0.min(fx(x)), x1.max(fx(x)), y0.min(y), y1.max(y));
     }
     if !x0.is_finite() {
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
     }
-    let (x0, x1) = if log_x {
-        (x0.floor().min(x1 - 1.0), x1.ceil().max(x0 + 1.0))
+    let x = if log_x {
+        let (a, b) = (x0.floor().min(x1 - 1.0), x1.ceil().max(x0 + 1.0));
+        10f64.powf(a)..10f64.powf(b)
     } else {
         let m = ((x1 - x0) * 0.05).max(0.5);
-        (x0 - m, x1 + m)
+        x0 - m..x1 + m
     };
     let pad = ((y1 - y0) * 0.1).max(0.5);
-    let (y0, y1) = (y0 - pad, y1 + pad);
-    let (pw, ph) = (WIDTH as f32 - LEFT - RIGHT, HEIGHT as f32 - TOP - BOTTOM);
-    let to_px = |x: f64, y: f64| -> (f32, f32) { (LEFT + ((fx(x) - x0) / (x1 - x0)) as f32 * pw, TOP + ph - ((y - y0) / (y1 - y0)) as f32 * ph) };
-    let (black, grey) = (Rgb([0, 0, 0]), Rgb([220, 220, 220]));
-    // Grid and ticks: decades (and 2, 5 within them) on a log x axis, nice values otherwise.
-    let x_ticks: Vec<f64> = if log_x {
-        ((x0 as i32)..=(x1 as i32))
-            .flat_map(|e| [1.0, 2.0, 5.0].map(|m| m * 10f64.powi(e)))
-            .filter(|v| v.log10() >= x0 - 1e-9 && v.log10() <= x1 + 1e-9)
-            .collect()
-    } else {
-        ticks(x0, x1)
+    (x, y0 - pad..y1 + pad)
+}
+
+fn usable(p: &(f64, f64), log_x: bool) -> bool {
+    (!log_x || p.0 > 0.0) && p.0.is_finite() && p.1.is_finite()
+}
+
+fn draw_plot(path: &Path, title: &str, x_label: &str, y_label: &str, series: &[Series], log_x: bool) -> Result<()> {
+    let mut img = RgbImage::from_pixel(WIDTH, HEIGHT, Rgb([255, 255, 255]));
+    let (x, y) = ranges(series, log_x);
+    let drawn = {
+        let root = BitMapBackend::with_buffer(img.as_mut(), (WIDTH, HEIGHT)).into_drawing_area();
+        let labels = Labels { title, x_label, y_label };
+        let r = if log_x { chart(&root, x.log_scale(), y, &labels, series, log_x) } else { chart(&root, x, y, &labels, series, log_x) };
+        r.and_then(|()| root.present().map_err(|e| e.to_string()))
     };
-    for v in x_ticks {
-        let (px, _) = to_px(v, y0);
-        draw_line_segment_mut(&mut img, (px, TOP), (px, TOP + ph), grey);
-        draw_text(&mut img, px as i32 - 4 * format_tick(v).len() as i32, (TOP + ph) as i32 + 6, &format_tick(v), 1, black);
-    }
-    let x_left = if log_x { 10f64.powf(x0) } else { x0 };
-    for v in ticks(y0, y1) {
-        let (_, py) = to_px(x_left, v);
-        draw_line_segment_mut(&mut img, (LEFT, py), (LEFT + pw, py), grey);
-        let t = format_tick(v);
-        draw_text(&mut img, LEFT as i32 - 8 * t.len() as i32 - 6, py as i32 - 4, &t, 1, black);
-    }
-    draw_hollow_rect_mut(&mut img, Rect::at(LEFT as i32, TOP as i32).of_size(pw as u32, ph as u32), black);
-    draw_text(&mut img, LEFT as i32, 12, title, 1, black);
-    draw_text(&mut img, (LEFT + pw / 2.0) as i32 - 4 * x_label.len() as i32, HEIGHT as i32 - 24, x_label, 1, black);
-    draw_text(&mut img, 4, TOP as i32 - 16, y_label, 1, black);
-    for (i, s) in series.iter().enumerate() {
-        let c = Rgb(COLOURS[i % COLOURS.len()]);
-        let p: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| usable(p)).collect();
-        for w in p.windows(2) {
-            draw_line_segment_mut(&mut img, to_px(w[0].0, w[0].1), to_px(w[1].0, w[1].1), c);
-        }
-        for &(x, y) in &p {
-            let (px, py) = to_px(x, y);
-            draw_filled_circle_mut(&mut img, (px as i32, py as i32), 4, c);
-        }
-        let ly = TOP as i32 + 10 + 20 * i as i32;
-        let lx = (LEFT + pw) as i32 + 16;
-        draw_line_segment_mut(&mut img, (lx as f32, ly as f32 + 4.0), (lx as f32 + 24.0, ly as f32 + 4.0), c);
-        draw_filled_circle_mut(&mut img, (lx + 12, ly + 4), 4, c);
-        draw_text(&mut img, lx + 32, ly, &s.label, 1, black);
-    }
+    drawn.map_err(|e| Error::bad_array(path, format!("cannot draw the plot: {e}")))?;
     super::picture::save(path, &img)
+}
+
+struct Labels<'a> {
+    title: &'a str,
+    x_label: &'a str,
+    y_label: &'a str,
+}
+
+/// Title strip, chart with mesh and axis labels, and the legend strip at the right.
+fn chart<XR>(root: &DrawingArea<BitMapBackend<'_>, Shift>, x: XR, y: Range<f64>, labels: &Labels, series: &[Series], log_x: bool) -> std::result::Result<(), String>
+where
+    XR: AsRangedCoord<Value = f64>,
+    XR::CoordDescType: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
+    let e = |e: DrawingAreaErrorKind<_>| e.to_string();
+    let black = RGBColor(0, 0, 0);
+    let (head, body) = root.split_vertically(TOP);
+    head.draw(&Text::new(labels.title.to_string(), (80, 12), text::style(18.0, black))).map_err(e)?;
+    let (plot, legend) = body.split_horizontally(WIDTH - RIGHT);
+    let mut c = ChartBuilder::on(&plot).margin_left(8).margin_right(10).margin_bottom(10).x_label_area_size(48).y_label_area_size(70).build_cartesian_2d(x, y).map_err(e)?;
+    c.configure_mesh()
+        .x_desc(labels.x_label)
+        .y_desc(labels.y_label)
+        .label_style(text::style(13.0, black).pos(Default::default()))
+        .axis_desc_style(text::style(14.0, black).pos(Default::default()))
+        .x_label_formatter(&|v| format_tick(*v))
+        .y_label_formatter(&|v| format_tick(*v))
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(210, 210, 210))
+        .draw()
+        .map_err(e)?;
+    for (i, s) in series.iter().enumerate() {
+        let [r, g, b] = COLOURS[i % COLOURS.len()];
+        let colour = RGBColor(r, g, b);
+        let p: Vec<(f64, f64)> = s.points.iter().copied().filter(|p| usable(p, log_x)).collect();
+        c.draw_series(LineSeries::new(p.iter().copied(), colour.stroke_width(2))).map_err(e)?;
+        c.draw_series(p.iter().map(|&q| Circle::new(q, 4, colour.filled()))).map_err(e)?;
+        let ly = 10 + 22 * i as i32;
+        legend.draw(&PathElement::new(vec![(16, ly + 7), (40, ly + 7)], colour.stroke_width(2))).map_err(e)?;
+        legend.draw(&Circle::new((28, ly + 7), 4, colour.filled())).map_err(e)?;
+        legend.draw(&Text::new(s.label.clone(), (48, ly), text::style(14.0, black))).map_err(e)?;
+    }
+    Ok(())
 }
 
 #[cfg(test)]
@@ -157,12 +143,14 @@ mod tests {
     use super::*;
 
     #[test]
-    fn ticks_are_round_and_cover_the_range() {
-        assert_eq!(ticks(0.0, 10.0), vec![0.0, 2.0, 4.0, 6.0, 8.0, 10.0]);
-        let t = ticks(13.2, 21.7);
-        assert!(t.first().unwrap() >= &13.2 && t.last().unwrap() <= &21.7 && t.len() >= 4);
+    fn ticks_print_round() {
         assert_eq!(format_tick(-0.0), "0");
-        assert_eq!(format_tick(ticks(-2.5, 52.5)[0]), "0");
+        assert_eq!(format_tick(2.50), "2.5");
+        assert_eq!(format_tick(20.0), "20");
+        assert_eq!(format_tick(0.001), "1e-3");
+        let (x, y) = ranges(&[Series { label: "a".into(), points: vec![(0.5, 18.0), (5.0, 20.0)] }], true);
+        assert!((x.start - 0.1).abs() < 1e-12 && (x.end - 10.0).abs() < 1e-12, "decades rounded out: {x:?}");
+        assert!((y.start - 17.5).abs() < 1e-12 && (y.end - 20.5).abs() < 1e-12, "{y:?}");
     }
 
     #[test]
@@ -183,6 +171,34 @@ mod tests {
         let img = image::open(&lin).unwrap().to_rgb8();
         // The legend and markers alone hold fewer than 200 pixels; the line across the plot more.
         assert!(img.pixels().filter(|p| p.0 == COLOURS[1]).count() > 400, "the line from x = 0 is drawn");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_plot_png_has_its_size_text_in_the_title_and_ink_in_the_plot_area() {
+        let dir = std::env::temp_dir().join(format!("penumbra-plot-text-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("t.png");
+        let s = vec![Series { label: "dense".into(), points: vec![(0.3, 15.0), (3.0, 19.0), (30.0, 21.0)] }];
+        save_line_plot(&path, "Error against run time", "seconds", "view PSNR (dB)", &s).unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        assert_eq!(img.dimensions(), (WIDTH, HEIGHT));
+        let not_white = |x0: u32, x1: u32, y0: u32, y1: u32| (y0..y1).flat_map(|y| (x0..x1).map(move |x| (x, y))).filter(|&(x, y)| img.get_pixel(x, y).0 != [255, 255, 255]).count();
+        // The title strip holds only the title: anti-aliased glyphs, dark and grey pixels.
+        let title = not_white(0, WIDTH, 0, TOP);
+        assert!(title > 150, "title text rendered: {title} pixels");
+        let greys = (0..TOP).flat_map(|y| (0..WIDTH).map(move |x| (x, y))).filter(|&(x, y)| {
+            let p = img.get_pixel(x, y).0[0];
+            p > 30 && p < 225
+        });
+        assert!(greys.count() > 20, "anti-aliased edges: a real font, not a bitmap one");
+        // Inside the plot area, away from the axes: the series in its colour.
+        let blue = (TOP + 20..HEIGHT - 80).flat_map(|y| (100..WIDTH - RIGHT - 20).map(move |x| (x, y))).filter(|&(x, y)| img.get_pixel(x, y).0 == COLOURS[0]).count();
+        assert!(blue > 200, "series drawn in the plot area: {blue}");
+        // The legend strip holds the label text next to its marker.
+        assert!(not_white(WIDTH - RIGHT + 48, WIDTH, TOP, TOP + 40) > 50, "legend label rendered");
+        // Tick labels under the x axis.
+        assert!(not_white(70, WIDTH - RIGHT, HEIGHT - 58, HEIGHT - 30) > 100, "x tick labels and axis text");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
