@@ -24,6 +24,7 @@ pub mod app;
 pub mod formats;
 pub mod stability;
 pub mod session;
+pub mod progress;
 
 /// The shared test data at `../shared/data/<rel>` beside the checkout, or None with a printed
 /// reason (tests that use it skip cleanly where it is absent).

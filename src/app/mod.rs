@@ -37,9 +37,11 @@ pub struct SessionRunArgs {
     pub force: bool,
 }
 
-/// Prints one progress line to standard error, prefixed with the command.
+/// The progress reporter of `command`: one line per stage on standard error (a spinner with its
+/// elapsed time when that is a terminal, see [`crate::progress`]).
 pub fn progress(command: &str) -> impl Fn(&str) + '_ {
-    move |line: &str| eprintln!("[{command}] {line}")
+    let stages = crate::progress::Stages::new(command);
+    move |line: &str| stages.line(line)
 }
 
 /// Writes `report.json` into an output folder.

@@ -9,7 +9,6 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
-use std::time::Instant;
 
 use crossbeam_channel::unbounded;
 
@@ -216,7 +215,6 @@ pub fn run_frames<T: Send>(
 ) -> Result<Vec<T>> {
     let total = indices.len();
     let stop = AtomicBool::new(false);
-    let t0 = Instant::now();
     let (work_tx, work_rx) = unbounded::<(usize, StoredFrame)>();
     let shown: Vec<Option<PathBuf>> = indices.iter().map(|&i| camera.source(&session.manifest.frames[i])).collect();
     let (done_tx, done_rx) = unbounded::<(usize, Result<T>)>();
@@ -258,7 +256,8 @@ pub fn run_frames<T: Send>(
         }
         drop((work_rx, done_tx));
         let mut out: Vec<Option<T>> = (0..total).map(|_| None).collect();
-        let (mut done, step) = (0, total.div_ceil(10).max(1));
+        let mut done = 0;
+        let mut counter = crate::progress::Counter::new(label, total, progress);
         let mut failure = None;
         for (k, r) in done_rx.iter() {
             match r {
@@ -270,11 +269,7 @@ pub fn run_frames<T: Send>(
                 }
             }
             done += 1;
-            if done % step == 0 || done == total {
-                let t = t0.elapsed().as_secs_f64();
-                let eta = t / done as f64 * (total - done) as f64;
-                progress(&format!("{label}: {done}/{total} frames processed, {:.1} s, ETA {eta:.1} s", t));
-            }
+            counter.set(done);
         }
         let captured = capture.join().map_err(|_| Error::Refused("the capture thread stopped unexpectedly".into()))?;
         captured?;
