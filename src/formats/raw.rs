@@ -36,6 +36,8 @@ use rawler::decoders::RawDecodeParams;
 use rawler::rawsource::RawSource;
 use rawler::{RawImage, RawImageData};
 
+use super::raw_guard;
+
 /// Errors from reading or writing RAW/DNG files. Every message is one line,
 /// starts with the file path, says what is wrong and what to do.
 #[derive(Debug, thiserror::Error)]
@@ -328,7 +330,20 @@ pub fn decode_raw_bytes(bytes: Vec<u8>, path: &Path) -> Result<CfaFrame, RawErro
     // rawler 0.8 allocates TIFF values (count x size) before reading them;
     // a corrupt count aborts the process on allocation failure, which no
     // panic handler can catch. Reject such files first.
-    if let Err(reason) = tiff_sanity_check(&bytes).and_then(|()| ciff_sanity_check(&bytes)).and_then(|()| qtk_sanity_check(&bytes)).and_then(|()| mrw_sanity_check(&bytes)) {
+    // Every format family is bounded by the file's size before rawler allocates what its header
+    // claims (src/formats/raw_guard.rs); formats penumbra does not parse are refused.
+    if let Some(format) = raw_guard::unchecked_format(&bytes) {
+        return Err(RawError::Decode {
+            path: path.to_owned(),
+            reason: format!("{format} file, a format whose header penumbra cannot check before decoding (rawler would allocate what it claims); convert it to DNG"),
+        });
+    }
+    if let Err(reason) = tiff_sanity_check(&bytes)
+        .and_then(|()| ciff_sanity_check(&bytes))
+        .and_then(|()| qtk_sanity_check(&bytes))
+        .and_then(|()| mrw_sanity_check(&bytes))
+        .and_then(|()| raw_guard::ari_check(&bytes))
+    {
         return Err(RawError::Decode {
             path: path.to_owned(),
             reason,
@@ -456,7 +471,7 @@ fn tiff_ifds_check(buf: &[u8], le: bool, root: Option<u32>) -> Result<(), String
         let count = u16_at(ifd)
             .ok_or_else(|| format!("TIFF directory at byte {ifd} is beyond the end of the file ({len} bytes)"))?
             as usize;
-        let (mut width, mut height) = (None, None);
+        let (mut width, mut height, mut spp, mut compression, mut kdc) = (None, None, 1u64, 1u32, (None, None));
         for i in 0..count.min(4096) {
             let e = ifd + 2 + 12 * i;
             let (Some(tag), Some(typ), Some(n)) = (u16_at(e), u16_at(e + 2), u32_at(e + 4)) else {
@@ -482,6 +497,10 @@ fn tiff_ifds_check(buf: &[u8], le: bool, root: Option<u32>) -> Result<(), String
                 // out of line, whose first is 16646173: a 699 GB allocation).
                 (256, 1..) => width = value,
                 (257, 1..) => height = value,
+                (259, 1..) => compression = value.unwrap_or(1),
+                (277, 1..) => spp = value.map_or(1, u64::from),
+                (0xfd00, 1..) => kdc.0 = value,
+                (0xfd01, 1..) => kdc.1 = value,
                 (330 | 34665, 1) => pending.extend(value),
                 (330, n) if typ == 4 || typ == 13 => {
                     let at = u32_at(e + 8).unwrap_or(0) as usize;
@@ -490,12 +509,12 @@ fn tiff_ifds_check(buf: &[u8], le: bool, root: Option<u32>) -> Result<(), String
                 _ => {}
             }
         }
-        if let (Some(w), Some(h)) = (width, height)
-            && w as u64 * h as u64 > MAX_TIFF_PIXELS
-        {
-            return Err(format!(
-                "TIFF image size {w} x {h} is implausibly large (corrupt header?)"
-            ));
+        // The samples claimed must fit the file at the coding's best ratio (raw_guard).
+        if let (Some(w), Some(h)) = (width, height) {
+            raw_guard::check_claim("TIFF image", w.into(), h.into(), spp, len, raw_guard::max_samples_per_byte(compression), MAX_TIFF_PIXELS)?;
+        }
+        if let (Some(w), Some(h)) = kdc {
+            raw_guard::check_kdc(w.into(), h.into(), len)?;
         }
         pending.extend(u32_at(ifd + 2 + 12 * count));
     }
@@ -545,6 +564,8 @@ fn ciff_sanity_check(buf: &[u8]) -> Result<(), String> {
                 if w > MAX_HEADER_SIDE || h > MAX_HEADER_SIDE {
                     return Err(format!("CRW sensor size {w} x {h} is implausibly large (corrupt header?)"));
                 }
+                // Canon's CRW coding: at best two codes per 8 x 8 block, 256 samples a byte.
+                raw_guard::check_claim("CRW sensor", w, h, 1, buf.len() as u64, Some(256), MAX_TIFF_PIXELS)?;
             }
         }
     }
@@ -572,6 +593,8 @@ fn mrw_sanity_check(buf: &[u8]) -> Result<(), String> {
                 if w.max(h) > MAX_HEADER_SIDE {
                     return Err(format!("MRW image size {w} x {h} is implausibly large (corrupt header?)"));
                 }
+                // MRW data is uncompressed, 12 or 16 bits a sample.
+                raw_guard::check_claim("MRW image", w, h, 1, buf.len() as u64, Some(1), MAX_TIFF_PIXELS)?;
             }
             0x545457 => tiff_at = at + 8,
             _ => {}
@@ -594,6 +617,8 @@ fn qtk_sanity_check(buf: &[u8]) -> Result<(), String> {
     if w.max(h) > MAX_HEADER_SIDE {
         return Err(format!("QuickTake image size {w} x {h} is implausibly large (the cameras record 640 x 480; corrupt header?)"));
     }
+    // QuickTake 100 and 150 codings spend bits on every pixel: 32 samples a byte at best.
+    raw_guard::check_claim("QuickTake image", w, h, 1, buf.len() as u64, Some(32), MAX_TIFF_PIXELS)?;
     Ok(())
 }
 
@@ -796,6 +821,10 @@ mod tests {
         let e = tiff_sanity_check(&b).unwrap_err();
         assert!(e.contains("16646173 x 20998 is implausibly large"), "{e}");
         b[38..42].copy_from_slice(&6000u32.to_le_bytes());
+        // 6000 x 20998 is a plausible sensor, once the file is large enough to hold it (at the
+        // 32 samples a byte of raw_guard's bound).
+        assert!(tiff_sanity_check(&b).unwrap_err().contains("6000 x 20998 is implausibly large"));
+        b.resize(6000 * 20998 / 32 + 64, 0);
         assert!(tiff_sanity_check(&b).is_ok());
     }
 
@@ -818,6 +847,8 @@ mod tests {
         let e = decode_raw_bytes(b.clone(), Path::new("big.qtk")).unwrap_err().to_string();
         assert!(e.starts_with("big.qtk: not a RAW file") && e.contains("37623 x 62895 is implausibly large"), "{e}");
         b[544..548].copy_from_slice(&[0x01, 0xe0, 0x02, 0x80]); // 480 x 640 passes the check
+        assert!(qtk_sanity_check(&b).unwrap_err().contains("at most 32768 samples"), "not in 1 KB");
+        b.resize(10_000, 0);
         assert!(qtk_sanity_check(&b).is_ok());
     }
 
@@ -851,7 +882,9 @@ mod tests {
         let mut b = heap(&[sensor]);
         b[28..32].copy_from_slice(&[0xff, 0xff, 0xff, 0xff]);
         assert!(ciff_sanity_check(&b).unwrap_err().contains("65535 x 65535"));
-        b[28..32].copy_from_slice(&[0x80, 0x08, 0xb0, 0x05]); // 2176 x 1456
+        b[28..32].copy_from_slice(&[0x80, 0x08, 0xb0, 0x05]); // 2176 x 1456: not in 48 bytes
+        assert!(ciff_sanity_check(&b).unwrap_err().contains("2176 x 1456 is implausibly large"));
+        b[28..32].copy_from_slice(&[0x40, 0, 0x30, 0]); // 64 x 48
         assert!(ciff_sanity_check(&b).is_ok());
     }
 }
