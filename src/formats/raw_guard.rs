@@ -6,6 +6,15 @@
 //! error naming the file ([`super::raw::RawError::Decode`]). Formats whose headers penumbra does
 //! not parse (Fujifilm RAF, Sigma X3F, Canon CR3) are refused up front ([`unchecked_format`]).
 
+/// Runs every family's check on the bytes of a RAW file (each passes files not of its family).
+pub(crate) fn check(bytes: &[u8]) -> Result<(), String> {
+    tiff_sanity_check(bytes)
+        .and_then(|()| ciff_sanity_check(bytes))
+        .and_then(|()| qtk_sanity_check(bytes))
+        .and_then(|()| mrw_sanity_check(bytes))
+        .and_then(|()| ari_check(bytes))
+}
+
 /// Samples per byte of file that a coding can reach at best, by TIFF compression code:
 /// * uncompressed (1) and the vendors' lossless codes (Nikon, Sony, Pentax, Samsung, Panasonic,
 ///   Olympus data labelled 1, Kodak): entropy or fixed-rate codes spend at least a bit per
@@ -82,6 +91,235 @@ pub fn unchecked_format(buf: &[u8]) -> Option<&'static str> {
     } else {
         None
     }
+}
+
+/// Largest image (pixels) accepted in a TIFF-based file: 2^30, far above
+/// any camera sensor, far below what would exhaust memory by accident.
+const MAX_TIFF_PIXELS: u64 = 1 << 30;
+
+/// For TIFF-based files (`II`/`MM` header and TIFF magic: DNG, CR2, NEF, KDC,
+/// ARW, RW2, ORF, ...) walks the
+/// IFD chain, SubIFDs and the EXIF IFD the way rawler will, and rejects any
+/// entry whose data would be larger than the whole file, and any image larger
+/// than [`MAX_TIFF_PIXELS`]. Other files pass unchecked.
+fn tiff_sanity_check(buf: &[u8]) -> Result<(), String> {
+    let le = match buf.get(..2) {
+        Some(b"II") => true,
+        Some(b"MM") => false,
+        _ => return Ok(()),
+    };
+    tiff_ifds_check(buf, le, None)
+}
+
+/// The walk of [`tiff_sanity_check`] on `buf` in the given byte order; `root` overrides the
+/// header's first-IFD offset (and its magic check), for TIFF blocks embedded in other formats.
+fn tiff_ifds_check(buf: &[u8], le: bool, root: Option<u32>) -> Result<(), String> {
+    let u16_at = |o: usize| {
+        buf.get(o..o + 2).map(|b| {
+            if le {
+                u16::from_le_bytes([b[0], b[1]])
+            } else {
+                u16::from_be_bytes([b[0], b[1]])
+            }
+        })
+    };
+    let u32_at = |o: usize| {
+        buf.get(o..o + 4).map(|b| {
+            if le {
+                u32::from_le_bytes([b[0], b[1], b[2], b[3]])
+            } else {
+                u32::from_be_bytes([b[0], b[1], b[2], b[3]])
+            }
+        })
+    };
+    // TIFF magic 42; Panasonic RW2 0x55; Olympus ORF "RO"/"RS". (Canon CIFF
+    // files also start with "II" but have 26 here.)
+    if root.is_none() && !matches!(u16_at(2), Some(42 | 0x55 | 0x4f52 | 0x5352)) {
+        return Ok(());
+    }
+    // Bytes per value of TIFF types 0..=13 (unknown types count as bytes).
+    const SIZE: [u64; 14] = [1, 1, 1, 2, 4, 8, 1, 1, 2, 4, 8, 4, 8, 4];
+    let len = buf.len() as u64;
+    let root = match root {
+        Some(r) => r,
+        None => u32_at(4).ok_or("TIFF header is truncated")?,
+    };
+    // rawler follows the chain of next-IFD pointers with no loop check: a chain that comes back
+    // to a directory it has passed never ends (fuzzing found a file whose first IFD points to
+    // itself: rawler looped, its memory growing, until killed). Real files chain a few IFDs.
+    let mut chain = std::collections::HashSet::new();
+    let mut at = root;
+    while at != 0 {
+        if !chain.insert(at) {
+            return Err(format!("TIFF directory chain loops back to the directory at byte {at} (corrupt file)"));
+        }
+        if chain.len() > 256 {
+            return Err("TIFF directory chain is more than 256 directories long (corrupt file)".to_string());
+        }
+        let Some(next) = u16_at(at as usize).and_then(|n| u32_at(at as usize + 2 + 12 * n as usize)) else {
+            break; // the walk below says what is cut off
+        };
+        at = next;
+    }
+    let mut pending = vec![root];
+    let mut seen = std::collections::HashSet::new();
+    while let Some(offset) = pending.pop() {
+        if offset == 0 || seen.len() >= 256 || !seen.insert(offset) {
+            continue;
+        }
+        let ifd = offset as usize;
+        let count = u16_at(ifd)
+            .ok_or_else(|| format!("TIFF directory at byte {ifd} is beyond the end of the file ({len} bytes)"))?
+            as usize;
+        let (mut width, mut height, mut spp, mut compression, mut kdc) = (None, None, 1u64, 1u32, (None, None));
+        for i in 0..count.min(4096) {
+            let e = ifd + 2 + 12 * i;
+            let (Some(tag), Some(typ), Some(n)) = (u16_at(e), u16_at(e + 2), u32_at(e + 4)) else {
+                return Err(format!(
+                    "TIFF directory at byte {ifd} is cut off by the end of the file ({len} bytes)"
+                ));
+            };
+            let bytes = n as u64 * SIZE.get(typ as usize).copied().unwrap_or(1);
+            if bytes > len {
+                return Err(format!(
+                    "TIFF tag {tag:#06x} claims {bytes} bytes of data, more than the whole file ({len} bytes)"
+                ));
+            }
+            // The first value: inline when the values fit in 4 bytes, else at the offset given.
+            let at = if bytes <= 4 { Some(e + 8) } else { u32_at(e + 8).map(|o| o as usize) };
+            let value = at.and_then(|at| match typ {
+                1 | 6 | 7 => buf.get(at).map(|&b| u32::from(b)),
+                3 | 8 => u16_at(at).map(u32::from),
+                _ => u32_at(at),
+            });
+            match (tag, n) {
+                // Any count: rawler takes the first value (fuzzing found ImageWidth as 3 LONGs,
+                // out of line, whose first is 16646173: a 699 GB allocation).
+                (256, 1..) => width = value,
+                (257, 1..) => height = value,
+                (259, 1..) => compression = value.unwrap_or(1),
+                (277, 1..) => spp = value.map_or(1, u64::from),
+                (0xfd00, 1..) => kdc.0 = value,
+                (0xfd01, 1..) => kdc.1 = value,
+                (330 | 34665, 1) => pending.extend(value),
+                (330, n) if typ == 4 || typ == 13 => {
+                    let at = u32_at(e + 8).unwrap_or(0) as usize;
+                    pending.extend((0..n.min(64) as usize).filter_map(|k| u32_at(at + 4 * k)));
+                }
+                _ => {}
+            }
+        }
+        // The samples claimed must fit the file at the coding's best ratio (raw_guard).
+        if let (Some(w), Some(h)) = (width, height) {
+            check_claim("TIFF image", w.into(), h.into(), spp, len, max_samples_per_byte(compression), MAX_TIFF_PIXELS)?;
+        }
+        if let (Some(w), Some(h)) = kdc {
+            check_kdc(w.into(), h.into(), len)?;
+        }
+        pending.extend(u32_at(ifd + 2 + 12 * count));
+    }
+    Ok(())
+}
+
+/// Largest side (pixels) accepted from a CRW or QuickTake header: no camera recording these
+/// formats exceeds 4000 pixels on a side (QuickTake: 640 x 480).
+const MAX_HEADER_SIDE: u64 = 16384;
+
+/// Canon CIFF (CRW) files: rawler walks the heap tree (sub-heaps up to 10 deep, every record of
+/// a sub-heap parsed again wherever it points, so a directory naming itself many times costs
+/// records^10) and allocates the SensorInfo width x height before decoding. Walks the tree the
+/// way rawler does and refuses more than 4096 records in all, records outside the file, and a
+/// sensor larger than [`MAX_HEADER_SIDE`] on a side. (Written after the QuickTake finding below,
+/// for the same kind of header; not itself found by the fuzzer.)
+fn ciff_sanity_check(buf: &[u8]) -> Result<(), String> {
+    if buf.get(6..14) != Some(b"HEAPCCDR") {
+        return Ok(());
+    }
+    let u16_at = |o: usize| buf.get(o..o + 2).map(|b| u16::from_le_bytes([b[0], b[1]]) as usize);
+    let u32_at = |o: usize| buf.get(o..o + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+    let start = u32_at(2).ok_or("CIFF header is truncated")?;
+    let mut pending = vec![(start, buf.len(), 1u32)];
+    let mut records = 0usize;
+    while let Some((start, end, depth)) = pending.pop() {
+        let bad = || format!("CIFF heap at bytes {start}..{end} is cut off or points outside the file ({} bytes)", buf.len());
+        let dir = end.checked_sub(4).and_then(u32_at).and_then(|v| start.checked_add(v)).ok_or_else(bad)?;
+        let count = u16_at(dir).ok_or_else(bad)?;
+        records += count;
+        if records > 4096 {
+            return Err("CIFF directories hold more than 4096 records in all (corrupt file)".to_string());
+        }
+        for i in 0..count {
+            let e = dir + 2 + 10 * i;
+            let p = u16_at(e).ok_or_else(bad)?;
+            let (size, offset) = match p & 0xc000 {
+                0x0000 => (u32_at(e + 2).ok_or_else(bad)?, u32_at(e + 6).ok_or_else(bad)?.checked_add(start).ok_or_else(bad)?),
+                0x4000 => (8, e + 2),
+                _ => continue, // rawler refuses it
+            };
+            let data_end = offset.checked_add(size).filter(|&x| x <= buf.len()).ok_or_else(bad)?;
+            if (p & 0x3800 == 0x2800 || p & 0x3800 == 0x3000) && depth < 10 {
+                pending.push((offset, data_end, depth + 1));
+            } else if p & 0x3fff == 0x1031 && size >= 6 {
+                let (w, h) = (u16_at(offset + 2).unwrap_or(0) as u64, u16_at(offset + 4).unwrap_or(0) as u64);
+                if w > MAX_HEADER_SIDE || h > MAX_HEADER_SIDE {
+                    return Err(format!("CRW sensor size {w} x {h} is implausibly large (corrupt header?)"));
+                }
+                // Canon's CRW coding: at best two codes per 8 x 8 block, 256 samples a byte.
+                check_claim("CRW sensor", w, h, 1, buf.len() as u64, Some(256), MAX_TIFF_PIXELS)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Minolta MRW files: rawler parses the TIFF block (TTW) inside with the same TIFF reader, whose
+/// value allocations [`tiff_sanity_check`] guards (fuzzing found a 520-byte MRW whose TIFF entry
+/// claimed 9.4 GB), and allocates the PRD block's height x width. Walks the blocks as rawler does.
+fn mrw_sanity_check(buf: &[u8]) -> Result<(), String> {
+    if !buf.starts_with(b"\0MRM") {
+        return Ok(());
+    }
+    let u32_at = |o: usize| buf.get(o..o + 4).map(|b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]) as usize);
+    let u16_at = |o: usize| buf.get(o..o + 2).map(|b| u16::from_be_bytes([b[0], b[1]]) as u64);
+    let data_offset = u32_at(4).ok_or("MRW header is truncated")?.saturating_add(8);
+    // Without a TTW block rawler reads the TIFF directory at byte 8 of the file itself.
+    let mut tiff_at = 0usize;
+    let mut at = 8usize;
+    while at.saturating_add(20) < data_offset {
+        let (Some(tag), Some(len)) = (u32_at(at), u32_at(at + 4)) else { break };
+        match tag {
+            0x505244 => {
+                let (h, w) = (u16_at(at + 16).unwrap_or(0), u16_at(at + 18).unwrap_or(0));
+                if w.max(h) > MAX_HEADER_SIDE {
+                    return Err(format!("MRW image size {w} x {h} is implausibly large (corrupt header?)"));
+                }
+                // MRW data is uncompressed, 12 or 16 bits a sample.
+                check_claim("MRW image", w, h, 1, buf.len() as u64, Some(1), MAX_TIFF_PIXELS)?;
+            }
+            0x545457 => tiff_at = at + 8,
+            _ => {}
+        }
+        at = at.saturating_add(len.saturating_add(8));
+    }
+    let block = buf.get(tiff_at..).unwrap_or_default();
+    tiff_ifds_check(block, false, Some(8)).map_err(|e| format!("in its TIFF block: {e}"))
+}
+
+/// Apple QuickTake (QTK) files: rawler allocates the height x width of the header (two
+/// big-endian u16 at byte 544) before decoding. Fuzzing found a 54 KB file claiming 37623 x 62895
+/// pixels, a 4.7 GB allocation; refuse more than [`MAX_HEADER_SIDE`] on a side.
+fn qtk_sanity_check(buf: &[u8]) -> Result<(), String> {
+    if !(buf.starts_with(b"qktk") || buf.starts_with(b"qktn")) {
+        return Ok(());
+    }
+    let Some(d) = buf.get(544..548) else { return Ok(()) }; // rawler says it is truncated
+    let (h, w) = (u16::from_be_bytes([d[0], d[1]]) as u64, u16::from_be_bytes([d[2], d[3]]) as u64);
+    if w.max(h) > MAX_HEADER_SIDE {
+        return Err(format!("QuickTake image size {w} x {h} is implausibly large (the cameras record 640 x 480; corrupt header?)"));
+    }
+    // QuickTake 100 and 150 codings spend bits on every pixel: 32 samples a byte at best.
+    check_claim("QuickTake image", w, h, 1, buf.len() as u64, Some(32), MAX_TIFF_PIXELS)?;
+    Ok(())
 }
 
 #[cfg(test)]
@@ -193,5 +431,113 @@ mod tests {
         let mut raf = b"FUJIFILMCCD-RAW 0201FF383501".to_vec();
         raf.resize(4096, 0);
         assert!(refused(raf, "x.raf").contains("a Fujifilm RAF file, a format whose header penumbra cannot check before decoding"));
+    }
+
+    // Moved from raw.rs with the checks they test.
+    use super::super::raw::decode_raw_bytes;
+    use std::path::Path;
+
+    /// A little-endian TIFF with one IFD of one entry (ImageWidth) whose next-IFD pointer is `next`.
+    fn one_ifd_tiff(next: u32) -> Vec<u8> {
+        let mut b = b"II*\0".to_vec();
+        b.extend(8u32.to_le_bytes());
+        b.extend(1u16.to_le_bytes());
+        b.extend([0, 1, 3, 0, 1, 0, 0, 0, 8, 0, 0, 0]); // tag 256, SHORT, count 1, value 8
+        b.extend(next.to_le_bytes());
+        b
+    }
+
+    /// Regression (the raw fuzz target): an IFD chain that loops (here the first IFD names itself
+    /// as the next) made rawler loop forever; it is refused before rawler sees it.
+    #[test]
+    fn looping_ifd_chain_is_refused() {
+        let t = std::time::Instant::now();
+        let e = decode_raw_bytes(one_ifd_tiff(8), Path::new("loop.dng")).unwrap_err().to_string();
+        assert!(e.starts_with("loop.dng: not a RAW file") && e.contains("loops back to the directory at byte 8"), "{e}");
+        assert!(t.elapsed().as_secs_f64() < 5.0);
+        // The same file without the loop passes the check (and rawler then refuses it).
+        assert!(tiff_sanity_check(&one_ifd_tiff(0)).is_ok());
+        assert!(decode_raw_bytes(one_ifd_tiff(0), Path::new("one.dng")).is_err());
+    }
+
+    /// Regression (the raw fuzz target): ImageWidth given as 3 LONGs (so stored out of line)
+    /// whose first value is 16646173, with ImageLength 20998: rawler allocated 699 GB for it.
+    #[test]
+    fn image_size_stored_out_of_line_is_checked() {
+        let mut b = b"II*\0".to_vec();
+        b.extend(8u32.to_le_bytes());
+        b.extend(2u16.to_le_bytes());
+        b.extend([0, 1, 4, 0, 3, 0, 0, 0, 38, 0, 0, 0]); // ImageWidth: 3 LONGs at byte 38
+        b.extend([1, 1, 4, 0, 1, 0, 0, 0, 0x06, 0x52, 0, 0]); // ImageLength: 20998
+        b.extend(0u32.to_le_bytes());
+        b.extend([0x1d, 0, 0xfe, 0, 0, 0, 0, 0, 0, 0, 0, 0]);
+        let e = tiff_sanity_check(&b).unwrap_err();
+        assert!(e.contains("16646173 x 20998 is implausibly large"), "{e}");
+        b[38..42].copy_from_slice(&6000u32.to_le_bytes());
+        // 6000 x 20998 is a plausible sensor, once the file is large enough to hold it (at the
+        // 32 samples a byte of raw_guard's bound).
+        assert!(tiff_sanity_check(&b).unwrap_err().contains("6000 x 20998 is implausibly large"));
+        b.resize(6000 * 20998 / 32 + 64, 0);
+        assert!(tiff_sanity_check(&b).is_ok());
+    }
+
+    /// Regression (the raw fuzz target): the 520-byte MRW the fuzzer saved, whose TIFF block has
+    /// an entry claiming 9.4 GB of values: rawler's allocation aborted the process.
+    #[test]
+    fn mrw_with_a_huge_tiff_entry_is_refused() {
+        let bytes = include_bytes!("../../fixtures/fuzz/mrw-tiff-entry-9gb.raw");
+        let e = decode_raw_bytes(bytes[1..].to_vec(), Path::new("big.mrw")).unwrap_err().to_string();
+        assert!(e.starts_with("big.mrw: not a RAW file") && e.contains("in its TIFF block: TIFF tag"), "{e}");
+    }
+
+    /// Regression (the raw fuzz target): a QuickTake header claiming 37623 x 62895 pixels made
+    /// rawler allocate 4.7 GB (an abort no panic handler catches); refused before rawler runs.
+    #[test]
+    fn huge_quicktake_header_is_refused() {
+        let mut b = b"qktn\x08\0\0\0".to_vec();
+        b.resize(1024, 0);
+        b[544..548].copy_from_slice(&[0xf5, 0xaf, 0x92, 0xf7]);
+        let e = decode_raw_bytes(b.clone(), Path::new("big.qtk")).unwrap_err().to_string();
+        assert!(e.starts_with("big.qtk: not a RAW file") && e.contains("37623 x 62895 is implausibly large"), "{e}");
+        b[544..548].copy_from_slice(&[0x01, 0xe0, 0x02, 0x80]); // 480 x 640 passes the check
+        assert!(qtk_sanity_check(&b).unwrap_err().contains("at most 32768 samples"), "not in 1 KB");
+        b.resize(10_000, 0);
+        assert!(qtk_sanity_check(&b).is_ok());
+    }
+
+    /// A CIFF heap whose directory names itself `n` times (rawler would parse it n^10 times) or a
+    /// SensorInfo record claiming 65535 x 65535 pixels is refused; a plain heap passes.
+    #[test]
+    fn ciff_bombs_are_refused() {
+        let heap = |records: &[[u8; 10]]| {
+            let mut b = b"II\x1a\0\0\0HEAPCCDR\x02\0\x01\0\0\0\0\0\0\0\0\0".to_vec();
+            b.extend([0u8; 6]); // value data: 6 bytes of sensor info
+            b.extend((records.len() as u16).to_le_bytes());
+            for r in records {
+                b.extend(r);
+            }
+            b.extend(6u32.to_le_bytes()); // the directory follows the 6 value bytes
+            b
+        };
+        let sub = |size: u32| {
+            let mut r = [0u8; 10];
+            r[..2].copy_from_slice(&0x300au16.to_le_bytes()); // a sub-heap: the whole heap again
+            r[2..6].copy_from_slice(&size.to_le_bytes());
+            r
+        };
+        let n = 40;
+        let size = 6 + 2 + 10 * n as u32 + 4;
+        let e = ciff_sanity_check(&heap(&vec![sub(size); n])).unwrap_err();
+        assert!(e.contains("more than 4096 records"), "{e}");
+        let mut sensor = [0u8; 10];
+        sensor[..2].copy_from_slice(&0x1031u16.to_le_bytes());
+        sensor[2..6].copy_from_slice(&6u32.to_le_bytes());
+        let mut b = heap(&[sensor]);
+        b[28..32].copy_from_slice(&[0xff, 0xff, 0xff, 0xff]);
+        assert!(ciff_sanity_check(&b).unwrap_err().contains("65535 x 65535"));
+        b[28..32].copy_from_slice(&[0x80, 0x08, 0xb0, 0x05]); // 2176 x 1456: not in 48 bytes
+        assert!(ciff_sanity_check(&b).unwrap_err().contains("2176 x 1456 is implausibly large"));
+        b[28..32].copy_from_slice(&[0x40, 0, 0x30, 0]); // 64 x 48
+        assert!(ciff_sanity_check(&b).is_ok());
     }
 }
