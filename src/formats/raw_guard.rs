@@ -1,0 +1,543 @@
+//! Allocation bounds for RAW decoding: rawler allocates the image a header claims (width x
+//! height x 2 bytes) before it reads any pixel, and an allocation that fails aborts the process.
+//! Each format family rawler dispatches to is checked here against the file's own size before
+//! rawler runs: the samples a header claims must fit in the bytes the file has, at the best
+//! compression that format's coding can reach ([`max_samples`]); a claim beyond that is one
+//! error naming the file ([`super::raw::RawError::Decode`]). Formats whose headers penumbra does
+//! not parse (Fujifilm RAF, Sigma X3F, Canon CR3) are refused up front ([`unchecked_format`]).
+
+/// Runs every family's check on the bytes of a RAW file (each passes files not of its family).
+pub(crate) fn check(bytes: &[u8]) -> Result<(), String> {
+    tiff_sanity_check(bytes)
+        .and_then(|()| ciff_sanity_check(bytes))
+        .and_then(|()| qtk_sanity_check(bytes))
+        .and_then(|()| mrw_sanity_check(bytes))
+        .and_then(|()| ari_check(bytes))
+}
+
+/// Samples per byte of file that a coding can reach at best, by TIFF compression code:
+/// * uncompressed (1) and the vendors' lossless codes (Nikon, Sony, Pentax, Samsung, Panasonic,
+///   Olympus data labelled 1, Kodak): entropy or fixed-rate codes spend at least a bit per
+///   sample; 32 a byte (a quarter bit a sample) leaves room for run-length tricks;
+/// * JPEG (6, 7, 34892: lossless or lossy): at best one DC code and one end-of-block code, two
+///   bits, per 8 x 8 block, i.e. 256 samples a byte;
+/// * Deflate (8, 32946): zlib's largest ratio is 1032 : 1, and a sample is at least a byte;
+/// * JPEG XL (52546) can code a flat image in a few bytes: no ratio; only the absolute cap holds.
+pub fn max_samples_per_byte(compression: u32) -> Option<u64> {
+    match compression {
+        6 | 7 | 34892 => Some(256),
+        8 | 32946 => Some(1032),
+        52546 => None,
+        _ => Some(32),
+    }
+}
+
+/// Largest sample count a header of this family may claim for a file of `file_len` bytes:
+/// `file_len` x `per_byte`, never above `cap`.
+pub fn max_samples(file_len: u64, per_byte: Option<u64>, cap: u64) -> u64 {
+    per_byte.map_or(cap, |r| file_len.saturating_mul(r).min(cap))
+}
+
+/// Checks one claim: `what` (e.g. "TIFF image") of `w` x `h` x `spp` samples in a file of
+/// `file_len` bytes against [`max_samples`].
+pub fn check_claim(what: &str, w: u64, h: u64, spp: u64, file_len: u64, per_byte: Option<u64>, cap: u64) -> Result<(), String> {
+    let samples = w.saturating_mul(h).saturating_mul(spp.max(1));
+    let limit = max_samples(file_len, per_byte, cap);
+    if samples > limit {
+        let why = match per_byte {
+            Some(r) if file_len.saturating_mul(r) < cap => format!("a {file_len}-byte file holds at most {limit} samples even at {r} samples a byte"),
+            _ => format!("more than {cap} samples, far above any camera"),
+        };
+        return Err(format!("{what} size {w} x {h} is implausibly large: {samples} samples, but {why} (corrupt header?)"));
+    }
+    Ok(())
+}
+
+/// Kodak KDC: rawler decodes `(KdcWidth + 80) x (KdcLength + 70)` uncompressed 12-bit samples,
+/// so the file must hold 1.5 bytes for each.
+pub fn check_kdc(kdc_w: u64, kdc_h: u64, file_len: u64) -> Result<(), String> {
+    let (w, h) = (kdc_w.saturating_add(80), kdc_h.saturating_add(70));
+    let need = w.saturating_mul(h).saturating_mul(3) / 2;
+    if need > file_len {
+        return Err(format!("KDC image size {w} x {h} needs {need} bytes of 12-bit samples, more than the whole file ({file_len} bytes; corrupt header?)"));
+    }
+    Ok(())
+}
+
+/// ARRI (ARI): a little-endian header with width at byte 20 and height at byte 24, then 12-bit
+/// uncompressed samples.
+pub fn ari_check(buf: &[u8]) -> Result<(), String> {
+    if !buf.starts_with(b"ARRI") {
+        return Ok(());
+    }
+    let u32_at = |o: usize| buf.get(o..o + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64);
+    let (Some(w), Some(h)) = (u32_at(20), u32_at(24)) else { return Err("ARRI header is truncated".to_string()) };
+    let need = w.saturating_mul(h).saturating_mul(3) / 2;
+    if need > buf.len() as u64 {
+        return Err(format!("ARRI image size {w} x {h} needs {need} bytes of 12-bit samples, more than the whole file ({} bytes; corrupt header?)", buf.len()));
+    }
+    Ok(())
+}
+
+/// Formats rawler decodes whose headers penumbra does not check: the name of the format, to be
+/// refused before rawler allocates what the header says.
+pub fn unchecked_format(buf: &[u8]) -> Option<&'static str> {
+    if buf.starts_with(b"FUJIFILM") {
+        Some("a Fujifilm RAF")
+    } else if buf.starts_with(b"FOVb") {
+        Some("a Sigma X3F")
+    } else if buf.get(4..12) == Some(b"ftypcrx ") {
+        Some("a Canon CR3")
+    } else {
+        None
+    }
+}
+
+/// Largest image (pixels) accepted in a TIFF-based file: 2^30, far above
+/// any camera sensor, far below what would exhaust memory by accident.
+const MAX_TIFF_PIXELS: u64 = 1 << 30;
+
+/// For TIFF-based files (`II`/`MM` header and TIFF magic: DNG, CR2, NEF, KDC,
+/// ARW, RW2, ORF, ...) walks the
+/// IFD chain, SubIFDs and the EXIF IFD the way rawler will, and rejects any
+/// entry whose data would be larger than the whole file, and any image larger
+/// than [`MAX_TIFF_PIXELS`]. Other files pass unchecked.
+fn tiff_sanity_check(buf: &[u8]) -> Result<(), String> {
+    let le = match buf.get(..2) {
+        Some(b"II") => true,
+        Some(b"MM") => false,
+        _ => return Ok(()),
+    };
+    tiff_ifds_check(buf, le, None)
+}
+
+/// The walk of [`tiff_sanity_check`] on `buf` in the given byte order; `root` overrides the
+/// header's first-IFD offset (and its magic check), for TIFF blocks embedded in other formats.
+fn tiff_ifds_check(buf: &[u8], le: bool, root: Option<u32>) -> Result<(), String> {
+    let u16_at = |o: usize| {
+        buf.get(o..o + 2).map(|b| {
+            if le {
+                u16::from_le_bytes([b[0], b[1]])
+            } else {
+                u16::from_be_bytes([b[0], b[1]])
+            }
+        })
+    };
+    let u32_at = |o: usize| {
+        buf.get(o..o + 4).map(|b| {
+            if le {
+                u32::from_le_bytes([b[0], b[1], b[2], b[3]])
+            } else {
+                u32::from_be_bytes([b[0], b[1], b[2], b[3]])
+            }
+        })
+    };
+    // TIFF magic 42; Panasonic RW2 0x55; Olympus ORF "RO"/"RS". (Canon CIFF
+    // files also start with "II" but have 26 here.)
+    if root.is_none() && !matches!(u16_at(2), Some(42 | 0x55 | 0x4f52 | 0x5352)) {
+        return Ok(());
+    }
+    // Bytes per value of TIFF types 0..=13 (unknown types count as bytes).
+    const SIZE: [u64; 14] = [1, 1, 1, 2, 4, 8, 1, 1, 2, 4, 8, 4, 8, 4];
+    let len = buf.len() as u64;
+    let root = match root {
+        Some(r) => r,
+        None => u32_at(4).ok_or("TIFF header is truncated")?,
+    };
+    // rawler follows the chain of next-IFD pointers with no loop check: a chain that comes back
+    // to a directory it has passed never ends (fuzzing found a file whose first IFD points to
+    // itself: rawler looped, its memory growing, until killed). Real files chain a few IFDs.
+    let mut chain = std::collections::HashSet::new();
+    let mut at = root;
+    while at != 0 {
+        if !chain.insert(at) {
+            return Err(format!("TIFF directory chain loops back to the directory at byte {at} (corrupt file)"));
+        }
+        if chain.len() > 256 {
+            return Err("TIFF directory chain is more than 256 directories long (corrupt file)".to_string());
+        }
+        let Some(next) = u16_at(at as usize).and_then(|n| u32_at(at as usize + 2 + 12 * n as usize)) else {
+            break; // the walk below says what is cut off
+        };
+        at = next;
+    }
+    let mut pending = vec![root];
+    let mut seen = std::collections::HashSet::new();
+    while let Some(offset) = pending.pop() {
+        if offset == 0 || seen.len() >= 256 || !seen.insert(offset) {
+            continue;
+        }
+        let ifd = offset as usize;
+        let count = u16_at(ifd)
+            .ok_or_else(|| format!("TIFF directory at byte {ifd} is beyond the end of the file ({len} bytes)"))?
+            as usize;
+        let (mut width, mut height, mut spp, mut compression, mut kdc) = (None, None, 1u64, 1u32, (None, None));
+        for i in 0..count.min(4096) {
+            let e = ifd + 2 + 12 * i;
+            let (Some(tag), Some(typ), Some(n)) = (u16_at(e), u16_at(e + 2), u32_at(e + 4)) else {
+                return Err(format!(
+                    "TIFF directory at byte {ifd} is cut off by the end of the file ({len} bytes)"
+                ));
+            };
+            let bytes = n as u64 * SIZE.get(typ as usize).copied().unwrap_or(1);
+            if bytes > len {
+                return Err(format!(
+                    "TIFF tag {tag:#06x} claims {bytes} bytes of data, more than the whole file ({len} bytes)"
+                ));
+            }
+            // The first value: inline when the values fit in 4 bytes, else at the offset given.
+            let at = if bytes <= 4 { Some(e + 8) } else { u32_at(e + 8).map(|o| o as usize) };
+            let value = at.and_then(|at| match typ {
+                1 | 6 | 7 => buf.get(at).map(|&b| u32::from(b)),
+                3 | 8 => u16_at(at).map(u32::from),
+                _ => u32_at(at),
+            });
+            match (tag, n) {
+                // Any count: rawler takes the first value (fuzzing found ImageWidth as 3 LONGs,
+                // out of line, whose first is 16646173: a 699 GB allocation).
+                (256, 1..) => width = value,
+                (257, 1..) => height = value,
+                (259, 1..) => compression = value.unwrap_or(1),
+                (277, 1..) => spp = value.map_or(1, u64::from),
+                (0xfd00, 1..) => kdc.0 = value,
+                (0xfd01, 1..) => kdc.1 = value,
+                (330 | 34665, 1) => pending.extend(value),
+                (330, n) if typ == 4 || typ == 13 => {
+                    let at = u32_at(e + 8).unwrap_or(0) as usize;
+                    pending.extend((0..n.min(64) as usize).filter_map(|k| u32_at(at + 4 * k)));
+                }
+                _ => {}
+            }
+        }
+        // The samples claimed must fit the file at the coding's best ratio (raw_guard).
+        if let (Some(w), Some(h)) = (width, height) {
+            check_claim("TIFF image", w.into(), h.into(), spp, len, max_samples_per_byte(compression), MAX_TIFF_PIXELS)?;
+        }
+        if let (Some(w), Some(h)) = kdc {
+            check_kdc(w.into(), h.into(), len)?;
+        }
+        pending.extend(u32_at(ifd + 2 + 12 * count));
+    }
+    Ok(())
+}
+
+/// Largest side (pixels) accepted from a CRW or QuickTake header: no camera recording these
+/// formats exceeds 4000 pixels on a side (QuickTake: 640 x 480).
+const MAX_HEADER_SIDE: u64 = 16384;
+
+/// Canon CIFF (CRW) files: rawler walks the heap tree (sub-heaps up to 10 deep, every record of
+/// a sub-heap parsed again wherever it points, so a directory naming itself many times costs
+/// records^10) and allocates the SensorInfo width x height before decoding. Walks the tree the
+/// way rawler does and refuses more than 4096 records in all, records outside the file, and a
+/// sensor larger than [`MAX_HEADER_SIDE`] on a side. (Written after the QuickTake finding below,
+/// for the same kind of header; not itself found by the fuzzer.)
+fn ciff_sanity_check(buf: &[u8]) -> Result<(), String> {
+    if buf.get(6..14) != Some(b"HEAPCCDR") {
+        return Ok(());
+    }
+    let u16_at = |o: usize| buf.get(o..o + 2).map(|b| u16::from_le_bytes([b[0], b[1]]) as usize);
+    let u32_at = |o: usize| buf.get(o..o + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as usize);
+    let start = u32_at(2).ok_or("CIFF header is truncated")?;
+    let mut pending = vec![(start, buf.len(), 1u32)];
+    let mut records = 0usize;
+    while let Some((start, end, depth)) = pending.pop() {
+        let bad = || format!("CIFF heap at bytes {start}..{end} is cut off or points outside the file ({} bytes)", buf.len());
+        let dir = end.checked_sub(4).and_then(u32_at).and_then(|v| start.checked_add(v)).ok_or_else(bad)?;
+        let count = u16_at(dir).ok_or_else(bad)?;
+        records += count;
+        if records > 4096 {
+            return Err("CIFF directories hold more than 4096 records in all (corrupt file)".to_string());
+        }
+        for i in 0..count {
+            let e = dir + 2 + 10 * i;
+            let p = u16_at(e).ok_or_else(bad)?;
+            let (size, offset) = match p & 0xc000 {
+                0x0000 => (u32_at(e + 2).ok_or_else(bad)?, u32_at(e + 6).ok_or_else(bad)?.checked_add(start).ok_or_else(bad)?),
+                0x4000 => (8, e + 2),
+                _ => continue, // rawler refuses it
+            };
+            let data_end = offset.checked_add(size).filter(|&x| x <= buf.len()).ok_or_else(bad)?;
+            if (p & 0x3800 == 0x2800 || p & 0x3800 == 0x3000) && depth < 10 {
+                pending.push((offset, data_end, depth + 1));
+            } else if p & 0x3fff == 0x1031 && size >= 6 {
+                let (w, h) = (u16_at(offset + 2).unwrap_or(0) as u64, u16_at(offset + 4).unwrap_or(0) as u64);
+                if w > MAX_HEADER_SIDE || h > MAX_HEADER_SIDE {
+                    return Err(format!("CRW sensor size {w} x {h} is implausibly large (corrupt header?)"));
+                }
+                // Canon's CRW coding: at best two codes per 8 x 8 block, 256 samples a byte.
+                check_claim("CRW sensor", w, h, 1, buf.len() as u64, Some(256), MAX_TIFF_PIXELS)?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Minolta MRW files: rawler parses the TIFF block (TTW) inside with the same TIFF reader, whose
+/// value allocations [`tiff_sanity_check`] guards (fuzzing found a 520-byte MRW whose TIFF entry
+/// claimed 9.4 GB), and allocates the PRD block's height x width. Walks the blocks as rawler does.
+fn mrw_sanity_check(buf: &[u8]) -> Result<(), String> {
+    if !buf.starts_with(b"\0MRM") {
+        return Ok(());
+    }
+    let u32_at = |o: usize| buf.get(o..o + 4).map(|b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]) as usize);
+    let u16_at = |o: usize| buf.get(o..o + 2).map(|b| u16::from_be_bytes([b[0], b[1]]) as u64);
+    let data_offset = u32_at(4).ok_or("MRW header is truncated")?.saturating_add(8);
+    // Without a TTW block rawler reads the TIFF directory at byte 8 of the file itself.
+    let mut tiff_at = 0usize;
+    let mut at = 8usize;
+    while at.saturating_add(20) < data_offset {
+        let (Some(tag), Some(len)) = (u32_at(at), u32_at(at + 4)) else { break };
+        match tag {
+            0x505244 => {
+                let (h, w) = (u16_at(at + 16).unwrap_or(0), u16_at(at + 18).unwrap_or(0));
+                if w.max(h) > MAX_HEADER_SIDE {
+                    return Err(format!("MRW image size {w} x {h} is implausibly large (corrupt header?)"));
+                }
+                // MRW data is uncompressed, 12 or 16 bits a sample.
+                check_claim("MRW image", w, h, 1, buf.len() as u64, Some(1), MAX_TIFF_PIXELS)?;
+            }
+            0x545457 => tiff_at = at + 8,
+            _ => {}
+        }
+        at = at.saturating_add(len.saturating_add(8));
+    }
+    let block = buf.get(tiff_at..).unwrap_or_default();
+    tiff_ifds_check(block, false, Some(8)).map_err(|e| format!("in its TIFF block: {e}"))
+}
+
+/// Apple QuickTake (QTK) files: rawler allocates the height x width of the header (two
+/// big-endian u16 at byte 544) before decoding. Fuzzing found a 54 KB file claiming 37623 x 62895
+/// pixels, a 4.7 GB allocation; refuse more than [`MAX_HEADER_SIDE`] on a side.
+fn qtk_sanity_check(buf: &[u8]) -> Result<(), String> {
+    if !(buf.starts_with(b"qktk") || buf.starts_with(b"qktn")) {
+        return Ok(());
+    }
+    let Some(d) = buf.get(544..548) else { return Ok(()) }; // rawler says it is truncated
+    let (h, w) = (u16::from_be_bytes([d[0], d[1]]) as u64, u16::from_be_bytes([d[2], d[3]]) as u64);
+    if w.max(h) > MAX_HEADER_SIDE {
+        return Err(format!("QuickTake image size {w} x {h} is implausibly large (the cameras record 640 x 480; corrupt header?)"));
+    }
+    // QuickTake 100 and 150 codings spend bits on every pixel: 32 samples a byte at best.
+    check_claim("QuickTake image", w, h, 1, buf.len() as u64, Some(32), MAX_TIFF_PIXELS)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn claims_are_bounded_by_the_file_size_and_the_coding() {
+        // Uncompressed-or-vendor: 32 samples a byte; a 100 KB file can hold 3.2 M samples.
+        assert!(check_claim("TIFF image", 2000, 1600, 1, 100_000, max_samples_per_byte(1), 1 << 30).is_ok());
+        let e = check_claim("TIFF image", 4000, 1000, 1, 100_000, max_samples_per_byte(1), 1 << 30).unwrap_err();
+        assert!(e.contains("4000 x 1000 is implausibly large: 4000000 samples") && e.contains("at most 3200000 samples"), "{e}");
+        // JPEG: 256 a byte; deflate 1032; JPEG XL only the cap.
+        assert_eq!(max_samples(1000, max_samples_per_byte(7), 1 << 30), 256_000);
+        assert_eq!(max_samples(1000, max_samples_per_byte(8), 1 << 30), 1_032_000);
+        assert_eq!(max_samples(1000, max_samples_per_byte(52546), 1 << 30), 1 << 30);
+        let e = check_claim("TIFF image", 1 << 16, 1 << 16, 1, 1000, None, 1 << 30).unwrap_err();
+        assert!(e.contains("far above any camera"), "{e}");
+        // Samples per pixel count: an RGB thumbnail needs three.
+        assert!(check_claim("TIFF image", 100, 100, 3, 1000, Some(32), 1 << 30).is_ok());
+        assert!(check_claim("TIFF image", 200, 100, 3, 1000, Some(32), 1 << 30).is_err());
+    }
+
+    #[test]
+    fn kdc_ari_and_unchecked_formats() {
+        // The Kodak DC50 records 756 x 504 (KdcWidth 676, KdcLength 434 + the fixed margins).
+        assert!(check_kdc(676, 434, 571_536).is_ok());
+        let e = check_kdc(60_000, 60_000, 92_675).unwrap_err();
+        assert!(e.contains("60080 x 60070") && e.contains("92675 bytes"), "{e}");
+        let mut ari = b"ARRI".to_vec();
+        ari.resize(4096, 0);
+        ari[20..24].copy_from_slice(&40u32.to_le_bytes());
+        ari[24..28].copy_from_slice(&30u32.to_le_bytes());
+        assert!(ari_check(&ari).is_ok(), "40 x 30 x 1.5 bytes fit in 4096");
+        ari[20..24].copy_from_slice(&100_000u32.to_le_bytes());
+        ari[24..28].copy_from_slice(&100_000u32.to_le_bytes());
+        let e = ari_check(&ari).unwrap_err();
+        assert!(e.contains("100000 x 100000") && e.contains("15000000000 bytes"), "{e}");
+        assert_eq!(unchecked_format(b"FUJIFILMCCD-RAW 0201"), Some("a Fujifilm RAF"));
+        assert_eq!(unchecked_format(b"FOVb\x00\x00"), Some("a Sigma X3F"));
+        assert_eq!(unchecked_format(b"\x00\x00\x00\x18ftypcrx \x00\x00"), Some("a Canon CR3"));
+        assert_eq!(unchecked_format(b"II*\x00\x08\x00\x00\x00"), None);
+    }
+
+    /// A little-endian TIFF of one IFD holding `entries` (tag, type, count, value), padded to
+    /// `len` bytes.
+    fn tiff(entries: &[(u16, u16, u32, u32)], len: usize) -> Vec<u8> {
+        let mut b = b"II*\0".to_vec();
+        b.extend(8u32.to_le_bytes());
+        b.extend((entries.len() as u16).to_le_bytes());
+        for &(tag, typ, n, v) in entries {
+            b.extend(tag.to_le_bytes());
+            b.extend(typ.to_le_bytes());
+            b.extend(n.to_le_bytes());
+            b.extend(v.to_le_bytes());
+        }
+        b.extend(0u32.to_le_bytes());
+        b.resize(len.max(b.len()), 0);
+        b
+    }
+
+    fn refused(bytes: Vec<u8>, name: &str) -> String {
+        let e = crate::formats::raw::decode_raw_bytes(bytes, std::path::Path::new(name)).unwrap_err().to_string();
+        assert!(e.starts_with(&format!("{name}: not a RAW file rawler can decode")) && !e.contains('\n'), "{e}");
+        e
+    }
+
+    /// Crafted headers of each family claiming huge images in small files: one error naming the
+    /// file, before rawler allocates anything.
+    #[test]
+    fn crafted_headers_claiming_huge_images_are_refused_naming_the_file() {
+        // DNG/TIFF: 20000 x 20000 lossless JPEG (0.4 G samples: under the old 2^30 cap, so it
+        // passed the check before) in 4 KB.
+        let e = refused(tiff(&[(256, 4, 1, 20000), (257, 4, 1, 20000), (259, 3, 1, 7)], 4096), "huge.dng");
+        assert!(e.contains("TIFF image size 20000 x 20000 is implausibly large: 400000000 samples, but a 4096-byte file holds at most 1048576 samples even at 256 samples a byte"), "{e}");
+        // Uncompressed (or a vendor code): 32 samples a byte.
+        let e = refused(tiff(&[(256, 3, 1, 4000), (257, 3, 1, 3000), (259, 3, 1, 34713)], 100_000), "huge.nef");
+        assert!(e.contains("4000 x 3000 is implausibly large") && e.contains("at most 3200000 samples even at 32"), "{e}");
+        // Samples per pixel multiply: RGB 1000 x 1000 uncompressed in 40 KB is 3 M samples.
+        let e = refused(tiff(&[(256, 3, 1, 1000), (257, 3, 1, 1000), (277, 3, 1, 3)], 40_000), "rgb.tif");
+        assert!(e.contains("1000 x 1000 is implausibly large: 3000000 samples"), "{e}");
+        // KDC: KdcWidth/KdcLength of 60000 in 92 KB (rawler would allocate 7.2 GB).
+        let e = refused(tiff(&[(0xfd00, 4, 1, 60000), (0xfd01, 4, 1, 60000)], 92_675), "huge.kdc");
+        assert!(e.contains("KDC image size 60080 x 60070 needs 5413508400 bytes"), "{e}");
+        // MRW: a PRD block claiming 12000 x 12000 (under the 16384 side limit) in 2 KB.
+        let mut mrw = b"\0MRM".to_vec();
+        mrw.extend(64u32.to_be_bytes());
+        mrw.extend(b"\0PRD");
+        mrw.extend(24u32.to_be_bytes());
+        mrw.extend([0u8; 8]);
+        mrw.extend(12000u16.to_be_bytes());
+        mrw.extend(12000u16.to_be_bytes());
+        mrw.resize(2048, 0);
+        let e = refused(mrw, "huge.mrw");
+        assert!(e.contains("MRW image size 12000 x 12000 is implausibly large"), "{e}");
+        // QuickTake: 16000 x 16000 (under the side limit) in 1 KB.
+        let mut q = b"qktn\x08\0\0\0".to_vec();
+        q.resize(1024, 0);
+        q[544..548].copy_from_slice(&[0x3e, 0x80, 0x3e, 0x80]);
+        let e = refused(q, "huge.qtk");
+        assert!(e.contains("QuickTake image size 16000 x 16000 is implausibly large"), "{e}");
+        // ARRI: 100000 x 100000 in 4 KB.
+        let mut ari = b"ARRI".to_vec();
+        ari.resize(4096, 0);
+        ari[20..24].copy_from_slice(&100_000u32.to_le_bytes());
+        ari[24..28].copy_from_slice(&100_000u32.to_le_bytes());
+        assert!(refused(ari, "huge.ari").contains("ARRI image size 100000 x 100000"));
+        // Formats penumbra does not parse: refused by name.
+        let mut raf = b"FUJIFILMCCD-RAW 0201FF383501".to_vec();
+        raf.resize(4096, 0);
+        assert!(refused(raf, "x.raf").contains("a Fujifilm RAF file, a format whose header penumbra cannot check before decoding"));
+    }
+
+    // Moved from raw.rs with the checks they test.
+    use super::super::raw::decode_raw_bytes;
+    use std::path::Path;
+
+    /// A little-endian TIFF with one IFD of one entry (ImageWidth) whose next-IFD pointer is `next`.
+    fn one_ifd_tiff(next: u32) -> Vec<u8> {
+        let mut b = b"II*\0".to_vec();
+        b.extend(8u32.to_le_bytes());
+        b.extend(1u16.to_le_bytes());
+        b.extend([0, 1, 3, 0, 1, 0, 0, 0, 8, 0, 0, 0]); // tag 256, SHORT, count 1, value 8
+        b.extend(next.to_le_bytes());
+        b
+    }
+
+    /// Regression (the raw fuzz target): an IFD chain that loops (here the first IFD names itself
+    /// as the next) made rawler loop forever; it is refused before rawler sees it.
+    #[test]
+    fn looping_ifd_chain_is_refused() {
+        let t = std::time::Instant::now();
+        let e = decode_raw_bytes(one_ifd_tiff(8), Path::new("loop.dng")).unwrap_err().to_string();
+        assert!(e.starts_with("loop.dng: not a RAW file") && e.contains("loops back to the directory at byte 8"), "{e}");
+        assert!(t.elapsed().as_secs_f64() < 5.0);
+        // The same file without the loop passes the check (and rawler then refuses it).
+        assert!(tiff_sanity_check(&one_ifd_tiff(0)).is_ok());
+        assert!(decode_raw_bytes(one_ifd_tiff(0), Path::new("one.dng")).is_err());
+    }
+
+    /// Regression (the raw fuzz target): ImageWidth given as 3 LONGs (so stored out of line)
+    /// whose first value is 16646173, with ImageLength 20998: rawler allocated 699 GB for it.
+    #[test]
+    fn image_size_stored_out_of_line_is_checked() {
+        let mut b = b"II*\0".to_vec();
+        b.extend(8u32.to_le_bytes());
+        b.extend(2u16.to_le_bytes());
+        b.extend([0, 1, 4, 0, 3, 0, 0, 0, 38, 0, 0, 0]); // ImageWidth: 3 LONGs at byte 38
+        b.extend([1, 1, 4, 0, 1, 0, 0, 0, 0x06, 0x52, 0, 0]); // ImageLength: 20998
+        b.extend(0u32.to_le_bytes());
+        b.extend([0x1d, 0, 0xfe, 0, 0, 0, 0, 0, 0, 0, 0, 0]);
+        let e = tiff_sanity_check(&b).unwrap_err();
+        assert!(e.contains("16646173 x 20998 is implausibly large"), "{e}");
+        b[38..42].copy_from_slice(&6000u32.to_le_bytes());
+        // 6000 x 20998 is a plausible sensor, once the file is large enough to hold it (at the
+        // 32 samples a byte of raw_guard's bound).
+        assert!(tiff_sanity_check(&b).unwrap_err().contains("6000 x 20998 is implausibly large"));
+        b.resize(6000 * 20998 / 32 + 64, 0);
+        assert!(tiff_sanity_check(&b).is_ok());
+    }
+
+    /// Regression (the raw fuzz target): the 520-byte MRW the fuzzer saved, whose TIFF block has
+    /// an entry claiming 9.4 GB of values: rawler's allocation aborted the process.
+    #[test]
+    fn mrw_with_a_huge_tiff_entry_is_refused() {
+        let bytes = include_bytes!("../../fixtures/fuzz/mrw-tiff-entry-9gb.raw");
+        let e = decode_raw_bytes(bytes[1..].to_vec(), Path::new("big.mrw")).unwrap_err().to_string();
+        assert!(e.starts_with("big.mrw: not a RAW file") && e.contains("in its TIFF block: TIFF tag"), "{e}");
+    }
+
+    /// Regression (the raw fuzz target): a QuickTake header claiming 37623 x 62895 pixels made
+    /// rawler allocate 4.7 GB (an abort no panic handler catches); refused before rawler runs.
+    #[test]
+    fn huge_quicktake_header_is_refused() {
+        let mut b = b"qktn\x08\0\0\0".to_vec();
+        b.resize(1024, 0);
+        b[544..548].copy_from_slice(&[0xf5, 0xaf, 0x92, 0xf7]);
+        let e = decode_raw_bytes(b.clone(), Path::new("big.qtk")).unwrap_err().to_string();
+        assert!(e.starts_with("big.qtk: not a RAW file") && e.contains("37623 x 62895 is implausibly large"), "{e}");
+        b[544..548].copy_from_slice(&[0x01, 0xe0, 0x02, 0x80]); // 480 x 640 passes the check
+        assert!(qtk_sanity_check(&b).unwrap_err().contains("at most 32768 samples"), "not in 1 KB");
+        b.resize(10_000, 0);
+        assert!(qtk_sanity_check(&b).is_ok());
+    }
+
+    /// A CIFF heap whose directory names itself `n` times (rawler would parse it n^10 times) or a
+    /// SensorInfo record claiming 65535 x 65535 pixels is refused; a plain heap passes.
+    #[test]
+    fn ciff_bombs_are_refused() {
+        let heap = |records: &[[u8; 10]]| {
+            let mut b = b"II\x1a\0\0\0HEAPCCDR\x02\0\x01\0\0\0\0\0\0\0\0\0".to_vec();
+            b.extend([0u8; 6]); // value data: 6 bytes of sensor info
+            b.extend((records.len() as u16).to_le_bytes());
+            for r in records {
+                b.extend(r);
+            }
+            b.extend(6u32.to_le_bytes()); // the directory follows the 6 value bytes
+            b
+        };
+        let sub = |size: u32| {
+            let mut r = [0u8; 10];
+            r[..2].copy_from_slice(&0x300au16.to_le_bytes()); // a sub-heap: the whole heap again
+            r[2..6].copy_from_slice(&size.to_le_bytes());
+            r
+        };
+        let n = 40;
+        let size = 6 + 2 + 10 * n as u32 + 4;
+        let e = ciff_sanity_check(&heap(&vec![sub(size); n])).unwrap_err();
+        assert!(e.contains("more than 4096 records"), "{e}");
+        let mut sensor = [0u8; 10];
+        sensor[..2].copy_from_slice(&0x1031u16.to_le_bytes());
+        sensor[2..6].copy_from_slice(&6u32.to_le_bytes());
+        let mut b = heap(&[sensor]);
+        b[28..32].copy_from_slice(&[0xff, 0xff, 0xff, 0xff]);
+        assert!(ciff_sanity_check(&b).unwrap_err().contains("65535 x 65535"));
+        b[28..32].copy_from_slice(&[0x80, 0x08, 0xb0, 0x05]); // 2176 x 1456: not in 48 bytes
+        assert!(ciff_sanity_check(&b).unwrap_err().contains("2176 x 1456 is implausibly large"));
+        b[28..32].copy_from_slice(&[0x40, 0, 0x30, 0]); // 64 x 48
+        assert!(ciff_sanity_check(&b).is_ok());
+    }
+}
