@@ -29,7 +29,8 @@ use crate::session::runner::{devices, run_frames, Store, StoredFrame};
 use crate::rig::Rig;
 use crate::session::emitter_fit::{self, CellSums, EmitterFit};
 use crate::session::threshold::{dark_cells, visibility_row, CellVisibility};
-use crate::fit::impulses::{fit_pose_to_impulses, ImpulsePoseFit, ImpulseResponse};
+use crate::fit::impulses::{fit_pose_to_impulses, model_columns, ImpulsePoseFit, ImpulseResponse};
+use crate::session::corner_fit::{fit_corners, rectified, CornerFit, FrameAndModel};
 use crate::fit::PoseFitOptions;
 use crate::session::{CalibrationMode, Role, Session};
 use crate::transport::{self, Transport};
@@ -40,6 +41,9 @@ pub struct Calibration {
     pub transport: Transport,
     /// Per wall cell: valid data in every impulse frame.
     pub wall_valid: Vec<bool>,
+    /// Mode "fit": the wall's corners in the camera frame as corrected against the impulse
+    /// frames (captures of the session rectify with them).
+    pub wall_corners: Option<[[f64; 2]; 4]>,
     /// Seconds spent.
     pub seconds: f64,
 }
@@ -72,6 +76,8 @@ pub struct CalibrationReport {
     pub emitter: Option<EmitterFit>,
     /// Mode "fit": the occluders' pose fitted to the impulse frames, relative to the rig's.
     pub pose: Option<ImpulsePoseFit>,
+    /// Mode "fit": the wall's corners in the camera frame, corrected against the frames.
+    pub wall_corners: Option<CornerFit>,
     /// Seconds.
     pub seconds: f64,
 }
@@ -146,17 +152,24 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     let resampler = Resampler::new(&session.homography(), dark.width, dark.height, dark.scale, &wall, &session.manifest.ignore);
     let m = grid.len();
     let spec = session.manifest.threshold;
-    let process = |_: usize, frame: &StoredFrame| -> Result<(Vec<f64>, Vec<bool>)> {
+    // The dark-subtracted photos are kept only where the corners are fitted to them (a few).
+    let keep_photos = mode == CalibrationMode::Fit && session.manifest.fit_corners;
+    let process = |_: usize, frame: &StoredFrame| -> Result<(Vec<f64>, Vec<bool>, Option<FrameImage>)> {
         let mut f = frame.load()?;
         f.check_like(&frame.shown, dark.shape())?;
         f.subtract(&dark);
         let valid: Vec<bool> = f.saturated.iter().map(|s| !s).collect();
         let (rgb, ok) = resampler.rectify(&f.rgb, &valid);
-        Ok((rgb.iter().map(|p| (p[0] + p[1] + p[2]) / 3.0).collect(), ok))
+        Ok((rgb.iter().map(|p| (p[0] + p[1] + p[2]) / 3.0).collect(), ok, keep_photos.then_some(f)))
     };
     progress(&format!("impulse frames: {} of {} scene cells, camera {} x {} (after binning)", cells.len(), m, dark.width, dark.height));
     let frames: Vec<usize> = cells.iter().map(|c| c.1).collect();
-    let responses = run_frames(session, &mut store, &frames, display.as_mut(), camera.as_mut(), &process, "impulse frames", progress)?;
+    let processed = run_frames(session, &mut store, &frames, display.as_mut(), camera.as_mut(), &process, "impulse frames", progress)?;
+    let (mut responses, mut photos) = (Vec::with_capacity(processed.len()), Vec::new());
+    for (response, ok, photo) in processed {
+        responses.push((response, ok));
+        photos.extend(photo);
+    }
     // Thresholding against the rig's geometry, then against the emitter profile the frames show
     // (measured twice: the first fit sees only the pairs the rig's geometry let through).
     let threshold_all = |geometry: &[f32], gains: Option<&[f64]>| -> Vec<(CellVisibility, Vec<bool>)> {
@@ -195,11 +208,12 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     }
     let levels: Vec<f64> = rows.iter().map(|(r, _)| r.level).collect();
     let dark_cell = dark_cells(&levels, 0.25);
-    let wall_valid: Vec<bool> = (0..wall.len()).map(|n| rows.iter().all(|(_, ok)| ok[n])).collect();
+    let mut wall_valid: Vec<bool> = (0..wall.len()).map(|n| rows.iter().all(|(_, ok)| ok[n])).collect();
     check_coverage(session, &wall_valid)?;
     if dark_cell.iter().all(|d| *d) || !levels.iter().any(|l| *l > 0.0) {
         return Err(Error::invalid(&session.path, "frames", "the impulse frames show no light above the dark frame; check the display, the exposure and the dark frames"));
     }
+    let mut corners: Option<CornerFit> = None;
     let (transport, visibility, emitter, pose) = match mode {
         CalibrationMode::PerCell => {
             let mut visibility = vec![0.0; wall.len() * m];
@@ -218,7 +232,27 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
             let emitter = emitter.map(|f| EmitterFit { gains: vec![1.0; m], ..f });
             let profiled = emitter.as_ref().map_or_else(|| rig.clone(), |f| with_emitter(rig, f));
             let opts = PoseFitOptions::for_rig(rig, session.manifest.fit_rotation);
-            let pose = fit_pose_to_impulses(&profiled, &frames, &opts, progress)?;
+            let mut pose = fit_pose_to_impulses(&profiled, &frames, &opts, progress)?;
+            // With fit_corners: the wall's corners against the model at that pose, then the pose
+            // again from frames rectified with the corrected corners.
+            if session.manifest.fit_corners {
+                let models = model_columns(&profiled, &pose.pose(), &cells.iter().map(|c| c.0).collect::<Vec<_>>())?;
+                let pairs: Vec<FrameAndModel> = photos.iter().zip(&models).map(|(frame, model)| FrameAndModel { frame, model }).collect();
+                let fit = fit_corners(&pairs, &session.manifest.wall_corners, &wall, &session.manifest.ignore)?;
+                let shift = fit.shift_px.iter().flatten().fold(0.0f64, |a, b| a.max(b.abs()));
+                progress(&format!("wall corners: corrected by up to {shift:.2} px (score {:.2} against {:.2} with the manifest's; {} corrections scored)", fit.score, fit.start_score, fit.evaluations));
+                if fit.score < fit.start_score {
+                    let refit: Vec<ImpulseResponse> = photos
+                        .iter()
+                        .zip(&cells)
+                        .filter_map(|(photo, &(cell, _))| rectified(photo, &fit.corners, &wall, &session.manifest.ignore).map(|(response, valid)| ImpulseResponse { cell, response, valid }))
+                        .collect();
+                    wall_valid = (0..wall.len()).map(|n| refit.iter().all(|f| f.valid[n])).collect();
+                    check_coverage(session, &wall_valid)?;
+                    pose = fit_pose_to_impulses(&profiled, &refit, &opts, progress)?;
+                }
+                corners = Some(fit);
+            }
             let (transport, visibility) = fitted_transport(rig, &pose, emitter.as_ref())?;
             (transport, visibility, emitter, Some(pose))
         }
@@ -239,12 +273,13 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
         levels,
         emitter,
         pose,
+        wall_corners: corners.clone(),
         seconds,
     };
     progress(&format!("visibility agrees with the rig's occluder model on {:.2}% of pairs; {} wall cells without data", 100.0 * agree, report.invalid_wall_cells));
     write_products(out, &transport, &visibility, &wall_valid, &report)?;
     store.journal.append(&Entry::Complete)?;
-    Ok(Calibration { transport, wall_valid, seconds })
+    Ok(Calibration { transport, wall_valid, wall_corners: corners.map(|c| c.corners), seconds })
 }
 
 /// The transport of a few-impulse calibration: the rig's occluder model moved by the fitted
@@ -330,12 +365,13 @@ fn load(session: &Session, out: &Path) -> Result<Calibration> {
         return Err(Error::bad_array(&report, "its emitter fit does not match the session's rig; pass --force to calibrate again"));
     }
     let pose: Option<ImpulsePoseFit> = serde_json::from_value(value["pose"].clone()).map_err(|e| Error::Json { path: report.clone(), what: "calibration report's pose", message: e.to_string() })?;
+    let corners: Option<CornerFit> = serde_json::from_value(value["wall_corners"].clone()).map_err(|e| Error::Json { path: report.clone(), what: "calibration report's wall corners", message: e.to_string() })?;
     let transport = match (&pose, session.manifest.calibration) {
         (Some(pose), CalibrationMode::Fit) => fitted_transport(rig, pose, emitter.as_ref())?.0,
         (None, CalibrationMode::PerCell) => measured_transport(rig, &vis.data, emitter.as_ref())?,
         _ => return Err(Error::bad_array(&report, "was made in another calibration mode than the session's; pass --force to calibrate again")),
     };
-    Ok(Calibration { transport, wall_valid: mask.data.iter().map(|&v| v > 0.5).collect(), seconds: 0.0 })
+    Ok(Calibration { transport, wall_valid: mask.data.iter().map(|&v| v > 0.5).collect(), wall_corners: corners.map(|c| c.corners), seconds: 0.0 })
 }
 
 /// Runs `calibrate`.

@@ -43,6 +43,11 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
     }
     let t0 = Instant::now();
     let cal = super::calibrate::calibrate(&session, &args.out.join("calibration"), args.replay.as_deref(), false, &p)?;
+    // Captures rectify with the corners the calibration corrected (mode "fit").
+    let session = match cal.wall_corners {
+        Some(corners) => Session { manifest: crate::session::Manifest { wall_corners: corners, ..session.manifest.clone() }, ..session.clone() },
+        None => session.clone(),
+    };
     let cap = super::capture::capture(&session, &args.out.join("capture"), args.replay.as_deref(), false, &p)?;
     let t_transport = t0.elapsed().as_secs_f64();
     let mut transport = cal.transport;

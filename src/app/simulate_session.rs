@@ -272,6 +272,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
             ImpulseSet::Corners => CalibrationMode::Fit,
         },
         fit_rotation: args.pose_error.is_some_and(|p| p.rotate_deg != [0.0; 3]),
+        fit_corners: false,
         frames,
     };
     write_atomic(&out.file("session.json"), serde_json::to_string_pretty(&manifest).expect("manifests serialise").as_bytes())?;

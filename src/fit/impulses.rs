@@ -98,7 +98,7 @@ struct ImpulseScorer<'a> {
 
 /// Gain and offset of `response` against `model` over `valid` cells, by least squares; returns
 /// (residual sum of squares, cells used).
-fn affine_rss(response: &[f64], model: &[f64], valid: &[bool]) -> (f64, usize) {
+pub fn affine_rss(response: &[f64], model: &[f64], valid: &[bool]) -> (f64, usize) {
     let (mut n, mut sx, mut sy, mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
     for ((&y, &x), _) in response.iter().zip(model).zip(valid).filter(|(_, v)| **v) {
         n += 1.0;
@@ -153,6 +153,21 @@ impl ImpulseScorer<'_> {
         }
         Ok((sum / count.max(1) as f64).sqrt())
     }
+}
+
+/// The model's impulse responses (geometry times the area-sampled visible fraction, up to each
+/// frame's gain) of scene cells `cells` with `rig`'s occluders moved by `pose`.
+pub fn model_columns(rig: &Rig, pose: &Pose, cells: &[usize]) -> Result<Vec<Vec<f64>>> {
+    let posed = rig.with_extra_pose(pose);
+    let shapes = posed.occluder_shapes().map_err(|m| Error::invalid("<rig>", "occluders", m))?;
+    let (wall, scene) = (posed.wall_grid(), posed.scene_grid());
+    Ok(cells
+        .par_iter()
+        .map(|&cell| {
+            let v = area_visibility(&shapes, posed.distance, &wall, &scene, cell, SCENE_SAMPLES, WALL_SAMPLES);
+            geometric_column(rig, cell).iter().zip(&v).map(|(g, v)| g * v).collect()
+        })
+        .collect())
 }
 
 /// Fits the rigid pose of `rig`'s occluders (relative to its stated pose) to impulse frames;

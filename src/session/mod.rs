@@ -2,6 +2,7 @@
 //! camera, the wall's four corners in camera pixels, the LCD impulse grid, an ignore region and
 //! every frame with its role; and the machinery that captures (or replays) and processes them.
 
+pub mod corner_fit;
 pub mod devices;
 pub mod frames;
 pub mod homography;
@@ -254,6 +255,11 @@ pub struct Manifest {
     /// their translation.
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub fit_rotation: bool,
+    /// With `"calibration": "fit"`: correct the wall's corners in the camera frame against the
+    /// impulse frames too (`session::corner_fit`; off by default: a corner error that moves the
+    /// whole wall is the same, in the shadows, as moving the occluder, which the pose fit takes).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub fit_corners: bool,
     /// Every frame.
     pub frames: Vec<FrameEntry>,
 }
@@ -348,6 +354,9 @@ impl Session {
         }
         if m.fit_rotation && m.calibration != CalibrationMode::Fit {
             return Err(self.bad("fit_rotation", "only applies with \"calibration\": \"fit\""));
+        }
+        if m.fit_corners && m.calibration != CalibrationMode::Fit {
+            return Err(self.bad("fit_corners", "only applies with \"calibration\": \"fit\""));
         }
         let t = &m.threshold;
         if !(t.level > 0.0 && t.level < 1.0) {
