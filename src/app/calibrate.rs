@@ -29,8 +29,8 @@ use crate::session::runner::{devices, run_frames, Store, StoredFrame};
 use crate::rig::Rig;
 use crate::session::emitter_fit::{self, CellSums, EmitterFit};
 use crate::session::threshold::{dark_cells, visibility_row, CellVisibility};
-use crate::fit::impulses::{fit_pose_to_impulses, model_columns, ImpulsePoseFit, ImpulseResponse};
-use crate::session::corner_fit::{fit_corners, rectified, CornerFit, FrameAndModel};
+use crate::fit::impulses::{fit_pose_to_impulses, model_columns, ImpulsePoseFit, ImpulseResponse, SCENE_SAMPLES, WALL_SAMPLES};
+use crate::session::corner_fit::{fit_corners, rectified, resampler_for, CornerFit, FrameAndModel};
 use crate::fit::PoseFitOptions;
 use crate::session::{CalibrationMode, Role, Session};
 use crate::transport::{self, Transport};
@@ -158,9 +158,8 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
         let mut f = frame.load()?;
         f.check_like(&frame.shown, dark.shape())?;
         f.subtract(&dark);
-        let valid: Vec<bool> = f.saturated.iter().map(|s| !s).collect();
-        let (rgb, ok) = resampler.rectify(&f.rgb, &valid);
-        Ok((rgb.iter().map(|p| (p[0] + p[1] + p[2]) / 3.0).collect(), ok, keep_photos.then_some(f)))
+        let (response, ok) = rectified(&f, &resampler);
+        Ok((response, ok, keep_photos.then_some(f)))
     };
     progress(&format!("impulse frames: {} of {} scene cells, camera {} x {} (after binning)", cells.len(), m, dark.width, dark.height));
     let frames: Vec<usize> = cells.iter().map(|c| c.1).collect();
@@ -236,16 +235,19 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
             // With fit_corners: the wall's corners against the model at that pose, then the pose
             // again from frames rectified with the corrected corners.
             if session.manifest.fit_corners {
-                let models = model_columns(&profiled, &pose.pose(), &cells.iter().map(|c| c.0).collect::<Vec<_>>())?;
+                let models = model_columns(&profiled, &pose.pose(), &cells.iter().map(|c| c.0).collect::<Vec<_>>(), (SCENE_SAMPLES, WALL_SAMPLES))?;
                 let pairs: Vec<FrameAndModel> = photos.iter().zip(&models).map(|(frame, model)| FrameAndModel { frame, model }).collect();
                 let fit = fit_corners(&pairs, &session.manifest.wall_corners, &wall, &session.manifest.ignore)?;
                 let shift = fit.shift_px.iter().flatten().fold(0.0f64, |a, b| a.max(b.abs()));
                 progress(&format!("wall corners: corrected by up to {shift:.2} px (score {:.2} against {:.2} with the manifest's; {} corrections scored)", fit.score, fit.start_score, fit.evaluations));
-                if fit.score < fit.start_score {
+                if let Some(resampler) = photos.first().filter(|_| fit.score < fit.start_score).and_then(|p| resampler_for(p, &fit.corners, &wall, &session.manifest.ignore)) {
                     let refit: Vec<ImpulseResponse> = photos
                         .iter()
                         .zip(&cells)
-                        .filter_map(|(photo, &(cell, _))| rectified(photo, &fit.corners, &wall, &session.manifest.ignore).map(|(response, valid)| ImpulseResponse { cell, response, valid }))
+                        .map(|(photo, &(cell, _))| {
+                            let (response, valid) = rectified(photo, &resampler);
+                            ImpulseResponse { cell, response, valid }
+                        })
                         .collect();
                     wall_valid = (0..wall.len()).map(|n| refit.iter().all(|f| f.valid[n])).collect();
                     check_coverage(session, &wall_valid)?;

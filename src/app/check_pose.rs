@@ -15,7 +15,7 @@ use rand_distr::StandardNormal;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::fit::impulses::{fit_pose_to_impulses, ImpulseResponse};
+use crate::fit::impulses::{fit_pose_to_impulses, model_columns, ImpulseResponse};
 use crate::fit::{self, PoseFitOptions};
 use crate::io::output::{write_atomic, OutputDir};
 use crate::pipeline::{reconstruct, ReconstructOptions};
@@ -65,20 +65,17 @@ const IMPULSE_TRUTH_SAMPLES: usize = 6;
 /// Five impulse frames (corners and centre) of the occluders moved by `truth_pose`, with a gain,
 /// an offset and Gaussian noise `obs_psnr_db` below each frame's peak.
 pub fn simulated_impulses(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, seed: u64) -> Result<Vec<ImpulseResponse>> {
-    let moved = rig.with_extra_pose(truth_pose);
-    let shapes = moved.occluder_shapes().map_err(|m| Error::invalid("<rig>", "occluders", m))?;
-    let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let cells = super::simulate_session::ImpulseSet::Corners.cells(&scene);
+    let cells = super::simulate_session::ImpulseSet::Corners.cells(&rig.scene_grid());
+    let columns = model_columns(rig, truth_pose, &cells, (IMPULSE_TRUTH_SAMPLES, IMPULSE_TRUTH_SAMPLES))?;
     Ok(cells
         .into_iter()
-        .map(|cell| {
-            let v = transport::area_visibility(&shapes, rig.distance, &wall, &scene, cell, IMPULSE_TRUTH_SAMPLES, IMPULSE_TRUTH_SAMPLES);
-            let clean: Vec<f64> = transport::geometric_column(rig, cell).iter().zip(&v).map(|(g, v)| g * v).collect();
+        .zip(columns)
+        .map(|(cell, clean)| {
             let peak = clean.iter().fold(0.0f64, |a, &b| a.max(b));
             let sigma = peak * 10f64.powf(-obs_psnr_db / 20.0);
             let response = clean.iter().map(|c| 2.0 * c + 1e-3 * peak + 2.0 * sigma * rng.sample::<f64, _>(StandardNormal)).collect();
-            ImpulseResponse { cell, response, valid: vec![true; wall.len()] }
+            ImpulseResponse { cell, response, valid: vec![true; clean.len()] }
         })
         .collect())
 }

@@ -22,7 +22,7 @@ use super::search::{self, axis_curves, coordinate_sweeps, curve_steps, nelder_me
 use super::{AxisCurve, PoseFitOptions};
 use crate::error::{Error, Result};
 use crate::rig::pose::Pose;
-use crate::rig::{Rig, Units};
+use crate::rig::Rig;
 use crate::transport::{area_visibility, geometric_column};
 
 /// Points per axis over the lit LCD cell.
@@ -91,9 +91,25 @@ struct ImpulseScorer<'a> {
     rig: &'a Rig,
     /// Points per axis over the LCD cell and over each wall cell.
     samples: (usize, usize),
-    frames: Vec<(&'a ImpulseResponse, Vec<f64>)>,
+    /// The frames fitted and their geometric columns (which do not move with the pose).
+    frames: &'a [(&'a ImpulseResponse, Vec<f64>)],
     evaluations: Cell<usize>,
     seconds: std::cell::RefCell<Vec<f64>>,
+}
+
+/// The model's impulse responses, up to each frame's gain: `geometry` (one column per scene
+/// cell) times the visible fraction of every wall cell cast from the cell's area with `rig`'s
+/// occluders moved by `pose`, `samples` = (points per LCD-cell axis, per wall-cell axis).
+fn predicted<'g>(rig: &Rig, pose: &Pose, columns: impl IndexedParallelIterator<Item = (usize, &'g [f64])>, samples: (usize, usize)) -> Result<Vec<Vec<f64>>> {
+    let posed = rig.with_extra_pose(pose);
+    let shapes = posed.occluder_shapes().map_err(|m| Error::invalid("<rig>", "occluders", m))?;
+    let (wall, scene) = (posed.wall_grid(), posed.scene_grid());
+    Ok(columns
+        .map(|(cell, geometry)| {
+            let v = area_visibility(&shapes, posed.distance, &wall, &scene, cell, samples.0, samples.1);
+            geometry.iter().zip(&v).map(|(g, v)| g * v).collect()
+        })
+        .collect())
 }
 
 /// Gain and offset of `response` against `model` over `valid` cells, by least squares; returns
@@ -114,19 +130,19 @@ pub fn affine_rss(response: &[f64], model: &[f64], valid: &[bool]) -> (f64, usiz
 }
 
 impl ImpulseScorer<'_> {
+    /// The model's responses of every frame at pose `params`.
+    fn models(&self, params: &[f64], samples: (usize, usize)) -> Result<Vec<Vec<f64>>> {
+        predicted(self.rig, &Pose::from_params(params), self.frames.par_iter().map(|(f, g)| (f.cell, g.as_slice())), samples)
+    }
+
     fn score(&self, params: &[f64]) -> Result<f64> {
         let t0 = Instant::now();
-        let posed = self.rig.with_extra_pose(&Pose::from_params(params));
-        let shapes = posed.occluder_shapes().map_err(|m| Error::invalid("<rig>", "occluders", m))?;
-        let (wall, scene) = (posed.wall_grid(), posed.scene_grid());
-        let samples = self.samples;
         let score = self
-            .frames
-            .par_iter()
-            .map(|(f, geometry)| {
-                let v = area_visibility(&shapes, posed.distance, &wall, &scene, f.cell, samples.0, samples.1);
-                let model: Vec<f64> = geometry.iter().zip(&v).map(|(g, v)| g * v).collect();
-                let (rss, n) = affine_rss(&f.response, &model, &f.valid);
+            .models(params, self.samples)?
+            .iter()
+            .zip(self.frames)
+            .map(|(model, (f, _))| {
+                let (rss, n) = affine_rss(&f.response, model, &f.valid);
                 n as f64 * (rss / n as f64).ln()
             })
             .sum::<f64>();
@@ -139,14 +155,9 @@ impl ImpulseScorer<'_> {
     }
 
     fn relative_rms(&self, params: &[f64]) -> Result<f64> {
-        let posed = self.rig.with_extra_pose(&Pose::from_params(params));
-        let shapes = posed.occluder_shapes().map_err(|m| Error::invalid("<rig>", "occluders", m))?;
-        let (wall, scene) = (posed.wall_grid(), posed.scene_grid());
         let (mut sum, mut count) = (0.0, 0usize);
-        for (f, geometry) in &self.frames {
-            let v = area_visibility(&shapes, posed.distance, &wall, &scene, f.cell, SCENE_SAMPLES, WALL_SAMPLES);
-            let model: Vec<f64> = geometry.iter().zip(&v).map(|(g, v)| g * v).collect();
-            let (rss, n) = affine_rss(&f.response, &model, &f.valid);
+        for (model, (f, _)) in self.models(params, (SCENE_SAMPLES, WALL_SAMPLES))?.iter().zip(self.frames) {
+            let (rss, n) = affine_rss(&f.response, model, &f.valid);
             let peak = f.response.iter().zip(&f.valid).filter(|(_, v)| **v).map(|(r, _)| r.abs()).fold(0.0, f64::max);
             sum += rss / (peak * peak).max(1e-300);
             count += n;
@@ -156,18 +167,12 @@ impl ImpulseScorer<'_> {
 }
 
 /// The model's impulse responses (geometry times the area-sampled visible fraction, up to each
-/// frame's gain) of scene cells `cells` with `rig`'s occluders moved by `pose`.
-pub fn model_columns(rig: &Rig, pose: &Pose, cells: &[usize]) -> Result<Vec<Vec<f64>>> {
-    let posed = rig.with_extra_pose(pose);
-    let shapes = posed.occluder_shapes().map_err(|m| Error::invalid("<rig>", "occluders", m))?;
-    let (wall, scene) = (posed.wall_grid(), posed.scene_grid());
-    Ok(cells
-        .par_iter()
-        .map(|&cell| {
-            let v = area_visibility(&shapes, posed.distance, &wall, &scene, cell, SCENE_SAMPLES, WALL_SAMPLES);
-            geometric_column(rig, cell).iter().zip(&v).map(|(g, v)| g * v).collect()
-        })
-        .collect())
+/// frame's gain) of scene cells `cells` with `rig`'s occluders moved by `pose`, sampled
+/// `samples` = (points per LCD-cell axis, per wall-cell axis; the fit's own are
+/// (SCENE_SAMPLES, WALL_SAMPLES)).
+pub fn model_columns(rig: &Rig, pose: &Pose, cells: &[usize], samples: (usize, usize)) -> Result<Vec<Vec<f64>>> {
+    let geometry: Vec<Vec<f64>> = cells.par_iter().map(|&cell| geometric_column(rig, cell)).collect();
+    predicted(rig, pose, cells.par_iter().zip(&geometry).map(|(&cell, g)| (cell, g.as_slice())), samples)
 }
 
 /// Fits the rigid pose of `rig`'s occluders (relative to its stated pose) to impulse frames;
@@ -182,7 +187,7 @@ pub fn fit_pose_to_impulses(rig: &Rig, frames: &[ImpulseResponse], opts: &PoseFi
         return Err(Error::Refused(format!("no impulse frame has {MIN_VALID} or more wall cells with valid pixels; nothing to fit the pose to")));
     }
     let frames: Vec<(&ImpulseResponse, Vec<f64>)> = used.iter().map(|f| (*f, geometric_column(rig, f.cell))).collect();
-    let scorer_at = |samples| ImpulseScorer { rig, samples, frames: frames.clone(), evaluations: Cell::new(0), seconds: Default::default() };
+    let scorer_at = |samples| ImpulseScorer { rig, samples, frames: &frames, evaluations: Cell::new(0), seconds: Default::default() };
     let (coarse, scorer) = (scorer_at(COARSE_SAMPLES), scorer_at((SCENE_SAMPLES, WALL_SAMPLES)));
     let range = search::ranges(opts)?;
     let coarse_score = |p: &[f64]| coarse.score(p);
@@ -208,7 +213,7 @@ pub fn fit_pose_to_impulses(rig: &Rig, frames: &[ImpulseResponse], opts: &PoseFi
     let fit = ImpulsePoseFit {
         translate: pose.translate,
         rotate_deg: pose.rotate_deg,
-        units: match rig.units { Units::Inches => "inches", Units::Metres => "metres" }.into(),
+        units: rig.units.name().into(),
         score: best.score,
         start_score,
         sigma,
@@ -239,17 +244,13 @@ mod tests {
     fn five_exact_frames_give_the_pose() {
         let rig = Rig::from_json(RIG, Path::new("r.json")).unwrap();
         let truth = Pose { translate: [0.31, -0.22, 0.4], rotate_deg: [0.0; 3] };
-        let moved = rig.with_extra_pose(&truth);
-        let shapes = moved.occluder_shapes().unwrap();
-        let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
-        let frames: Vec<ImpulseResponse> = [0, 13, 182, 195, 7 * 14 + 7]
-            .into_iter()
-            .map(|cell| {
-                // Finer sampling than the model's, a gain and an offset.
-                let v = area_visibility(&shapes, rig.distance, &wall, &scene, cell, 6, 6);
-                let g = geometric_column(&rig, cell);
-                ImpulseResponse { cell, response: g.iter().zip(&v).map(|(g, v)| 3.0 * g * v + 1e-6).collect(), valid: vec![true; wall.len()] }
-            })
+        let cells = [0, 13, 182, 195, 7 * 14 + 7];
+        // Finer sampling than the model's, a gain and an offset.
+        let truth_columns = model_columns(&rig, &truth, &cells, (6, 6)).unwrap();
+        let frames: Vec<ImpulseResponse> = cells
+            .iter()
+            .zip(truth_columns)
+            .map(|(&cell, column)| ImpulseResponse { cell, valid: vec![true; column.len()], response: column.iter().map(|c| 3.0 * c + 1e-6).collect() })
             .collect();
         let opts = PoseFitOptions::for_rig(&rig, false);
         let fit = fit_pose_to_impulses(&rig, &frames, &opts, &|_| {}).unwrap();

@@ -9,7 +9,6 @@ use argmin::solver::neldermead::NelderMead;
 use super::{AxisCurve, PoseFit, PoseFitOptions, PoseScorer};
 use crate::error::{Error, Result};
 use crate::rig::pose::Pose;
-use crate::rig::Units;
 
 /// The coarse sweeps: half-width (a fraction of the search range) and points along each axis
 /// (odd: the centre is the current best). The full range is swept twice, an 18th of it apart
@@ -220,7 +219,7 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     Ok(PoseFit {
         translate: pose.translate,
         rotate_deg: pose.rotate_deg,
-        units: match scorer.rig().units { Units::Inches => "inches", Units::Metres => "metres" }.into(),
+        units: scorer.rig().units.name().into(),
         score: fine.score,
         start_score,
         sigma,

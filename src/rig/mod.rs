@@ -28,6 +28,16 @@ pub enum Units {
     Metres,
 }
 
+impl Units {
+    /// The name as rig files spell it ("inches", "metres").
+    pub fn name(self) -> &'static str {
+        match self {
+            Units::Inches => "inches",
+            Units::Metres => "metres",
+        }
+    }
+}
+
 /// A sampled rectangle parallel to the wall: its size, lateral centre and number of cells.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -45,28 +45,39 @@ pub struct FrameAndModel<'a> {
     pub model: &'a [f64],
 }
 
-/// Rectifies `frame` with the wall's corners at `corners`: the mean of R, G, B per wall cell
-/// and which cells had valid pixels; None where the corners do not form a valid quadrilateral.
-pub fn rectified(frame: &FrameImage, corners: &[[f64; 2]; 4], wall: &Grid, ignore: &[[f64; 4]]) -> Option<(Vec<f64>, Vec<bool>)> {
+/// The resampler of frames shaped like `frame` with the wall's corners at `corners`; None where
+/// the corners do not form a valid quadrilateral.
+pub fn resampler_for(frame: &FrameImage, corners: &[[f64; 2]; 4], wall: &Grid, ignore: &[[f64; 4]]) -> Option<Resampler> {
     let h = Homography::from_wall_corners(wall, corners).ok()?;
-    let resampler = Resampler::new(&h, frame.width, frame.height, frame.scale, wall, ignore);
+    Some(Resampler::new(&h, frame.width, frame.height, frame.scale, wall, ignore))
+}
+
+/// Rectifies `frame` (dark subtracted): the mean of R, G, B per wall cell and which cells had
+/// valid (unsaturated) pixels.
+pub fn rectified(frame: &FrameImage, resampler: &Resampler) -> (Vec<f64>, Vec<bool>) {
     let valid: Vec<bool> = frame.saturated.iter().map(|s| !s).collect();
     let (rgb, ok) = resampler.rectify(&frame.rgb, &valid);
-    Some((rgb.iter().map(|p| (p[0] + p[1] + p[2]) / 3.0).collect(), ok))
+    (rgb.iter().map(|p| (p[0] + p[1] + p[2]) / 3.0).collect(), ok)
 }
 
 /// Fits a correction of the corners `stated` to `frames`.
 pub fn fit_corners(frames: &[FrameAndModel], stated: &[[f64; 2]; 4], wall: &Grid, ignore: &[[f64; 4]]) -> Result<CornerFit> {
     let corners_of = |p: &[f64]| -> [[f64; 2]; 4] { std::array::from_fn(|k| [stated[k][0] + p[2 * k], stated[k][1] + p[2 * k + 1]]) };
     // The wall cells every frame covers with the stated corners: the score's fixed support.
-    let support: Vec<Vec<bool>> = frames.iter().map(|f| rectified(f.frame, stated, wall, ignore).map_or_else(|| vec![false; wall.len()], |r| r.1)).collect();
+    // The frames share one shape (calibration checks them against the dark frame), so one
+    // resampler per candidate serves them all.
+    let Some(first) = frames.first() else { return Err(crate::error::Error::Refused("no impulse frame to fit the wall's corners to".into())) };
+    let support: Vec<Vec<bool>> = match resampler_for(first.frame, stated, wall, ignore) {
+        Some(r) => frames.iter().map(|f| rectified(f.frame, &r).1).collect(),
+        None => vec![vec![false; wall.len()]; frames.len()],
+    };
     let evaluations = std::cell::Cell::new(0usize);
     let score = |p: &[f64]| -> Result<f64> {
         evaluations.set(evaluations.get() + 1);
-        let corners = corners_of(p);
+        let Some(resampler) = resampler_for(first.frame, &corners_of(p), wall, ignore) else { return Ok(f64::INFINITY) };
         let mut total = 0.0;
         for (f, support) in frames.iter().zip(&support) {
-            let Some((response, ok)) = rectified(f.frame, &corners, wall, ignore) else { return Ok(f64::INFINITY) };
+            let (response, ok) = rectified(f.frame, &resampler);
             let used: Vec<bool> = support.iter().zip(&ok).map(|(a, b)| *a && *b).collect();
             let n0 = support.iter().filter(|v| **v).count() as f64;
             let (rss, n) = affine_rss(&response, f.model, &used);
