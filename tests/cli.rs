@@ -77,7 +77,11 @@ fn demo_runs_and_recovers_the_two_squares() {
     let r = report(&out);
     let psnr = r["psnr_db"].as_f64().unwrap();
     assert!(psnr > 17.5, "demo view PSNR {psnr}");
-    assert!(r["timings_s"]["total"].as_f64().unwrap() < 60.0);
+    // The run's time is the bench's concern (docs/performance.md), not a test's: here only that
+    // every stage was timed and the stages fit inside the whole.
+    let t = |k: &str| r["timings_s"][k].as_f64().unwrap_or_else(|| panic!("timings_s.{k} missing: {r}"));
+    let stages: f64 = ["transport", "basis", "solve", "synthesis"].iter().map(|k| t(k)).sum();
+    assert!(stages.is_finite() && stages > 0.0 && stages <= t("total") * 1.01 + 0.05, "stages {stages} s against total {} s", t("total"));
     for f in ["views.png", "truth-views.png", "center-view.png", "epi.png", "parallax.gif", "lightfield.npy"] {
         assert!(out.join(f).exists(), "{f} missing");
     }

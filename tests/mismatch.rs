@@ -2,7 +2,9 @@
 //! against 20.29 matched, emitter 18.95 -> 20.03 against 20.03, pose 1 cm 20.26 -> 16.61 and
 //! 20.25 with the fitted pose, the
 //! noise level by cross-validation 18.95 against the evidence's 18.97 under the unmodelled
-//! emitter).
+//! emitter, wall gain 17.52 -> 19.74 against 20.13 by the flat field, photon noise 19.57 ->
+//! 19.65 against 19.69 by the fitted Poisson-Gaussian weights, blur of 1.5 cells 14.52 -> 18.50
+//! against 18.50 by the fitted blur of 1.45 cells).
 
 mod common;
 use common::{bin, run_ok, tmp};
@@ -15,11 +17,18 @@ fn mitigations_win_back_what_their_mismatches_cost() {
     let rows: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("mismatch.json")).unwrap()).unwrap();
     let get = |name: &str| rows.as_array().unwrap().iter().find(|r| r["name"] == name).unwrap_or_else(|| panic!("{name} missing")).clone();
     let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
-    for name in ["ambient", "emitter", "pose"] {
+    for name in ["ambient", "emitter", "pose", "wall gain", "blur"] {
         let r = get(name);
         assert!(f(&r, "matched_db") - f(&r, "mismatched_db") > 0.3, "{name}: the mismatch costs something: {r}");
         assert!(f(&r, "recovered_fraction") >= 0.5, "{name}: at least half won back: {r}");
     }
+    // Photon noise fitted as white costs little here (0.12 dB: the shadows' contrast is low),
+    // so only: the weights do not hurt, and win back something.
+    let photon = get("photon noise");
+    assert!(f(&photon, "mitigated_db") > f(&photon, "mismatched_db"), "{photon}");
+    assert!(f(&photon, "matched_db") >= f(&photon, "mismatched_db"), "{photon}");
+    let blur = get("blur");
+    assert!(f(&blur, "recovered_fraction") >= 0.8, "the fitted blur is about the true one (measured 1.45 of 1.5 cells, 100 %): {blur}");
     let pose = get("pose");
     assert!(f(&pose, "matched_db") - f(&pose, "mismatched_db") > 1.0, "1 cm of pose costs more than 1 dB: {pose}");
     // Under a structured misfit cross-validation is no worse than the evidence (on the real

@@ -14,6 +14,12 @@
 //!   the marginal likelihood (no mitigation) or by block cross-validation (mitigation).
 //! - occluder pose: the occluder 1 cm (0.39 in) off laterally; mitigation: the pose fitted to
 //!   the capture (`fit-occluder`, translation only).
+//! - wall gain: an albedo texture (10 % RMS) and vignetting (30 % at the corners); mitigation:
+//!   the gain a flat-field frame shows (`reconstruct --flat-field`).
+//! - photon noise: Poisson-Gaussian noise (200 photons at the peak) fitted as white;
+//!   mitigation: wall cells weighted by the variance fitted to the capture (`--noise-model`).
+//! - blur: the camera's blur (1.5 wall cells) and a sharp rig file; mitigation: the blur fitted
+//!   to the capture (`reconstruct --fit-blur`).
 
 use std::path::{Path, PathBuf};
 
@@ -24,7 +30,9 @@ use serde::Serialize;
 
 use crate::error::Result;
 use crate::io::output::{write_atomic, OutputDir};
+use crate::pipeline::wall_model::{self, NoiseModel};
 use crate::pipeline::{reconstruct, BackgroundChoice, ReconstructOptions};
+use crate::sim::camera::WallCamera;
 use crate::rig::emitter::EmitterProfile;
 use crate::rig::{Occluder, Rig};
 use crate::session::emitter_fit::{self, CellSums};
@@ -161,7 +169,72 @@ pub fn cases(progress: &dyn Fn(&str)) -> Result<Vec<MismatchRow>> {
     let what = format!("pose fitted to the capture (fit-occluder): [{:+.3}, {:+.3}, {:+.3}] in against [+0.394, 0, 0]", t[0], t[1], t[2]);
     rows.push(row("pose", "occluder 1 cm (0.39 in) off laterally", &what, matched, mismatched, Some(mitigated)));
     progress(&format!("pose: matched {matched:.2} dB, unmitigated {mismatched:.2}, fitted {mitigated:.2} ({what})"));
+
+    rows.push(wall_gain_row(&rig, &scene, &defaults)?);
+    progress(&format!("wall gain: {}", brief(rows.last().expect("a row"))));
+    rows.push(photon_noise_row(&rig, &scene, &plain)?);
+    progress(&format!("photon noise: {}", brief(rows.last().expect("a row"))));
+    rows.push(blur_row(&rig, &scene, &defaults)?);
+    progress(&format!("blur: {}", brief(rows.last().expect("a row"))));
     Ok(rows)
+}
+
+/// A row's three figures in one line.
+fn brief(r: &MismatchRow) -> String {
+    format!("matched {:.2} dB, unmitigated {:.2}, mitigated {:.2}", r.matched_db, r.mismatched_db, r.mitigated_db.unwrap_or(f64::NAN))
+}
+
+/// Albedo texture (10 % RMS) and vignetting (30 % at the corners): matched divides the capture
+/// by the true gain, the mitigation by the gain a simulated flat-field frame shows.
+fn wall_gain_row(rig: &Rig, scene: &crate::sim::Scene, opts: &ReconstructOptions) -> Result<MismatchRow> {
+    let cam = WallCamera { albedo: 0.1, vignetting: 0.3, ..Default::default() };
+    let seed = 5;
+    let s = super::simulate::simulate_with_camera(rig, scene, OBS_PSNR_DB, seed, &cam, &|_| {})?;
+    let truth = ReferenceViews::montage_of(&s.truth);
+    let gain = vec![cam.gain(&s.transport.wall, seed); 3];
+    let matched = psnr(&s.transport, &wall_model::flat_field_corrected(&s.observation.noisy, &gain), &truth, opts)?;
+    let mismatched = psnr(&s.transport, &s.observation.noisy, &truth, opts)?;
+    let flat = super::simulate::flat_field(&s.transport, &cam, seed);
+    let measured = wall_model::flat_field_gain(&s.transport, &flat, "<simulated flat field>")?;
+    let mitigated = psnr(&s.transport, &wall_model::flat_field_corrected(&s.observation.noisy, &measured), &truth, opts)?;
+    Ok(row("wall gain", "wall albedo texture (10 % RMS) and vignetting (30 % at the corners)", "divided by the gain of a flat-field frame (reconstruct --flat-field; simulated at 40 dB)", matched, mismatched, Some(mitigated)))
+}
+
+/// Poisson-Gaussian noise (200 photons at the peak, read noise at 40 dB): matched weights the
+/// wall cells by the true variances, the mitigation by the variance fitted to the capture.
+fn photon_noise_row(rig: &Rig, scene: &crate::sim::Scene, plain: &ReconstructOptions) -> Result<MismatchRow> {
+    let cam = WallCamera { peak_photons: Some(200.0), ..Default::default() };
+    let s = super::simulate::simulate_with_camera(rig, scene, 40.0, 6, &cam, &|_| {})?;
+    let truth = ReferenceViews::montage_of(&s.truth);
+    let white = ReconstructOptions { noise_model: NoiseModel::White, ..plain.clone() };
+    // True variances: v peak / photons + sigma_read^2.
+    let peak = s.observation.clean.iter().flatten().fold(0.0f64, |a, &v| a.max(v));
+    let scale: Vec<f64> = (0..s.transport.n_wall())
+        .map(|n| {
+            let var = s.observation.clean.iter().map(|y| y[n].max(0.0) * peak / 200.0 + s.observation.sigma.powi(2)).sum::<f64>() / 3.0;
+            var.powf(-0.5)
+        })
+        .collect();
+    let weighted: Vec<Vec<f64>> = s.observation.noisy.iter().map(|y| y.iter().zip(&scale).map(|(a, b)| a * b).collect()).collect();
+    let matched = psnr(&s.transport.scaled_rows(&scale), &weighted, &truth, &white)?;
+    let mismatched = psnr(&s.transport, &s.observation.noisy, &truth, &white)?;
+    let mitigated = psnr(&s.transport, &s.observation.noisy, &truth, &ReconstructOptions { noise_model: NoiseModel::Auto, ..plain.clone() })?;
+    Ok(row("photon noise", "Poisson-Gaussian noise (200 photons at the peak, read noise at 40 dB) fitted as white", "wall cells weighted by the variance a mu + b fitted to the capture (--noise-model auto)", matched, mismatched, Some(mitigated)))
+}
+
+/// The camera's blur (1.5 wall cells): matched states it in the rig, the mitigation fits it.
+fn blur_row(rig: &Rig, scene: &crate::sim::Scene, opts: &ReconstructOptions) -> Result<MismatchRow> {
+    let cells = 1.5;
+    let cam = WallCamera { blur_cells: cells, ..Default::default() };
+    let s = super::simulate::simulate_with_camera(rig, scene, OBS_PSNR_DB, 7, &cam, &|_| {})?;
+    let truth = ReferenceViews::montage_of(&s.truth);
+    let blurred = |sigma: f64| transport::compute(&Rig { camera_blur: sigma, ..rig.clone() });
+    let matched = psnr(&blurred(cells * s.transport.wall.dx)?, &s.observation.noisy, &truth, opts)?;
+    let mismatched = psnr(&s.transport, &s.observation.noisy, &truth, opts)?;
+    let fit = crate::fit::blur::fit_camera_blur(rig, &s.observation.noisy, crate::fit::FIT_COMPONENTS, opts.background, &|_| {})?;
+    let mitigated = psnr(&blurred(fit.camera_blur)?, &s.observation.noisy, &truth, opts)?;
+    let what = format!("blur fitted to the capture (reconstruct --fit-blur): {:.2} wall cells", fit.camera_blur_cells);
+    Ok(row("blur", "camera blur of 1.5 wall cells (Gaussian sigma), the rig file sharp", &what, matched, mismatched, Some(mitigated)))
 }
 
 /// Runs `check-mismatch` into `out`: prints the table, writes mismatch.json.

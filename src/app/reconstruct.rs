@@ -8,6 +8,7 @@ use crate::error::{Error, Result};
 use crate::io::output::OutputDir;
 use crate::pipeline::report::{peak_rss_bytes, Report};
 use crate::io::orientation::Orientation;
+use crate::pipeline::wall_model::{self, NoiseModel};
 use crate::pipeline::{self, write_lightfield_products, BackgroundChoice, ReconstructOptions, Reconstruction, SolverChoice, MONTAGE_VIEWS};
 use crate::solve::cg::CgOptions;
 use crate::views::ReferenceViews;
@@ -35,6 +36,8 @@ pub struct SolveArgs {
     pub solver: SolverChoice,
     /// Stopping rule of the iterative solver.
     pub cg: CgOptions,
+    /// The wall cells' noise model.
+    pub noise_model: NoiseModel,
 }
 
 impl SolveArgs {
@@ -43,7 +46,7 @@ impl SolveArgs {
     pub fn options(&self, rig: &Rig) -> Result<ReconstructOptions> {
         let depth_range = check_depth_range(self.depth_range.unwrap_or(rig.depth_range))?;
         crate::pipeline::check_memory(rig, self.components, self.solver)?;
-        Ok(ReconstructOptions { solver: self.solver, cg: self.cg, background: self.background, ..ReconstructOptions::new(self.components, depth_range, self.noise, self.gamma) })
+        Ok(ReconstructOptions { solver: self.solver, cg: self.cg, background: self.background, noise_model: self.noise_model, ..ReconstructOptions::new(self.components, depth_range, self.noise, self.gamma) })
     }
 }
 
@@ -62,6 +65,11 @@ pub struct ReconstructArgs {
     pub out: PathBuf,
     /// The solve's choices.
     pub solve: SolveArgs,
+    /// A flat-field frame (the wall under the whole display lit at one level, in the
+    /// observation's format and orientation): the observation is divided by the wall's gain.
+    pub flat_field: Option<PathBuf>,
+    /// Fit the camera's blur to the observation (after the pose, when that is fitted too).
+    pub fit_blur: bool,
     /// Fit the occluders' pose to the observation first (`reconstruct --fit-occluder`).
     pub fit_occluder: Option<super::fit_occluder::FitChoice>,
     /// Replace an existing output folder.
@@ -105,6 +113,7 @@ pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, re
         timings_s: rec.timings.clone(),
         peak_rss_bytes: peak_rss_bytes(),
         warnings: rec.warnings.clone(),
+        noise_model: rec.noise_fit.clone(),
         ..Default::default()
     }
 }
@@ -155,21 +164,62 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
         }
         None => None,
     };
+    let flat = match &args.flat_field {
+        Some(f) => Some(super::arrays::read_observation_oriented(f, args.variable.as_deref(), args.orientation, &rig.wall_grid())?),
+        None => None,
+    };
+    if let Some(f) = &flat {
+        if f.len() != observation.len() {
+            return Err(Error::bad_array(args.flat_field.as_ref().expect("given"), format!("the flat-field frame has {} channels, the observation {} has {}; give matching files", f.len(), args.observation.display(), observation.len())));
+        }
+    }
     let out = OutputDir::create(&args.out, args.force)?;
+    let t0 = Instant::now();
+    p("transport: visibility and weights");
+    let mut transport = transport::compute(&rig)?;
+    let mut t_transport = t0.elapsed().as_secs_f64();
+    // The flat field divides the observation by the wall's gain (albedo, vignetting): once
+    // against the stated rig, and again against the fitted one when the pose is fitted.
+    let corrected = |t: &Transport| -> Result<Vec<Vec<f64>>> {
+        match (&flat, &args.flat_field) {
+            (Some(f), Some(path)) => {
+                let gain = wall_model::flat_field_gain(t, f, &path.display().to_string())?;
+                Ok(wall_model::flat_field_corrected(&observation, &gain))
+            }
+            _ => Ok(observation.clone()),
+        }
+    };
+    let mut observed = corrected(&transport)?;
     let rig = match &args.fit_occluder {
         Some(choice) => {
-            let (fitted, moved) = super::fit_occluder::fit(&rig, &observation, choice, &p)?;
+            let (fitted, moved) = super::fit_occluder::fit(&rig, &observed, choice, &p)?;
             super::fit_occluder::write_fit(&out, &fitted, &moved)?;
+            let t1 = Instant::now();
+            transport = transport::compute(&moved)?;
+            t_transport += t1.elapsed().as_secs_f64();
+            observed = corrected(&transport)?;
             moved
         }
         None => rig,
     };
-    let t0 = Instant::now();
-    p("transport: visibility and weights");
-    let transport = transport::compute(&rig)?;
-    let t_transport = t0.elapsed().as_secs_f64();
+    let blur_fit = if args.fit_blur {
+        p("fitting the camera's blur (held-out error of the blurred transport)");
+        let fit = crate::fit::blur::fit_camera_blur(&rig, &observed, crate::fit::FIT_COMPONENTS.min(opts.components), opts.background, &p)?;
+        p(&format!("camera blur: {:.3} {} ({:.2} wall cells)", fit.camera_blur, rig.units.name(), fit.camera_blur_cells));
+        let t1 = Instant::now();
+        transport = transport::compute(&Rig { camera_blur: fit.camera_blur, ..rig.clone() })?;
+        t_transport += t1.elapsed().as_secs_f64();
+        Some(fit)
+    } else {
+        None
+    };
     let label = format!("{} ({})", rig.name, args.rig.display());
-    reconstruct_into(&out, "reconstruct", label, &transport, t_transport, &observation, &opts, truth.as_ref(), &p)?;
+    let mut report = reconstruct_into(&out, "reconstruct", label, &transport, t_transport, &observed, &opts, truth.as_ref(), &p)?;
+    if args.flat_field.is_some() || blur_fit.is_some() {
+        report.flat_field = args.flat_field.as_ref().map(|f| f.display().to_string());
+        report.camera_blur_fit = blur_fit;
+        super::write_report(&out, &report)?;
+    }
     let dir = out.commit()?;
     p(&format!("wrote {}", dir.display()));
     Ok(dir)

@@ -9,7 +9,10 @@ use crate::io::output::OutputDir;
 use crate::io::{npy, picture};
 use crate::pipeline::report::{peak_rss_bytes, Report};
 use crate::pipeline::{white_of, write_lightfield_products, Timings};
+use crate::rig::emitter::EmitterProfile;
+use crate::rig::pose::Pose;
 use crate::rig::Rig;
+use crate::sim::camera::WallCamera;
 use crate::sim::{self, LightField, Observation, Scene};
 use crate::transport::{self, Transport};
 
@@ -24,11 +27,21 @@ pub struct SimulateArgs {
     pub obs_psnr_db: f64,
     /// Noise seed.
     pub seed: u64,
+    /// What the photographed wall adds to the ideal one (ambient, albedo, vignetting, blur,
+    /// photon noise); the default is the ideal wall.
+    pub camera: WallCamera,
+    /// The display's true emission exponents (x, y), where they differ from the rig file's.
+    pub emitter: Option<[f64; 2]>,
+    /// The occluders' true pose relative to the rig file's.
+    pub pose_error: Option<Pose>,
     /// Output folder.
     pub out: PathBuf,
     /// Replace an existing output folder.
     pub force: bool,
 }
+
+/// Observation PSNR of the simulated flat-field frame (an average of many exposures), dB.
+pub const FLAT_FIELD_PSNR_DB: f64 = 40.0;
 
 /// Sub-samples per scene-cell axis for the ground truth's anti-aliasing.
 pub const TRUTH_SUPERSAMPLE: usize = 3;
@@ -47,13 +60,43 @@ pub struct Simulated {
 
 /// Simulates in memory: transport, ground truth, observation.
 pub fn simulate_in_memory(rig: &Rig, scene: &Scene, obs_psnr_db: f64, seed: u64, progress: &dyn Fn(&str)) -> Result<Simulated> {
+    simulate_with_camera(rig, scene, obs_psnr_db, seed, &WallCamera::default(), progress)
+}
+
+/// The observation `clean` (y = A l per channel) as `camera` photographs it, with the
+/// observation PSNR's white read noise (of the photographed wall's range) and the camera's shot
+/// noise. The ideal camera gives exactly `sim::with_noise`.
+pub fn photographed(wall: &crate::rig::Grid, clean: Vec<Vec<f64>>, camera: &WallCamera, obs_psnr_db: f64, seed: u64) -> Observation {
+    if camera.is_ideal() {
+        return sim::with_noise(clean, obs_psnr_db, seed);
+    }
+    let exposed = camera.expose(wall, &clean, seed);
+    let sigma = sim::with_noise(exposed.clone(), obs_psnr_db, seed).sigma;
+    let noisy = camera.add_noise(&exposed, sigma, seed);
+    Observation { clean: exposed, noisy, sigma }
+}
+
+/// The flat-field frame of a rig as `camera` photographs it: every scene cell lit at radiance
+/// 1 in every channel, no ambient light, white noise at `FLAT_FIELD_PSNR_DB`.
+pub fn flat_field(transport: &Transport, camera: &WallCamera, seed: u64) -> Vec<Vec<f64>> {
+    let lit: Vec<f64> = (0..transport.n_wall()).map(|n| transport.row(n).iter().map(|&v| v as f64).sum()).collect();
+    let cam = WallCamera { ambient: 0.0, peak_photons: None, ..*camera };
+    // The same wall (texture seed) as the capture's; its own noise.
+    let exposed = cam.expose(&transport.wall, &vec![lit; 3], seed);
+    let sigma = sim::with_noise(exposed.clone(), FLAT_FIELD_PSNR_DB, seed).sigma;
+    cam.add_noise(&exposed, sigma, seed ^ 0xf1a7)
+}
+
+/// Simulates in memory through a camera that departs from the ideal wall.
+pub fn simulate_with_camera(rig: &Rig, scene: &Scene, obs_psnr_db: f64, seed: u64, camera: &WallCamera, progress: &dyn Fn(&str)) -> Result<Simulated> {
     let t0 = Instant::now();
     progress(&format!("transport: visibility of {} scene cells x {} wall cells", rig.scene_grid().len(), rig.wall_grid().len()));
     let transport = transport::compute(rig)?;
     let t_transport = t0.elapsed().as_secs_f64();
     progress(&format!("rendering the ground truth ({:.2} s so far)", t_transport));
     let truth = sim::render(scene, &transport.wall, &transport.scene, TRUTH_SUPERSAMPLE);
-    let observation = sim::observe(&transport, &truth, obs_psnr_db, seed);
+    let clean = truth.channels.iter().map(|ch| transport.apply(ch)).collect();
+    let observation = photographed(&transport.wall, clean, camera, obs_psnr_db, seed);
     let timings = Timings { transport: t_transport, total: t0.elapsed().as_secs_f64(), ..Default::default() };
     Ok(Simulated { transport, truth, observation, timings })
 }
@@ -82,8 +125,22 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
     let scene = Scene::load(&args.scene)?;
     crate::pipeline::check_memory(&rig, 0, crate::pipeline::SolverChoice::Dense)?;
     let out = OutputDir::create(&args.out, args.force)?;
-    let s = simulate_in_memory(&rig, &scene, args.obs_psnr_db, args.seed, &p)?;
+    // The set-up as it truly is: the display's emission and the occluders' pose.
+    let mut truth_rig = match &args.pose_error {
+        Some(e) => rig.with_extra_pose(e),
+        None => rig.clone(),
+    };
+    if let Some([x, y]) = args.emitter {
+        truth_rig.emitter = Some(EmitterProfile { exponent_x: x, exponent_y: y, table: None });
+    }
+    let s = simulate_with_camera(&truth_rig, &scene, args.obs_psnr_db, args.seed, &args.camera, &p)?;
     write_observation(&out, &s)?;
+    if args.camera.has_gain() {
+        let flat = flat_field(&s.transport, &args.camera, args.seed);
+        let w = s.transport.wall;
+        npy::write_f64(&out.file("flat-field.npy"), &[w.ny, w.nx, 3], &interleave(&flat))?;
+        p("wrote flat-field.npy: the wall under the whole display lit (reconstruct --flat-field)");
+    }
     write_lightfield_products(&out, "", &s.truth, white_of(&s.truth))?;
     let report = Report {
         command: "simulate".into(),
@@ -92,6 +149,7 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
         depth_range: rig.depth_range,
         observation_psnr_db: Some(args.obs_psnr_db),
         simulated_noise_sigma: Some(s.observation.sigma),
+        simulated_camera: (!args.camera.is_ideal()).then_some(args.camera),
         timings_s: s.timings.clone(),
         peak_rss_bytes: peak_rss_bytes(),
         solver: "none".into(),

@@ -228,6 +228,16 @@ enum Command {
         /// Noise seed.
         #[arg(long, default_value = "1")]
         seed: u64,
+        #[command(flatten)]
+        camera: CameraFlags,
+        /// The display's true emission cos^X along x, cos^Y along y (the rig file's model is
+        /// left as it is: a mismatch to reconstruct against).
+        #[arg(long, value_delimiter = ',')]
+        emitter: Option<Vec<f64>>,
+        /// The occluders truly moved by X,Y,Z rig units (and rotated RX,RY,RZ degrees about
+        /// their centroid) from where the rig file states them.
+        #[arg(long = "pose-error", value_delimiter = ',', allow_hyphen_values = true)]
+        pose_error: Option<Vec<f64>>,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -272,6 +282,20 @@ enum Command {
         /// Texture exponent gamma of the prior (power ~ 1/f^gamma).
         #[arg(long, default_value = "2")]
         gamma: f64,
+        /// The wall cells' noise: "auto" (Poisson-Gaussian weights where the capture shows a
+        /// clear photon term, white otherwise), "white", or "poisson-gaussian" (variance
+        /// a mu + b estimated from the capture, cells weighted by its inverse).
+        #[arg(long = "noise-model", default_value = "auto", value_parser = ["auto", "white", "poisson-gaussian"])]
+        noise_model: String,
+        /// Flat-field frame: the wall photographed with the whole display lit at one level,
+        /// background-subtracted, in the observation's format and orientation; the observation
+        /// is divided by the wall's gain it shows (albedo texture, vignetting).
+        #[arg(long = "flat-field", conflicts_with = "session")]
+        flat_field: Option<PathBuf>,
+        /// Fit the camera's blur to the observation (a Gaussian, by the held-out error of the
+        /// blurred transport) and reconstruct with it; report.json `camera_blur_fit`.
+        #[arg(long = "fit-blur", conflicts_with = "session")]
+        fit_blur: bool,
         /// Variable of a MATLAB .mat observation (needed when it holds several arrays).
         #[arg(long)]
         variable: Option<String>,
@@ -382,6 +406,66 @@ fn parse_noise(s: &str) -> Result<NoiseSpec> {
     }
 }
 
+/// The `--pose-error` values: X,Y,Z or X,Y,Z,RX,RY,RZ.
+fn parse_pose_error(v: Option<&[f64]>) -> Result<Option<penumbra::rig::pose::Pose>> {
+    match v {
+        None => Ok(None),
+        Some(v) if (v.len() == 3 || v.len() == 6) && v.iter().all(|x| x.is_finite()) => Ok(Some(penumbra::rig::pose::Pose::from_params(v))),
+        Some(v) => bail!("--pose-error: expected X,Y,Z or X,Y,Z,RX,RY,RZ (finite numbers), got {v:?}"),
+    }
+}
+
+/// What `simulate`'s photographed wall adds to the ideal one.
+#[derive(clap::Args, Debug, Clone)]
+struct CameraFlags {
+    /// Ambient light: a constant of this fraction of the mean observation plus a left-to-right
+    /// gradient of half of it, per channel.
+    #[arg(long, default_value = "0")]
+    ambient: f64,
+    /// Wall albedo texture: relative RMS of a smooth random texture (e.g. 0.1); also writes
+    /// flat-field.npy.
+    #[arg(long, default_value = "0")]
+    albedo: f64,
+    /// Vignetting: the image darkened by this fraction at the wall's corners (e.g. 0.3); also
+    /// writes flat-field.npy.
+    #[arg(long, default_value = "0")]
+    vignetting: f64,
+    /// Camera blur: Gaussian standard deviation in wall cells.
+    #[arg(long, default_value = "0")]
+    blur: f64,
+    /// Poisson-Gaussian noise: photons counted where the observation peaks (the read noise is
+    /// --obs-psnr's white noise).
+    #[arg(long = "peak-photons")]
+    peak_photons: Option<f64>,
+}
+
+impl CameraFlags {
+    /// The camera, with each value checked.
+    fn camera(&self) -> Result<penumbra::sim::camera::WallCamera> {
+        for (name, v, max) in [("--ambient", self.ambient, 10.0), ("--albedo", self.albedo, 0.5), ("--vignetting", self.vignetting, 0.9), ("--blur", self.blur, 20.0)] {
+            if !(v.is_finite() && (0.0..=max).contains(&v)) {
+                bail!("{name}: expected a number from 0 to {max}, got {v}");
+            }
+        }
+        if let Some(p) = self.peak_photons {
+            if !(p.is_finite() && p >= 1.0) {
+                bail!("--peak-photons: expected a photon count of at least 1 (e.g. 1000), got {p}");
+            }
+        }
+        Ok(penumbra::sim::camera::WallCamera { ambient: self.ambient, albedo: self.albedo, vignetting: self.vignetting, blur_cells: self.blur, peak_photons: self.peak_photons })
+    }
+}
+
+/// The `--noise-model` value (clap has checked it is one of the three).
+fn parse_noise_model(s: &str) -> penumbra::pipeline::wall_model::NoiseModel {
+    use penumbra::pipeline::wall_model::NoiseModel;
+    match s {
+        "white" => NoiseModel::White,
+        "poisson-gaussian" => NoiseModel::PoissonGaussian,
+        _ => NoiseModel::Auto,
+    }
+}
+
 fn parse_background(s: &str) -> Result<BackgroundChoice> {
     match s {
         "auto" => Ok(BackgroundChoice::Auto),
@@ -460,13 +544,20 @@ fn run(cli: Cli) -> Result<PathBuf> {
             penumbra::stability::run(&out, force)?;
             Ok(out)
         }
-        Command::Simulate { rig, scene, obs_psnr, seed, out, force } => {
+        Command::Simulate { rig, scene, obs_psnr, seed, camera, emitter, pose_error, out, force } => {
             if obs_psnr.is_nan() || obs_psnr == f64::NEG_INFINITY {
                 bail!("--obs-psnr: expected a number of dB, or inf for no noise");
             }
-            Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, out, force })?)
+            let emitter = match emitter.as_deref() {
+                None => None,
+                Some([x, y]) if x.is_finite() && y.is_finite() && *x >= 0.0 && *y >= 0.0 => Some([*x, *y]),
+                Some(v) => bail!("--emitter: expected two exponents X,Y >= 0 (e.g. 1,18), got {v:?}"),
+            };
+            let pose_error = parse_pose_error(pose_error.as_deref())?;
+            let camera = camera.camera()?;
+            Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, camera, emitter, pose_error, out, force })?)
         }
-        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, background, gamma, variable, orientation, fit_occluder, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
+        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, variable, orientation, fit_occluder, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
             if !(cg_tolerance.is_finite() && cg_tolerance > 0.0 && cg_tolerance < 1.0) {
                 bail!("--cg-tolerance: expected a relative residual between 0 and 1 (e.g. 1e-4), got {cg_tolerance}");
             }
@@ -487,7 +578,8 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 Some([a0, a1]) => Some([*a0, *a1]),
                 Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
             };
-            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, background, gamma, ground_truth, solver, cg };
+            let noise_model = parse_noise_model(&noise_model);
+            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, background, gamma, ground_truth, solver, cg, noise_model };
             if let Some(session) = session {
                 let args = app::session_reconstruct::SessionReconstructArgs { session, replay, out, solve, force };
                 return Ok(app::session_reconstruct::run(&args)?);
@@ -497,16 +589,12 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 bail!("--search and --rotate choose what --fit-occluder searches; add --fit-occluder");
             }
             let fit_occluder = if fit_occluder { Some(fit.choice(depth_range, background)?) } else { None };
-            let args = app::reconstruct::ReconstructArgs { rig, observation, variable, orientation, out, solve, fit_occluder, force };
+            let args = app::reconstruct::ReconstructArgs { rig, observation, variable, orientation, out, solve, flat_field, fit_blur, fit_occluder, force };
             Ok(app::reconstruct::run(&args)?)
         }
         Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, impulses, pose_error, force } => {
             let impulses = if impulses == "corners" { app::simulate_session::ImpulseSet::Corners } else { app::simulate_session::ImpulseSet::All };
-            let pose_error = match pose_error.as_deref() {
-                None => None,
-                Some(v) if (v.len() == 3 || v.len() == 6) && v.iter().all(|x| x.is_finite()) => Some(penumbra::rig::pose::Pose::from_params(v)),
-                Some(v) => bail!("--pose-error: expected X,Y,Z or X,Y,Z,RX,RY,RZ (finite numbers), got {v:?}"),
-            };
+            let pose_error = parse_pose_error(pose_error.as_deref())?;
             let format = if raw == "png" { app::simulate_session::FrameFormat::Png } else { app::simulate_session::FrameFormat::Dng };
             let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, impulses, pose_error, force };
             Ok(app::simulate_session::run(&args)?)

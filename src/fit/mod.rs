@@ -27,6 +27,7 @@
 //! at most FIT_COMPONENTS and walls of more than FIT_WALL_CELLS cells are subsampled (every s-th
 //! cell centre on both axes, so the kept cells see exactly the observation's values).
 
+pub mod blur;
 pub mod impulses;
 pub mod search;
 

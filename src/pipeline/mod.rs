@@ -4,6 +4,7 @@
 
 pub mod orientation_check;
 pub mod report;
+pub mod wall_model;
 
 use std::time::Instant;
 
@@ -37,12 +38,14 @@ pub struct ReconstructOptions {
     pub cg: CgOptions,
     /// The wall background estimated with the scene.
     pub background: BackgroundChoice,
+    /// The wall cells' noise model: white, or Poisson-Gaussian weights estimated from the capture.
+    pub noise_model: wall_model::NoiseModel,
 }
 
 impl ReconstructOptions {
     /// Options with the solver chosen automatically and the default stopping rule.
     pub fn new(components: usize, depth_range: [f64; 2], noise: NoiseSpec, gamma: f64) -> ReconstructOptions {
-        ReconstructOptions { components, depth_range, noise, gamma, solver: SolverChoice::Auto, cg: CgOptions::default(), background: BackgroundChoice::Auto }
+        ReconstructOptions { components, depth_range, noise, gamma, solver: SolverChoice::Auto, cg: CgOptions::default(), background: BackgroundChoice::Auto, noise_model: wall_model::NoiseModel::Auto }
     }
 }
 
@@ -165,6 +168,8 @@ pub struct Reconstruction {
     pub timings: Timings,
     /// Things the user should know (open rig, clamped K, ...).
     pub warnings: Vec<String>,
+    /// The capture's fitted noise model (None for `--noise-model white`).
+    pub noise_fit: Option<wall_model::NoiseFit>,
 }
 
 /// Memory this machine may give a run before it is refused up front, bytes.
@@ -235,7 +240,7 @@ pub fn check_finite(stage: &'static str, what: &str, values: &[f64]) -> Result<(
 /// Reconstructs the light field from an observation (`observation[c][n]`, one row per channel).
 /// `progress` receives one line per stage.
 pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &ReconstructOptions, progress: &dyn Fn(&str)) -> Result<Reconstruction> {
-    let Solved { basis, solution, mut timings, warnings } = solve_observation(transport, observation, opts, fixed_bytes(transport.n_wall(), transport.n_scene()), progress)?;
+    let Solved { basis, solution, mut timings, warnings, noise_fit } = solve_observation(transport, observation, opts, fixed_bytes(transport.n_wall(), transport.n_scene()), progress)?;
     progress(&format!("synthesis: light field at {} wall cells ({:.2} s so far)", transport.n_wall(), timings.basis + timings.solve));
     let t2 = Instant::now();
     let op = Operator::new(transport, &basis);
@@ -244,7 +249,7 @@ pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &Recon
         check_finite("synthesis", "the light field", ch)?;
     }
     timings.synthesis = t2.elapsed().as_secs_f64();
-    Ok(Reconstruction { basis, solution, lightfield, timings, warnings })
+    Ok(Reconstruction { basis, solution, lightfield, timings, warnings, noise_fit })
 }
 
 /// The solve of a reconstruction without its synthesis: the kept components and their
@@ -258,6 +263,8 @@ pub struct Solved {
     pub timings: Timings,
     /// Things the user should know.
     pub warnings: Vec<String>,
+    /// The capture's fitted noise model (None for `--noise-model white`).
+    pub noise_fit: Option<wall_model::NoiseFit>,
 }
 
 /// Chooses the components and solves for their coefficients (`reconstruct` up to the
@@ -271,6 +278,13 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     }
     let mut warnings = Vec::new();
     let t0 = Instant::now();
+    // Poisson-Gaussian noise: every wall cell's row of B and its observation scaled by the
+    // square root of its weight (weighted least squares; the background columns likewise).
+    let noise = wall_model::fit_noise(&transport.wall, observation, opts.noise_model);
+    let row_scale: Option<Vec<f64>> = noise.as_ref().filter(|(_, w)| !w.is_empty()).map(|(_, w)| w.iter().map(|v| v.sqrt()).collect());
+    let weighted = row_scale.as_ref().map(|s| (transport.scaled_rows(s), observation.iter().map(|y| y.iter().zip(s).map(|(a, b)| a * b).collect::<Vec<f64>>()).collect::<Vec<_>>()));
+    let (transport, observation) = weighted.as_ref().map_or((transport, observation), |(t, y)| (t, y.as_slice()));
+    let noise_fit = noise.map(|(f, _)| f);
     let mut params = PriorParams::for_depths(opts.depth_range);
     params.gamma = opts.gamma;
     let basis = if transport.occluded {
@@ -319,7 +333,17 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
                 candidates = vec![None];
             }
             let nuisance_order = candidates.iter().flatten().copied().max();
-            let nuisance = nuisance_order.map(|o| background::columns(&transport.wall, o));
+            let nuisance = nuisance_order.map(|o| {
+                let mut cols = background::columns(&transport.wall, o);
+                if let Some(s) = &row_scale {
+                    for c in 0..cols.ncols() {
+                        for (n, sn) in s.iter().enumerate() {
+                            cols[(n, c)] *= sn;
+                        }
+                    }
+                }
+                cols
+            });
             let (normal, fold_normals) = solve::normal_equations_with(&op, observation, nuisance.as_ref(), folds.as_ref())?;
             let t_basis = t0.elapsed().as_secs_f64();
             progress(&format!("solve: choosing the noise level{} and factorising ({:.2} s so far)", if folds.is_some() { " by block cross-validation" } else { "" }, t_basis));
@@ -354,7 +378,7 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     }
     warnings.extend(solution.warnings.iter().cloned());
     let timings = Timings { basis: t_basis, solve: t_solve, ..Timings::default() };
-    Ok(Solved { basis, solution, timings, warnings })
+    Ok(Solved { basis, solution, timings, warnings, noise_fit })
 }
 
 /// Views shown in the montage per axis.

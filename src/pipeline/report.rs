@@ -64,6 +64,21 @@ pub struct Report {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cross_validation: Option<crate::solve::CvReport>,
 
+    /// The capture's fitted noise model (variance a mu + b) and whether the wall cells were
+    /// weighted by it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub noise_model: Option<crate::pipeline::wall_model::NoiseFit>,
+    /// The camera's blur fitted to the capture (`reconstruct --fit-blur`), when fitted.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub camera_blur_fit: Option<crate::fit::blur::BlurFit>,
+    /// The flat-field frame the observation was divided by (albedo and vignetting), when given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub flat_field: Option<String>,
+    /// What `simulate` put between the ideal wall and the photographed one (ambient light,
+    /// albedo, vignetting, blur, photon noise), when anything.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub simulated_camera: Option<crate::sim::camera::WallCamera>,
+
     /// Observation PSNR of a simulated observation, dB.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub observation_psnr_db: Option<f64>,

@@ -176,6 +176,11 @@ pub struct Rig {
     /// Sub-samples per scene-cell axis for fractional (penumbra) visibility; 1 = cell centres.
     #[serde(default = "one")]
     pub visibility_supersample: usize,
+    /// The camera's blur on the wall: a Gaussian's standard deviation, rig units (measured from
+    /// a knife-edge or a thin line in a rectified photo; 0: a sharp camera). The transport
+    /// blurs every scene cell's wall image by it.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub camera_blur: f64,
     /// Folder that relative paths inside the rig (mesh files) are resolved against; not serialised.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -231,6 +236,9 @@ impl Rig {
         }
         if let Some(e) = &self.emitter {
             e.check().map_err(|m| Error::invalid(path, "emitter", m))?;
+        }
+        if !(self.camera_blur.is_finite() && self.camera_blur >= 0.0) {
+            return bad("camera_blur", "must be a finite standard deviation >= 0 (rig units)".into());
         }
         if self.visibility_supersample == 0 || self.visibility_supersample > 16 {
             return bad("visibility_supersample", "must be between 1 and 16".into());
@@ -325,4 +333,9 @@ mod tests {
         let err = Rig::from_json(&good.replace("inches", "furlongs"), Path::new("r.json")).unwrap_err().to_string();
         assert!(err.contains("unknown variant"), "{err}");
     }
+}
+
+/// Whether a value is zero (fields left out of a written rig when they are).
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }

@@ -5,6 +5,7 @@
 //! so l(x, u) = t((1 + a) x - a u) for a texture t; nearer planes (smaller a) hide farther ones.
 //! Observation PSNR is 20 log10((max - min) / s) of the noise-free observation over all channels.
 
+pub mod camera;
 pub mod scene;
 
 use rand::SeedableRng;

@@ -44,6 +44,16 @@ impl Transport {
         &self.weights[n * m..(n + 1) * m]
     }
 
+    /// The transport with wall cell n's row scaled by `scale[n]` (a weighted least-squares fit
+    /// through the same operator).
+    pub fn scaled_rows(&self, scale: &[f64]) -> Transport {
+        assert_eq!(scale.len(), self.n_wall(), "one scale per wall cell");
+        let m = self.n_scene();
+        let mut t = self.clone();
+        t.weights.par_chunks_mut(m).zip(scale).for_each(|(row, &s)| row.iter_mut().for_each(|v| *v = (*v as f64 * s) as f32));
+        t
+    }
+
     /// Fraction of (scene cell, wall cell) pairs that are at least partly visible.
     pub fn visible_fraction(&self) -> f64 {
         self.weights.iter().filter(|&&w| w > 0.0).count() as f64 / self.weights.len() as f64
@@ -78,7 +88,18 @@ impl Transport {
         let geometry = geometric_weights(rig, &wall, &scene);
         let weights = geometry.iter().zip(visibility).map(|(&g, v)| (g as f64 * v.clamp(0.0, 1.0)) as f32).collect();
         let occluded = visibility.iter().any(|&v| v < 1.0);
-        Ok(Transport { wall, scene, distance: rig.distance, weights, occluded })
+        let mut t = Transport { wall, scene, distance: rig.distance, weights, occluded };
+        t.blur_by_camera(rig.camera_blur);
+        Ok(t)
+    }
+
+    /// Every scene cell's wall image blurred by the camera's Gaussian of standard deviation
+    /// `sigma` rig units (the rig's `camera_blur`; nothing for 0).
+    pub fn blur_by_camera(&mut self, sigma: f64) {
+        if sigma > 0.0 {
+            let m = self.n_scene();
+            blur_wall_major(&mut self.weights, &self.wall, m, [sigma / self.wall.dx, sigma / self.wall.dy]);
+        }
     }
 }
 
@@ -239,7 +260,79 @@ pub fn compute(rig: &Rig) -> Result<Transport> {
         return Err(Error::numerical("transport", format!("non-finite weight at pair {bad}")));
     }
     let occluded = !shapes.is_empty();
-    Ok(Transport { wall, scene, distance: rig.distance, weights, occluded })
+    let mut t = Transport { wall, scene, distance: rig.distance, weights, occluded };
+    t.blur_by_camera(rig.camera_blur);
+    Ok(t)
+}
+
+/// Values a wall image may hold for `blur_wall_major` (the f32 weights, f64 observations).
+pub trait WallValue: Copy + Send + Sync {
+    /// As f64.
+    fn get(self) -> f64;
+    /// From f64.
+    fn put(v: f64) -> Self;
+}
+
+impl WallValue for f32 {
+    fn get(self) -> f64 {
+        self as f64
+    }
+    fn put(v: f64) -> f32 {
+        v as f32
+    }
+}
+
+impl WallValue for f64 {
+    fn get(self) -> f64 {
+        self
+    }
+    fn put(v: f64) -> f64 {
+        v
+    }
+}
+
+/// A normalised Gaussian's taps for standard deviation `sigma` (in cells), truncated at 3 sigma.
+fn gaussian_taps(sigma: f64) -> Vec<f64> {
+    let half = (3.0 * sigma).ceil() as isize;
+    (-half..=half).map(|d| (-(d as f64).powi(2) / (2.0 * sigma * sigma)).exp()).collect()
+}
+
+/// Blurs `m` interleaved wall images stored wall-major (`data[n * m + k]`, n = j * Nu + i) by a
+/// separable Gaussian of `sigma_cells` [x, y] wall cells, renormalised where the kernel leaves
+/// the wall (what the camera saw beyond the wall's edge is not known).
+pub fn blur_wall_major<T: WallValue>(data: &mut [T], wall: &Grid, m: usize, sigma_cells: [f64; 2]) {
+    let (nx, ny) = (wall.nx, wall.ny);
+    assert_eq!(data.len(), nx * ny * m, "wall-major images of the wall");
+    // One pass along x (stride m between neighbours) then one along y (stride nx m).
+    for (axis, sigma) in sigma_cells.iter().enumerate() {
+        if *sigma <= 0.0 {
+            continue;
+        }
+        let taps = gaussian_taps(*sigma);
+        let half = (taps.len() / 2) as isize;
+        let (len, stride) = if axis == 0 { (nx, 1) } else { (ny, nx) };
+        let src: Vec<T> = data.to_vec();
+        let lines = |n: usize| if axis == 0 { (n / nx, n % nx) } else { (n % nx, n / nx) };
+        data.par_chunks_mut(m).enumerate().for_each(|(n, out)| {
+            let (_, pos) = lines(n);
+            let mut acc = vec![0.0; m];
+            let mut norm = 0.0;
+            for (t, k) in taps.iter().enumerate() {
+                let p = pos as isize + t as isize - half;
+                if p < 0 || p as usize >= len {
+                    continue;
+                }
+                let at = (n as isize + (p - pos as isize) * stride as isize) as usize * m;
+                for (a, v) in acc.iter_mut().zip(&src[at..at + m]) {
+                    *a += k * v.get();
+                }
+                norm += k;
+            }
+            for (o, a) in out.iter_mut().zip(&acc) {
+                *o = T::put(a / norm);
+            }
+        });
+    }
 }
 
 #[cfg(test)]
@@ -354,5 +447,27 @@ mod tests {
         bad[3] = f64::NAN;
         assert!(Transport::from_visibility(&rig(""), &bad).is_err());
         assert!(again.weights.iter().zip(&t.weights).all(|(a, b)| (a - b).abs() <= 1e-18));
+    }
+
+    #[test]
+    fn blurring_the_transport_blurs_what_it_observes() {
+        // G (A l) = (G A) l for a scene whose radiance does not change across the blur's width
+        // (here: none of its rays' radiance depends on the wall cell): the camera's blur stated
+        // in the rig is the blur of the photo.
+        let r = rig(r#"{"type":"sphere","center":[0.3,-0.2,5],"radius":1.2}"#);
+        let t = compute(&r).unwrap();
+        let m = t.n_scene();
+        let l: Vec<f64> = (0..t.weights.len()).map(|i| (((i % m) * 7919) % 101) as f64 / 100.0).collect();
+        let sigma = 1.3 * t.wall.dx;
+        let mut photo = t.apply(&l);
+        blur_wall_major(&mut photo, &t.wall, 1, [sigma / t.wall.dx, sigma / t.wall.dy]);
+        let blurred = compute(&Rig { camera_blur: sigma, ..r.clone() }).unwrap();
+        let model = blurred.apply(&l);
+        let peak = photo.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        let worst = photo.iter().zip(&model).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(worst < 1e-5 * peak, "worst {worst} of {peak}");
+        // And it did blur: the sharp and blurred models differ.
+        let sharp = t.apply(&l);
+        assert!(sharp.iter().zip(&model).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) > 1e-3 * peak);
     }
 }
