@@ -324,3 +324,45 @@ fn few_impulse_calibration_fits_the_occluders_pose() {
     assert_clean_error(&refused, &["session.json", "no impulse frame for scene cell", "\"calibration\": \"fit\""]);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Flat-field frames (tiny rig, Lambertian display, the photos with a 10 % albedo texture and
+/// 30 % vignetting): calibrate measures the wall's gain and writes it; applied (the manifest's
+/// `apply_flat_field`), the emitter fit no longer mistakes the vignetting for a directional
+/// display (measured on the small rig: cos^1.88 x cos^1.58 without, cos^-0.13 x cos^0.34 with).
+#[test]
+fn flat_field_frames_measure_the_walls_gain() {
+    let dir = tmp("flat");
+    let rig = dir.join("rig.json");
+    std::fs::write(&rig, TINY_RIG).unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/two-squares.scene.json");
+    let sess = dir.join("sess");
+    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", "png", "--camera", "256x192", "--albedo", "0.1", "--vignetting", "0.3", "--out"]).arg(&sess));
+    let manifest = json(&sess.join("session.json"));
+    let flats = manifest["frames"].as_array().unwrap().iter().filter(|f| f["role"] == "flat-field").count();
+    assert_eq!(flats, 2, "the session holds flat-field frames");
+    let exponents = |cal: &Path| {
+        let c = json(&cal.join("calibration.json"));
+        let p = &c["emitter"]["profile"];
+        (p["exponent_x"].as_f64().unwrap(), p["exponent_y"].as_f64().unwrap(), c["flat_field"].clone())
+    };
+    let plain = dir.join("plain");
+    run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&plain));
+    let (px0, py0, ff) = exponents(&plain);
+    assert_eq!(ff["applied"].as_bool(), Some(false));
+    let gain = npy::read(&plain.join("wall-gain.npy")).unwrap();
+    let wall = Rig::from_json(TINY_RIG, Path::new("t.json")).unwrap().wall_grid();
+    assert_eq!(gain.data.len(), wall.len());
+    // Vignetting of 30 %: the corners' gain is well below the centre's.
+    let (corner, centre) = (gain.data[0], gain.data[(wall.ny / 2) * wall.nx + wall.nx / 2]);
+    assert!(corner < 0.9 * centre, "corner {corner}, centre {centre}");
+    let mut applied = manifest.clone();
+    applied["apply_flat_field"] = serde_json::Value::Bool(true);
+    std::fs::write(sess.join("session.json"), serde_json::to_string(&applied).unwrap()).unwrap();
+    let with = dir.join("with");
+    run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&with));
+    let (px1, py1, ff) = exponents(&with);
+    assert_eq!(ff["applied"].as_bool(), Some(true));
+    eprintln!("emitter without the flat field cos^{px0:.2} x cos^{py0:.2}, with cos^{px1:.2} x cos^{py1:.2}");
+    assert!(px1.abs() + py1.abs() < 0.5 * (px0.abs() + py0.abs()), "the display is Lambertian: {px1}, {py1} against {px0}, {py0} without");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -44,6 +44,9 @@ pub struct Calibration {
     /// Mode "fit": the wall's corners in the camera frame as corrected against the impulse
     /// frames (captures of the session rectify with them).
     pub wall_corners: Option<[[f64; 2]; 4]>,
+    /// The wall's gain per cell (albedo, vignetting) from the session's flat-field frames,
+    /// mean 1: impulse frames and captures are divided by it. None without flat-field frames.
+    pub wall_gain: Option<Vec<f64>>,
     /// Seconds spent.
     pub seconds: f64,
 }
@@ -78,8 +81,56 @@ pub struct CalibrationReport {
     pub pose: Option<ImpulsePoseFit>,
     /// Mode "fit": the wall's corners in the camera frame, corrected against the frames.
     pub wall_corners: Option<CornerFit>,
+    /// Flat-field frames averaged into the wall's gain (wall-gain.npy), and its range.
+    pub flat_field: Option<FlatFieldReport>,
     /// Seconds.
     pub seconds: f64,
+}
+
+/// What the flat-field frames gave (calibration.json `flat_field`).
+#[derive(Debug, Clone, Serialize)]
+pub struct FlatFieldReport {
+    /// Frames averaged.
+    pub frames: usize,
+    /// Smallest and largest gain of a wall cell.
+    pub gain_range: [f64; 2],
+    /// Fraction of the gain's detail (around its smooth part) kept against the frames' scatter.
+    pub detail_kept: f64,
+    /// Whether the impulse frames and captures use it (the manifest's `apply_flat_field`).
+    pub applied: bool,
+}
+
+/// The wall's gain from the session's flat-field frames (dark-subtracted, rectified, averaged,
+/// over the rig model's prediction of them), or None when the session has none.
+fn wall_gain(session: &Session, store: &mut Store, display: &mut dyn crate::session::devices::Display, camera: &mut dyn crate::session::devices::Camera, dark: &FrameImage, resampler: &Resampler, progress: &dyn Fn(&str)) -> Result<Option<(Vec<f64>, FlatFieldReport)>> {
+    let flats = session.frames_where(|r| *r == Role::FlatField);
+    if flats.is_empty() {
+        return Ok(None);
+    }
+    let process = |_: usize, frame: &StoredFrame| -> Result<(Vec<f64>, Vec<bool>)> {
+        let mut f = frame.load()?;
+        f.check_like(&frame.shown, dark.shape())?;
+        f.subtract(dark);
+        Ok(rectified(&f, resampler))
+    };
+    let rectified_flats = run_frames(session, store, &flats, display, camera, &process, "flat-field frames", progress)?;
+    // One gain per frame (NaN where the frame did not see the cell: filled from neighbours),
+    // then their mean with the frames' scatter shrunk away.
+    let model = transport::compute(&session.rig)?;
+    let per_frame: Vec<Vec<f64>> = rectified_flats.iter().map(|(r, ok)| r.iter().zip(ok).map(|(v, ok)| if *ok { *v } else { f64::NAN }).collect()).collect();
+    let gains = crate::pipeline::wall_model::flat_field_gain(&model, &per_frame, &session.path.display().to_string())?;
+    let (gain, kept) = crate::pipeline::wall_model::denoised_gain(&model.wall, &gains);
+    let range = [gain.iter().copied().fold(f64::INFINITY, f64::min), gain.iter().copied().fold(0.0, f64::max)];
+    progress(&format!("flat field: {} frames, wall gain {:.3} to {:.3} ({:.0} % of its detail kept against the frames' scatter)", flats.len(), range[0], range[1], 100.0 * kept));
+    Ok(Some((gain, FlatFieldReport { frames: flats.len(), gain_range: range, detail_kept: kept, applied: session.manifest.apply_flat_field })))
+}
+
+/// `response` divided by the wall's gain, where there is one.
+fn gain_corrected(mut response: Vec<f64>, gain: Option<&[f64]>) -> Vec<f64> {
+    if let Some(g) = gain {
+        response.iter_mut().zip(g).for_each(|(r, g)| *r /= g);
+    }
+    response
 }
 
 /// Fraction of pairs where `visibility` (n * M + m, 0/1) agrees with the rig model's (weights > 0),
@@ -154,12 +205,18 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     let spec = session.manifest.threshold;
     // The dark-subtracted photos are kept only where the corners are fitted to them (a few).
     let keep_photos = mode == CalibrationMode::Fit && session.manifest.fit_corners;
+    let flat = wall_gain(session, &mut store, display.as_mut(), camera.as_mut(), &dark, &resampler, progress)?;
+    let applied = session.manifest.apply_flat_field;
+    if flat.is_some() && !applied {
+        progress("flat field: measured and written (wall-gain.npy), not applied (the manifest's apply_flat_field is false)");
+    }
+    let gain = flat.as_ref().filter(|_| applied).map(|(g, _)| g.as_slice());
     let process = |_: usize, frame: &StoredFrame| -> Result<(Vec<f64>, Vec<bool>, Option<FrameImage>)> {
         let mut f = frame.load()?;
         f.check_like(&frame.shown, dark.shape())?;
         f.subtract(&dark);
         let (response, ok) = rectified(&f, &resampler);
-        Ok((response, ok, keep_photos.then_some(f)))
+        Ok((gain_corrected(response, gain), ok, keep_photos.then_some(f)))
     };
     progress(&format!("impulse frames: {} of {} scene cells, camera {} x {} (after binning)", cells.len(), m, dark.width, dark.height));
     let frames: Vec<usize> = cells.iter().map(|c| c.1).collect();
@@ -246,7 +303,7 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
                         .zip(&cells)
                         .map(|(photo, &(cell, _))| {
                             let (response, valid) = rectified(photo, &resampler);
-                            ImpulseResponse { cell, response, valid }
+                            ImpulseResponse { cell, response: gain_corrected(response, gain), valid }
                         })
                         .collect();
                     wall_valid = (0..wall.len()).map(|n| refit.iter().all(|f| f.valid[n])).collect();
@@ -276,12 +333,16 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
         emitter,
         pose,
         wall_corners: corners.clone(),
+        flat_field: flat.as_ref().map(|(_, r)| r.clone()),
         seconds,
     };
     progress(&format!("visibility agrees with the rig's occluder model on {:.2}% of pairs; {} wall cells without data", 100.0 * agree, report.invalid_wall_cells));
+    if let Some((g, _)) = &flat {
+        npy::write_f64(&out.join("wall-gain.npy"), &[wall.ny, wall.nx], g)?;
+    }
     write_products(out, &transport, &visibility, &wall_valid, &report)?;
     store.journal.append(&Entry::Complete)?;
-    Ok(Calibration { transport, wall_valid, wall_corners: corners.map(|c| c.corners), seconds })
+    Ok(Calibration { transport, wall_valid, wall_corners: corners.map(|c| c.corners), wall_gain: flat.filter(|_| applied).map(|(g, _)| g), seconds })
 }
 
 /// The transport of a few-impulse calibration: the rig's occluder model moved by the fitted
@@ -373,7 +434,18 @@ fn load(session: &Session, out: &Path) -> Result<Calibration> {
         (None, CalibrationMode::PerCell) => measured_transport(rig, &vis.data, emitter.as_ref())?,
         _ => return Err(Error::bad_array(&report, "was made in another calibration mode than the session's; pass --force to calibrate again")),
     };
-    Ok(Calibration { transport, wall_valid: mask.data.iter().map(|&v| v > 0.5).collect(), wall_corners: corners.map(|c| c.corners), seconds: 0.0 })
+    let gain_file = out.join("wall-gain.npy");
+    let wall_gain = match value["flat_field"]["applied"].as_bool() == Some(true) {
+        true => {
+            let g = npy::read(&gain_file)?;
+            if g.data.len() != wall.len() || g.data.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+                return Err(Error::bad_array(&gain_file, "does not match the session's rig (or holds a gain that is not positive); pass --force to calibrate again"));
+            }
+            Some(g.data)
+        }
+        false => None,
+    };
+    Ok(Calibration { transport, wall_valid: mask.data.iter().map(|&v| v > 0.5).collect(), wall_corners: corners.map(|c| c.corners), wall_gain, seconds: 0.0 })
 }
 
 /// Runs `calibrate`.

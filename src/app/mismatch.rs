@@ -192,11 +192,13 @@ fn wall_gain_row(rig: &Rig, scene: &crate::sim::Scene, opts: &ReconstructOptions
     let s = super::simulate::simulate_with_camera(rig, scene, OBS_PSNR_DB, seed, &cam, &|_| {})?;
     let truth = ReferenceViews::montage_of(&s.truth);
     let gain = vec![cam.gain(&s.transport.wall, seed); 3];
-    let matched = psnr(&s.transport, &wall_model::flat_field_corrected(&s.observation.noisy, &gain), &truth, opts)?;
+    let (model, observed) = wall_model::with_flat_field(&s.transport, &s.observation.noisy, &gain);
+    let matched = psnr(&model, &observed, &truth, opts)?;
     let mismatched = psnr(&s.transport, &s.observation.noisy, &truth, opts)?;
     let flat = super::simulate::flat_field(&s.transport, &cam, seed);
     let measured = wall_model::flat_field_gain(&s.transport, &flat, "<simulated flat field>")?;
-    let mitigated = psnr(&s.transport, &wall_model::flat_field_corrected(&s.observation.noisy, &measured), &truth, opts)?;
+    let (model, observed) = wall_model::with_flat_field(&s.transport, &s.observation.noisy, &measured);
+    let mitigated = psnr(&model, &observed, &truth, opts)?;
     Ok(row("wall gain", "wall albedo texture (10 % RMS) and vignetting (30 % at the corners)", "divided by the gain of a flat-field frame (reconstruct --flat-field; simulated at 40 dB)", matched, mismatched, Some(mitigated)))
 }
 

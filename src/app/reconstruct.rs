@@ -213,6 +213,15 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
     } else {
         None
     };
+    // The solve puts the gain into the model (the noise stays white); the pose and blur fits
+    // above saw the divided observation.
+    let (transport, observed) = match (&flat, &args.flat_field) {
+        (Some(f), Some(path)) => {
+            let gain = wall_model::flat_field_gain(&transport, f, &path.display().to_string())?;
+            wall_model::with_flat_field(&transport, &observation, &gain)
+        }
+        _ => (transport, observed),
+    };
     let label = format!("{} ({})", rig.name, args.rig.display());
     let mut report = reconstruct_into(&out, "reconstruct", label, &transport, t_transport, &observed, &opts, truth.as_ref(), &p)?;
     if args.flat_field.is_some() || blur_fit.is_some() {

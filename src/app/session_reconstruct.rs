@@ -52,6 +52,11 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
     let t_transport = t0.elapsed().as_secs_f64();
     let mut transport = cal.transport;
     let mut observation = cap.observation;
+    // The wall's gain the flat-field frames showed, put back into the model (the impulse frames
+    // were divided by it, so the measured transport is the gain-free wall's).
+    if let Some(g) = &cal.wall_gain {
+        transport = transport.scaled_rows(g);
+    }
     let m = transport.n_scene();
     let mut dropped = 0;
     for n in 0..transport.n_wall() {

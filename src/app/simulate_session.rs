@@ -28,6 +28,7 @@ use crate::io::npy;
 use crate::io::output::{write_atomic, OutputDir};
 use crate::pipeline::{white_of, write_lightfield_products};
 use crate::rig::Rig;
+use crate::sim::camera::WallCamera;
 use crate::session::homography::{Homography, Resampler};
 use crate::rig::pose::Pose;
 use crate::session::{CalibrationMode, CameraSpec, FrameEntry, ImpulseGrid, Manifest, RigRef, Role, ThresholdSpec, FORMAT};
@@ -66,6 +67,9 @@ pub struct SimulateSessionArgs {
     /// The occluders' true pose relative to the rig file's: the photos are taken with them
     /// moved, the manifest states the rig as it is (a tape-measure error to calibrate away).
     pub pose_error: Option<Pose>,
+    /// The wall's albedo texture (relative RMS) and vignetting (fall-off at the corners) in
+    /// every photo; with either, the session also holds flat-field frames.
+    pub wall_gain: [f64; 2],
     /// Replace an existing output folder.
     pub force: bool,
 }
@@ -95,6 +99,8 @@ impl ImpulseSet {
     }
 }
 
+/// Flat-field frames a session with a wall gain holds.
+const FLATS: usize = 2;
 /// Sub-samples per scene-cell axis of the photographed impulses at least: a real LCD cell is
 /// an area, whatever the rig's model samples.
 pub const PHOTO_SCENE_SUPERSAMPLE: usize = 4;
@@ -221,6 +227,10 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     let k_impulse = 0.5 / w_max;
     let k_capture = 0.6 / (CAPTURE_EXPOSURE_S * y_max);
 
+    // The wall's albedo and the lens's vignetting, on the fine grid, in every photo.
+    let camera = WallCamera { albedo: args.wall_gain[0], vignetting: args.wall_gain[1], ..Default::default() };
+    let gain = camera.gain(&fine_wall, args.seed);
+    let photographed = |img: Vec<[f64; 3]>| -> Vec<[f64; 3]> { img.iter().zip(&gain).map(|(p, g)| p.map(|v| v * g)).collect() };
     let mut frames = Vec::new();
     let mut entry = |role: Role, file: String, exposure_s: Option<f64>| {
         frames.push(FrameEntry { role, file: file.into(), exposure_s });
@@ -243,12 +253,23 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     let m = grid.len();
     for &cell in &lit {
         let (row, col) = (cell / grid.nx, cell % grid.nx);
-        let img: Vec<[f64; 3]> = (0..fine_wall.len()).map(|n| [k_impulse * t.weights[n * m + cell] as f64; 3]).collect();
+        let img = photographed((0..fine_wall.len()).map(|n| [k_impulse * t.weights[n * m + cell] as f64; 3]).collect());
         let f = format!("impulse/r{row:03}-c{col:03}.{ext}");
         let k = entry(Role::Impulse { row, col }, f.clone(), None);
         cam.frame(&img, 1.0, seed(k), args.format, &out.file(&f))?;
     }
-    let scene_img: Vec<[f64; 3]> = (0..fine_wall.len()).map(|n| std::array::from_fn(|c| k_capture * clean[c][n])).collect();
+    if camera.has_gain() {
+        // The whole display lit: the wall's gain against the model's prediction.
+        let lit: Vec<f64> = (0..fine_wall.len()).map(|n| t.row(n).iter().map(|&v| v as f64).sum()).collect();
+        let k_flat = 0.5 / lit.iter().fold(0.0f64, |a, &b| a.max(b));
+        let img = photographed(lit.iter().map(|v| [k_flat * v; 3]).collect());
+        for i in 0..FLATS {
+            let f = format!("flat-{i}.{ext}");
+            let k = entry(Role::FlatField, f.clone(), None);
+            cam.frame(&img, 1.0, seed(k), args.format, &out.file(&f))?;
+        }
+    }
+    let scene_img = photographed((0..fine_wall.len()).map(|n| std::array::from_fn(|c| k_capture * clean[c][n])).collect());
     for (role, name, img) in [(Role::Background, "background", &dark), (Role::Capture, "capture", &scene_img)] {
         for i in 0..CAPTURES {
             let f = format!("{name}-{i}.{ext}");
@@ -273,6 +294,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
         },
         fit_rotation: args.pose_error.is_some_and(|p| p.rotate_deg != [0.0; 3]),
         fit_corners: false,
+        apply_flat_field: false,
         frames,
     };
     write_atomic(&out.file("session.json"), serde_json::to_string_pretty(&manifest).expect("manifests serialise").as_bytes())?;

@@ -376,6 +376,13 @@ enum Command {
         /// their centroid) from where the session's rig states them.
         #[arg(long = "pose-error", value_delimiter = ',', allow_hyphen_values = true)]
         pose_error: Option<Vec<f64>>,
+        /// Wall albedo texture in every photo: relative RMS (e.g. 0.1); adds flat-field frames.
+        #[arg(long, default_value = "0")]
+        albedo: f64,
+        /// Vignetting in every photo: darkening at the wall's corners (e.g. 0.3); adds
+        /// flat-field frames.
+        #[arg(long, default_value = "0")]
+        vignetting: f64,
         /// Replace the output folder if it exists.
         #[arg(long)]
         force: bool,
@@ -592,11 +599,12 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let args = app::reconstruct::ReconstructArgs { rig, observation, variable, orientation, out, solve, flat_field, fit_blur, fit_occluder, force };
             Ok(app::reconstruct::run(&args)?)
         }
-        Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, impulses, pose_error, force } => {
+        Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, impulses, pose_error, albedo, vignetting, force } => {
+            let gain = CameraFlags { ambient: 0.0, albedo, vignetting, blur: 0.0, peak_photons: None }.camera()?;
             let impulses = if impulses == "corners" { app::simulate_session::ImpulseSet::Corners } else { app::simulate_session::ImpulseSet::All };
             let pose_error = parse_pose_error(pose_error.as_deref())?;
             let format = if raw == "png" { app::simulate_session::FrameFormat::Png } else { app::simulate_session::FrameFormat::Dng };
-            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, impulses, pose_error, force };
+            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, impulses, pose_error, wall_gain: [gain.albedo, gain.vignetting], force };
             Ok(app::simulate_session::run(&args)?)
         }
         Command::Calibrate(a) => Ok(app::calibrate::run(&a.args())?),

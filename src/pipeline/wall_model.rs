@@ -186,7 +186,8 @@ pub fn flat_field_gain(transport: &Transport, flat: &[Vec<f64>], file: &str) -> 
             if f.len() != n {
                 return Err(Error::Refused(format!("{file}: the flat-field frame has {} wall cells, the rig has {n}", f.len())));
             }
-            let mut ratio: Vec<f64> = (0..n).map(|w| if reliable[w] { f[w] / predicted[w] } else { f64::NAN }).collect();
+            // Cells the frame did not see (NaN) are filled like the unreliable ones.
+            let mut ratio: Vec<f64> = (0..n).map(|w| if reliable[w] && f[w].is_finite() { f[w] / predicted[w] } else { f64::NAN }).collect();
             let good: Vec<f64> = ratio.iter().copied().filter(|r| r.is_finite()).collect();
             let mean = good.iter().sum::<f64>() / good.len().max(1) as f64;
             if !(mean > 0.0 && mean.is_finite()) {
@@ -224,6 +225,42 @@ fn fill_from_neighbours(wall: &Grid, v: &mut [f64]) {
         }
     }
     v.iter_mut().filter(|x| x.is_nan()).for_each(|x| *x = 1.0);
+}
+
+/// Smoothing scale of `denoised_gain`'s smooth part, wall cells (vignetting and the emitter's
+/// fall-off vary over tens of cells).
+const GAIN_SMOOTH_CELLS: f64 = 3.0;
+
+/// The mean of several flat-field gains (one per frame, from `flat_field_gain`) with its noise
+/// shrunk away: the detail around a smooth part (a Gaussian of `GAIN_SMOOTH_CELLS`) is kept in
+/// the proportion its variance exceeds the frames' own scatter (a Wiener factor), so an albedo
+/// texture stays and the camera's noise does not pass into the model. With one frame the mean
+/// is returned as it is. Also returns the factor kept (1: all the detail).
+pub fn denoised_gain(wall: &Grid, gains: &[Vec<f64>]) -> (Vec<f64>, f64) {
+    let k = gains.len();
+    let n = wall.len();
+    let mean: Vec<f64> = (0..n).map(|w| gains.iter().map(|g| g[w]).sum::<f64>() / k as f64).collect();
+    if k < 2 {
+        return (mean, 1.0);
+    }
+    // Variance of the mean gain from the frames' scatter, averaged over the wall.
+    let noise = (0..n).map(|w| gains.iter().map(|g| (g[w] - mean[w]).powi(2)).sum::<f64>() / (k * (k - 1)) as f64).sum::<f64>() / n as f64;
+    let mut smooth = mean.clone();
+    crate::transport::blur_wall_major(&mut smooth, wall, 1, [GAIN_SMOOTH_CELLS; 2]);
+    let detail = mean.iter().zip(&smooth).map(|(a, b)| (a - b).powi(2)).sum::<f64>() / n as f64;
+    let keep = if detail > 0.0 { (1.0 - noise / detail).clamp(0.0, 1.0) } else { 0.0 };
+    (smooth.iter().zip(&mean).map(|(s, m)| s + keep * (m - s)).collect(), keep)
+}
+
+/// The model with the wall's gain in it: the transport's rows scaled by the channels' mean gain
+/// per wall cell, and each channel's observation by its own gain's departure from that mean
+/// (1 for a grey wall). The noise stays as the camera made it, where dividing the observation
+/// by the gain would amplify it in the dark corners.
+pub fn with_flat_field(transport: &Transport, observation: &[Vec<f64>], gain: &[Vec<f64>]) -> (Transport, Vec<Vec<f64>>) {
+    let n = transport.n_wall();
+    let mean: Vec<f64> = (0..n).map(|w| gain.iter().map(|g| g[w]).sum::<f64>() / gain.len().max(1) as f64).collect();
+    let observed = observation.iter().zip(gain).map(|(y, g)| (0..n).map(|w| y[w] * mean[w] / g[w]).collect()).collect();
+    (transport.scaled_rows(&mean), observed)
 }
 
 /// The observation divided by the flat-field gain, per channel.

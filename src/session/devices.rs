@@ -15,6 +15,11 @@ use crate::session::{FrameEntry, ImpulseGrid};
 pub enum Shown {
     /// Nothing lit (dark frames).
     Blank,
+    /// Every scene cell lit (flat-field frames): the LCD rectangle [x, y, w, h] covering them.
+    All {
+        /// Lit LCD pixels [x, y, w, h].
+        rect: [usize; 4],
+    },
     /// One scene cell lit: (row, col) and its LCD rectangle [x, y, w, h].
     Cell {
         /// Scene cell row.
@@ -120,6 +125,13 @@ impl Display for ExternalCommandDisplay {
                     .fold(self.command.clone(), |s, (k, v)| s.replace(k, &v.to_string()));
                 run_shell("display", &line)
             }
+            // The same template with the whole grid's rectangle; {row} and {col} read "all".
+            Shown::All { rect } => {
+                let line = [("{x}", rect[0]), ("{y}", rect[1]), ("{w}", rect[2]), ("{h}", rect[3])]
+                    .iter()
+                    .fold(self.command.replace("{row}", "all").replace("{col}", "all"), |s, (k, v)| s.replace(k, &v.to_string()));
+                run_shell("display", &line)
+            }
         }
     }
 }
@@ -144,10 +156,11 @@ impl Camera for ExternalCommandCamera {
 }
 
 /// What a frame's role asks the display to show (None: leave it as it is).
-pub fn shown_for(entry: &FrameEntry, grid: &ImpulseGrid) -> Option<Shown> {
+pub fn shown_for(entry: &FrameEntry, grid: &ImpulseGrid, scene: &crate::rig::Grid) -> Option<Shown> {
     match entry.role {
         crate::session::Role::Dark => Some(Shown::Blank),
         crate::session::Role::Impulse { row, col } => Some(Shown::Cell { row, col, rect: grid.rect(row, col) }),
+        crate::session::Role::FlatField => Some(Shown::All { rect: grid.rect_all(scene.ny, scene.nx) }),
         _ => None,
     }
 }

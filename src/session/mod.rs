@@ -123,6 +123,13 @@ impl ImpulseGrid {
     pub fn rect(&self, row: usize, col: usize) -> [usize; 4] {
         [self.origin[0] + col * self.pitch[0], self.origin[1] + row * self.pitch[1], self.cell[0], self.cell[1]]
     }
+
+    /// The LCD rectangle [x, y, w, h] that covers every cell of a `rows` x `cols` scene grid
+    /// (what a flat-field frame lights).
+    pub fn rect_all(&self, rows: usize, cols: usize) -> [usize; 4] {
+        let last = self.rect(rows.saturating_sub(1), cols.saturating_sub(1));
+        [self.origin[0], self.origin[1], last[0] + last[2] - self.origin[0], last[1] + last[3] - self.origin[1]]
+    }
 }
 
 /// How impulse frames become binary visibility (docs/dataset.md, "Thresholding").
@@ -187,6 +194,10 @@ pub enum Role {
     Background,
     /// The wall with the hidden scene present.
     Capture,
+    /// Every LCD scene cell lit at once, hidden scene absent: the wall's gain per cell (albedo,
+    /// vignetting) against the model's prediction (`"role": "flat-field"`).
+    #[serde(rename = "flat-field")]
+    FlatField,
 }
 
 /// One frame of the session (unknown keys are ignored here: serde cannot deny them next to a
@@ -260,6 +271,11 @@ pub struct Manifest {
     /// whole wall is the same, in the shadows, as moving the occluder, which the pose fit takes).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub fit_corners: bool,
+    /// Divide the impulse frames by the wall's gain the flat-field frames show and put it into
+    /// the model for the captures (default false: the gain is measured and written, not
+    /// applied; on simulated per-cell sessions applying it cost 0.25-0.3 dB, docs/dataset.md).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub apply_flat_field: bool,
     /// Every frame.
     pub frames: Vec<FrameEntry>,
 }

@@ -145,7 +145,7 @@ fn take(store: &mut Store, session: &Session, index: usize, display: &mut dyn Di
     if let Some(parent) = dest.parent() {
         std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, "creating the frames folder", e))?;
     }
-    if let Some(what) = shown_for(entry, &session.manifest.impulse_grid) {
+    if let Some(what) = shown_for(entry, &session.manifest.impulse_grid, &session.rig.scene_grid()) {
         display.show(what)?;
     }
     let name = dest.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();

@@ -165,7 +165,7 @@ impl WindowDisplay {
     fn redraw(&mut self) -> Result<()> {
         let c = &self.conn;
         c.clear_area(false, self.window, 0, 0, 0, 0).map_err(|e| x_err("blanking", e))?;
-        if let Shown::Cell { rect, .. } = self.current {
+        if let Shown::Cell { rect, .. } | Shown::All { rect } = self.current {
             let r = Rectangle {
                 x: i16::try_from(rect[0]).map_err(|_| x_err("lighting a cell", "x beyond 32767"))?,
                 y: i16::try_from(rect[1]).map_err(|_| x_err("lighting a cell", "y beyond 32767"))?,
@@ -198,10 +198,15 @@ impl Display for WindowDisplay {
     fn show(&mut self, what: Shown) -> Result<()> {
         // Drain events (a later Expose means the server lost our drawing: it is redrawn below).
         while let Some(_ev) = self.conn.poll_for_event().map_err(|e| x_err("reading events", e))? {}
-        if let Shown::Cell { rect, row, col } = what {
+        let lit = match what {
+            Shown::Cell { rect, row, col } => Some((rect, format!("cell ({row}, {col})"))),
+            Shown::All { rect } => Some((rect, "the whole impulse grid".to_string())),
+            Shown::Blank => None,
+        };
+        if let Some((rect, what)) = lit {
             let g = self.geometry;
             if rect[0] + rect[2] > g[2] as usize || rect[1] + rect[3] > g[3] as usize {
-                return Err(x_err("lighting a cell", format!("cell ({row}, {col}) at {rect:?} lies outside the {}x{} window", g[2], g[3])));
+                return Err(x_err("lighting a cell", format!("{what} at {rect:?} lies outside the {}x{} window", g[2], g[3])));
             }
         }
         self.current = what;
