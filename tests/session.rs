@@ -328,7 +328,7 @@ fn few_impulse_calibration_fits_the_occluders_pose() {
 /// Flat-field frames (tiny rig, Lambertian display, the photos with a 10 % albedo texture and
 /// 30 % vignetting): calibrate measures the wall's gain and writes it; applied (the manifest's
 /// `apply_flat_field`), the emitter fit no longer mistakes the vignetting for a directional
-/// display (measured on the small rig: cos^1.88 x cos^1.58 without, cos^-0.13 x cos^0.34 with).
+/// display (measured on the small rig: cos^1.88 x cos^1.58 without, cos^-0.15 x cos^0.23 with).
 #[test]
 fn flat_field_frames_measure_the_walls_gain() {
     let dir = tmp("flat");

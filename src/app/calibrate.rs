@@ -100,6 +100,9 @@ pub struct FlatFieldReport {
     pub applied: bool,
 }
 
+/// Sub-samples per scene-cell axis the flat-field frame's prediction is cast with, at least.
+const FLAT_SCENE_SAMPLES: usize = 4;
+
 /// The wall's gain from the session's flat-field frames (dark-subtracted, rectified, averaged,
 /// over the rig model's prediction of them), or None when the session has none.
 fn wall_gain(session: &Session, store: &mut Store, display: &mut dyn crate::session::devices::Display, camera: &mut dyn crate::session::devices::Camera, dark: &FrameImage, resampler: &Resampler, progress: &dyn Fn(&str)) -> Result<Option<(Vec<f64>, FlatFieldReport)>> {
@@ -116,7 +119,10 @@ fn wall_gain(session: &Session, store: &mut Store, display: &mut dyn crate::sess
     let rectified_flats = run_frames(session, store, &flats, display, camera, &process, "flat-field frames", progress)?;
     // One gain per frame (NaN where the frame did not see the cell: filled from neighbours),
     // then their mean with the frames' scatter shrunk away.
-    let model = transport::compute(&session.rig)?;
+    // The prediction integrates each LCD cell's area (at least FLAT_SCENE_SAMPLES per axis):
+    // cast at cell centres the model's penumbrae pass into the gain as if they were the wall's
+    // (an ideal simulated wall measured 5.5 % RMS at centres, 0.4 % at 4 x 4).
+    let model = transport::compute(&Rig { visibility_supersample: session.rig.visibility_supersample.max(FLAT_SCENE_SAMPLES), ..session.rig.clone() })?;
     let per_frame: Vec<Vec<f64>> = rectified_flats.iter().map(|(r, ok)| r.iter().zip(ok).map(|(v, ok)| if *ok { *v } else { f64::NAN }).collect()).collect();
     let gains = crate::pipeline::wall_model::flat_field_gain(&model, &per_frame, &session.path.display().to_string())?;
     let (gain, kept) = crate::pipeline::wall_model::denoised_gain(&model.wall, &gains);
