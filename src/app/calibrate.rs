@@ -110,12 +110,7 @@ fn wall_gain(session: &Session, store: &mut Store, display: &mut dyn crate::sess
     if flats.is_empty() {
         return Ok(None);
     }
-    let process = |_: usize, frame: &StoredFrame| -> Result<(Vec<f64>, Vec<bool>)> {
-        let mut f = frame.load()?;
-        f.check_like(&frame.shown, dark.shape())?;
-        f.subtract(dark);
-        Ok(rectified(&f, resampler))
-    };
+    let process = |_: usize, frame: &StoredFrame| -> Result<(Vec<f64>, Vec<bool>)> { Ok(rectified(&dark_subtracted(frame, dark)?, resampler)) };
     let rectified_flats = run_frames(session, store, &flats, display, camera, &process, "flat-field frames", progress)?;
     // One gain per frame (NaN where the frame did not see the cell: filled from neighbours),
     // then their mean with the frames' scatter shrunk away.
@@ -129,6 +124,14 @@ fn wall_gain(session: &Session, store: &mut Store, display: &mut dyn crate::sess
     let range = [gain.iter().copied().fold(f64::INFINITY, f64::min), gain.iter().copied().fold(0.0, f64::max)];
     progress(&format!("flat field: {} frames, wall gain {:.3} to {:.3} ({:.0} % of its detail kept against the frames' scatter)", flats.len(), range[0], range[1], 100.0 * kept));
     Ok(Some((gain, FlatFieldReport { frames: flats.len(), gain_range: range, detail_kept: kept, applied: session.manifest.apply_flat_field })))
+}
+
+/// A stored frame loaded, checked against the dark frame's shape, and with the dark subtracted.
+fn dark_subtracted(frame: &StoredFrame, dark: &FrameImage) -> Result<FrameImage> {
+    let mut f = frame.load()?;
+    f.check_like(&frame.shown, dark.shape())?;
+    f.subtract(dark);
+    Ok(f)
 }
 
 /// `response` divided by the wall's gain, where there is one.
@@ -218,9 +221,7 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     }
     let gain = flat.as_ref().filter(|_| applied).map(|(g, _)| g.as_slice());
     let process = |_: usize, frame: &StoredFrame| -> Result<(Vec<f64>, Vec<bool>, Option<FrameImage>)> {
-        let mut f = frame.load()?;
-        f.check_like(&frame.shown, dark.shape())?;
-        f.subtract(&dark);
+        let f = dark_subtracted(frame, &dark)?;
         let (response, ok) = rectified(&f, &resampler);
         Ok((gain_corrected(response, gain), ok, keep_photos.then_some(f)))
     };

@@ -38,7 +38,7 @@ pub fn run(out_dir: &Path, force: bool) -> Result<PathBuf> {
     super::simulate::write_observation(&out, &s)?;
     write_lightfield_products(&out, "truth-", &s.truth, white_of(&s.truth))?;
     let opts = ReconstructOptions::new(super::reconstruct::DEFAULT_COMPONENTS, rig.depth_range, NoiseSpec::Auto, 2.0);
-    super::reconstruct::reconstruct_into(&out, "demo", format!("{} (built in)", rig.name), &s.transport, s.timings.transport, &s.observation.noisy, &opts, Some(&crate::views::ReferenceViews::montage_of(&s.truth)), &p)?;
+    super::reconstruct::reconstruct_into(&out, "demo", format!("{} (built in)", rig.name), &s.transport, s.timings.transport, &s.observation.noisy, &opts, Some(&crate::views::ReferenceViews::montage_of(&s.truth)), |_| {}, &p)?;
     let dir = out.commit()?;
     p(&format!("wrote {} (views.png: reconstruction, truth-views.png: ground truth)", dir.display()));
     Ok(dir)

@@ -119,7 +119,9 @@ pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, re
 }
 
 /// Reconstructs and writes the products and the report into `out`. Returns the report.
-pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, transport: &Transport, t_transport: f64, observation: &[Vec<f64>], opts: &ReconstructOptions, truth: Option<&ReferenceViews>, progress: &dyn Fn(&str)) -> Result<Report> {
+/// `annotate` adds what only the caller knows to the report before it is written.
+#[allow(clippy::too_many_arguments)]
+pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, transport: &Transport, t_transport: f64, observation: &[Vec<f64>], opts: &ReconstructOptions, truth: Option<&ReferenceViews>, annotate: impl FnOnce(&mut Report), progress: &dyn Fn(&str)) -> Result<Report> {
     let t0 = Instant::now();
     let mut rec = pipeline::reconstruct(transport, observation, opts, progress)?;
     for w in &rec.warnings {
@@ -135,7 +137,8 @@ pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, trans
     rec.timings.synthesis += t_write.elapsed().as_secs_f64();
     rec.timings.transport = t_transport;
     rec.timings.total = t_transport + t0.elapsed().as_secs_f64();
-    let report = report_of(command, rig_label, opts, &rec, truth);
+    let mut report = report_of(command, rig_label, opts, &rec, truth);
+    annotate(&mut report);
     super::write_report(out, &report)?;
     if let Some(p) = report.psnr_db {
         progress(&format!("view PSNR {p:.2} dB (mean of {} views)", report.views_psnr_db.len()));
@@ -164,71 +167,62 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
         }
         None => None,
     };
+    // The flat-field frame with its file's name (for errors).
     let flat = match &args.flat_field {
-        Some(f) => Some(super::arrays::read_observation_oriented(f, args.variable.as_deref(), args.orientation, &rig.wall_grid())?),
+        Some(f) => {
+            let frame = super::arrays::read_observation_oriented(f, args.variable.as_deref(), args.orientation, &rig.wall_grid())?;
+            if frame.len() != observation.len() {
+                return Err(Error::bad_array(f, format!("the flat-field frame has {} channels, the observation {} has {}; give matching files", frame.len(), args.observation.display(), observation.len())));
+            }
+            Some((frame, f.display().to_string()))
+        }
         None => None,
     };
-    if let Some(f) = &flat {
-        if f.len() != observation.len() {
-            return Err(Error::bad_array(args.flat_field.as_ref().expect("given"), format!("the flat-field frame has {} channels, the observation {} has {}; give matching files", f.len(), args.observation.display(), observation.len())));
-        }
-    }
     let out = OutputDir::create(&args.out, args.force)?;
     let t0 = Instant::now();
     p("transport: visibility and weights");
     let mut transport = transport::compute(&rig)?;
     let mut t_transport = t0.elapsed().as_secs_f64();
-    // The flat field divides the observation by the wall's gain (albedo, vignetting): once
-    // against the stated rig, and again against the fitted one when the pose is fitted.
-    let corrected = |t: &Transport| -> Result<Vec<Vec<f64>>> {
-        match (&flat, &args.flat_field) {
-            (Some(f), Some(path)) => {
-                let gain = wall_model::flat_field_gain(t, f, &path.display().to_string())?;
-                Ok(wall_model::flat_field_corrected(&observation, &gain))
-            }
-            _ => Ok(observation.clone()),
-        }
-    };
-    let mut observed = corrected(&transport)?;
+    // The wall's gain against the current transport (the stated rig's, then the fitted ones'):
+    // the pose and blur fits see the observation divided by it, the solve has it in the model.
+    let gain_of = |t: &Transport| -> Result<Option<Vec<Vec<f64>>>> { flat.as_ref().map(|(f, name)| wall_model::flat_field_gain(t, f, name)).transpose() };
+    let divided = |gain: &Option<Vec<Vec<f64>>>| gain.as_ref().map_or_else(|| observation.clone(), |g| wall_model::flat_field_corrected(&observation, g));
+    let mut gain = gain_of(&transport)?;
     let rig = match &args.fit_occluder {
         Some(choice) => {
-            let (fitted, moved) = super::fit_occluder::fit(&rig, &observed, choice, &p)?;
+            let (fitted, moved) = super::fit_occluder::fit(&rig, &divided(&gain), choice, &p)?;
             super::fit_occluder::write_fit(&out, &fitted, &moved)?;
             let t1 = Instant::now();
             transport = transport::compute(&moved)?;
             t_transport += t1.elapsed().as_secs_f64();
-            observed = corrected(&transport)?;
+            gain = gain_of(&transport)?;
             moved
         }
         None => rig,
     };
     let blur_fit = if args.fit_blur {
         p("fitting the camera's blur (held-out error of the blurred transport)");
-        let fit = crate::fit::blur::fit_camera_blur(&rig, &observed, crate::fit::FIT_COMPONENTS.min(opts.components), opts.background, &p)?;
+        let fit = crate::fit::blur::fit_camera_blur(&rig, &divided(&gain), crate::fit::FIT_COMPONENTS.min(opts.components), opts.background, &p)?;
         p(&format!("camera blur: {:.3} {} ({:.2} wall cells)", fit.camera_blur, rig.units.name(), fit.camera_blur_cells));
         let t1 = Instant::now();
         transport = transport::compute(&Rig { camera_blur: fit.camera_blur, ..rig.clone() })?;
         t_transport += t1.elapsed().as_secs_f64();
+        gain = gain_of(&transport)?;
         Some(fit)
     } else {
         None
     };
-    // The solve puts the gain into the model (the noise stays white); the pose and blur fits
-    // above saw the divided observation.
-    let (transport, observed) = match (&flat, &args.flat_field) {
-        (Some(f), Some(path)) => {
-            let gain = wall_model::flat_field_gain(&transport, f, &path.display().to_string())?;
-            wall_model::with_flat_field(&transport, &observation, &gain)
-        }
-        _ => (transport, observed),
+    // The solve puts the gain into the model (the noise stays white).
+    let (transport, observed) = match &gain {
+        Some(g) => wall_model::with_flat_field(&transport, &observation, g),
+        None => (transport, observation),
     };
     let label = format!("{} ({})", rig.name, args.rig.display());
-    let mut report = reconstruct_into(&out, "reconstruct", label, &transport, t_transport, &observed, &opts, truth.as_ref(), &p)?;
-    if args.flat_field.is_some() || blur_fit.is_some() {
-        report.flat_field = args.flat_field.as_ref().map(|f| f.display().to_string());
-        report.camera_blur_fit = blur_fit;
-        super::write_report(&out, &report)?;
-    }
+    let annotate = |r: &mut Report| {
+        r.flat_field = flat.as_ref().map(|(_, name)| name.clone());
+        r.camera_blur_fit = blur_fit;
+    };
+    reconstruct_into(&out, "reconstruct", label, &transport, t_transport, &observed, &opts, truth.as_ref(), annotate, &p)?;
     let dir = out.commit()?;
     p(&format!("wrote {}", dir.display()));
     Ok(dir)

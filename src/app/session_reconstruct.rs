@@ -78,7 +78,7 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
     // Only the montage views are kept: the whole truth need not be held while solving.
     let truth = truth.as_ref().map(ReferenceViews::montage_of);
     let label = format!("{} (session {})", rig.name, session.path.display());
-    super::reconstruct::reconstruct_into(&out, "reconstruct --session", label, &transport, t_transport, &observation, &opts, truth.as_ref(), &p)?;
+    super::reconstruct::reconstruct_into(&out, "reconstruct --session", label, &transport, t_transport, &observation, &opts, truth.as_ref(), |_| {}, &p)?;
     let dir = out.commit()?;
     p(&format!("wrote {}", dir.display()));
     Ok(dir)

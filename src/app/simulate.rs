@@ -71,7 +71,7 @@ pub fn photographed(wall: &crate::rig::Grid, clean: Vec<Vec<f64>>, camera: &Wall
         return sim::with_noise(clean, obs_psnr_db, seed);
     }
     let exposed = camera.expose(wall, &clean, seed);
-    let sigma = sim::with_noise(exposed.clone(), obs_psnr_db, seed).sigma;
+    let sigma = sim::noise_sigma(&exposed, obs_psnr_db);
     let noisy = camera.add_noise(&exposed, sigma, seed);
     Observation { clean: exposed, noisy, sigma }
 }
@@ -83,7 +83,7 @@ pub fn flat_field(transport: &Transport, camera: &WallCamera, seed: u64) -> Vec<
     let cam = WallCamera { ambient: 0.0, peak_photons: None, ..*camera };
     // The same wall (texture seed) as the capture's; its own noise.
     let exposed = cam.expose(&transport.wall, &vec![lit; 3], seed);
-    let sigma = sim::with_noise(exposed.clone(), FLAT_FIELD_PSNR_DB, seed).sigma;
+    let sigma = sim::noise_sigma(&exposed, FLAT_FIELD_PSNR_DB);
     cam.add_noise(&exposed, sigma, seed ^ 0xf1a7)
 }
 

@@ -45,11 +45,7 @@ pub fn fit_camera_blur(rig: &Rig, observation: &[Vec<f64>], components: usize, b
     let folds = WallFolds::new(&wall).ok_or_else(|| Error::Refused(format!("a wall of {} x {} cells is too small to cut into cross-validation blocks; the blur cannot be fitted", wall.nx, wall.ny)))?;
     let basis = prior::select(&sharp.scene, &wall, &PriorParams::for_depths(rig.depth_range), components);
     let variances = basis.column_variances();
-    let candidates: Vec<Option<usize>> = match background {
-        BackgroundChoice::Auto => vec![None, Some(0), Some(1), Some(2), Some(3)],
-        BackgroundChoice::None => vec![None],
-        BackgroundChoice::Degree(d) => vec![Some(d)],
-    };
+    let candidates = background.candidates();
     let nuisance = candidates.iter().flatten().copied().max().map(|o| background::columns(&wall, o));
     let system = |t: &Transport, candidates: Vec<Option<usize>>| -> Result<System> {
         let op = Operator::new(t, &basis);

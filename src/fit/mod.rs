@@ -56,8 +56,6 @@ pub const FIT_COMPONENTS: usize = 400;
 pub const COARSE_COMPONENTS: usize = 100;
 /// Wall cells above which the fit subsamples the wall.
 pub const FIT_WALL_CELLS: usize = 10_000;
-/// Background models compared when the user leaves the choice to the data (as `reconstruct`).
-const AUTO_BACKGROUNDS: [Option<usize>; 5] = [None, Some(0), Some(1), Some(2), Some(3)];
 
 /// What the user chose for a pose fit.
 #[derive(Debug, Clone)]
@@ -216,11 +214,7 @@ impl PoseScorer {
         params.gamma = opts.gamma;
         let basis = prior::select(&scene, &wall, &params, components.clamp(2, opts.components.max(2)));
         let variances = basis.column_variances();
-        let candidates: Vec<Option<usize>> = match opts.background {
-            BackgroundChoice::Auto => AUTO_BACKGROUNDS.to_vec(),
-            BackgroundChoice::None => vec![None],
-            BackgroundChoice::Degree(d) => vec![Some(d)],
-        };
+        let candidates = opts.background.candidates();
         let nuisance = candidates.iter().flatten().copied().max().map(|o| background::columns(&wall, o));
         Ok(PoseScorer {
             rig, observation, basis, variances, folds, nuisance, candidates, kind,

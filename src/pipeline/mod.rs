@@ -62,6 +62,17 @@ pub enum BackgroundChoice {
     Degree(usize),
 }
 
+impl BackgroundChoice {
+    /// The background models this choice compares (None: no background; Some(d): degree d).
+    pub fn candidates(self) -> Vec<Option<usize>> {
+        match self {
+            BackgroundChoice::Auto => AUTO_BACKGROUNDS.to_vec(),
+            BackgroundChoice::None => vec![None],
+            BackgroundChoice::Degree(d) => vec![Some(d)],
+        }
+    }
+}
+
 /// Multiply-adds the cross-validated choice may spend (folds x levels x candidates x K^3 / 3)
 /// before `--noise auto` falls back to the marginal likelihood: about 20 s on 2 cores (K = 2000
 /// with the five background candidates; measured 19.6 s on the real 2-D case of docs/real-data.md).
@@ -316,11 +327,7 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     let (solution, t_basis, t_solve) = match path {
         SolverPath::Dense => {
             let cv_wanted = matches!(opts.noise, NoiseSpec::Auto | NoiseSpec::CrossValidation);
-            let mut candidates: Vec<Option<usize>> = match opts.background {
-                BackgroundChoice::Auto => AUTO_BACKGROUNDS.to_vec(),
-                BackgroundChoice::None => vec![None],
-                BackgroundChoice::Degree(d) => vec![Some(d)],
-            };
+            let mut candidates = opts.background.candidates();
             let mut folds = None;
             if cv_wanted && (opts.noise == NoiseSpec::CrossValidation || cv_affordable(basis.n_real, candidates.len())) {
                 folds = WallFolds::new(&transport.wall);

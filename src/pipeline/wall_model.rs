@@ -82,9 +82,9 @@ pub fn fit_noise(wall: &Grid, observation: &[Vec<f64>], model: NoiseModel) -> Op
         return None;
     }
     let nx = wall.nx;
+    let mus: Vec<Vec<f64>> = observation.iter().map(|y| local_mean(wall, y)).collect();
     let mut samples: Vec<(f64, f64)> = Vec::new();
-    for y in observation {
-        let mu = local_mean(wall, y);
+    for (y, mu) in observation.iter().zip(&mus) {
         for j in 1..wall.ny - 1 {
             for i in 1..nx - 1 {
                 let n = j * nx + i;
@@ -115,7 +115,6 @@ pub fn fit_noise(wall: &Grid, observation: &[Vec<f64>], model: NoiseModel) -> Op
     let photon_to_read = if b > 0.0 { a * mean_mu.max(0.0) / b } else if a > 0.0 { f64::INFINITY } else { 0.0 };
     // One weight per wall cell (the transport is shared by the channels): the inverse of the
     // channels' mean variance at the local mean intensity, normalised to mean 1.
-    let mus: Vec<Vec<f64>> = observation.iter().map(|y| local_mean(wall, y)).collect();
     let floor = 1e-6 * (a * mean_mu.abs() + b).max(1e-300);
     let mut w: Vec<f64> = (0..wall.len())
         .map(|n| {

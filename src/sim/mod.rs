@@ -104,12 +104,18 @@ pub fn observe(transport: &Transport, lf: &LightField, obs_psnr_db: f64, seed: u
     with_noise(lf.channels.iter().map(|ch| transport.apply(ch)).collect(), obs_psnr_db, seed)
 }
 
+/// The white noise's standard deviation that gives `clean` (every channel) the observation
+/// PSNR `obs_psnr_db`: (max - min) / 10^(PSNR / 20); 0 for an infinite PSNR.
+pub fn noise_sigma(clean: &[Vec<f64>], obs_psnr_db: f64) -> f64 {
+    let (lo, hi) = clean.iter().flatten().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+    let range = (hi - lo).max(0.0);
+    if obs_psnr_db.is_finite() { range / 10f64.powf(obs_psnr_db / 20.0) } else { 0.0 }
+}
+
 /// A noise-free observation `clean` plus white Gaussian noise at `obs_psnr_db` (infinite: no
 /// noise), seeded.
 pub fn with_noise(clean: Vec<Vec<f64>>, obs_psnr_db: f64, seed: u64) -> Observation {
-    let (lo, hi) = clean.iter().flatten().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-    let range = (hi - lo).max(0.0);
-    let sigma = if obs_psnr_db.is_finite() { range / 10f64.powf(obs_psnr_db / 20.0) } else { 0.0 };
+    let sigma = noise_sigma(&clean, obs_psnr_db);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let noisy = clean
         .iter()

@@ -312,10 +312,9 @@ pub fn blur_wall_major<T: WallValue>(data: &mut [T], wall: &Grid, m: usize, sigm
         let half = (taps.len() / 2) as isize;
         let (len, stride) = if axis == 0 { (nx, 1) } else { (ny, nx) };
         let src: Vec<T> = data.to_vec();
-        let lines = |n: usize| if axis == 0 { (n / nx, n % nx) } else { (n % nx, n / nx) };
-        data.par_chunks_mut(m).enumerate().for_each(|(n, out)| {
-            let (_, pos) = lines(n);
-            let mut acc = vec![0.0; m];
+        data.par_chunks_mut(m).enumerate().for_each_init(|| vec![0.0; m], |acc, (n, out)| {
+            let pos = if axis == 0 { n % nx } else { n / nx };
+            acc.fill(0.0);
             let mut norm = 0.0;
             for (t, k) in taps.iter().enumerate() {
                 let p = pos as isize + t as isize - half;
@@ -328,7 +327,7 @@ pub fn blur_wall_major<T: WallValue>(data: &mut [T], wall: &Grid, m: usize, sigm
                 }
                 norm += k;
             }
-            for (o, a) in out.iter_mut().zip(&acc) {
+            for (o, a) in out.iter_mut().zip(acc.iter()) {
                 *o = T::put(a / norm);
             }
         });
