@@ -42,5 +42,17 @@ fn real_snlls_measurement_with_the_defaults() {
     assert!(r >= 0.8, "correlation {r}");
     assert!(psnr >= 13.0, "PSNR {psnr}");
     assert!(psnr > flat + 4.0, "{psnr} against a constant image's {flat}");
+    // The posterior's error bars come with it: the scene's standard deviation and a prediction.
+    assert!(rec.join("stddev.npy").is_file() && rec.join("stddev.png").is_file());
+    assert!(report["predicted_psnr_db"].as_f64().is_some_and(f64::is_finite), "{}", report["uncertainty"]);
+    // Total variation with non-negativity on the same physics: measured 0.863 / 14.89 dB
+    // against the Gaussian's 0.846 / 14.37.
+    let tv = dir.join("tv");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(d.join("real.mat")).args(["--orientation", "image", "--prior", "tv", "--no-error-bars", "--out"]).arg(&tv));
+    assert!(!tv.join("stddev.npy").exists(), "--no-error-bars leaves them out");
+    let st = score(&tv.join("scene.npy"), &d.join("smile.jpg"));
+    let (r_tv, psnr_tv) = (st["correlation"].as_f64().unwrap(), st["psnr_affine_db"].as_f64().unwrap());
+    eprintln!("real case, --prior tv: r {r_tv:.3}, {psnr_tv:.2} dB");
+    assert!(r_tv >= r + 0.01 && psnr_tv >= psnr + 0.3, "TV r {r_tv} / {psnr_tv} dB against {r} / {psnr} dB");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -270,6 +270,7 @@ fn median_record(runs: &[RunRecord]) -> RunRecord {
         basis: med(&|r| r.seconds.basis),
         solve: med(&|r| r.seconds.solve),
         synthesis: med(&|r| r.seconds.synthesis),
+        uncertainty: med(&|r| r.seconds.uncertainty),
         total: med(&|r| r.seconds.total),
     };
     RunRecord { seconds, peak_rss_bytes: med(&|r| r.peak_rss_bytes as f64) as u64, ..mid }

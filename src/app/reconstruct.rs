@@ -38,6 +38,10 @@ pub struct SolveArgs {
     pub cg: CgOptions,
     /// The wall cells' noise model.
     pub noise_model: NoiseModel,
+    /// Compute and write the posterior's error bars.
+    pub error_bars: bool,
+    /// The prior.
+    pub prior: crate::pipeline::edge_prior::PriorChoice,
 }
 
 impl SolveArgs {
@@ -46,7 +50,7 @@ impl SolveArgs {
     pub fn options(&self, rig: &Rig) -> Result<ReconstructOptions> {
         let depth_range = check_depth_range(self.depth_range.unwrap_or(rig.depth_range))?;
         crate::pipeline::check_memory(rig, self.components, self.solver)?;
-        Ok(ReconstructOptions { solver: self.solver, cg: self.cg, background: self.background, noise_model: self.noise_model, ..ReconstructOptions::new(self.components, depth_range, self.noise, self.gamma) })
+        Ok(ReconstructOptions { solver: self.solver, cg: self.cg, background: self.background, noise_model: self.noise_model, error_bars: self.error_bars, prior: self.prior, ..ReconstructOptions::new(self.components, depth_range, self.noise, self.gamma) })
     }
 }
 
@@ -114,6 +118,9 @@ pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, re
         peak_rss_bytes: peak_rss_bytes(),
         warnings: rec.warnings.clone(),
         noise_model: rec.noise_fit.clone(),
+        predicted_psnr_db: rec.uncertainty.as_ref().map(|u| u.report.predicted_psnr_db),
+        uncertainty: rec.uncertainty.as_ref().map(|u| u.report.clone()),
+        tv: s.tv.clone(),
         ..Default::default()
     }
 }
@@ -134,6 +141,9 @@ pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, trans
     } else {
         write_lightfield_products(out, "", &rec.lightfield, white)?;
     }
+    if let Some(u) = &rec.uncertainty {
+        pipeline::write_stddev_products(out, &rec.lightfield, u, rec.basis.single_depth)?;
+    }
     rec.timings.synthesis += t_write.elapsed().as_secs_f64();
     rec.timings.transport = t_transport;
     rec.timings.total = t_transport + t0.elapsed().as_secs_f64();
@@ -142,6 +152,9 @@ pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, trans
     super::write_report(out, &report)?;
     if let Some(p) = report.psnr_db {
         progress(&format!("view PSNR {p:.2} dB (mean of {} views)", report.views_psnr_db.len()));
+    }
+    if let Some(p) = report.predicted_psnr_db {
+        progress(&format!("predicted view PSNR {p:.2} dB (the posterior's expected error; stddev.npy)"));
     }
     progress(&format!("K = {}, noise sigma {:.3e} ({}), total {:.2} s, peak RSS {:.0} MB", report.components, report.noise_sigma[0], report.noise_mode, report.timings_s.total, report.peak_rss_bytes as f64 / 1e6));
     Ok(report)

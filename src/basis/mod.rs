@@ -389,7 +389,7 @@ impl<'a> Operator<'a> {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::prior::{select, PriorParams};
     use crate::rig::Rig;
@@ -401,7 +401,7 @@ mod tests {
 
     /// The basis tests' rig: a sphere between a wall of `wall_size` inches and `wall_cells`
     /// cells and a 7 x 5 scene, with `k` components over `depths`.
-    pub(in crate::basis) fn sphere_rig(wall_size: [f64; 2], wall_cells: [usize; 2], depths: &str, k: usize) -> (Transport, Basis) {
+    pub(crate) fn sphere_rig(wall_size: [f64; 2], wall_cells: [usize; 2], depths: &str, k: usize) -> (Transport, Basis) {
         let ([w, h], [nx, ny]) = (wall_size, wall_cells);
         let text = format!(
             r#"{{"units":"inches","distance":10,"wall":{{"width":{w},"height":{h},"cells":[{nx},{ny}]}},

@@ -59,6 +59,35 @@ impl<'a> Operator<'a> {
     }
 }
 
+impl Operator<'_> {
+    /// The view from wall cell n as an explicit linear map of the real coefficients: the
+    /// M x K matrix S_n with view = S_n f (one row per scene cell, row-major). What the posterior
+    /// covariance of a view (S_n C S_n^T) and an edge-preserving prior on views are built from.
+    pub fn view_matrix(&self, n: usize) -> faer::Mat<f64> {
+        let s = self.transport.scene;
+        let [px, py] = self.basis.scene_pad;
+        let (pu, pv) = self.phases_at(n);
+        let mut out = faer::Mat::<f64>::zeros(s.len(), self.cols());
+        for (k, f) in self.basis.freqs.iter().enumerate() {
+            let phase = super::wall_phase(pu, pv, &self.phase_u, &self.phase_v, k);
+            let (bx, by) = ((self.bins[k] % px) as f64, (self.bins[k] / px) as f64);
+            let o = self.offsets[k];
+            for j in 0..s.ny {
+                for i in 0..s.nx {
+                    let theta = std::f64::consts::TAU * (bx * i as f64 / px as f64 + by * j as f64 / py as f64);
+                    // c = a - i b: Re(c p e^{i theta}) = a Re(p e^{i theta}) + b Im(p e^{i theta}).
+                    let z = phase * Complex64::from_polar(1.0, theta);
+                    out[(j * s.nx + i, o)] = z.re;
+                    if f.with_sin {
+                        out[(j * s.nx + i, o + 1)] = z.im;
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
 impl RowSynthesis<'_, '_> {
     /// The views of `channels` (1 to 3) colour channels from every cell of wall row j whose
     /// `row_pairs` are `pairs`: `emit(i, c, view)` is called for each cell i and channel c, in
@@ -234,6 +263,25 @@ impl RowSynthesis<'_, '_> {
 mod tests {
     use super::*;
     use crate::basis::tests::{coefficients, sphere_rig};
+
+    /// The explicit view matrix reproduces the FFT synthesis of a view.
+    #[test]
+    fn view_matrix_matches_the_fft_view() {
+        let (t, b) = sphere_rig([9.0, 2.0], [11, 3], "[0, 0.5]", 60);
+        let op = Operator::new(&t, &b);
+        let coef = coefficients(op.cols(), 3);
+        let c = op.complex_coefficients(&coef);
+        let (mut buf, mut scratch) = (Vec::new(), Vec::new());
+        for n in [0, 7, 20] {
+            let mut v = vec![0.0; t.n_scene()];
+            op.view_into(n, &c, &mut buf, &mut scratch, &mut v);
+            let s = op.view_matrix(n);
+            for (m, want) in v.iter().enumerate() {
+                let got: f64 = (0..op.cols()).map(|k| s[(m, k)] * coef[k]).sum();
+                assert!((got - want).abs() < 1e-9 * (1.0 + want.abs()), "cell {n}, scene cell {m}: {got} vs {want}");
+            }
+        }
+    }
 
     /// Every cell of a row 37 cells wide (two full chunks and a partial one, an odd number of
     /// views in the last FFT for 1 and 3 channels) against the single-cell, single-channel view.

@@ -309,6 +309,14 @@ enum Command {
         /// and pose.json are written beside the reconstruction).
         #[arg(long = "fit-occluder", conflicts_with = "session")]
         fit_occluder: bool,
+        /// Prior: "gaussian" (the paper's: linear, fast) or "tv" (plus total variation of the views
+        /// and non-negativity, weight by the discrepancy principle; dense solver).
+        #[arg(long, default_value = "gaussian", value_parser = ["gaussian", "tv"])]
+        prior: String,
+        /// Leave out the posterior's error bars (stddev.npy, its picture and report.json's
+        /// predicted_psnr_db).
+        #[arg(long = "no-error-bars")]
+        no_error_bars: bool,
         #[command(flatten)]
         fit: FitFlags,
         /// Ground-truth light field (.npy, (Nv, Nu, My, Mx, C)) for the view PSNR.
@@ -564,7 +572,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let camera = camera.camera()?;
             Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, camera, emitter, pose_error, out, force })?)
         }
-        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, variable, orientation, fit_occluder, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
+        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, variable, orientation, fit_occluder, prior, no_error_bars, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
             if !(cg_tolerance.is_finite() && cg_tolerance > 0.0 && cg_tolerance < 1.0) {
                 bail!("--cg-tolerance: expected a relative residual between 0 and 1 (e.g. 1e-4), got {cg_tolerance}");
             }
@@ -586,7 +594,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
             };
             let noise_model = parse_noise_model(&noise_model);
-            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, background, gamma, ground_truth, solver, cg, noise_model };
+            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, background, gamma, ground_truth, solver, cg, noise_model, error_bars: !no_error_bars, prior: if prior == "tv" { penumbra::pipeline::edge_prior::PriorChoice::Tv } else { penumbra::pipeline::edge_prior::PriorChoice::Gaussian } };
             if let Some(session) = session {
                 let args = app::session_reconstruct::SessionReconstructArgs { session, replay, out, solve, force };
                 return Ok(app::session_reconstruct::run(&args)?);

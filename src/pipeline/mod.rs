@@ -2,8 +2,10 @@
 //! the FFT-structured B, solve once for every colour channel, and synthesise the light field.
 //! Also the products written for people (arrays and pictures) and the run report.
 
+pub mod edge_prior;
 pub mod orientation_check;
 pub mod report;
+pub mod uncertainty;
 pub mod wall_model;
 
 use std::time::Instant;
@@ -40,12 +42,16 @@ pub struct ReconstructOptions {
     pub background: BackgroundChoice,
     /// The wall cells' noise model: white, or Poisson-Gaussian weights estimated from the capture.
     pub noise_model: wall_model::NoiseModel,
+    /// Compute the posterior's error bars (standard deviation of every ray, predicted PSNR).
+    pub error_bars: bool,
+    /// The prior: Gaussian, or Gaussian plus total variation with non-negativity.
+    pub prior: edge_prior::PriorChoice,
 }
 
 impl ReconstructOptions {
     /// Options with the solver chosen automatically and the default stopping rule.
     pub fn new(components: usize, depth_range: [f64; 2], noise: NoiseSpec, gamma: f64) -> ReconstructOptions {
-        ReconstructOptions { components, depth_range, noise, gamma, solver: SolverChoice::Auto, cg: CgOptions::default(), background: BackgroundChoice::Auto, noise_model: wall_model::NoiseModel::Auto }
+        ReconstructOptions { components, depth_range, noise, gamma, solver: SolverChoice::Auto, cg: CgOptions::default(), background: BackgroundChoice::Auto, noise_model: wall_model::NoiseModel::Auto, error_bars: false, prior: edge_prior::PriorChoice::Gaussian }
     }
 }
 
@@ -163,6 +169,9 @@ pub struct Timings {
     pub solve: f64,
     /// Light field synthesis and pictures.
     pub synthesis: f64,
+    /// The posterior's error bars (0 when not computed).
+    #[serde(default)]
+    pub uncertainty: f64,
     /// Whole run.
     pub total: f64,
 }
@@ -181,6 +190,8 @@ pub struct Reconstruction {
     pub warnings: Vec<String>,
     /// The capture's fitted noise model (None for `--noise-model white`).
     pub noise_fit: Option<wall_model::NoiseFit>,
+    /// The posterior's error bars, when asked for.
+    pub uncertainty: Option<uncertainty::Uncertainty>,
 }
 
 /// Memory this machine may give a run before it is refused up front, bytes.
@@ -260,7 +271,15 @@ pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &Recon
         check_finite("synthesis", "the light field", ch)?;
     }
     timings.synthesis = t2.elapsed().as_secs_f64();
-    Ok(Reconstruction { basis, solution, lightfield, timings, warnings, noise_fit })
+    let uncertainty = if opts.error_bars {
+        progress("uncertainty: the posterior's standard deviation of every ray");
+        let u = uncertainty::error_bars(&op, &solution, &lightfield, basis.single_depth)?;
+        timings.uncertainty = u.report.seconds;
+        Some(u)
+    } else {
+        None
+    };
+    Ok(Reconstruction { basis, solution, lightfield, timings, warnings, noise_fit, uncertainty })
 }
 
 /// The solve of a reconstruction without its synthesis: the kept components and their
@@ -322,6 +341,9 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
         if path == SolverPath::Dense { "forming B^T B" } else { "building the factored B (f32 scene spectra) for conjugate gradients" },
         transport.n_wall()
     ));
+    if opts.prior == edge_prior::PriorChoice::Tv && path == SolverPath::Iterative {
+        return Err(Error::Refused(format!("--prior tv needs the dense solver, and K = {} on {} wall cells takes conjugate gradients; use --solver dense or a smaller --components", basis.n_real, transport.n_wall())));
+    }
     let op = Operator::new(transport, &basis);
     let variances = basis.column_variances();
     let (solution, t_basis, t_solve) = match path {
@@ -380,6 +402,14 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }
     };
+    let mut solution = solution;
+    let mut t_solve = t_solve;
+    if opts.prior == edge_prior::PriorChoice::Tv {
+        progress("solve: total variation with non-negativity (ADMM), weight by the discrepancy principle");
+        let t1 = Instant::now();
+        edge_prior::apply_tv(&op, &mut solution, basis.single_depth)?;
+        t_solve += t1.elapsed().as_secs_f64();
+    }
     for c in &solution.coef {
         check_finite("solve", "the coefficients", c)?;
     }
@@ -425,6 +455,28 @@ pub fn write_scene_products(out: &OutputDir, lf: &LightField, white: f64) -> Res
     npy::write_f32(&out.file("scene.npy"), &[s.ny, s.nx, c], data)?;
     let zoom = picture::zoom_for(s.nx, s.ny, s.dx, s.dy, 384);
     views::view_picture(lf, centre).save_png(&out.file("scene.png"), white, zoom)?;
+    Ok(())
+}
+
+/// Writes the posterior's standard deviations: `stddev.npy` (float32, the scene's shape
+/// (My, Mx, C) in 2-D, the light field's (Nv, Nu, My, Mx, C) in 4-D) and a picture of them
+/// (`stddev.png` of the scene, `center-stddev.png` of the centre view; white at their 99.5th
+/// percentile).
+pub fn write_stddev_products(out: &OutputDir, lf: &LightField, u: &uncertainty::Uncertainty, single_depth: bool) -> Result<()> {
+    let (w, s, c) = (lf.wall, lf.scene, u.stddev.len());
+    let m = s.len();
+    let zoom = picture::zoom_for(s.nx, s.ny, s.dx, s.dy, if single_depth { 384 } else { 192 });
+    let white = picture::white_level(u.stddev.iter().flatten().copied(), 0.995);
+    let sd = LightField { wall: w, scene: s, channels: u.stddev.clone() };
+    if single_depth {
+        npy::write_f32(&out.file("stddev.npy"), &[s.ny, s.nx, c], (0..m).flat_map(|k| u.stddev.iter().map(move |ch| ch[k] as f32)))?;
+        let views: Vec<&[f64]> = u.stddev.iter().map(|ch| &ch[..]).collect();
+        picture::Picture::from_channels(s.nx, s.ny, &views).save_png(&out.file("stddev.png"), white, zoom)?;
+    } else {
+        let data = (0..w.len()).flat_map(|n| (0..m).flat_map(move |k| (0..c).map(move |ch| (n, k, ch)))).map(|(n, k, ch)| u.stddev[ch][n * m + k] as f32);
+        npy::write_f32(&out.file("stddev.npy"), &[w.ny, w.nx, s.ny, s.nx, c], data)?;
+        views::view_picture(&sd, views::view_cells(&w, 1)[0]).save_png(&out.file("center-stddev.png"), white, zoom)?;
+    }
     Ok(())
 }
 

@@ -79,6 +79,17 @@ pub struct Report {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub simulated_camera: Option<crate::sim::camera::WallCamera>,
 
+    /// The view PSNR (dB) the Gaussian posterior predicts (its expected squared error against
+    /// the estimate's range): what a run without ground truth can say of its own error.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub predicted_psnr_db: Option<f64>,
+    /// The edge-preserving refinement (`--prior tv`): its weight per channel, residuals, ADMM figures.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tv: Option<crate::solve::tv::TvReport>,
+    /// How the error bars were computed, per view predictions, their cost.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<crate::pipeline::uncertainty::UncertaintyReport>,
+
     /// Observation PSNR of a simulated observation, dB.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub observation_psnr_db: Option<f64>,

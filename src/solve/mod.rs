@@ -16,7 +16,9 @@ pub mod background;
 pub mod cg;
 pub mod crossval;
 pub mod iterative;
+pub mod posterior;
 pub mod spectral;
+pub mod tv;
 
 use crate::basis::Operator;
 pub use crossval::{CvReport, WallFolds};
@@ -224,6 +226,13 @@ pub struct Solution {
     pub background: Vec<Vec<f64>>,
     /// How block cross-validation chose the noise level, when it did.
     pub cross_validation: Option<CvReport>,
+    /// The Gaussian posterior (error bars; the start of an edge-preserving solve), where the
+    /// solve holds it.
+    #[serde(skip)]
+    pub posterior: Option<std::sync::Arc<posterior::Posterior>>,
+    /// How the edge-preserving refinement chose its weight, when `--prior tv` ran.
+    #[serde(skip)]
+    pub tv: Option<tv::TvReport>,
 }
 
 struct Eval {
@@ -241,6 +250,8 @@ pub(crate) struct Standardised {
     pen: usize,
     /// The one K x K buffer every factorisation reuses.
     work: std::cell::RefCell<Mat<f64>>,
+    /// The absolute lambda whose factor `work` holds (NaN: none).
+    factored_at: std::cell::Cell<f64>,
     rhs: Mat<f64>,
     sd: Vec<f64>,
     tau: f64,
@@ -285,7 +296,7 @@ fn standardise(normal: Normal, variances: &[f64]) -> Standardised {
     let (sd, tau) = column_scales(&normal.btb, variances);
     let total = sd.len();
     let (m, rhs, yty, n_obs) = scaled(normal, &sd);
-    Standardised { m, pen: variances.len(), work: std::cell::RefCell::new(Mat::zeros(total, total)), rhs, sd, tau, yty, n_obs }
+    Standardised { m, pen: variances.len(), work: std::cell::RefCell::new(Mat::zeros(total, total)), factored_at: std::cell::Cell::new(f64::NAN), rhs, sd, tau, yty, n_obs }
 }
 
 /// Cholesky-factorises `a` in place (its lower triangle) and solves a x = rhs for every column.
@@ -324,7 +335,9 @@ fn factor_and_solve(s: &Standardised, lambda: f64) -> Option<Eval> {
         }
         a[(j, j)] += if j < s.pen { lambda } else { NUISANCE_RIDGE * s.tau };
     }
+    s.factored_at.set(f64::NAN);
     let (g, (logdet, dmax, dmin)) = cholesky_solve(a.as_mut(), s.rhs.clone())?;
+    s.factored_at.set(lambda);
     let q = (0..s.rhs.ncols())
         .map(|c| {
             let fit: f64 = (0..k).map(|i| g[(i, c)] * s.rhs[(i, c)]).sum();
@@ -467,6 +480,8 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
             background_order: None,
             background: vec![Vec::new(); channels],
             cross_validation: None,
+            posterior: None,
+            tv: None,
         });
     }
     if s.yty.iter().all(|&y| y == 0.0) {
@@ -526,9 +541,33 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
         if *sig > 0.0 { sig / (lam * s.tau).sqrt() } else { (q / n).sqrt() / (lam * s.tau).sqrt() }
     }).collect();
     let total = s.sd.len();
+    let tau = s.tau;
     let background: Vec<Vec<f64>> = (0..channels).map(|c| (k..total).map(|i| s.sd[i] * e.g[(i, c)]).collect()).collect();
     let background_order = (0..=background::MAX_ORDER).find(|&o| total > k && background::count(o) == total - k);
-    Ok(Solution { coef, lambda_relative: lam, lambda_absolute: lam * s.tau, solver: DENSE.into(), iterative: None, noise_sigma, prior_scale, condition_estimate: e.cond, noise_mode: mode, factorisations: tries, fallback, warnings, background_order, background, cross_validation: None })
+    let posterior = Some(std::sync::Arc::new(keep_posterior(s, e.g, lam, noise_sigma.clone())));
+    Ok(Solution { coef, lambda_relative: lam, lambda_absolute: lam * tau, solver: DENSE.into(), iterative: None, noise_sigma, prior_scale, condition_estimate: e.cond, noise_mode: mode, factorisations: tries, fallback, warnings, background_order, background, cross_validation: None, posterior, tv: None })
+}
+
+/// The posterior a dense solve leaves: its standardised system at lambda (relative), the MAP
+/// `g`, and the factor of H when the work buffer still holds it (the last factorisation was
+/// at lambda; otherwise it is formed when first needed).
+fn keep_posterior(s: Standardised, g: Mat<f64>, lambda_relative: f64, noise_sigma: Vec<f64>) -> posterior::Posterior {
+    let lam = lambda_relative * s.tau;
+    let total = s.sd.len();
+    let current = s.factored_at.get() == lam;
+    let ridge = (0..total).map(|j| if j < s.pen { lam } else { NUISANCE_RIDGE * s.tau }).collect();
+    let Standardised { m, work, rhs, sd, yty, n_obs, pen, .. } = s;
+    let factor = current.then(|| {
+        let mut l = work.into_inner();
+        for j in 0..total {
+            for i in 0..j {
+                l[(i, j)] = 0.0;
+            }
+        }
+        l
+    });
+    let prior_sd = sd[..pen].to_vec();
+    posterior::Posterior::exact(posterior::StandardisedSystem { m, rhs, yty, n_obs, ridge, sd }, g, factor, prior_sd, noise_sigma)
 }
 
 /// The normal equations restricted to their first `cols` columns.

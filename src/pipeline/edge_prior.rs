@@ -1,0 +1,53 @@
+//! `--prior tv`: the Gaussian MAP refined by total variation of views with non-negativity
+//! (`solve::tv`), on the system the dense solve leaves.
+
+use serde::Serialize;
+
+use crate::basis::Operator;
+use crate::error::{Error, Result};
+use crate::solve::tv::{self, TvOptions};
+use crate::solve::Solution;
+use crate::views;
+
+/// The prior of a reconstruction (`--prior`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum PriorChoice {
+    /// The paper's Gaussian prior (dimensionality-gap manifold x 1/f^gamma texture): linear, fast.
+    Gaussian,
+    /// The Gaussian prior plus total variation of views and non-negativity (dense path).
+    Tv,
+}
+
+/// Replaces the Gaussian MAP of `solution` by the edge-preserving one: TV acts on the scene in
+/// 2-D (`single_depth`) and on the montage's views in 4-D. The coefficients and the background
+/// are replaced, `solution.tv` says how the weight was chosen; the posterior (error bars) stays
+/// the Gaussian one.
+pub fn apply_tv(op: &Operator<'_>, solution: &mut Solution, single_depth: bool) -> Result<()> {
+    let Some(post) = solution.posterior.as_deref() else {
+        return Err(Error::Refused("--prior tv needs the dense solver's system (this run took conjugate gradients); use --solver dense or a smaller --components".into()));
+    };
+    let Some((sys, g0)) = &post.system else {
+        return Err(Error::Refused("--prior tv needs the dense solver's system (this run took conjugate gradients); use --solver dense or a smaller --components".into()));
+    };
+    let wall = op.transport.wall;
+    let cells = if single_depth { views::view_cells(&wall, 1) } else { views::view_cells(&wall, super::MONTAGE_VIEWS) };
+    let maps: Vec<_> = cells.iter().map(|&n| op.view_matrix(n)).collect();
+    let scene = op.transport.scene;
+    let (g, report) = tv::solve_tv(sys, g0, &maps, cells, scene.nx, scene.ny, post.prior_sd(), &solution.noise_sigma, TvOptions::default())?;
+    let k = post.prior_sd().len();
+    for (c, coef) in solution.coef.iter_mut().enumerate() {
+        for (i, v) in coef.iter_mut().enumerate() {
+            *v = sys.sd[i] * g[(i, c)];
+        }
+    }
+    for (c, bg) in solution.background.iter_mut().enumerate() {
+        for (j, v) in bg.iter_mut().enumerate() {
+            *v = sys.sd[k + j] * g[(k + j, c)];
+        }
+    }
+    if !report.converged {
+        solution.warnings.push(format!("--prior tv: ADMM stopped after its iteration cap at relative residuals {:.1e} / {:.1e} (tolerance {:.0e})", report.final_residuals[0], report.final_residuals[1], TvOptions::default().tolerance));
+    }
+    solution.tv = Some(report);
+    Ok(())
+}

@@ -1,0 +1,426 @@
+//! An edge-preserving MAP: the Gaussian prior plus total variation of views, with the views
+//! kept non-negative (radiance is), solved by ADMM on the standardised system the dense solve
+//! leaves.
+//!
+//! With the Gaussian MAP g0 and its precision H (both standardised, `posterior`), the MAP
+//! objective up to a constant is 1/2 (g - g0)^T H (g - g0); the edge-preserving one adds
+//! mu_c TV(S_v g) over a set of views v (isotropic TV on the scene grid; 2-D: the scene, 4-D: the
+//! montage's grid of views, which through the manifold prior's coupling shape every other view),
+//! with S_v g >= 0. ADMM splits z = D S g (gradients) and w = S g (non-negativity): the g-update
+//! solves (H + rho A^T A) g = H g0 + rho A^T (c - u), A = [D S; S], with one Cholesky factor for
+//! every iteration, level and channel; z and w are closed-form (shrinkage, clamping). Stopping:
+//! primal and dual residuals relative to their scales below the tolerance, or the iteration cap.
+//!
+//! The weight mu_c of every channel is chosen by the discrepancy principle: the largest mu
+//! whose fit leaves the residual |y - B f|^2 at N s_c^2, the noise (with model error) the
+//! Gaussian solve found; a search over log mu, warm-started.
+
+use faer::{Accum, Mat, MatRef, Par};
+use serde::Serialize;
+
+use super::posterior::{cholesky_factor, cholesky_solve_in_place, StandardisedSystem};
+use crate::error::{Error, Result};
+
+/// The ADMM's stopping rule.
+#[derive(Debug, Clone, Copy)]
+pub struct TvOptions {
+    /// Relative primal and dual residual at which an ADMM solve stops.
+    pub tolerance: f64,
+    /// Iterations after which it stops whatever the residuals.
+    pub max_iterations: usize,
+    /// ADMM solves the weight search may spend.
+    pub max_levels: usize,
+}
+
+impl Default for TvOptions {
+    fn default() -> TvOptions {
+        TvOptions { tolerance: 1e-3, max_iterations: 300, max_levels: 8 }
+    }
+}
+
+/// What report.json says of the edge-preserving solve.
+#[derive(Debug, Clone, Serialize)]
+pub struct TvReport {
+    /// Views the TV term acts on (wall cells).
+    pub view_cells: Vec<usize>,
+    /// The chosen weight mu per channel (standardised objective units per radiance unit of variation).
+    pub weight: Vec<f64>,
+    /// Residual |y - B f|^2 per channel at the chosen weight, and the discrepancy target N s_c^2.
+    pub residual: Vec<f64>,
+    /// The target N s_c^2 per channel.
+    pub target: Vec<f64>,
+    /// The Gaussian MAP's residual per channel.
+    pub gaussian_residual: Vec<f64>,
+    /// Total variation of the views per channel: Gaussian MAP, then the TV solution.
+    pub total_variation: [Vec<f64>; 2],
+    /// Share of the views' values below zero in the Gaussian MAP (the TV solution has none).
+    pub negative_share_gaussian: f64,
+    /// Weights tried, ADMM iterations in all, whether the last solve met the tolerance.
+    pub levels: usize,
+    /// ADMM iterations in all.
+    pub iterations: usize,
+    /// Whether the final ADMM solve met its tolerance.
+    pub converged: bool,
+    /// Relative primal and dual residuals at the end.
+    pub final_residuals: [f64; 2],
+    /// The ADMM penalty rho.
+    pub rho: f64,
+    /// Seconds spent.
+    pub seconds: f64,
+}
+
+/// The linear map of the TV term: A (views, V M x T); D (the gradients) is applied on the fly.
+struct ViewMaps {
+    a: Mat<f64>,
+    /// Values per view (M), the scene grid.
+    m: usize,
+    nx: usize,
+    ny: usize,
+}
+
+/// The adjoint of `gradient_into`: out = D^T q for q = (x differences, y differences).
+fn gradient_adjoint_into(q: &[f64], nx: usize, ny: usize, out: &mut [f64]) {
+    let m = nx * ny;
+    out.iter_mut().for_each(|v| *v = 0.0);
+    for j in 0..ny {
+        for i in 0..nx {
+            let p = j * nx + i;
+            if i + 1 < nx {
+                out[p + 1] += q[p];
+                out[p] -= q[p];
+            }
+            if j + 1 < ny {
+                out[p + nx] += q[m + p];
+                out[p] -= q[m + p];
+            }
+        }
+    }
+}
+
+/// Forward differences of one view (nx x ny, row-major) along x then y; zero at the far edges.
+fn gradient_into(x: &[f64], nx: usize, ny: usize, out: &mut [f64]) {
+    let m = nx * ny;
+    for j in 0..ny {
+        for i in 0..nx {
+            let p = j * nx + i;
+            out[p] = if i + 1 < nx { x[p + 1] - x[p] } else { 0.0 };
+            out[m + p] = if j + 1 < ny { x[p + nx] - x[p] } else { 0.0 };
+        }
+    }
+}
+
+impl ViewMaps {
+    /// From the views' matrices of the real coefficients (M x K each), scaled to standardised
+    /// columns (sd), with zero columns for the nuisance ones (T in all).
+    fn new(views: &[Mat<f64>], sd: &[f64], t: usize, nx: usize, ny: usize) -> ViewMaps {
+        let m = nx * ny;
+        let v = views.len();
+        let mut a = Mat::<f64>::zeros(v * m, t);
+        for (b, s) in views.iter().enumerate() {
+            for c in 0..sd.len() {
+                for r in 0..m {
+                    a[(b * m + r, c)] = s[(r, c)] * sd[c];
+                }
+            }
+        }
+        ViewMaps { a, m, nx, ny }
+    }
+
+    /// D x of views x (V M x C): every view's gradients (2 V M x C).
+    fn d(&self, x: MatRef<'_, f64>) -> Mat<f64> {
+        let (m, v) = (self.m, self.a.nrows() / self.m.max(1));
+        let mut out = Mat::<f64>::zeros(2 * v * m, x.ncols());
+        let (mut col, mut grad) = (vec![0.0; m], vec![0.0; 2 * m]);
+        for c in 0..x.ncols() {
+            for b in 0..v {
+                for r in 0..m {
+                    col[r] = x[(b * m + r, c)];
+                }
+                gradient_into(&col, self.nx, self.ny, &mut grad);
+                for (r, g) in grad.iter().enumerate() {
+                    out[(2 * b * m + r, c)] = *g;
+                }
+            }
+        }
+        out
+    }
+
+    /// D^T q (q: 2 V M x C).
+    fn dt(&self, q: MatRef<'_, f64>) -> Mat<f64> {
+        let (m, v) = (self.m, self.a.nrows() / self.m.max(1));
+        let mut out = Mat::<f64>::zeros(v * m, q.ncols());
+        let (mut col, mut adj) = (vec![0.0; 2 * m], vec![0.0; m]);
+        for c in 0..q.ncols() {
+            for b in 0..v {
+                for r in 0..2 * m {
+                    col[r] = q[(2 * b * m + r, c)];
+                }
+                gradient_adjoint_into(&col, self.nx, self.ny, &mut adj);
+                for (r, g) in adj.iter().enumerate() {
+                    out[(b * m + r, c)] = *g;
+                }
+            }
+        }
+        out
+    }
+
+    /// A^T (D^T q + w): the adjoint of the stacked map [D A; A].
+    fn adjoint(&self, q: MatRef<'_, f64>, w: MatRef<'_, f64>) -> Mat<f64> {
+        let inner = &self.dt(q) + w;
+        self.a.transpose() * &inner
+    }
+
+    /// Isotropic total variation of A g per channel.
+    fn total_variation(&self, dx: MatRef<'_, f64>) -> Vec<f64> {
+        let (m, v) = (self.m, self.a.nrows() / self.m.max(1));
+        (0..dx.ncols()).map(|c| (0..v).map(|b| (0..m).map(|p| dx[(2 * b * m + p, c)].hypot(dx[(2 * b * m + m + p, c)])).sum::<f64>()).sum()).collect()
+    }
+}
+
+fn norm(x: MatRef<'_, f64>) -> f64 {
+    x.norm_l2()
+}
+
+/// ADMM state for every channel.
+struct State {
+    z: Mat<f64>,
+    w: Mat<f64>,
+    uz: Mat<f64>,
+    uw: Mat<f64>,
+    g: Mat<f64>,
+}
+
+/// The edge-preserving MAP of every channel. `g0` is the Gaussian MAP (standardised, T x C),
+/// `views` the real coefficients' view matrices (M x K each) on an nx x ny scene grid, `sd`
+/// the prior standard deviations of the K penalised columns, `noise_sigma` the Gaussian solve's
+/// per channel. Returns the standardised solution (T x C) and the report.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], view_cells: Vec<usize>, nx: usize, ny: usize, sd: &[f64], noise_sigma: &[f64], opts: TvOptions) -> Result<(Mat<f64>, TvReport)> {
+    let t0 = std::time::Instant::now();
+    let (t, ch) = (sys.m.nrows(), g0.ncols());
+    let maps = ViewMaps::new(views, sd, t, nx, ny);
+    let h = sys.h();
+    // G = A^T A + (D A)^T (D A), and rho balancing H against it.
+    let mut gram = maps.a.transpose() * &maps.a;
+    {
+        let da = maps.d(maps.a.as_ref());
+        faer::linalg::matmul::matmul(gram.as_mut(), Accum::Add, da.transpose(), da.as_ref(), 1.0, Par::rayon(0));
+    }
+    let trace_h: f64 = (0..t).map(|i| h[(i, i)]).sum();
+    let trace_g: f64 = (0..t).map(|i| gram[(i, i)]).sum();
+    if !(trace_g > 0.0) {
+        return Err(Error::numerical("tv", "the views do not depend on the coefficients"));
+    }
+    let factor_at = |rho: f64| -> Result<Mat<f64>> {
+        let mut p = h.clone();
+        for j in 0..t {
+            for i in j..t {
+                p[(i, j)] += rho * gram[(i, j)];
+            }
+        }
+        cholesky_factor(&p).ok_or_else(|| Error::numerical("tv", "H + rho A^T A is not positive definite"))
+    };
+    let mut rho = trace_h / trace_g;
+    let mut l = factor_at(rho)?;
+    let hg0 = super::posterior::symmetric_product(&h, g0.as_ref());
+    let x0 = &maps.a * g0;
+    let dx0 = maps.d(x0.as_ref());
+    let tv0 = maps.total_variation(dx0.as_ref());
+    let negative_share_gaussian = x0.col_iter().flat_map(|c| c.iter().copied().collect::<Vec<_>>()).filter(|v| *v < 0.0).count() as f64 / (x0.nrows() * x0.ncols()).max(1) as f64;
+    let gaussian_residual = sys.misfit(g0.as_ref());
+    let k = sd.len() as f64;
+    let mut st = State { z: dx0.clone(), w: Mat::from_fn(x0.nrows(), ch, |i, c| x0[(i, c)].max(0.0)), uz: Mat::zeros(dx0.nrows(), ch), uw: Mat::zeros(x0.nrows(), ch), g: g0.clone() };
+    // Non-negativity alone first (mu = 0): its residual is the baseline the weight adds to, and
+    // rho is balanced on it (residual balancing, Boyd et al. 2011, 3.4.1: refactorised at most 3 times).
+    let (mut iterations, mut levels) = (0, 1);
+    let mut refactorised = 0;
+    loop {
+        let (its, ok, res) = admm(&maps, &l, &hg0, rho, &vec![0.0; ch], &mut st, opts);
+        iterations += its;
+        let ratio = res[0] / res[1].max(1e-300);
+        if ok || refactorised == 3 || (0.1..=10.0).contains(&ratio) {
+            break;
+        }
+        let new_rho = rho * ratio.sqrt().clamp(0.01, 100.0);
+        // Scaled duals u = y / rho follow rho.
+        st.uz *= faer::Scale(rho / new_rho);
+        st.uw *= faer::Scale(rho / new_rho);
+        rho = new_rho;
+        l = factor_at(rho)?;
+        refactorised += 1;
+    }
+    drop(gram);
+    let baseline = sys.misfit(st.g.as_ref());
+    // The discrepancy principle on top of what non-negativity costs: the residual may grow to
+    // N s_c^2, the noise (with model error) the Gaussian solve found, plus that cost.
+    let target: Vec<f64> = (0..ch).map(|c| baseline[c] + (sys.n_obs as f64 * noise_sigma[c].powi(2) - gaussian_residual[c]).max(0.0)).collect();
+    // A first weight where the TV term is of the size of the quadratic's at the truth (s^2 K / 2).
+    let mut mu: Vec<f64> = (0..ch).map(|c| noise_sigma[c].powi(2) * k / (2.0 * tv0[c].max(1e-300))).collect();
+    let (mut converged, mut final_residuals) = (false, [0.0; 2]);
+    // Per channel: the largest weight seen under the target and the smallest above it (log mu).
+    let mut below: Vec<Option<(f64, Vec<f64>)>> = vec![None; ch];
+    let mut above: Vec<Option<f64>> = vec![None; ch];
+    let mut residual = baseline.clone();
+    let st_nonneg = st.g.clone();
+    for _ in 0..opts.max_levels {
+        levels += 1;
+        let (its, ok, res) = admm(&maps, &l, &hg0, rho, &mu, &mut st, opts);
+        iterations += its;
+        converged = ok;
+        final_residuals = res;
+        let fit = sys.misfit(st.g.as_ref());
+        let mut settled = true;
+        for c in 0..ch {
+            if fit[c] <= target[c] {
+                if below[c].as_ref().is_none_or(|(m, _)| mu[c] > *m) {
+                    below[c] = Some((mu[c], (0..t).map(|i| st.g[(i, c)]).collect()));
+                    residual[c] = fit[c];
+                }
+            } else if above[c].is_none_or(|m| mu[c] < m) {
+                above[c] = Some(mu[c]);
+            }
+            // The next weight: by factors of 4 until bracketed, then halving log mu.
+            let next = match (&below[c], above[c]) {
+                (Some((lo, _)), Some(hi)) => (lo * hi).sqrt(),
+                (Some((lo, _)), None) => lo * 4.0,
+                (None, Some(hi)) => hi / 4.0,
+                (None, None) => mu[c],
+            };
+            let bracket_ok = matches!((&below[c], above[c]), (Some((lo, _)), Some(hi)) if hi / lo < 2.0);
+            if !bracket_ok {
+                settled = false;
+            }
+            mu[c] = next;
+        }
+        if settled {
+            break;
+        }
+    }
+    // Each channel at the largest weight that met the target (the Gaussian MAP where none did).
+    let mut g = st_nonneg;
+    let mut weight = vec![0.0; ch];
+    for c in 0..ch {
+        if let Some((m, col)) = &below[c] {
+            weight[c] = *m;
+            for i in 0..t {
+                g[(i, c)] = col[i];
+            }
+        }
+    }
+    let tv1 = maps.total_variation(maps.d((&maps.a * &g).as_ref()).as_ref());
+    Ok((g, TvReport { view_cells, weight, residual, target, gaussian_residual, total_variation: [tv0, tv1], negative_share_gaussian, levels, iterations, converged, final_residuals, rho, seconds: t0.elapsed().as_secs_f64() }))
+}
+
+/// Iterations between checks of the ADMM's residuals (each check costs two more passes over A).
+const CHECK_EVERY: usize = 5;
+
+/// ADMM at weights `mu` (per channel) from the state `st`, to the tolerance or the cap.
+/// Returns the iterations, whether it converged and the final relative residuals.
+fn admm(maps: &ViewMaps, l: &Mat<f64>, hg0: &Mat<f64>, rho: f64, mu: &[f64], st: &mut State, opts: TvOptions) -> (usize, bool, [f64; 2]) {
+    let (m, views) = (maps.m, maps.a.nrows() / maps.m.max(1));
+    let ch = mu.len();
+    let mut last = [f64::INFINITY; 2];
+    for it in 1..=opts.max_iterations {
+        // g-update: (H + rho A^T A) g = H g0 + rho A^T (c - u).
+        let mut rhs = maps.adjoint((&st.z - &st.uz).as_ref(), (&st.w - &st.uw).as_ref());
+        rhs *= faer::Scale(rho);
+        rhs += hg0;
+        cholesky_solve_in_place(l, rhs.as_mut());
+        st.g = rhs;
+        let x = &maps.a * &st.g;
+        let dx = maps.d(x.as_ref());
+        let check = it % CHECK_EVERY == 0 || it == opts.max_iterations;
+        let old = check.then(|| (st.z.clone(), st.w.clone()));
+        // z: isotropic shrinkage of (dx + uz) by mu / rho per pixel; w: clamped at zero.
+        for c in 0..ch {
+            let thr = mu[c] / rho;
+            for b in 0..views {
+                for p in 0..m {
+                    let (ix, iy) = (2 * b * m + p, 2 * b * m + m + p);
+                    let (vx, vy) = (dx[(ix, c)] + st.uz[(ix, c)], dx[(iy, c)] + st.uz[(iy, c)]);
+                    let mag = vx.hypot(vy);
+                    let scale = if mag > thr { 1.0 - thr / mag } else { 0.0 };
+                    st.z[(ix, c)] = vx * scale;
+                    st.z[(iy, c)] = vy * scale;
+                }
+            }
+            for i in 0..x.nrows() {
+                st.w[(i, c)] = (x[(i, c)] + st.uw[(i, c)]).max(0.0);
+            }
+        }
+        st.uz += &dx - &st.z;
+        st.uw += &x - &st.w;
+        // Residuals (Boyd et al. 2011, section 3.3), relative; every CHECK_EVERY iterations.
+        let Some((z_old, w_old)) = old else { continue };
+        let primal = (norm((&dx - &st.z).as_ref()).powi(2) + norm((&x - &st.w).as_ref()).powi(2)).sqrt();
+        let scale_p = (norm(dx.as_ref()).powi(2) + norm(x.as_ref()).powi(2)).sqrt().max((norm(st.z.as_ref()).powi(2) + norm(st.w.as_ref()).powi(2)).sqrt()).max(1e-300);
+        let dual = maps.adjoint((&st.z - &z_old).as_ref(), (&st.w - &w_old).as_ref());
+        let scale_d = maps.adjoint(st.uz.as_ref(), st.uw.as_ref());
+        last = [primal / scale_p, norm(dual.as_ref()) / norm(scale_d.as_ref()).max(1e-300)];
+        if last[0] <= opts.tolerance && last[1] <= opts.tolerance {
+            return (it, true, last);
+        }
+    }
+    (opts.max_iterations, false, last)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// D^T is the adjoint of D: <D x, q> = <x, D^T q>.
+    #[test]
+    fn gradient_adjoint_is_the_adjoint() {
+        let (nx, ny) = (4, 3);
+        let x: Vec<f64> = (0..12).map(|i| ((i * 7) % 5) as f64 - 1.5).collect();
+        let q: Vec<f64> = (0..24).map(|i| ((i * 3) % 7) as f64 - 2.0).collect();
+        let (mut dx, mut dtq) = (vec![0.0; 24], vec![0.0; 12]);
+        gradient_into(&x, nx, ny, &mut dx);
+        gradient_adjoint_into(&q, nx, ny, &mut dtq);
+        let a: f64 = dx.iter().zip(&q).map(|(a, b)| a * b).sum();
+        let b: f64 = x.iter().zip(&dtq).map(|(a, b)| a * b).sum();
+        assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+    }
+
+    /// The gradient is forward differences with zero at the far edges.
+    #[test]
+    fn gradient_is_forward_differences() {
+        let x = [1.0, 2.0, 4.0, 0.0, 5.0, 5.0];
+        let mut g = [0.0; 12];
+        gradient_into(&x, 3, 2, &mut g);
+        assert_eq!(&g[..6], &[1.0, 2.0, 0.0, 5.0, 0.0, 0.0]);
+        assert_eq!(&g[6..], &[-1.0, 3.0, 1.0, 0.0, 0.0, 0.0]);
+    }
+
+    /// Denoising a piecewise-constant 1-D-like image directly (B = I, a flat prior): TV with the
+    /// discrepancy weight brings the estimate closer to the truth than the Gaussian MAP, keeps it
+    /// non-negative and leaves the residual at the target.
+    #[test]
+    fn tv_denoises_a_step_within_the_discrepancy() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let (nx, ny) = (12, 8);
+        let m = nx * ny;
+        let truth: Vec<f64> = (0..m).map(|p| if p % nx < 6 { 0.0 } else { 1.0 }).collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let s = 0.2;
+        let y: Vec<f64> = truth.iter().map(|v| { let e: f64 = StandardNormal.sample(&mut rng); v + s * e }).collect();
+        // B = I, prior N(0, 10 I): H = I + 0.01 I, g0 = y / 1.01 (standardised with sd = 1).
+        let lam = 0.01;
+        let mut msys = Mat::<f64>::identity(m, m);
+        let ridge = vec![lam; m];
+        let rhs = Mat::from_fn(m, 1, |i, _| y[i]);
+        let yty = vec![y.iter().map(|v| v * v).sum()];
+        let sys = StandardisedSystem { m: msys.clone(), rhs, yty, n_obs: m, ridge, sd: vec![1.0; m] };
+        msys[(0, 0)] += 0.0;
+        let g0 = Mat::from_fn(m, 1, |i, _| y[i] / (1.0 + lam));
+        let view = Mat::<f64>::identity(m, m);
+        let (g, rep) = solve_tv(&sys, &g0, &[view], vec![0], nx, ny, &vec![1.0; m], &[s], TvOptions::default()).unwrap();
+        let err = |v: &dyn Fn(usize) -> f64| (0..m).map(|i| (v(i) - truth[i]).powi(2)).sum::<f64>();
+        let (e0, e1) = (err(&|i| g0[(i, 0)]), err(&|i| g[(i, 0)]));
+        assert!(e1 < 0.5 * e0, "TV squared error {e1:.3} against the Gaussian MAP's {e0:.3}");
+        assert!((0..m).all(|i| g[(i, 0)] >= -1e-3), "non-negative");
+        assert!(rep.residual[0] <= rep.target[0] * 1.0001 && rep.residual[0] > 0.7 * rep.target[0], "{rep:?}");
+        assert!(rep.converged, "{rep:?}");
+    }
+}

@@ -1,0 +1,83 @@
+//! End to end: the posterior's error bars and `--prior tv` through the binary.
+
+mod common;
+
+use common::{assert_clean_error, bin, run, run_ok, tmp};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+
+fn report(dir: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap()
+}
+
+/// The `.npy` header's shape, as written.
+fn npy_shape(path: &Path) -> String {
+    let bytes = std::fs::read(path).unwrap();
+    let header = String::from_utf8_lossy(&bytes[10..10 + u16::from_le_bytes([bytes[8], bytes[9]]) as usize]).to_string();
+    let start = header.find("'shape': (").unwrap() + 10;
+    header[start..start + header[start..].find(')').unwrap()].trim_end_matches(", ").trim_end_matches(',').to_string()
+}
+
+/// Simulates the small rig's two squares at 20 dB into `dir/sim`.
+fn simulated(dir: &Path) -> PathBuf {
+    let rig = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("calibration/small-rig.json");
+    let scene = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("fixtures/two-squares.scene.json");
+    run_ok(bin().args(["simulate", "--rig"]).arg(&rig).arg("--scene").arg(scene).args(["--obs-psnr", "20", "--seed", "1", "--out"]).arg(dir.join("sim")));
+    rig
+}
+
+/// 4-D error bars: a standard deviation per ray, and the predicted view PSNR within 1 dB of the
+/// measured one on the small rig's two squares (the model right, K = 2000, the marginal
+/// likelihood's noise level: measured 18.68 dB, predicted 19.09 dB). The prediction leaves out
+/// the truncation to K (at K = 1200: 18.72 against 20.42 dB).
+#[test]
+fn error_bars_of_a_light_field_predict_its_psnr() {
+    let dir = tmp("bars");
+    let rig = simulated(&dir);
+    let rec = dir.join("rec");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(dir.join("sim/observation.npy")).arg("--ground-truth").arg(dir.join("sim/lightfield.npy")).args(["--noise", "evidence", "--out"]).arg(&rec));
+    assert_eq!(npy_shape(&rec.join("stddev.npy")), "40, 60, 14, 14, 3");
+    assert!(rec.join("center-stddev.png").is_file());
+    let r = report(&rec);
+    let (measured, predicted) = (r["psnr_db"].as_f64().unwrap(), r["predicted_psnr_db"].as_f64().unwrap());
+    eprintln!("K = 2000: measured {measured:.2} dB, predicted {predicted:.2} dB; {}", r["uncertainty"]["method"]);
+    assert!((predicted - measured).abs() < 1.0, "predicted {predicted} against measured {measured}");
+    assert!(r["uncertainty"]["method"].as_str().unwrap().contains("posterior draws"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `--prior tv` in 2-D: the weight is chosen per channel, the residual stays at the
+/// discrepancy target, the scene is non-negative and no worse than the Gaussian MAP's; on the
+/// iterative path it is refused in one line.
+#[test]
+fn total_variation_prior_keeps_the_scene_non_negative_within_the_discrepancy() {
+    let dir = tmp("tv");
+    let rig = simulated(&dir);
+    let obs = dir.join("sim/observation.npy");
+    let truth = dir.join("sim/lightfield.npy");
+    let common = ["--depth-range", "0.25,0.25", "--components", "400"];
+    let (g, t) = (dir.join("gauss"), dir.join("tv"));
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).arg("--ground-truth").arg(&truth).args(common).arg("--out").arg(&g));
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).arg("--ground-truth").arg(&truth).args(common).args(["--prior", "tv", "--out"]).arg(&t));
+    let (rg, rt) = (report(&g), report(&t));
+    let tv = &rt["tv"];
+    eprintln!("2-D: Gaussian {:.2} dB, TV {:.2} dB; {tv}", rg["psnr_db"], rt["psnr_db"]);
+    assert!(rg["tv"].is_null());
+    assert_eq!(npy_shape(&g.join("stddev.npy")), "14, 14, 3");
+    assert!(rg["uncertainty"]["method"].as_str().unwrap().starts_with("exact"));
+    assert!(tv["converged"].as_bool().unwrap(), "{tv}");
+    for c in 0..2 {
+        let (w, res, target) = (tv["weight"][c].as_f64().unwrap(), tv["residual"][c].as_f64().unwrap(), tv["target"][c].as_f64().unwrap());
+        assert!(w > 0.0 && res <= target * (1.0 + 1e-9) && res > 0.9 * target, "channel {c}: {tv}");
+        assert!(tv["total_variation"][1][c].as_f64().unwrap() < 0.8 * tv["total_variation"][0][c].as_f64().unwrap(), "{tv}");
+    }
+    assert!(rt["psnr_db"].as_f64().unwrap() >= rg["psnr_db"].as_f64().unwrap() - 0.1);
+    let bytes = std::fs::read(t.join("scene.npy")).unwrap();
+    let data = 10 + u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
+    let min = bytes[data..].chunks(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).fold(f32::INFINITY, f32::min);
+    assert!(min >= -1e-3, "TV's scene is non-negative: min {min}");
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--prior", "tv", "--solver", "cg", "--out"]).arg(dir.join("cg")));
+    assert_clean_error(&o, &["--prior tv", "--solver dense"]);
+    assert!(!dir.join("cg").exists(), "nothing left behind");
+    std::fs::remove_dir_all(&dir).ok();
+}
