@@ -2,8 +2,9 @@
 //! `decode_raw_bytes` (rawler decoding from the buffer, penumbra's TIFF sanity check, panics
 //! caught at the boundary), `CfaFrame::validate`, normalisation by black/white levels and
 //! `frames::from_raw` (2 x 2 Bayer binning, saturation mask). The first byte of the input picks
-//! the file name's extension (rawler chooses some decoders by it). Ok or Err, never a panic
-//! escaping, never an abort; an Err is one line naming the file.
+//! the file name's extension, which the messages show (rawler 0.8 picks its decoder by the content
+//! alone, so every family is reachable whatever the name; the byte is kept for the corpus). Ok or
+//! Err, never a panic escaping, never an abort; an Err is one line naming the file.
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;

@@ -136,6 +136,40 @@ def dng(w_, h, cfa, black, white, data, camera="penumbra simulator"):
     return bytes(out)
 
 
+def tiff_cfa(make, model, w_, h, data, magic=42, le=True, extra=()):
+    """A one-IFD TIFF-based vendor file (NEF, ARW, ORF, ...): Make, Model and one uncompressed 16-bit
+    CFA strip, as those cameras' raw IFDs record it; `magic` 0x4f52 for ORF, 0x55 for RW2."""
+    o = "<" if le else ">"
+    E = sorted([(254, 4, [0]), (256, 4, [w_]), (257, 4, [h]), (258, 3, [16]), (259, 3, [1]), (262, 3, [32803]),
+                (271, 2, make), (272, 2, model), (273, 4, [0]), (277, 3, [1]), (278, 4, [h]), (279, 4, [w_ * h * 2]),
+                (33421, 3, [2, 2]), (33422, 1, [0, 1, 1, 2])] + list(extra))
+    size = {1: 1, 2: 1, 3: 2, 4: 4}
+
+    def enc(t, v):
+        if t == 2:
+            return v.encode() + b"\0"
+        return b"".join(struct.pack(o + {1: "B", 3: "H", 4: "I"}[t], x) for x in v)
+
+    ifd_len = 2 + 12 * len(E) + 4
+    at = 8 + ifd_len
+    ex, out_e = bytearray(), []
+    for tag, t, v in E:
+        b = enc(t, v)
+        if len(b) <= 4:
+            out_e.append((tag, t, len(b) // size[t], b.ljust(4, b"\0")))
+        else:
+            out_e.append((tag, t, len(b) // size[t], struct.pack(o + "I", at + len(ex))))
+            ex += b + b"\0" * (len(b) & 1)
+    strip = at + len(ex)
+    out = bytearray((b"II" if le else b"MM") + struct.pack(o + "HI", magic, 8) + struct.pack(o + "H", len(E)))
+    for tag, t, n, b in out_e:
+        out += struct.pack(o + "HHI", tag, t, n) + (struct.pack(o + "I", strip) if tag == 273 else b)
+    out += struct.pack(o + "I", 0) + ex
+    for x in data:
+        out += struct.pack(o + "H", x)
+    return bytes(out)
+
+
 w("fuzz_raw", "dng-rggb-8x6", b"\x02" + dng(8, 6, [[0, 1], [3, 2]], [64] * 4, 4095, [(i * 97) % 4096 for i in range(48)]))
 w("fuzz_raw", "dng-bggr-6x4-rational-black",
   b"\x02" + dng(6, 4, [[2, 3], [1, 0]], [10.5, 11, 12, 13.25], 1023, [(i * 31) % 1024 for i in range(24)], "Acme Cam 1"))
@@ -145,7 +179,8 @@ if os.path.isdir(RAW):
     crw = open(RAW + "imagemeta_CanonEOSD30.CRW", "rb").read()
 
     def ciff(h):
-        """A CIFF heap rebuilt with the image data (0x2005) cut to 2 KB and the JPEG (0x2007) to 64 bytes."""
+        """A CIFF heap rebuilt with the image data (0x2005) cut to 12 KB (the least that still passes
+        raw_guard's bound for a 2224 x 1456 sensor at 256 samples a byte) and the JPEG (0x2007) to 64 bytes."""
         doff = struct.unpack("<I", h[-4:])[0]
         n = struct.unpack("<H", h[doff:doff + 2])[0]
         out, recs = bytearray(), []
@@ -158,7 +193,7 @@ if os.path.isdir(RAW):
             if (tag >> 8) & 0x38 in (0x28, 0x30):  # a sub-heap
                 data = ciff(data)
             elif tag in (0x2005, 0x2007):
-                data = data[:2048 if tag == 0x2005 else 64]
+                data = data[:12288 if tag == 0x2005 else 64]
             recs.append(struct.pack("<HII", tag, len(data), len(out)))
             out += data
             if len(out) & 1:
@@ -167,5 +202,88 @@ if os.path.isdir(RAW):
         return bytes(out + struct.pack("<H", len(recs)) + b"".join(recs) + struct.pack("<I", doff))
 
     hlen = struct.unpack("<I", crw[2:6])[0]
-    w("fuzz_raw", "crw-eos-d30-image-cut-to-2k", b"\x00" + crw[:hlen] + ciff(crw[hlen:]))
-    w("fuzz_raw", "kdc-dc50-first-4k", b"\x01" + open(RAW + "rawpy_RAW_KODAK_DC50.KDC", "rb").read()[:4096])
+    w("fuzz_raw", "crw-eos-d30-image-cut-to-12k", b"\x00" + crw[:hlen] + ciff(crw[hlen:]))
+    # The first 24 KB: its 756 x 504 image passes raw_guard's 32 samples a byte (4 KB would not),
+    # and its image data starts inside (at byte 19712).
+    w("fuzz_raw", "kdc-dc50-first-24k", b"\x01" + open(RAW + "rawpy_RAW_KODAK_DC50.KDC", "rb").read()[:24576])
+
+# Seeds of the other families rawler dispatches to (each at most a few KB; the first byte as above):
+# TIFF-based vendor files, one per decoder rawler picks by Make.
+CFA = [(i * 97) % 4096 for i in range(48)]
+for name, make, model, kw in [
+        ("nef-nikon-d100", "NIKON CORPORATION", "NIKON D100", {}),
+        ("nrw-nikon-coolpix-p6000", "NIKON", "COOLPIX P6000", {}),
+        ("cr2-canon-eos-1000d", "Canon", "Canon EOS 1000D", {}),
+        ("arw-sony-dslr-a100", "SONY", "DSLR-A100", {}),
+        ("orf-olympus-e1", "OLYMPUS IMAGING CORP.", "E-1", {"magic": 0x4f52}),
+        ("pef-pentax-istd", "PENTAX Corporation", "PENTAX *ist D", {}),
+        ("rw2-panasonic-dmc-g1", "Panasonic", "DMC-G1", {"magic": 0x55}),
+        ("srw-samsung-nx10", "SAMSUNG", "NX10", {}),
+        ("erf-epson-r-d1", "SEIKO EPSON CORP.", "R-D1", {}),
+        ("mef-mamiya-zd", "Mamiya-OP Co.,Ltd.", "MAMIYA ZD", {"le": False}),
+        ("iiq-phase-one-h25", "Phase One A/S", "H 25", {}),
+        ("3fr-hasselblad", "Hasselblad", "Hasselblad 500 mech.", {}),
+        ("dcr-kodak-dcs560c", "Kodak", "DCS560C", {}),
+        ("dcs-kodak-eosdcs3c", "KODAK", "EOSDCS3C        FILE VERSION 3", {})]:
+    w("fuzz_raw", "tiff-" + name, b"\x03" + tiff_cfa(make, model, 8, 6, CFA, **kw))
+
+# Minolta MRW: the MRM header, PRD (16 x 8, packed 12-bit), WBG and TTW blocks (the TTW block a
+# big-endian TIFF naming the camera), then the packed samples.
+ttw = tiff_cfa("Minolta Co., Ltd.", "DiMAGE 7", 16, 8, [], le=False)
+prd = b"\0PRD" + struct.pack(">I", 24) + b"27820001" + struct.pack(">HHHH", 8, 16, 8, 16) + bytes([12, 12, 0x59, 0, 0, 1, 0, 0])
+wbg = b"\0WBG" + struct.pack(">I", 12) + bytes(4) + struct.pack(">HHHH", 474, 256, 256, 398)
+ttwb = b"\0TTW" + struct.pack(">I", len(ttw)) + ttw
+blocks = prd + wbg + ttwb
+w("fuzz_raw", "mrw-dimage7-16x8", b"\x01" + b"\0MRM" + struct.pack(">I", len(blocks)) + blocks
+  + bytes((i * 53) & 0xff for i in range(16 * 8 * 3 // 2)))
+
+# Apple QuickTake: height, width at byte 544, then the coded data from byte 736 (100: "qktk",
+# 150: "qktn" with byte 5 zero).
+for magic, name in [(b"qktk", "qtk-100-64x48"), (b"qktn", "qtk-150-64x48")]:
+    q = bytearray(magic + bytes(4))
+    q = q.ljust(544, b"\0") + struct.pack(">HHIH", 48, 64, 0, 0)
+    q = q.ljust(736, b"\0") + bytes((i * 37 + 11) & 0xff for i in range(512))
+    w("fuzz_raw", name, b"\x01" + bytes(q))
+
+# ARRI: "ARRI", data offset at byte 8, width and height at 20 and 24 (little-endian), white balance
+# floats at 100, the model at 668, a header of 0xa98 bytes, then 16 x 8 12-bit samples.
+a = bytearray(0xa98)
+a[0:4] = b"ARRI"
+a[8:12] = struct.pack("<I", 0xa98)
+a[20:28] = struct.pack("<II", 16, 8)
+a[100:112] = struct.pack("<fff", 1.5, 1.0, 1.8)
+a[0x74:0x78] = struct.pack("<I", 800)
+a[668:673] = b"ALEXA"
+w("fuzz_raw", "ari-alexa-16x8", b"\x01" + bytes(a) + bytes((i * 29) & 0xff for i in range(16 * 8 * 3 // 2)))
+
+# Refused before rawler runs: Fujifilm RAF, Sigma X3F, Canon CR3 (an ISO media file of brand crx),
+# and other ISO media files rawler would parse as CR3 (any file whose first box is a moov), and
+# EXIF JPEGs (rawler's Minolta DiMAGE G600 path).
+w("fuzz_raw", "refused-raf", b"\x02" + b"FUJIFILMCCD-RAW 0201FF383501" + bytes(100))
+w("fuzz_raw", "refused-x3f", b"\x02" + b"FOVb" + struct.pack("<I", 0x00040003) + bytes(120))
+
+
+def box(typ, payload):
+    return struct.pack(">I", 8 + len(payload)) + typ + payload
+
+
+stco = box(b"co64", bytes(4) + struct.pack(">IQ", 1, 64))
+stsz = box(b"stsz", bytes(4) + struct.pack(">III", 0, 1, 16))
+trak = box(b"trak", box(b"mdia", box(b"minf", box(b"stbl", stsz + stco))))
+moov = box(b"moov", box(b"mvhd", bytes(100)) + trak)
+w("fuzz_raw", "refused-cr3", b"\x02" + box(b"ftyp", b"crx " + bytes(4) + b"crx isom") + moov + box(b"mdat", bytes(32)))
+w("fuzz_raw", "refused-bmff-moov-first", b"\x02" + moov + box(b"mdat", bytes(32)))
+exif = tiff_cfa("Konica Minolta Photo Imaging, Inc.", "DiMAGE G600", 8, 6, [], le=False)
+app1 = b"Exif\0\0" + exif
+w("fuzz_raw", "refused-jpeg-exif-g600", b"\x02" + b"\xff\xd8\xff\xe1" + struct.pack(">H", 2 + len(app1)) + app1
+  + b"\xff\xd9")
+
+# Kodak KDC with the KdcWidth / KdcLength / KdcOffset tags (the decoder for the P712 and the
+# EasyShare models): (0 + 80) x (0 + 70) 12-bit samples at KdcOffset[4] + KdcOffset[12].
+def kdc(off):
+    return tiff_cfa("EASTMAN KODAK COMPANY", "KODAK P712 ZOOM DIGITAL CAMERA", 8, 6, [],
+                    extra=[(0xfd00, 4, [0]), (0xfd01, 4, [0]), (0xfd04, 4, [0] * 12 + [off])])
+
+
+k = kdc(len(kdc(0)))
+w("fuzz_raw", "kdc-p712-size-tags-80x70", b"\x01" + k + bytes((i * 41) & 0xff for i in range(80 * 70 * 3 // 2)))

@@ -322,7 +322,7 @@ pub fn decode_raw(path: &Path) -> Result<CfaFrame, RawError> {
 
 /// [`decode_raw`] on the bytes of a RAW file already in memory (rawler reads
 /// them from the buffer; nothing touches the file system). `path` names the
-/// file in error messages, and its extension helps rawler pick a decoder.
+/// file in error messages (rawler 0.8 picks its decoder by the content alone).
 pub fn decode_raw_bytes(bytes: Vec<u8>, path: &Path) -> Result<CfaFrame, RawError> {
     if bytes.is_empty() {
         return Err(RawError::Empty { path: path.to_owned() });

@@ -4,15 +4,78 @@
 //! rawler runs: the samples a header claims must fit in the bytes the file has, at the best
 //! compression that format's coding can reach ([`max_samples`]); a claim beyond that is one
 //! error naming the file ([`super::raw::RawError::Decode`]). Formats whose headers penumbra does
-//! not parse (Fujifilm RAF, Sigma X3F, Canon CR3) are refused up front ([`unchecked_format`]).
+//! not parse (Fujifilm RAF, Sigma X3F, Canon CR3) are refused up front ([`unchecked_format`]), as
+//! are the EXIF JPEGs and ISO media files that rawler would parse unbounded (`jpeg_check`,
+//! `bmff_check`).
 
 /// Runs every family's check on the bytes of a RAW file (each passes files not of its family).
 pub(crate) fn check(bytes: &[u8]) -> Result<(), String> {
-    tiff_sanity_check(bytes)
+    jpeg_check(bytes)
+        .and_then(|()| bmff_check(bytes))
+        .and_then(|()| tiff_sanity_check(bytes))
         .and_then(|()| ciff_sanity_check(bytes))
         .and_then(|()| qtk_sanity_check(bytes))
         .and_then(|()| mrw_sanity_check(bytes))
         .and_then(|()| ari_check(bytes))
+}
+
+/// EXIF JPEGs (`FF D8 FF E1`): rawler parses every one (to find a Konica Minolta DiMAGE G600,
+/// the one camera it reads from a JPEG container), with a segment reader that retries a cut-off
+/// APP1 segment forever (five bytes, `FF D8 FF E1` and one more, never return) and a TIFF reader
+/// that allocates what the EXIF directory claims. Refused: a JPEG picture loads as one under its
+/// `.jpg` name, and a G600 RAW can be converted to DNG.
+fn jpeg_check(buf: &[u8]) -> Result<(), String> {
+    if buf.starts_with(&[0xff, 0xd8, 0xff, 0xe1]) {
+        return Err("a JPEG file (EXIF), which rawler reads only as a Konica Minolta DiMAGE G600 RAW and whose \
+            JPEG reader can loop forever on a damaged one; name a picture .jpg to load it as a picture, or convert the RAW to DNG"
+            .to_string());
+    }
+    Ok(())
+}
+
+/// ISO media (BMFF) files: rawler parses every file that no magic number claimed (TIFF-based
+/// files included) as BMFF before it looks at the brand, and inside a `moov` box allocates the
+/// sample tables (`stsz`, `stsc`, `stts`, `co64`: up to 2^32 entries of 16 bytes) that a count
+/// claims. Walks the top-level boxes as rawler does and refuses a file in which rawler would
+/// reach a `moov` box (a CR3 or a video: penumbra does not parse those), and a box size that
+/// wraps rawler's offset round (an endless walk in a release build).
+fn bmff_check(buf: &[u8]) -> Result<(), String> {
+    // Files claimed by a magic number before rawler tries BMFF.
+    if buf.get(..4).is_some_and(|m| matches!(m, b"\0MRM" | b"ARRI" | b"qktk" | b"qktn" | b"FOVb"))
+        || buf.get(6..14) == Some(b"HEAPCCDR")
+        || buf.starts_with(b"FUJIFILM")
+    {
+        return Ok(());
+    }
+    let u32_at = |o: u64| buf.get(o as usize..(o as usize).checked_add(4)?).map(|b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]));
+    let len = buf.len() as u64;
+    let mut at = 0u64;
+    while at < len {
+        // Anything cut off here is an error in rawler's walk: nothing allocated.
+        let (Some(size), Some(typ)) = (u32_at(at), u32_at(at + 4)) else { return Ok(()) };
+        let size = match size {
+            1 => match (u32_at(at + 8), u32_at(at + 12)) {
+                (Some(hi), Some(lo)) => u64::from(hi) << 32 | u64::from(lo),
+                _ => return Ok(()),
+            },
+            s => u64::from(s),
+        };
+        if &typ.to_be_bytes() == b"moov" {
+            return Err(format!(
+                "an ISO media (BMFF) file with a moov box at byte {at} (a Canon CR3 or a video), whose sample tables rawler \
+                 allocates as claimed and penumbra cannot check before decoding; convert it to DNG"
+            ));
+        }
+        // Every other top-level box is skipped: rawler seeks to its end and stops on no progress.
+        let Some(end) = at.checked_add(size) else {
+            return Err(format!("ISO media box at byte {at} claims {size} bytes, past the largest file offset (corrupt file)"));
+        };
+        if end == at {
+            return Ok(());
+        }
+        at = end;
+    }
+    Ok(())
 }
 
 /// Samples per byte of file that a coding can reach at best, by TIFF compression code:
@@ -140,6 +203,7 @@ fn tiff_ifds_check(buf: &[u8], le: bool, root: Option<u32>) -> Result<(), String
     // Bytes per value of TIFF types 0..=13 (unknown types count as bytes).
     const SIZE: [u64; 14] = [1, 1, 1, 2, 4, 8, 1, 1, 2, 4, 8, 4, 8, 4];
     let len = buf.len() as u64;
+    let embedded = root.is_some();
     let root = match root {
         Some(r) => r,
         None => u32_at(4).ok_or("TIFF header is truncated")?,
@@ -163,6 +227,7 @@ fn tiff_ifds_check(buf: &[u8], le: bool, root: Option<u32>) -> Result<(), String
     }
     let mut pending = vec![root];
     let mut seen = std::collections::HashSet::new();
+    let mut phase_one = false;
     while let Some(offset) = pending.pop() {
         if offset == 0 || seen.len() >= 256 || !seen.insert(offset) {
             continue;
@@ -201,6 +266,10 @@ fn tiff_ifds_check(buf: &[u8], le: bool, root: Option<u32>) -> Result<(), String
                 (277, 1..) => spp = value.map_or(1, u64::from),
                 (0xfd00, 1..) => kdc.0 = value,
                 (0xfd01, 1..) => kdc.1 = value,
+                (271, 1..) => {
+                    let make = at.and_then(|a| buf.get(a..a.checked_add(n as usize)?)).unwrap_or_default();
+                    phase_one |= make.starts_with(b"Phase One") || make.starts_with(b"Leaf");
+                }
                 (330 | 34665, 1) => pending.extend(value),
                 (330, n) if typ == 4 || typ == 13 => {
                     let at = u32_at(e + 8).unwrap_or(0) as usize;
@@ -217,6 +286,26 @@ fn tiff_ifds_check(buf: &[u8], le: bool, root: Option<u32>) -> Result<(), String
             check_kdc(w.into(), h.into(), len)?;
         }
         pending.extend(u32_at(ifd + 2 + 12 * count));
+    }
+    if phase_one && !embedded {
+        iiq_makernote_check(buf)?;
+    }
+    Ok(())
+}
+
+/// Phase One and Leaf (IIQ) files, which rawler picks by Make: before anything else it reads the
+/// makernote directory named at byte 16 and allocates 16 bytes for each entry its (little-endian)
+/// count at byte 8 + that offset claims (fuzzing found a 298-byte TIFF naming Phase One whose
+/// count asked for 11.5 GB). The entries must fit in the file.
+fn iiq_makernote_check(buf: &[u8]) -> Result<(), String> {
+    let u32_at = |o: u64| buf.get(o as usize..(o as usize).checked_add(4)?).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64);
+    let Some(dir) = u32_at(16).map(|o| o + 8) else { return Ok(()) }; // rawler says it is cut off
+    let Some(count) = u32_at(dir) else { return Ok(()) };
+    if count * 16 > buf.len() as u64 {
+        return Err(format!(
+            "IIQ makernote directory at byte {dir} claims {count} entries, more than the whole file ({} bytes; corrupt file)",
+            buf.len()
+        ));
     }
     Ok(())
 }
@@ -281,12 +370,23 @@ fn mrw_sanity_check(buf: &[u8]) -> Result<(), String> {
     }
     let u32_at = |o: usize| buf.get(o..o + 4).map(|b| u32::from_be_bytes([b[0], b[1], b[2], b[3]]) as usize);
     let u16_at = |o: usize| buf.get(o..o + 2).map(|b| u16::from_be_bytes([b[0], b[1]]) as u64);
-    let data_offset = u32_at(4).ok_or("MRW header is truncated")?.saturating_add(8);
+    // rawler adds 8 to the header's data offset and to each block's length in 32 bits: a value
+    // that wraps round walks the blocks differently (a length of 2^32 - 8 makes no progress, an
+    // endless loop in a release build).
+    let wraps = |v: usize| v > u32::MAX as usize - 8;
+    let data_offset = u32_at(4).ok_or("MRW header is truncated")?;
+    if wraps(data_offset) {
+        return Err(format!("MRW data offset {data_offset} is implausibly large (corrupt header?)"));
+    }
+    let data_offset = data_offset + 8;
     // Without a TTW block rawler reads the TIFF directory at byte 8 of the file itself.
     let mut tiff_at = 0usize;
     let mut at = 8usize;
     while at.saturating_add(20) < data_offset {
         let (Some(tag), Some(len)) = (u32_at(at), u32_at(at + 4)) else { break };
+        if wraps(len) {
+            return Err(format!("MRW block at byte {at} claims {len} bytes, more than the whole file (corrupt file)"));
+        }
         match tag {
             0x505244 => {
                 let (h, w) = (u16_at(at + 16).unwrap_or(0), u16_at(at + 18).unwrap_or(0));
@@ -539,5 +639,77 @@ mod tests {
         assert!(ciff_sanity_check(&b).unwrap_err().contains("2176 x 1456 is implausibly large"));
         b[28..32].copy_from_slice(&[0x40, 0, 0x30, 0]); // 64 x 48
         assert!(ciff_sanity_check(&b).is_ok());
+    }
+
+    /// An ISO media box: big-endian size (header included), type, payload.
+    fn bmff_box(typ: &[u8; 4], payload: &[u8]) -> Vec<u8> {
+        let mut b = (8 + payload.len() as u32).to_be_bytes().to_vec();
+        b.extend(typ);
+        b.extend(payload);
+        b
+    }
+
+    /// EXIF JPEGs and ISO media files reach rawler readers that allocate what a count claims or
+    /// never return: refused, naming the file, before rawler runs.
+    #[test]
+    fn jpeg_and_iso_media_files_are_refused() {
+        // `FF D8 FF E1` and one byte: rawler's JPEG reader retries the cut-off APP1 segment forever.
+        let t = std::time::Instant::now();
+        let e = refused(vec![0xff, 0xd8, 0xff, 0xe1, 0], "cut.nef");
+        assert!(e.contains("a JPEG file (EXIF)") && t.elapsed().as_secs_f64() < 5.0, "{e}");
+        // A JPEG without EXIF (JFIF) is no family of rawler's: it passes the check.
+        assert!(check(&[0xff, 0xd8, 0xff, 0xe0, 0, 16]).is_ok());
+        // moov > trak > mdia > minf > stbl > co64 claiming 2^32 - 1 offsets (a 34 GB allocation).
+        let mut co64 = vec![0u8; 4];
+        co64.extend(u32::MAX.to_be_bytes());
+        let stbl = bmff_box(b"stbl", &bmff_box(b"co64", &co64));
+        let moov = bmff_box(b"moov", &bmff_box(b"trak", &bmff_box(b"mdia", &bmff_box(b"minf", &stbl))));
+        let e = refused(moov.clone(), "big.cr2");
+        assert!(e.contains("ISO media (BMFF) file with a moov box at byte 0"), "{e}");
+        // ... also behind an ftyp of another brand (rawler parses the boxes before the brand).
+        let mut b = bmff_box(b"ftyp", b"isom\0\0\0\0isom");
+        b.extend(&moov);
+        assert!(refused(b, "v.mov").contains("moov box at byte 20"));
+        // A 64-bit box size that wraps the offset round to 0: rawler's walk (without overflow
+        // checks) would go back to the first box, for ever.
+        let mut b = bmff_box(b"ftyp", b"isom\0\0\0\0");
+        b.extend(1u32.to_be_bytes());
+        b.extend(b"free");
+        b.extend((u64::MAX - 15).to_be_bytes());
+        let e = bmff_check(&b).unwrap_err();
+        assert!(e.contains("box at byte 16 claims 18446744073709551600 bytes"), "{e}");
+        // TIFF-based files are walked as BMFF too (as rawler does) and pass.
+        assert!(bmff_check(&one_ifd_tiff(0)).is_ok() && bmff_check(&tiff(&[(256, 3, 1, 8)], 4096)).is_ok());
+    }
+
+    /// An MRW block length that rawler's 32-bit `len + 8` wraps to 0 (an endless walk in a release
+    /// build) or a data offset that wraps: refused.
+    #[test]
+    fn mrw_lengths_that_wrap_are_refused() {
+        let mut mrw = b"\0MRM".to_vec();
+        mrw.extend(64u32.to_be_bytes());
+        mrw.extend(b"\0WBG");
+        mrw.extend((u32::MAX - 7).to_be_bytes());
+        mrw.resize(128, 0);
+        let e = refused(mrw.clone(), "loop.mrw");
+        assert!(e.contains("MRW block at byte 8 claims 4294967288 bytes"), "{e}");
+        mrw[4..8].copy_from_slice(&(u32::MAX - 3).to_be_bytes());
+        assert!(mrw_sanity_check(&mrw).unwrap_err().contains("MRW data offset 4294967292"));
+    }
+
+    /// Regression (the raw fuzz target, TIFF-based run): the 298-byte TIFF the fuzzer saved, whose
+    /// Make is "Phase One A/S" and whose IIQ makernote count (at byte 8 + the offset at byte 16)
+    /// asked rawler for 11.5 GB: the allocation aborted the process.
+    #[test]
+    fn iiq_makernote_count_is_checked() {
+        let bytes = include_bytes!("../../fixtures/fuzz/iiq-makernote-11gb.raw");
+        let e = decode_raw_bytes(bytes[1..].to_vec(), Path::new("big.iiq")).unwrap_err().to_string();
+        assert!(e.starts_with("big.iiq: not a RAW file") && e.contains("IIQ makernote directory at byte 8 claims"), "{e}");
+        let mut b = vec![0u8; 64];
+        b[16..20].copy_from_slice(&24u32.to_le_bytes());
+        b[32..36].copy_from_slice(&4u32.to_le_bytes()); // 4 entries of 16 bytes fit in 64
+        assert!(iiq_makernote_check(&b).is_ok());
+        b[32..36].copy_from_slice(&5u32.to_le_bytes());
+        assert!(iiq_makernote_check(&b).unwrap_err().contains("at byte 32 claims 5 entries"));
     }
 }
