@@ -23,10 +23,7 @@ pub enum PriorChoice {
 /// are replaced, `solution.tv` says how the weight was chosen; the posterior (error bars) stays
 /// the Gaussian one.
 pub fn apply_tv(op: &Operator<'_>, solution: &mut Solution, single_depth: bool) -> Result<()> {
-    let Some(post) = solution.posterior.as_deref() else {
-        return Err(Error::Refused("--prior tv needs the dense solver's system (this run took conjugate gradients); use --solver dense or a smaller --components".into()));
-    };
-    let Some((sys, g0)) = &post.system else {
+    let Some((post, (sys, g0))) = solution.posterior.as_deref().and_then(|p| p.system.as_ref().map(|s| (p, s))) else {
         return Err(Error::Refused("--prior tv needs the dense solver's system (this run took conjugate gradients); use --solver dense or a smaller --components".into()));
     };
     let wall = op.transport.wall;

@@ -346,7 +346,7 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     }
     let op = Operator::new(transport, &basis);
     let variances = basis.column_variances();
-    let (solution, t_basis, t_solve) = match path {
+    let (mut solution, t_basis, mut t_solve) = match path {
         SolverPath::Dense => {
             let cv_wanted = matches!(opts.noise, NoiseSpec::Auto | NoiseSpec::CrossValidation);
             let mut candidates = opts.background.candidates();
@@ -402,8 +402,6 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }
     };
-    let mut solution = solution;
-    let mut t_solve = t_solve;
     if opts.prior == edge_prior::PriorChoice::Tv {
         progress("solve: total variation with non-negativity (ADMM), weight by the discrepancy principle");
         let t1 = Instant::now();
@@ -425,10 +423,8 @@ pub const MONTAGE_VIEWS: usize = 3;
 /// `views.png` (montage of a 3 x 3 grid of wall positions), `center-view.png`, `epi.png`,
 /// `parallax.gif`. `white` maps to full brightness in the pictures.
 pub fn write_lightfield_products(out: &OutputDir, prefix: &str, lf: &LightField, white: f64) -> Result<()> {
-    let (w, s, c) = (lf.wall, lf.scene, lf.channels.len());
-    let m = s.len();
-    let data = (0..w.len()).flat_map(|n| (0..m).flat_map(move |k| (0..c).map(move |ch| (n, k, ch)))).map(|(n, k, ch)| lf.channels[ch][n * m + k] as f32);
-    npy::write_f32(&out.file(&format!("{prefix}lightfield.npy")), &[w.ny, w.nx, s.ny, s.nx, c], data)?;
+    let (w, s) = (lf.wall, lf.scene);
+    write_lightfield_npy(&out.file(&format!("{prefix}lightfield.npy")), lf)?;
     let zoom = picture::zoom_for(s.nx, s.ny, s.dx, s.dy, 192);
     let cells = views::view_cells(&w, MONTAGE_VIEWS);
     let pics: Vec<_> = cells.iter().map(|&n| views::view_picture(lf, n)).collect();
@@ -448,11 +444,10 @@ pub fn write_lightfield_products(out: &OutputDir, prefix: &str, lf: &LightField,
 /// view from the wall's centre) and `scene.png` (row 0 at the top, as pictures are shown). The
 /// 4-D light field is left out: it would hold Nu x Nv copies of the same picture.
 pub fn write_scene_products(out: &OutputDir, lf: &LightField, white: f64) -> Result<()> {
-    let (s, c) = (lf.scene, lf.channels.len());
+    let s = lf.scene;
     let centre = views::view_cells(&lf.wall, 1)[0];
-    let views_of: Vec<&[f64]> = (0..c).map(|ch| lf.view(ch, centre)).collect();
-    let data = (0..s.len()).flat_map(|k| views_of.iter().map(move |v| v[k] as f32));
-    npy::write_f32(&out.file("scene.npy"), &[s.ny, s.nx, c], data)?;
+    let views_of: Vec<&[f64]> = (0..lf.channels.len()).map(|ch| lf.view(ch, centre)).collect();
+    write_scene_npy(&out.file("scene.npy"), &s, &views_of)?;
     let zoom = picture::zoom_for(s.nx, s.ny, s.dx, s.dy, 384);
     views::view_picture(lf, centre).save_png(&out.file("scene.png"), white, zoom)?;
     Ok(())
@@ -463,21 +458,33 @@ pub fn write_scene_products(out: &OutputDir, lf: &LightField, white: f64) -> Res
 /// (`stddev.png` of the scene, `center-stddev.png` of the centre view; white at their 99.5th
 /// percentile).
 pub fn write_stddev_products(out: &OutputDir, lf: &LightField, u: &uncertainty::Uncertainty, single_depth: bool) -> Result<()> {
-    let (w, s, c) = (lf.wall, lf.scene, u.stddev.len());
-    let m = s.len();
+    let (w, s) = (lf.wall, lf.scene);
     let zoom = picture::zoom_for(s.nx, s.ny, s.dx, s.dy, if single_depth { 384 } else { 192 });
     let white = picture::white_level(u.stddev.iter().flatten().copied(), 0.995);
-    let sd = LightField { wall: w, scene: s, channels: u.stddev.clone() };
     if single_depth {
-        npy::write_f32(&out.file("stddev.npy"), &[s.ny, s.nx, c], (0..m).flat_map(|k| u.stddev.iter().map(move |ch| ch[k] as f32)))?;
         let views: Vec<&[f64]> = u.stddev.iter().map(|ch| &ch[..]).collect();
+        write_scene_npy(&out.file("stddev.npy"), &s, &views)?;
         picture::Picture::from_channels(s.nx, s.ny, &views).save_png(&out.file("stddev.png"), white, zoom)?;
     } else {
-        let data = (0..w.len()).flat_map(|n| (0..m).flat_map(move |k| (0..c).map(move |ch| (n, k, ch)))).map(|(n, k, ch)| u.stddev[ch][n * m + k] as f32);
-        npy::write_f32(&out.file("stddev.npy"), &[w.ny, w.nx, s.ny, s.nx, c], data)?;
+        let sd = LightField { wall: w, scene: s, channels: u.stddev.clone() };
+        write_lightfield_npy(&out.file("stddev.npy"), &sd)?;
         views::view_picture(&sd, views::view_cells(&w, 1)[0]).save_png(&out.file("center-stddev.png"), white, zoom)?;
     }
     Ok(())
+}
+
+/// A light field as float32 `.npy` of shape (Nv, Nu, My, Mx, C).
+fn write_lightfield_npy(path: &std::path::Path, lf: &LightField) -> Result<()> {
+    let (w, s, c) = (lf.wall, lf.scene, lf.channels.len());
+    let m = s.len();
+    let data = (0..w.len()).flat_map(|n| (0..m).flat_map(move |k| (0..c).map(move |ch| (n, k, ch)))).map(|(n, k, ch)| lf.channels[ch][n * m + k] as f32);
+    npy::write_f32(path, &[w.ny, w.nx, s.ny, s.nx, c], data)
+}
+
+/// One value per scene cell and channel (`channels[c][k]`) as float32 `.npy` of shape (My, Mx, C).
+fn write_scene_npy(path: &std::path::Path, scene: &Grid, channels: &[&[f64]]) -> Result<()> {
+    let data = (0..scene.len()).flat_map(|k| channels.iter().map(move |v| v[k] as f32));
+    npy::write_f32(path, &[scene.ny, scene.nx, channels.len()], data)
 }
 
 /// A white level for pictures of a light field: its 99.5th percentile over the montage views.

@@ -5,7 +5,7 @@
 use faer::Mat;
 
 use super::cg::{adjoint_of, CgOptions, CgSystem, Directions};
-use super::posterior::Posterior;
+use super::posterior::{LeadingBlock, Posterior};
 use super::{solve, NoiseSpec, Solution, ITERATIVE};
 use crate::basis::Products;
 use crate::error::{Error, Result};
@@ -103,7 +103,7 @@ impl<'a> Prepared<'a> {
         let mut tries = 0;
         let bty = adjoint_of(self.b, channels);
         let mut grown: Option<Mat<f64>> = None;
-        let mut lead_factor = None;
+        let mut lead_posterior = None;
         let (lambda, mode) = match noise {
             NoiseSpec::Lambda(l) => (l * self.tau, "fixed regularisation".to_string()),
             NoiseSpec::Auto | NoiseSpec::Evidence | NoiseSpec::CrossValidation | NoiseSpec::Sigma(_) => {
@@ -113,7 +113,6 @@ impl<'a> Prepared<'a> {
                     solve(normal, &self.variances[..lead], noise)
                 };
                 let mut sub = choose(&self.lead_btb)?;
-                let lead_posterior = |sub: &Solution| sub.posterior.as_ref().and_then(|p| p.factor().cloned());
                 tries = sub.factorisations;
                 let first = self.lead_btb.nrows();
                 let grow_to = grown_leading(first, k);
@@ -124,7 +123,7 @@ impl<'a> Prepared<'a> {
                     tries += sub.factorisations;
                     grown = Some(btb);
                 }
-                lead_factor = lead_posterior(&sub);
+                lead_posterior = sub.posterior.clone();
                 warnings.extend(sub.warnings.iter().cloned());
                 let lead = grown.as_ref().map_or(first, |b| b.nrows());
                 let on = if lead < k { format!(" on the leading {lead} of {k} components") } else if grown.is_some() { format!(" on all {k} components") } else { String::new() };
@@ -143,7 +142,7 @@ impl<'a> Prepared<'a> {
         directions.seal();
         let recycled = Recycled { prepared: self, system, directions, noise };
         let mut sol = recycled.solution(&g, channels, outcome, opts, mode, tries, warnings);
-        sol.posterior = Some(std::sync::Arc::new(self.posterior(grown.as_ref().unwrap_or(&self.lead_btb), lambda, &sol.noise_sigma, lead_factor)));
+        sol.posterior = Some(std::sync::Arc::new(self.posterior(grown.as_ref().unwrap_or(&self.lead_btb), lambda, &sol.noise_sigma, lead_posterior)));
         Ok((sol, recycled))
     }
 }
@@ -203,14 +202,19 @@ impl Recycled<'_, '_> {
 
 impl Prepared<'_> {
     /// The posterior the iterative path can afford: the leading block `btb` (L x L) exactly at
-    /// `lambda` (absolute, standardised) — reusing the factor the noise-level search left there
-    /// (`lead_factor`) — and the diagonal estimate 1 / (M_ii + lambda) for the other components.
-    fn posterior(&self, btb: &Mat<f64>, lambda: f64, noise_sigma: &[f64], lead_factor: Option<Mat<f64>>) -> Posterior {
+    /// `lambda` (absolute, standardised) — the dense posterior the noise-level search left there
+    /// (`lead`) when it ran, else H formed from `btb` — and the diagonal estimate
+    /// 1 / (M_ii + lambda) for the other components. Nothing is factorised until error bars are
+    /// asked for.
+    fn posterior(&self, btb: &Mat<f64>, lambda: f64, noise_sigma: &[f64], lead: Option<std::sync::Arc<Posterior>>) -> Posterior {
         let l = btb.nrows();
         let sd: Vec<f64> = self.variances.iter().map(|v| v.sqrt()).collect();
-        let h = Mat::from_fn(l, l, |i, j| if i >= j { sd[i] * sd[j] * btb[(i, j)] + if i == j { lambda } else { 0.0 } } else { 0.0 });
+        let block = match lead {
+            Some(p) => LeadingBlock::Solved(p),
+            None => LeadingBlock::Precision(Mat::from_fn(l, l, |i, j| if i >= j { sd[i] * sd[j] * btb[(i, j)] + if i == j { lambda } else { 0.0 } } else { 0.0 })),
+        };
         let rest = (l..sd.len()).map(|i| 1.0 / (self.norms[i] * self.variances[i] + lambda)).collect();
-        Posterior::leading_and_diagonal(h, lead_factor, sd, rest, noise_sigma.to_vec())
+        Posterior::leading_and_diagonal(block, sd, rest, noise_sigma.to_vec())
     }
 }
 

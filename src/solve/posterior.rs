@@ -114,9 +114,10 @@ pub struct Posterior {
     sd: Vec<f64>,
     /// The penalised columns held in the exact block (the first `exact`); K on the dense path.
     exact: usize,
-    /// H of the exact block (penalised columns, then any nuisance), lower triangle, where it is
-    /// not `system`'s; factorised on first use unless the solve left its factor.
-    h: Option<Mat<f64>>,
+    /// The leading block where it is not `system` (the iterative path).
+    lead: Option<LeadingBlock>,
+    /// The factor of `system`'s H or of a `LeadingBlock::Precision`: left by the solve, or
+    /// formed on first use.
     factor: OnceLock<Option<Mat<f64>>>,
     /// 1 / (M_ii + lambda) of the columns past the exact block (standardised).
     rest_variance: Vec<f64>,
@@ -124,6 +125,25 @@ pub struct Posterior {
     pub noise_sigma: Vec<f64>,
     /// The standardised system with its MAP (dense path): what an edge-preserving prior starts from.
     pub system: Option<(StandardisedSystem, Mat<f64>)>,
+}
+
+/// The exact block of an iterative solve's posterior: nothing is factorised until error bars
+/// are asked for.
+pub enum LeadingBlock {
+    /// Its H (L x L, lower triangle).
+    Precision(Mat<f64>),
+    /// The dense posterior of the leading block's own solve at the same lambda (the noise-level
+    /// search's), whose factor serves.
+    Solved(std::sync::Arc<Posterior>),
+}
+
+impl LeadingBlock {
+    fn size(&self) -> usize {
+        match self {
+            LeadingBlock::Precision(h) => h.nrows(),
+            LeadingBlock::Solved(p) => p.sd.len(),
+        }
+    }
 }
 
 impl std::fmt::Debug for Posterior {
@@ -141,20 +161,15 @@ impl Posterior {
         if let Some(l) = factor {
             let _ = lock.set(Some(l));
         }
-        Posterior { sd, exact, h: None, factor: lock, rest_variance: Vec::new(), noise_sigma, system: Some((system, g)) }
+        Posterior { sd, exact, lead: None, factor: lock, rest_variance: Vec::new(), noise_sigma, system: Some((system, g)) }
     }
 
-    /// The leading block exactly (its H, L x L) and the diagonal estimate for the rest:
+    /// The leading block exactly (L x L) and the diagonal estimate for the rest:
     /// `rest_variance[i]` = 1 / (M_ii + lambda) of penalised column L + i.
-    /// `factor`: the factor of `h_lead` where it is already known.
-    pub fn leading_and_diagonal(h_lead: Mat<f64>, factor: Option<Mat<f64>>, sd: Vec<f64>, rest_variance: Vec<f64>, noise_sigma: Vec<f64>) -> Posterior {
+    pub fn leading_and_diagonal(lead: LeadingBlock, sd: Vec<f64>, rest_variance: Vec<f64>, noise_sigma: Vec<f64>) -> Posterior {
         let exact = sd.len() - rest_variance.len();
-        assert_eq!(h_lead.nrows(), exact, "the leading block covers the first columns");
-        let lock = OnceLock::new();
-        if let Some(l) = factor.filter(|l| l.nrows() == exact) {
-            let _ = lock.set(Some(l));
-        }
-        Posterior { sd, exact, h: Some(h_lead), factor: lock, rest_variance, noise_sigma, system: None }
+        assert_eq!(lead.size(), exact, "the leading block covers the first columns");
+        Posterior { sd, exact, lead: Some(lead), factor: OnceLock::new(), rest_variance, noise_sigma, system: None }
     }
 
     /// Whether every correlation is kept (the whole system factorised).
@@ -164,11 +179,14 @@ impl Posterior {
 
     /// The Cholesky factor of the exact block's H (formed on first use).
     pub fn factor(&self) -> Option<&Mat<f64>> {
+        if let Some(LeadingBlock::Solved(p)) = &self.lead {
+            return p.factor();
+        }
         self.factor
-            .get_or_init(|| match (&self.h, &self.system) {
-                (Some(h), _) => cholesky_factor(h),
-                (None, Some((sys, _))) => cholesky_factor(&sys.h()),
-                (None, None) => None,
+            .get_or_init(|| match (&self.lead, &self.system) {
+                (Some(LeadingBlock::Precision(h)), _) => cholesky_factor(h),
+                (_, Some((sys, _))) => cholesky_factor(&sys.h()),
+                _ => None,
             })
             .as_ref()
     }
@@ -247,7 +265,7 @@ mod tests {
         }
         let sd: Vec<f64> = (0..k).map(|i| 1.0 / (1.0 + i as f64)).collect();
         let s = Mat::<f64>::from_fn(3, k, |r, c| ((r * 7 + c * 3) % 5) as f64 - 2.0);
-        let p = Posterior::leading_and_diagonal(h.clone(), None, sd.clone(), Vec::new(), vec![1.0]);
+        let p = Posterior::leading_and_diagonal(LeadingBlock::Precision(h.clone()), sd.clone(), Vec::new(), vec![1.0]);
         let var = p.variance_of_map(s.as_ref()).unwrap();
         let mut hinv = Mat::<f64>::identity(k, k);
         cholesky_solve_in_place(&cholesky_factor(&h).unwrap(), hinv.as_mut());

@@ -55,7 +55,7 @@ pub struct TvReport {
     pub total_variation: [Vec<f64>; 2],
     /// Share of the views' values below zero in the Gaussian MAP (the TV solution has none).
     pub negative_share_gaussian: f64,
-    /// Weights tried, ADMM iterations in all, whether the last solve met the tolerance.
+    /// ADMM solves spent: the non-negativity-only one and each weight tried.
     pub levels: usize,
     /// ADMM iterations in all.
     pub iterations: usize,
@@ -226,7 +226,8 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], vie
     let x0 = &maps.a * g0;
     let dx0 = maps.d(x0.as_ref());
     let tv0 = maps.total_variation(dx0.as_ref());
-    let negative_share_gaussian = x0.col_iter().flat_map(|c| c.iter().copied().collect::<Vec<_>>()).filter(|v| *v < 0.0).count() as f64 / (x0.nrows() * x0.ncols()).max(1) as f64;
+    let negatives = (0..ch).map(|c| (0..x0.nrows()).filter(|&i| x0[(i, c)] < 0.0).count()).sum::<usize>();
+    let negative_share_gaussian = negatives as f64 / (x0.nrows() * ch).max(1) as f64;
     let gaussian_residual = sys.misfit(g0.as_ref());
     let k = sd.len() as f64;
     let mut st = State { z: dx0.clone(), w: Mat::from_fn(x0.nrows(), ch, |i, c| x0[(i, c)].max(0.0)), uz: Mat::zeros(dx0.nrows(), ch), uw: Mat::zeros(x0.nrows(), ch), g: g0.clone() };
@@ -296,7 +297,7 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], vie
             break;
         }
     }
-    // Each channel at the largest weight that met the target (the Gaussian MAP where none did).
+    // Each channel at the largest weight that met the target (non-negativity alone where none did).
     let mut g = st_nonneg;
     let mut weight = vec![0.0; ch];
     for c in 0..ch {
@@ -407,12 +408,11 @@ mod tests {
         let y: Vec<f64> = truth.iter().map(|v| { let e: f64 = StandardNormal.sample(&mut rng); v + s * e }).collect();
         // B = I, prior N(0, 10 I): H = I + 0.01 I, g0 = y / 1.01 (standardised with sd = 1).
         let lam = 0.01;
-        let mut msys = Mat::<f64>::identity(m, m);
+        let msys = Mat::<f64>::identity(m, m);
         let ridge = vec![lam; m];
         let rhs = Mat::from_fn(m, 1, |i, _| y[i]);
         let yty = vec![y.iter().map(|v| v * v).sum()];
-        let sys = StandardisedSystem { m: msys.clone(), rhs, yty, n_obs: m, ridge, sd: vec![1.0; m] };
-        msys[(0, 0)] += 0.0;
+        let sys = StandardisedSystem { m: msys, rhs, yty, n_obs: m, ridge, sd: vec![1.0; m] };
         let g0 = Mat::from_fn(m, 1, |i, _| y[i] / (1.0 + lam));
         let view = Mat::<f64>::identity(m, m);
         let (g, rep) = solve_tv(&sys, &g0, &[view], vec![0], nx, ny, &vec![1.0; m], &[s], TvOptions::default()).unwrap();
