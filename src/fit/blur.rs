@@ -49,8 +49,8 @@ pub fn fit_camera_blur(rig: &Rig, observation: &[Vec<f64>], components: usize, b
     let nuisance = candidates.iter().flatten().copied().max().map(|o| background::columns(&wall, o));
     let system = |t: &Transport, candidates: Vec<Option<usize>>| -> Result<System> {
         let op = Operator::new(t, &basis);
-        let (normal, fold_normals) = solve::normal_equations_with(&op, observation, nuisance.as_ref(), Some(&folds))?;
-        Ok(System { normal, folds: fold_normals, wall_folds: None, candidates })
+        let (normal, fold_normals) = solve::normal_equations_with(&op, observation, nuisance.as_ref(), Some(&folds), None)?;
+        Ok(System { normal, folds: fold_normals, wall_folds: None, candidates, reduction: None })
     };
     // The background model is chosen once, at the sharp model.
     let (tried, chosen, _) = solve::choose_by_cross_validation(&system(&sharp, candidates)?, &variances)?

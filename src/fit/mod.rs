@@ -267,8 +267,8 @@ impl PoseScorer {
         }
         let t = transport::compute(&rig)?;
         let op = Operator::new(&t, &self.basis);
-        let (normal, folds) = solve::normal_equations_with(&op, &self.observation, self.nuisance.as_ref(), with_folds.then_some(&self.folds))?;
-        Ok(Some(System { normal, folds, wall_folds: None, candidates: self.candidates.clone() }))
+        let (normal, folds) = solve::normal_equations_with(&op, &self.observation, self.nuisance.as_ref(), with_folds.then_some(&self.folds), None)?;
+        Ok(Some(System { normal, folds, wall_folds: None, candidates: self.candidates.clone(), reduction: None }))
     }
 
     /// Chooses the background model and level by cross-validation at `pose` (what later scores

@@ -11,6 +11,7 @@ pub mod wall_model;
 use std::time::Instant;
 
 use crate::basis::factored::FactoredB;
+use crate::basis::reduction::SceneSpan;
 use crate::basis::Operator;
 use crate::error::{Error, Result};
 use crate::io::output::OutputDir;
@@ -81,7 +82,9 @@ impl BackgroundChoice {
 
 /// Multiply-adds the cross-validated choice may spend (folds x levels x candidates x K^3 / 3)
 /// before `--noise auto` falls back to the marginal likelihood: about 20 s on 2 cores (K = 2000
-/// with the five background candidates; measured 19.6 s on the real 2-D case of docs/real-data.md).
+/// with the five background candidates; measured 19.6 s on the real 2-D case of
+/// docs/real-data.md when it searched the Fourier coefficients; a 2-D scene now searches its
+/// span's r unknowns: 3.7 s there).
 const CV_WORK_LIMIT: f64 = 1.5e12;
 
 /// Whether `--noise auto` cross-validates on a dense problem of `k` unknowns with `candidates`
@@ -351,9 +354,13 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             let cv_wanted = matches!(opts.noise, NoiseSpec::Auto | NoiseSpec::CrossValidation);
             let mut candidates = opts.background.candidates();
             let mut folds = None;
-            if cv_wanted && (opts.noise == NoiseSpec::CrossValidation || cv_affordable(basis.n_real, candidates.len())) {
+            // A 2-D scene searches its level in the scene's span (r unknowns, not K).
+            let span = cv_wanted.then(|| SceneSpan::of(&op, &variances)).flatten().map(std::sync::Arc::new);
+            let searched = span.as_ref().map_or(basis.n_real, |s| s.rank());
+            if cv_wanted && (opts.noise == NoiseSpec::CrossValidation || cv_affordable(searched, candidates.len())) {
                 folds = WallFolds::new(&transport.wall);
             }
+            let span = span.filter(|_| folds.is_some());
             // Without occluders nothing tells a background from the scene's mean: it stays out.
             if (folds.is_none() && opts.background == BackgroundChoice::Auto) || !transport.occluded {
                 if opts.background != BackgroundChoice::Auto && opts.background != BackgroundChoice::None {
@@ -373,15 +380,20 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
                 }
                 cols
             });
-            let (normal, fold_normals) = solve::normal_equations_with(&op, observation, nuisance.as_ref(), folds.as_ref())?;
+            let (normal, fold_normals) = solve::normal_equations_with(&op, observation, nuisance.as_ref(), folds.as_ref(), span.as_deref())?;
             let t_basis = t0.elapsed().as_secs_f64();
-            progress(&format!("solve: choosing the noise level{} and factorising ({:.2} s so far)", if folds.is_some() { " by block cross-validation" } else { "" }, t_basis));
+            let how = match (&folds, &span) {
+                (Some(_), Some(sp)) => format!(" by block cross-validation in the scene's span ({} of {} unknowns)", sp.rank(), sp.components()),
+                (Some(_), None) => " by block cross-validation".to_string(),
+                _ => String::new(),
+            };
+            progress(&format!("solve: choosing the noise level{how} and factorising ({t_basis:.2} s so far)"));
             let t1 = Instant::now();
             // The orientation check runs where cross-validation does (its cost is of that order).
-            let kept = folds.is_some().then(|| normal.clone());
-            let system = solve::System { normal, folds: fold_normals, wall_folds: folds, candidates };
+            let system = solve::System { normal, folds: fold_normals, wall_folds: folds, candidates, reduction: span };
+            let kept = system.wall_folds.is_some().then(|| (system.normal.clone(), system.reduction.clone()));
             let solution = solve::solve_system(system, &variances, opts.noise)?;
-            if let Some(w) = kept.and_then(|normal| orientation_check::warning(&op, &normal, &transport.wall, observation, &variances, &solution)) {
+            if let Some(w) = kept.and_then(|(normal, span)| orientation_check::warning(&op, &normal, span.as_deref(), &transport.wall, observation, &variances, &solution)) {
                 warnings.push(w);
             }
             (solution, t_basis, t1.elapsed().as_secs_f64())

@@ -7,6 +7,7 @@
 
 use faer::Mat;
 
+use crate::basis::reduction::SceneSpan;
 use crate::basis::Operator;
 use crate::io::orientation::Orientation;
 use crate::rig::Grid;
@@ -34,18 +35,20 @@ fn described(o: &Orientation) -> String {
 /// A warning when some rearrangement of the observation fits the transfer clearly better than
 /// the given one, at the solution's level and background; None otherwise (or when the
 /// comparison cannot be made).
-pub fn warning(op: &Operator<'_>, normal: &Normal, wall: &Grid, observation: &[Vec<f64>], variances: &[f64], solution: &Solution) -> Option<String> {
+/// `normal` is formed in the 2-D `span` where one is given (`solve::System::reduction`).
+pub fn warning(op: &Operator<'_>, normal: &Normal, span: Option<&SceneSpan>, wall: &Grid, observation: &[Vec<f64>], variances: &[f64], solution: &Solution) -> Option<String> {
+    let (variances, tau_columns) = solve::unknowns_of(span, variances);
     let k = variances.len();
     let order = solution.background_order;
     let cols = k + order.map_or(0, background::count);
     let nuisance = order.map(|o| background::columns(wall, o));
     let alternatives: Vec<Orientation> = Orientation::all().into_iter().filter(|o| *o != Orientation::default() && (!o.transposed || wall.nx == wall.ny)).collect();
     let moved: Vec<Vec<f64>> = alternatives.iter().flat_map(|o| observation.iter().map(|y| o.to_rig(wall, y))).collect();
-    let bty = solve::adjoint_with(op, &moved, nuisance.as_ref());
+    let bty = solve::adjoint_with(op, &moved, nuisance.as_ref(), span);
     let yty = solve::squared_norms(&moved);
     let lambda = solution.lambda_relative;
-    let alt = solve::misfits_at(normal, cols, variances, lambda, &bty, &yty)?;
-    let given = solve::misfits_at(normal, cols, variances, lambda, &Mat::from_fn(cols, normal.bty.ncols(), |i, c| normal.bty[(i, c)]), &normal.yty)?;
+    let alt = solve::misfits_at(normal, cols, &variances, tau_columns, lambda, &bty, &yty)?;
+    let given = solve::misfits_at(normal, cols, &variances, tau_columns, lambda, &Mat::from_fn(cols, normal.bty.ncols(), |i, c| normal.bty[(i, c)]), &normal.yty)?;
     let given: f64 = given.iter().sum();
     let c = observation.len();
     let (best, ratio) = alternatives.iter().enumerate().map(|(a, o)| (o, alt[a * c..(a + 1) * c].iter().sum::<f64>() / given)).min_by(|a, b| a.1.total_cmp(&b.1))?;

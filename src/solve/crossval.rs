@@ -104,6 +104,9 @@ pub struct CvReport {
     pub candidates: Vec<CvCandidate>,
     /// Index of the chosen candidate.
     pub chosen: usize,
+    /// Unknowns (besides the background's) every factorisation of the search took: the scene
+    /// span's r for a 2-D scene (`basis::reduction`), K otherwise.
+    pub unknowns: usize,
 }
 
 /// One fold's normal equations, standardised like the whole system's, with the lower triangle

@@ -20,6 +20,7 @@ pub mod posterior;
 pub mod spectral;
 pub mod tv;
 
+use crate::basis::reduction::SceneSpan;
 use crate::basis::Operator;
 pub use crossval::{CvReport, WallFolds};
 pub use iterative::{grown_leading, leading_for, Prepared, Recycled, LEADING_COMPONENTS};
@@ -79,23 +80,28 @@ const ROW_BLOCK: usize = 512;
 /// Forms B^T B and B^T y block by block (B itself is never held whole).
 /// `channels[c][n]` is the observation of colour channel c at wall cell n.
 pub fn normal_equations(op: &Operator<'_>, channels: &[Vec<f64>]) -> Result<Normal> {
-    normal_equations_with(op, channels, None, None).map(|(normal, _)| normal)
+    normal_equations_with(op, channels, None, None, None).map(|(normal, _)| normal)
 }
 
 /// Walks `rows` of B (extended by the `nuisance` columns) in blocks of ROW_BLOCK: `f` gets each
-/// block of B and the matching block of the observations (one column per channel).
-fn for_each_block(op: &Operator<'_>, rows: &[usize], channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>, mut f: impl FnMut(faer::MatRef<'_, f64>, faer::MatRef<'_, f64>)) {
-    let k = op.cols() + nuisance.map_or(0, |p| p.ncols());
+/// block of B and the matching block of the observations (one column per channel). With a
+/// 2-D `span` the blocks are of B_z = B Q, formed from the transport's rows (no FFT).
+fn for_each_block(op: &Operator<'_>, span: Option<&SceneSpan>, rows: &[usize], channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>, mut f: impl FnMut(faer::MatRef<'_, f64>, faer::MatRef<'_, f64>)) {
+    let unknowns = span.map_or(op.cols(), SceneSpan::rank);
+    let k = unknowns + nuisance.map_or(0, |p| p.ncols());
     let mut block = Mat::<f64>::zeros(ROW_BLOCK.min(rows.len()), k);
     let mut yb = Mat::<f64>::zeros(ROW_BLOCK.min(rows.len()), channels.len());
     for chunk in rows.chunks(ROW_BLOCK) {
         let r = chunk.len();
         let mut bb = block.as_mut().subrows_mut(0, r);
-        op.fill_rows_at(chunk, bb.as_mut().subcols_mut(0, op.cols()));
+        match span {
+            Some(sp) => sp.fill_rows_at(op, chunk, bb.as_mut().subcols_mut(0, unknowns)),
+            None => op.fill_rows_at(chunk, bb.as_mut().subcols_mut(0, unknowns)),
+        }
         if let Some(p) = nuisance {
             for (i, &row) in chunk.iter().enumerate() {
                 for e in 0..p.ncols() {
-                    bb[(i, op.cols() + e)] = p[(row, e)];
+                    bb[(i, unknowns + e)] = p[(row, e)];
                 }
             }
         }
@@ -111,9 +117,12 @@ fn for_each_block(op: &Operator<'_>, rows: &[usize], channels: &[Vec<f64>], nuis
 
 /// `normal_equations` of B extended by unpenalised nuisance columns (N x E, after B's K), and,
 /// given folds, each fold's normal equations too (their sum is the whole system's).
-pub fn normal_equations_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>, folds: Option<&WallFolds>) -> Result<(Normal, Vec<Normal>)> {
+///
+/// Given the `span` of a 2-D basis, the rows of B are formed in its reduced unknowns
+/// (B_z = B Q, then the nuisance columns): what `System::reduction` solves in.
+pub fn normal_equations_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>, folds: Option<&WallFolds>, span: Option<&SceneSpan>) -> Result<(Normal, Vec<Normal>)> {
     let n = op.rows();
-    let k = op.cols() + nuisance.map_or(0, |p| p.ncols());
+    let k = span.map_or(op.cols(), SceneSpan::rank) + nuisance.map_or(0, |p| p.ncols());
     let c = channels.len();
     let groups: Vec<Vec<usize>> = match folds {
         Some(f) => f.rows(),
@@ -123,7 +132,7 @@ pub fn normal_equations_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance:
     for rows in &groups {
         let mut btb = Mat::<f64>::zeros(k, k);
         let mut bty = Mat::<f64>::zeros(k, c);
-        for_each_block(op, rows, channels, nuisance, |bb, yy| {
+        for_each_block(op, span, rows, channels, nuisance, |bb, yy| {
             // B^T B is symmetric: only its lower triangle is formed (half the work).
             faer::linalg::matmul::triangular::matmul(btb.as_mut(), BlockStructure::TriangularLower, Accum::Add, bb.transpose(), BlockStructure::Rectangular, bb, BlockStructure::Rectangular, 1.0, Par::rayon(0));
             faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.transpose(), yy, 1.0, Par::rayon(0));
@@ -154,12 +163,13 @@ pub fn normal_equations_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance:
     Ok((whole, parts))
 }
 
-/// B^T y (B extended by the `nuisance` columns) of every channel: (K + E) x C.
-pub fn adjoint_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>) -> Mat<f64> {
-    let k = op.cols() + nuisance.map_or(0, |p| p.ncols());
+/// B^T y (B extended by the `nuisance` columns) of every channel: (K + E) x C; B_z^T y
+/// ((r + E) x C) given a 2-D `span`.
+pub fn adjoint_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>, span: Option<&SceneSpan>) -> Mat<f64> {
+    let k = span.map_or(op.cols(), SceneSpan::rank) + nuisance.map_or(0, |p| p.ncols());
     let mut bty = Mat::<f64>::zeros(k, channels.len());
     let rows: Vec<usize> = (0..op.rows()).collect();
-    for_each_block(op, &rows, channels, nuisance, |bb, yy| {
+    for_each_block(op, span, &rows, channels, nuisance, |bb, yy| {
         faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.transpose(), yy, 1.0, Par::rayon(0));
     });
     bty
@@ -168,9 +178,10 @@ pub fn adjoint_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance: Option<&
 /// The MAP objective at its minimum, |y - B g|^2 + lambda |g|^2 (standardised g), of
 /// observations given only by B^T y and y^T y, each solved at the relative level
 /// `lambda_relative` on the normal equations' first `cols` columns (`variances` covering the
-/// penalised ones). None when the system is not positive definite.
-pub fn misfits_at(normal: &Normal, cols: usize, variances: &[f64], lambda_relative: f64, bty: &Mat<f64>, yty: &[f64]) -> Option<Vec<f64>> {
-    let s = standardise(truncated(normal, cols), variances);
+/// penalised ones; tau, the level's unit, over `tau_columns` of them: `System::unknowns`). None
+/// when the system is not positive definite.
+pub fn misfits_at(normal: &Normal, cols: usize, variances: &[f64], tau_columns: usize, lambda_relative: f64, bty: &Mat<f64>, yty: &[f64]) -> Option<Vec<f64>> {
+    let s = standardise_over(truncated(normal, cols), variances, tau_columns);
     let rhs = Mat::from_fn(cols, bty.ncols(), |i, c| s.sd[i] * bty[(i, c)]);
     let s = Standardised { rhs, yty: yty.to_vec(), ..s };
     factor_and_solve(&s, lambda_relative * s.tau).map(|e| e.q)
@@ -189,6 +200,49 @@ pub struct System {
     /// (None: no background), simplest first; the system's nuisance columns hold the largest's
     /// (`background::columns` of that degree). One candidate: the system as it is.
     pub candidates: Vec<Option<usize>>,
+    /// The 2-D change of unknowns `normal` and `folds` are formed in (`normal_equations_with`'s
+    /// `span`), or None for the Fourier coefficients themselves. The level is searched in the
+    /// reduced unknowns (same posterior, r^3 instead of K^3 a factorisation) and the chosen
+    /// level solved on the lifted Fourier system.
+    pub reduction: Option<std::sync::Arc<SceneSpan>>,
+}
+
+impl System {
+    /// The whole system's normal equations in the Fourier coefficients (lifted from the reduced
+    /// unknowns where the system is reduced: B^T B = P M_z P^T, B^T y = P B_z^T y).
+    pub fn fourier_normal(&self) -> Normal {
+        let Some(sp) = &self.reduction else { return self.normal.clone() };
+        let (r, k) = (sp.rank(), sp.components());
+        let z = &self.normal;
+        let e = z.btb.nrows() - r;
+        let full = Mat::from_fn(r + e, r + e, |i, j| if i >= j { z.btb[(i, j)] } else { z.btb[(j, i)] });
+        let mut btb = Mat::<f64>::zeros(k + e, k + e);
+        let pm = &sp.p * full.as_ref().submatrix(0, 0, r, r);
+        faer::linalg::matmul::triangular::matmul(btb.as_mut().submatrix_mut(0, 0, k, k), BlockStructure::TriangularLower, Accum::Replace, pm.as_ref(), BlockStructure::Rectangular, sp.p.transpose(), BlockStructure::Rectangular, 1.0, Par::rayon(0));
+        let cross = full.as_ref().submatrix(r, 0, e, r) * sp.p.transpose();
+        btb.as_mut().submatrix_mut(k, 0, e, k).copy_from(&cross);
+        btb.as_mut().submatrix_mut(k, k, e, e).copy_from(full.as_ref().submatrix(r, r, e, e));
+        let c = z.bty.ncols();
+        let mut bty = Mat::<f64>::zeros(k + e, c);
+        bty.as_mut().subrows_mut(0, k).copy_from(&sp.p * z.bty.as_ref().subrows(0, r));
+        bty.as_mut().subrows_mut(k, e).copy_from(z.bty.as_ref().subrows(r, e));
+        Normal { btb, bty, yty: z.yty.clone(), n_obs: z.n_obs }
+    }
+
+    /// The prior variances of the unknowns the system is formed in, and the number of columns
+    /// tau (the level's unit, trace(M)/K) is taken over: the reduced unknowns' are 1 with the
+    /// Fourier K, so that a relative level means the same absolute one either way.
+    pub fn unknowns<'a>(&self, variances: &'a [f64]) -> (std::borrow::Cow<'a, [f64]>, usize) {
+        unknowns_of(self.reduction.as_deref(), variances)
+    }
+}
+
+/// `System::unknowns` of a system formed in `span` (None: the Fourier coefficients).
+pub fn unknowns_of<'a>(span: Option<&SceneSpan>, variances: &'a [f64]) -> (std::borrow::Cow<'a, [f64]>, usize) {
+    match span {
+        Some(sp) => (std::borrow::Cow::Owned(vec![1.0; sp.rank()]), variances.len()),
+        None => (std::borrow::Cow::Borrowed(variances), variances.len()),
+    }
 }
 
 /// What the solve found, with the figures that report.json carries.
@@ -266,10 +320,10 @@ const NUISANCE_RIDGE: f64 = 1e-10;
 /// The scaling of every column: the prior standard deviations of the K penalised columns, then
 /// for each nuisance column the one that puts its diagonal at tau (trace/K of the penalised
 /// block), so that the factorisation sees one scale. Also returns tau.
-fn column_scales(btb: &Mat<f64>, variances: &[f64]) -> (Vec<f64>, f64) {
+fn column_scales(btb: &Mat<f64>, variances: &[f64], tau_columns: usize) -> (Vec<f64>, f64) {
     let (k, total) = (variances.len(), btb.nrows());
     let mut sd: Vec<f64> = variances.iter().map(|v| v.sqrt()).collect();
-    let tau = (0..k).map(|i| btb[(i, i)] * variances[i]).sum::<f64>() / k.max(1) as f64;
+    let tau = (0..k).map(|i| btb[(i, i)] * variances[i]).sum::<f64>() / tau_columns.max(1) as f64;
     for j in k..total {
         let d = btb[(j, j)];
         sd.push(if d > 0.0 && tau > 0.0 { (tau / d).sqrt() } else { 1.0 });
@@ -293,7 +347,12 @@ fn scaled(normal: Normal, sd: &[f64]) -> (Mat<f64>, Mat<f64>, Vec<f64>, usize) {
 /// Standardises the normal equations in place (B^T B becomes M, lower triangle). `variances`
 /// covers the penalised columns; any further columns of `normal` are unpenalised nuisances.
 fn standardise(normal: Normal, variances: &[f64]) -> Standardised {
-    let (sd, tau) = column_scales(&normal.btb, variances);
+    standardise_over(normal, variances, variances.len())
+}
+
+/// `standardise` with tau taken over `tau_columns` columns (`System::unknowns`).
+fn standardise_over(normal: Normal, variances: &[f64], tau_columns: usize) -> Standardised {
+    let (sd, tau) = column_scales(&normal.btb, variances, tau_columns);
     let total = sd.len();
     let (m, rhs, yty, n_obs) = scaled(normal, &sd);
     Standardised { m, pen: variances.len(), work: std::cell::RefCell::new(Mat::zeros(total, total)), factored_at: std::cell::Cell::new(f64::NAN), rhs, sd, tau, yty, n_obs }
@@ -605,8 +664,9 @@ pub fn cross_validate(sys: &System, variances: &[f64], cand: Option<usize>) -> R
 /// The whole system and its folds restricted to candidate `cand`'s columns and standardised
 /// with the whole system's scales; None when the transfer is zero.
 fn standardised_with_folds(sys: &System, variances: &[f64], cand: Option<usize>) -> Option<(Standardised, Vec<crossval::StdFold>)> {
+    let (variances, tau_columns) = sys.unknowns(variances);
     let cols = variances.len() + cand.map_or(0, background::count);
-    let s = standardise(truncated(&sys.normal, cols), variances);
+    let s = standardise_over(truncated(&sys.normal, cols), &variances, tau_columns);
     if !(s.tau > 0.0 && s.tau.is_finite()) {
         return None;
     }
@@ -629,7 +689,7 @@ pub fn held_out_score(sys: &System, variances: &[f64], cand: Option<usize>, lamb
 /// fit (lower is better). None when the system is not positive definite.
 pub fn map_score(normal: &Normal, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
     let cols = variances.len() + cand.map_or(0, background::count);
-    let q = misfits_at(normal, cols, variances, lambda_relative, &normal.bty, &normal.yty)?;
+    let q = misfits_at(normal, cols, variances, variances.len(), lambda_relative, &normal.bty, &normal.yty)?;
     Some(crossval::score_of(&q, normal.n_obs))
 }
 
@@ -661,18 +721,19 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
     let use_cv = matches!(noise, NoiseSpec::Auto | NoiseSpec::CrossValidation) && !sys.folds.is_empty();
     if !use_cv {
         let cross = noise == NoiseSpec::CrossValidation;
-        let mut sol = solve(sys.normal, variances, if cross { NoiseSpec::Evidence } else { noise })?;
+        let normal = if sys.reduction.is_some() { sys.fourier_normal() } else { sys.normal };
+        let mut sol = solve(normal, variances, if cross { NoiseSpec::Evidence } else { noise })?;
         if cross {
             sol.warnings.push("--noise cv needs wall folds, which this run does not carry (the iterative path, or a wall too small to cut into blocks): the marginal likelihood chose the noise level".into());
         }
         return Ok(sol);
     }
     let Some((tried, chosen, tries)) = choose_by_cross_validation(&sys, variances)? else {
-        return solve(sys.normal, variances, NoiseSpec::Evidence);
+        return solve(sys.fourier_normal(), variances, NoiseSpec::Evidence);
     };
     let c = &tried[chosen];
     let cols = k + c.background_order.map_or(0, background::count);
-    let mut sol = solve(truncated(&sys.normal, cols), variances, NoiseSpec::Lambda(c.lambda_relative))?;
+    let mut sol = solve(truncated(&sys.fourier_normal(), cols), variances, NoiseSpec::Lambda(c.lambda_relative))?;
     let wf = sys.wall_folds.as_ref();
     sol.noise_mode = format!(
         "auto (block cross-validation: {} folds of {} x {} wall blocks; background {})",
@@ -680,7 +741,7 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
         c.background_order.map_or("none".to_string(), |o| format!("of degree {o}"))
     );
     sol.factorisations += tries;
-    sol.cross_validation = Some(CvReport { folds: sys.folds.len(), blocks: wf.map_or([0, 0], |f| f.blocks), candidates: tried, chosen });
+    sol.cross_validation = Some(CvReport { folds: sys.folds.len(), blocks: wf.map_or([0, 0], |f| f.blocks), candidates: tried, chosen, unknowns: sys.reduction.as_ref().map_or(k, |sp| sp.rank()) });
     Ok(sol)
 }
 
@@ -753,7 +814,37 @@ mod tests {
                 Normal::from_dense(bx.as_ref().subrows(f * 100, 100), &part)
             })
             .collect();
-        System { normal: Normal::from_dense(bx.as_ref(), &ys), folds, wall_folds: None, candidates }
+        System { normal: Normal::from_dense(bx.as_ref(), &ys), folds, wall_folds: None, candidates, reduction: None }
+    }
+
+    /// A 2-D system formed in the scene's span (r unknowns) chooses the same level and
+    /// background by block cross-validation as the Fourier one (K unknowns) and gives the same
+    /// coefficients: the change of unknowns is exact.
+    #[test]
+    fn a_two_d_system_in_the_scene_span_solves_as_the_fourier_one() {
+        let (t, b) = crate::basis::tests::sphere_rig([8.0, 6.0], [18, 18], "[0, 0]", 120);
+        let op = Operator::new(&t, &b);
+        let variances = b.column_variances();
+        let span = std::sync::Arc::new(SceneSpan::of(&op, &variances).expect("2-D reduces"));
+        assert!(span.rank() <= t.scene.len(), "r = {}", span.rank());
+        let y: Vec<Vec<f64>> = (0..2).map(|c| (0..t.n_wall()).map(|n| 3.0 + c as f64 + (0.37 * n as f64).sin() + 0.01 * (n % 7) as f64).collect()).collect();
+        let folds = WallFolds::new(&t.wall).unwrap();
+        let nuisance = background::columns(&t.wall, 1);
+        let candidates = vec![None, Some(0), Some(1)];
+        let system = |sp: Option<std::sync::Arc<SceneSpan>>| {
+            let (normal, f) = normal_equations_with(&op, &y, Some(&nuisance), Some(&folds), sp.as_deref()).unwrap();
+            System { normal, folds: f, wall_folds: Some(folds.clone()), candidates: candidates.clone(), reduction: sp }
+        };
+        let fourier = solve_system(system(None), &variances, NoiseSpec::Auto).unwrap();
+        let reduced = solve_system(system(Some(span)), &variances, NoiseSpec::Auto).unwrap();
+        assert_eq!(fourier.background_order, reduced.background_order);
+        assert!((fourier.lambda_relative / reduced.lambda_relative - 1.0).abs() < 1e-6, "{} {}", fourier.lambda_relative, reduced.lambda_relative);
+        for c in 0..2 {
+            let scale = fourier.coef[c].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let diff = fourier.coef[c].iter().zip(&reduced.coef[c]).fold(0.0f64, |a, (x, z)| a.max((x - z).abs()));
+            assert!(diff <= 1e-6 * scale, "channel {c}: {diff:.2e} of {scale:.2e}");
+            assert!((fourier.noise_sigma[c] / reduced.noise_sigma[c] - 1.0).abs() < 1e-6);
+        }
     }
 
     /// Block cross-validation keeps an offset the data show (and recovers it to the noise's
