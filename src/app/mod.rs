@@ -14,6 +14,7 @@ pub mod mismatch;
 pub mod reconstruct;
 pub mod reproduce;
 pub mod score;
+pub mod sequence;
 pub mod session_reconstruct;
 pub mod simulate;
 pub mod simulate_session;

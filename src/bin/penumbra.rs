@@ -245,15 +245,25 @@ enum Command {
         #[arg(long)]
         force: bool,
     },
-    /// Reconstruct the light field from an observation (.npy, shape (Nv, Nu[, 3])), or from a
-    /// recorded lab session (--session: calibration, capture and solve in one go).
+    /// Reconstruct the light field from an observation (.npy, shape (Nv, Nu[, 3])), from a
+    /// recorded lab session (--session: calibration, capture and solve in one go), or every
+    /// capture of a folder (--sequence).
     Reconstruct {
         /// Rig description (JSON).
         #[arg(long, required_unless_present = "session", conflicts_with = "session")]
         rig: Option<PathBuf>,
         /// Observation (.npy).
-        #[arg(long, required_unless_present = "session", conflicts_with = "session")]
+        #[arg(long, required_unless_present_any = ["session", "sequence"], conflicts_with_all = ["session", "sequence"])]
         observation: Option<PathBuf>,
+        /// A folder of captures (.npy or .mat, one observation each, in file-name order): the
+        /// first solved in full, the others at its noise level with its factor or search
+        /// directions; writes sequence.npy (the centre view per frame), sequence.gif and
+        /// sequence.json.
+        #[arg(long, conflicts_with_all = ["session", "flat_field", "fit_blur", "fit_occluder", "ground_truth"])]
+        sequence: Option<PathBuf>,
+        /// With --sequence: frames re-solved together (their channels one matrix).
+        #[arg(long, requires = "sequence", default_value_t = penumbra::pipeline::sequence::DEFAULT_BATCH)]
+        batch: usize,
         /// A session manifest (session.json or its folder) instead of --rig and --observation.
         #[arg(long)]
         session: Option<PathBuf>,
@@ -572,7 +582,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let camera = camera.camera()?;
             Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, camera, emitter, pose_error, out, force })?)
         }
-        Command::Reconstruct { rig, observation, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, variable, orientation, fit_occluder, prior, no_error_bars, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
+        Command::Reconstruct { rig, observation, sequence, batch, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, variable, orientation, fit_occluder, prior, no_error_bars, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
             if !(cg_tolerance.is_finite() && cg_tolerance > 0.0 && cg_tolerance < 1.0) {
                 bail!("--cg-tolerance: expected a relative residual between 0 and 1 (e.g. 1e-4), got {cg_tolerance}");
             }
@@ -598,6 +608,13 @@ fn run(cli: Cli) -> Result<PathBuf> {
             if let Some(session) = session {
                 let args = app::session_reconstruct::SessionReconstructArgs { session, replay, out, solve, force };
                 return Ok(app::session_reconstruct::run(&args)?);
+            }
+            if let (Some(rig), Some(frames)) = (&rig, sequence) {
+                if batch == 0 {
+                    bail!("--batch: expected at least 1 frame");
+                }
+                let args = app::sequence::SequenceArgs { rig: rig.clone(), frames, variable, orientation, out, solve, batch, force };
+                return Ok(app::sequence::run(&args)?);
             }
             let (Some(rig), Some(observation)) = (rig, observation) else { bail!("give --rig and --observation, or --session") };
             if !fit_occluder && (fit.search.is_some() || fit.rotate) {

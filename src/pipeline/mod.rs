@@ -5,6 +5,7 @@
 pub mod edge_prior;
 pub mod orientation_check;
 pub mod report;
+pub mod sequence;
 pub mod uncertainty;
 pub mod wall_model;
 
@@ -300,6 +301,28 @@ pub struct Solved {
     pub noise_fit: Option<wall_model::NoiseFit>,
 }
 
+/// The kept components of a run on `transport` (the mean alone without an occluder), with the
+/// warnings the choice raises.
+pub fn choose_basis(transport: &Transport, opts: &ReconstructOptions, warnings: &mut Vec<String>) -> Basis {
+    let mut params = PriorParams::for_depths(opts.depth_range);
+    params.gamma = opts.gamma;
+    let basis = if transport.occluded {
+        prior::select(&transport.scene, &transport.wall, &params, opts.components)
+    } else {
+        warnings.push("the rig has no occluder: only the mean of the light field can be recovered; reconstructing the mean (DC term) alone".into());
+        Basis::mean_only(&transport.scene, &params)
+    };
+    if basis.n_real + 1 < opts.components && transport.occluded && opts.components != usize::MAX {
+        warnings.push(format!("only {} components have non-zero prior variance; using them (asked for {})", basis.n_real, opts.components));
+    } else if basis.n_real != opts.components && opts.components != usize::MAX && transport.occluded {
+        warnings.push(format!("K = {} rounded to {}: a frequency's cosine and sine come as a pair", opts.components, basis.n_real));
+    }
+    if basis.n_real > transport.n_wall() {
+        warnings.push(format!("K = {} exceeds the {} observations: the prior alone fixes the remaining directions", basis.n_real, transport.n_wall()));
+    }
+    basis
+}
+
 /// Chooses the components and solves for their coefficients (`reconstruct` up to the
 /// synthesis). `fixed` is the memory held besides the solver's, for the automatic choice of solver.
 pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: &ReconstructOptions, fixed: u128, progress: &dyn Fn(&str)) -> Result<Solved> {
@@ -318,22 +341,7 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     let weighted = row_scale.as_ref().map(|s| (transport.scaled_rows(s), observation.iter().map(|y| y.iter().zip(s).map(|(a, b)| a * b).collect::<Vec<f64>>()).collect::<Vec<_>>()));
     let (transport, observation) = weighted.as_ref().map_or((transport, observation), |(t, y)| (t, y.as_slice()));
     let noise_fit = noise.map(|(f, _)| f);
-    let mut params = PriorParams::for_depths(opts.depth_range);
-    params.gamma = opts.gamma;
-    let basis = if transport.occluded {
-        prior::select(&transport.scene, &transport.wall, &params, opts.components)
-    } else {
-        warnings.push("the rig has no occluder: only the mean of the light field can be recovered; reconstructing the mean (DC term) alone".into());
-        Basis::mean_only(&transport.scene, &params)
-    };
-    if basis.n_real + 1 < opts.components && transport.occluded && opts.components != usize::MAX {
-        warnings.push(format!("only {} components have non-zero prior variance; using them (asked for {})", basis.n_real, opts.components));
-    } else if basis.n_real != opts.components && opts.components != usize::MAX && transport.occluded {
-        warnings.push(format!("K = {} rounded to {}: a frequency's cosine and sine come as a pair", opts.components, basis.n_real));
-    }
-    if basis.n_real > transport.n_wall() {
-        warnings.push(format!("K = {} exceeds the {} observations: the prior alone fixes the remaining directions", basis.n_real, transport.n_wall()));
-    }
+    let basis = choose_basis(transport, opts, &mut warnings);
     // The same choice as `check_memory` made for the rig (the same fixed bytes).
     let path = opts.solver.path(&transport.wall, &basis, fixed);
     progress(&format!(

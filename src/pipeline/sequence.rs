@@ -1,0 +1,228 @@
+//! Capture sequences: many captures of one rig (a person moving behind the corner) re-solved
+//! with one calibration. The first frame is solved in full (components, noise level, background
+//! and, on the dense path, the factor of the posterior precision); every later frame is solved
+//! at that level with what the first left: on the dense path B^T Y and two triangular solves
+//! with the kept factor, on the iterative path conjugate gradients started from the Galerkin
+//! solution in the first solve's search directions. Frames go through in batches whose
+//! channels are the columns of one matrix, so the products with B are matrix-matrix.
+
+use std::time::Instant;
+
+use faer::Mat;
+use serde::Serialize;
+
+use super::{choose_basis, solve_observation, wall_model::NoiseModel, ReconstructOptions, SolverPath};
+use crate::basis::factored::FactoredB;
+use crate::basis::Products;
+use crate::basis::Operator;
+use crate::error::{Error, Result};
+use crate::prior::Basis;
+use crate::solve::{self, background, posterior, Solution};
+use crate::transport::Transport;
+
+/// Frames re-solved together by default.
+pub const DEFAULT_BATCH: usize = 8;
+
+/// What one frame's solve cost and found.
+#[derive(Debug, Clone, Serialize)]
+pub struct FrameFigures {
+    /// Seconds of the frame's solve (its share of its batch's; the first frame: the full solve).
+    pub seconds: f64,
+    /// Conjugate-gradient iterations of its batch (0 on the dense path).
+    pub iterations: usize,
+    /// Per channel sqrt(q / N), observation units, q the frame's misfit at the sequence's level:
+    /// |y - B f|^2 on the dense path, |y - B f|^2 + lambda |g|^2 (the profiled noise's
+    /// numerator, as a single CG solve reports it) on the iterative path.
+    pub residual_sigma: Vec<f64>,
+}
+
+/// What a sequence's solve found, for `sequence.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct SequenceSummary {
+    /// The solver, as report.json names it.
+    pub solver: String,
+    /// Real components K.
+    pub components: usize,
+    /// Lambda relative to trace(M) / K, chosen on the first frame and kept.
+    pub lambda_relative: f64,
+    /// How the first frame's noise level was chosen.
+    pub noise_mode: String,
+    /// The wall background's degree (dense path, chosen on the first frame).
+    pub background_order: Option<usize>,
+    /// Frames per batch.
+    pub batch: usize,
+    /// Seconds of the first frame's full solve (components, noise level, factor).
+    pub first_frame_seconds: f64,
+    /// Seconds of every later frame's solve together.
+    pub resolve_seconds: f64,
+    /// Later frames re-solved per second (their count over `resolve_seconds`).
+    pub frames_per_second: f64,
+    /// Per frame, in order.
+    pub frames: Vec<FrameFigures>,
+    /// Things the user should know.
+    pub warnings: Vec<String>,
+}
+
+/// Solves every frame (`frames[f][c][n]`) and hands each frame's coefficients (one vector per
+/// channel) to `sink` in order, with the operator they are on. Frames must all have the
+/// channels and wall cells of the first. The white noise model is used (per-frame weights
+/// would change the system between frames) and no error bars are taken.
+pub fn solve_sequence(transport: &Transport, frames: &[Vec<Vec<f64>>], opts: &ReconstructOptions, batch: usize, progress: &dyn Fn(&str), sink: &mut dyn FnMut(usize, &Operator<'_>, &[Vec<f64>]) -> Result<()>) -> Result<(Basis, SequenceSummary)> {
+    let Some(first) = frames.first() else { return Err(Error::Refused("the sequence holds no frames".into())) };
+    let channels = first.len();
+    for (f, frame) in frames.iter().enumerate() {
+        if frame.len() != channels || frame.iter().any(|c| c.len() != transport.n_wall()) {
+            return Err(Error::Refused(format!("frame {f} has {} channels of {} wall cells, the first {channels} of {}", frame.len(), frame.first().map_or(0, Vec::len), transport.n_wall())));
+        }
+        for ch in frame {
+            super::check_finite("observation", &format!("frame {f}"), ch)?;
+        }
+    }
+    let batch = batch.max(1);
+    let opts = ReconstructOptions { noise_model: NoiseModel::White, error_bars: false, ..opts.clone() };
+    let mut warnings = Vec::new();
+    let basis = choose_basis(transport, &opts, &mut warnings);
+    let path = opts.solver.path(&transport.wall, &basis, super::fixed_bytes_streaming(transport.n_wall(), transport.n_scene()));
+    let t0 = Instant::now();
+    let mut figures = Vec::with_capacity(frames.len());
+    let later = &frames[1..];
+    let (summary_head, resolve_seconds) = match path {
+        SolverPath::Dense => {
+            let solved = solve_observation(transport, first, &opts, super::fixed_bytes_streaming(transport.n_wall(), transport.n_scene()), progress)?;
+            let op = Operator::new(transport, &solved.basis);
+            let sol = &solved.solution;
+            let b = FactoredB::build(&op);
+            let resolver = FactorResolver::of_dense(&b, &op, sol)?;
+            // The first frame's residual as every other frame's is measured (not the noise
+            // level the search estimated).
+            let (_, first_sigma) = resolver.solve(std::slice::from_ref(first))?;
+            figures.push(FrameFigures { seconds: t0.elapsed().as_secs_f64(), iterations: 0, residual_sigma: first_sigma.into_iter().next().unwrap_or_default() });
+            sink(0, &op, &sol.coef)?;
+            let first_seconds = t0.elapsed().as_secs_f64();
+            progress(&format!("sequence: first frame solved ({first_seconds:.2} s); {} more at its level, {batch} at a time", later.len()));
+            let t1 = Instant::now();
+            for (b, group) in later.chunks(batch).enumerate() {
+                let tb = Instant::now();
+                let (coefs, sigmas) = resolver.solve(group)?;
+                let share = tb.elapsed().as_secs_f64() / group.len() as f64;
+                for (i, (coef, sigma)) in coefs.into_iter().zip(sigmas).enumerate() {
+                    sink(1 + b * batch + i, &op, &coef)?;
+                    figures.push(FrameFigures { seconds: share, iterations: 0, residual_sigma: sigma });
+                }
+            }
+            // (The solve made the same choice of components and says so itself.)
+            warnings = solved.warnings.clone();
+            ((sol.solver.clone(), sol.lambda_relative, sol.noise_mode.clone(), sol.background_order, first_seconds), t1.elapsed().as_secs_f64())
+        }
+        SolverPath::Iterative => {
+            let op = Operator::new(transport, &basis);
+            let b = FactoredB::build(&op);
+            let prepared = solve::Prepared::new(&b, &basis.column_variances(), opts.cg.leading);
+            let (sol, recycled) = prepared.solve(first, opts.noise, opts.cg)?;
+            figures.push(FrameFigures { seconds: t0.elapsed().as_secs_f64(), iterations: sol.iterative.as_ref().map_or(0, |o| o.iterations), residual_sigma: sol.noise_sigma.clone() });
+            sink(0, &op, &sol.coef)?;
+            warnings.extend(sol.warnings.iter().cloned());
+            let first_seconds = t0.elapsed().as_secs_f64();
+            progress(&format!("sequence: first frame solved ({first_seconds:.2} s); {} more at its level, {batch} at a time", later.len()));
+            let t1 = Instant::now();
+            for (bi, group) in later.chunks(batch).enumerate() {
+                let tb = Instant::now();
+                let columns: Vec<Vec<f64>> = group.iter().flatten().cloned().collect();
+                let s = recycled.resolve(&columns, opts.cg)?;
+                warnings.extend(s.warnings.iter().cloned());
+                let coefs: Vec<Vec<Vec<f64>>> = s.coef.chunks(channels).map(<[Vec<f64>]>::to_vec).collect();
+                let sigmas: Vec<Vec<f64>> = s.noise_sigma.chunks(channels).map(<[f64]>::to_vec).collect();
+                let iterations = s.iterative.as_ref().map_or(0, |o| o.iterations);
+                let seconds = tb.elapsed().as_secs_f64();
+                for (i, (coef, sigma)) in coefs.into_iter().zip(sigmas).enumerate() {
+                    sink(1 + bi * batch + i, &op, &coef)?;
+                    figures.push(FrameFigures { seconds: seconds / group.len() as f64, iterations, residual_sigma: sigma });
+                }
+            }
+            ((sol.solver.clone(), sol.lambda_relative, sol.noise_mode.clone(), None, first_seconds), t1.elapsed().as_secs_f64())
+        }
+    };
+    let (solver, lambda_relative, noise_mode, background_order, first_frame_seconds) = summary_head;
+    let summary = SequenceSummary {
+        solver,
+        components: basis.n_real,
+        lambda_relative,
+        noise_mode,
+        background_order,
+        batch,
+        first_frame_seconds,
+        resolve_seconds,
+        frames_per_second: if later.is_empty() || resolve_seconds <= 0.0 { 0.0 } else { later.len() as f64 / resolve_seconds },
+        frames: figures,
+        warnings,
+    };
+    Ok((basis, summary))
+}
+
+/// The dense path's re-solve by the first frame's factor of the posterior precision
+/// H = D^1/2 B^T B D^1/2 + lambda I: B^T Y through the
+/// factored f32 B (`basis::factored`: no FFT per wall row), the background columns' part in
+/// f64, two triangular solves for every column at once, and the residual from B f.
+struct FactorResolver<'b> {
+    b: &'b FactoredB,
+    /// Column scales: the prior standard deviations, then the nuisance columns'.
+    sd: Vec<f64>,
+    factor: Mat<f64>,
+    nuisance: Option<Mat<f64>>,
+    k: usize,
+}
+
+impl<'b> FactorResolver<'b> {
+    /// From a dense solve's posterior (its factor and scales, its background's columns).
+    fn of_dense(b: &'b FactoredB, op: &Operator<'_>, sol: &Solution) -> Result<FactorResolver<'b>> {
+        let missing = || Error::numerical("solve", "the dense solve kept no posterior system to re-solve the sequence with");
+        let post = sol.posterior.as_deref().ok_or_else(missing)?;
+        let (system, _) = post.system.as_ref().ok_or_else(missing)?;
+        let factor = post.factor().ok_or_else(not_definite)?.clone();
+        let nuisance = sol.background_order.map(|o| background::columns(&op.transport.wall, o));
+        let k = post.prior_sd().len();
+        if k + nuisance.as_ref().map_or(0, |p| p.ncols()) != system.sd.len() {
+            return Err(Error::numerical("solve", "the background's columns do not match the first frame's system"));
+        }
+        Ok(FactorResolver { b, sd: system.sd.clone(), factor, nuisance, k })
+    }
+
+    /// The coefficients (per frame, per channel) and the residual standard deviations of a
+    /// group of frames.
+    fn solve(&self, group: &[Vec<Vec<f64>>]) -> Result<(Vec<Vec<Vec<f64>>>, Vec<Vec<f64>>)> {
+        let channels = group[0].len();
+        let columns: Vec<Vec<f64>> = group.iter().flatten().cloned().collect();
+        let n_wall = self.b.rows();
+        let y = Mat::<f32>::from_fn(n_wall, columns.len(), |n, c| columns[c][n] as f32);
+        let mut bty = Mat::<f32>::zeros(self.k, columns.len());
+        self.b.apply_adjoint(y.as_ref(), bty.as_mut());
+        let nty = |j: usize, c: usize| self.nuisance.as_ref().map_or(0.0, |p| (0..n_wall).map(|n| p[(n, j)] * columns[c][n]).sum::<f64>());
+        let sd = &self.sd;
+        let mut g = Mat::from_fn(sd.len(), columns.len(), |i, c| sd[i] * if i < self.k { bty[(i, c)] as f64 } else { nty(i - self.k, c) });
+        posterior::cholesky_solve_in_place(&self.factor, g.as_mut());
+        let f = Mat::<f32>::from_fn(self.k, columns.len(), |i, c| (sd[i] * g[(i, c)]) as f32);
+        let mut predicted = Mat::<f32>::zeros(n_wall, columns.len());
+        self.b.apply(f.as_ref(), predicted.as_mut());
+        let sigma: Vec<f64> = columns
+            .iter()
+            .enumerate()
+            .map(|(c, y)| {
+                let q: f64 = (0..n_wall)
+                    .map(|n| {
+                        let bg = self.nuisance.as_ref().map_or(0.0, |p| (0..p.ncols()).map(|j| p[(n, j)] * sd[self.k + j] * g[(self.k + j, c)]).sum::<f64>());
+                        let r = y[n] - predicted[(n, c)] as f64 - bg;
+                        r * r
+                    })
+                    .sum();
+                (q / n_wall as f64).sqrt()
+            })
+            .collect();
+        let coefs = (0..group.len()).map(|fr| (0..channels).map(|ch| (0..self.k).map(|i| sd[i] * g[(i, fr * channels + ch)]).collect()).collect()).collect();
+        let sigmas = sigma.chunks(channels).map(<[f64]>::to_vec).collect();
+        Ok((coefs, sigmas))
+    }
+}
+
+fn not_definite() -> Error {
+    Error::numerical("solve", "the posterior precision is not positive definite")
+}
