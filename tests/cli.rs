@@ -165,7 +165,9 @@ fn bad_inputs_end_in_one_clear_error() {
     let huge = dir.join("huge.json");
     std::fs::write(&huge, TINY_RIG.replace("[30,20]", "[2000,2000]").replace("[8,8]", "[100,100]")).unwrap();
     let o = run(bin().args(["simulate", "--rig"]).arg(&huge).arg("--scene").arg(&scene).arg("--out").arg(&out));
-    assert_clean_error(&o, &["GB"]);
+    // Its advice is what simulate can change (it has no solver options).
+    assert_clean_error(&o, &["GB", "coarser wall or scene cells"]);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("--solver"), "{}", String::from_utf8_lossy(&o.stderr));
     // The working folder is never an output folder, even with --force.
     let o = run(bin().current_dir(&dir).args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--force", "--out", "."]));
     assert_clean_error(&o, &["--out"]);

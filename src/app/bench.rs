@@ -139,7 +139,14 @@ pub struct ResolveRecord {
     pub psnr_db: f64,
     /// View PSNR of a full solve of the same capture, dB.
     pub full_psnr_db: f64,
+    /// Captures re-solved per second as a sequence: SEQUENCE_FRAMES noise draws in one batch
+    /// (their channels one matrix), as `reconstruct --sequence` does.
+    #[serde(default)]
+    pub sequence_fps: f64,
 }
+
+/// Captures in the bench's sequence batch.
+pub const SEQUENCE_FRAMES: usize = 8;
 
 /// Runs one configuration in this process (the `bench-run` child). `export` writes the problem
 /// for the NumPy baseline. Nothing of the size of a light field is held: the observation is
@@ -159,6 +166,7 @@ pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
     let refs = ReferenceViews::render(&scene, &transport.wall, &transport.scene, &cells, super::simulate::TRUTH_SUPERSAMPLE);
     let clean = crate::sim::observe_scene(&transport, &scene, super::simulate::TRUTH_SUPERSAMPLE);
     let second = cfg.resolve.then(|| crate::sim::with_noise(clean.clone(), 20.0, cfg.seed + 1000).noisy);
+    let sequence: Vec<Vec<f64>> = if cfg.resolve { (0..SEQUENCE_FRAMES as u64).flat_map(|i| crate::sim::with_noise(clean.clone(), 20.0, cfg.seed + 2000 + i).noisy).collect() } else { Vec::new() };
     let observation = crate::sim::with_noise(clean, 20.0, cfg.seed).noisy;
     let cg = CgOptions { tolerance: cfg.tolerance.unwrap_or(1e-4), max_iterations: 1000, ..CgOptions::default() };
     let opts = ReconstructOptions { solver, cg, ..ReconstructOptions::new(cfg.components, rig.depth_range, NoiseSpec::Auto, 2.0) };
@@ -178,7 +186,7 @@ pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
         super::baseline::export(dir, &transport, &solved.basis, &observation, &refs, s.lambda_absolute)?;
     }
     let resolve = match (&second, solver) {
-        (Some(y2), SolverChoice::Iterative) => Some(time_resolve(&transport, &solved.basis, &observation, y2, &refs, &opts)?),
+        (Some(y2), SolverChoice::Iterative) => Some(time_resolve(&transport, &solved.basis, &observation, y2, &sequence, &refs, &opts)?),
         _ => None,
     };
     let iterating_seconds = s.iterative.as_ref().map_or(0.0, |o| o.seconds);
@@ -190,8 +198,10 @@ fn mean(v: &[f64]) -> f64 {
 }
 
 /// Solves the first capture (untimed), then times the re-solve of the second with the same
-/// calibration (B, the preconditioner, lambda and the search directions kept).
-fn time_resolve(transport: &crate::transport::Transport, basis: &crate::prior::Basis, y1: &[Vec<f64>], y2: &[Vec<f64>], refs: &ReferenceViews, opts: &ReconstructOptions) -> Result<ResolveRecord> {
+/// calibration (B, the preconditioner, lambda and the search directions kept), and of the
+/// `sequence`'s captures (their channels, one after the other) in one batch.
+#[allow(clippy::too_many_arguments)]
+fn time_resolve(transport: &crate::transport::Transport, basis: &crate::prior::Basis, y1: &[Vec<f64>], y2: &[Vec<f64>], sequence: &[Vec<f64>], refs: &ReferenceViews, opts: &ReconstructOptions) -> Result<ResolveRecord> {
     let op = crate::basis::Operator::new(transport, basis);
     let b = crate::basis::factored::FactoredB::build(&op);
     let prepared = crate::solve::Prepared::new(&b, &basis.column_variances(), opts.cg.leading);
@@ -200,9 +210,12 @@ fn time_resolve(transport: &crate::transport::Transport, basis: &crate::prior::B
     let sol = recycled.resolve(y2, opts.cg)?;
     let seconds = t.elapsed().as_secs_f64();
     let psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &sol.coef, &refs.cells)));
+    let t = Instant::now();
+    recycled.resolve(sequence, opts.cg)?;
+    let sequence_fps = (sequence.len() / y2.len().max(1)) as f64 / t.elapsed().as_secs_f64();
     let (full, _) = prepared.solve(y2, opts.noise, opts.cg)?;
     let full_psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &full.coef, &refs.cells)));
-    Ok(ResolveRecord { seconds, iterations: sol.iterative.as_ref().map_or(0, |o| o.iterations), psnr_db: psnr, full_psnr_db: full_psnr })
+    Ok(ResolveRecord { seconds, iterations: sol.iterative.as_ref().map_or(0, |o| o.iterations), psnr_db: psnr, full_psnr_db: full_psnr, sequence_fps })
 }
 
 /// Arguments of `bench`.
@@ -321,7 +334,7 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
             None => p(&format!(
                 "{:<12} K = {:>6}: {:>7.2} s (transport {:.2}, basis {:.2}, solve {:.2} [iterating {:.2}], synthesis {:.2}), {:>4} it, {:>6.0} MB, PSNR {:.2} dB{}",
                 label(&m), cfg.components, m.seconds.total, m.seconds.transport, m.seconds.basis, m.seconds.solve, m.iterating_seconds, m.seconds.synthesis, m.iterations, m.peak_rss_bytes as f64 / 1e6, m.psnr_db,
-                m.resolve.as_ref().map(|r| format!("; re-solve {:.3} s, {} it, PSNR {:.2} (full solve {:.2})", r.seconds, r.iterations, r.psnr_db, r.full_psnr_db)).unwrap_or_default()
+                m.resolve.as_ref().map(|r| format!("; re-solve {:.3} s, {} it, PSNR {:.2} (full solve {:.2}); a sequence of {SEQUENCE_FRAMES} re-solved at {:.1} captures/s", r.seconds, r.iterations, r.psnr_db, r.full_psnr_db, r.sequence_fps)).unwrap_or_default()
             )),
         }
         all.extend(runs);

@@ -123,7 +123,7 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
     let p = super::progress("simulate");
     let rig = Rig::load(&args.rig)?;
     let scene = Scene::load(&args.scene)?;
-    crate::pipeline::check_memory(&rig, 0, crate::pipeline::SolverChoice::Dense)?;
+    crate::pipeline::check_simulation_memory(&rig, "give the rig coarser wall or scene cells")?;
     let out = OutputDir::create(&args.out, args.force)?;
     // The set-up as it truly is: the display's emission and the occluders' pose.
     let mut truth_rig = match &args.pose_error {

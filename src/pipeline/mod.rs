@@ -229,22 +229,35 @@ fn expected_basis(rig: &crate::rig::Rig, components: usize) -> Basis {
 /// The solver path a run on `rig` takes, refusing up front, with the estimate, a configuration
 /// that would not fit in memory.
 pub fn check_memory(rig: &crate::rig::Rig, components: usize, solver: SolverChoice) -> Result<SolverPath> {
-    check_memory_with(rig, components, solver, fixed_bytes(rig.wall_grid().len(), rig.scene_grid().len()))
+    check_memory_with(rig, components, solver, fixed_bytes(rig.wall_grid().len(), rig.scene_grid().len()), None)
+}
+
+/// `check_memory` for a command that simulates `rig` (its transport and ground-truth light
+/// field) and solves nothing: the refusal's advice is `advice` (what that command can change).
+pub fn check_simulation_memory(rig: &crate::rig::Rig, advice: &str) -> Result<()> {
+    check_memory_with(rig, 0, SolverChoice::Dense, fixed_bytes(rig.wall_grid().len(), rig.scene_grid().len()), Some(advice)).map(|_| ())
 }
 
 /// `check_memory` for a run that holds no light field (simulated view by view, synthesised
 /// without keeping the views: the benchmark).
 pub fn check_memory_streaming(rig: &crate::rig::Rig, components: usize, solver: SolverChoice) -> Result<SolverPath> {
-    check_memory_with(rig, components, solver, fixed_bytes_streaming(rig.wall_grid().len(), rig.scene_grid().len()))
+    check_memory_with(rig, components, solver, fixed_bytes_streaming(rig.wall_grid().len(), rig.scene_grid().len()), None)
 }
 
-fn check_memory_with(rig: &crate::rig::Rig, components: usize, solver: SolverChoice, fixed: u128) -> Result<SolverPath> {
+/// The memory check; `advice` replaces the solver's own (for commands without solver options).
+fn check_memory_with(rig: &crate::rig::Rig, components: usize, solver: SolverChoice, fixed: u128, advice: Option<&str>) -> Result<SolverPath> {
     let wall = rig.wall_grid();
     let basis = expected_basis(rig, components);
     let path = solver.path(&wall, &basis, fixed);
     let need = fixed + solver_bytes(path, &wall, &basis);
     let have = memory_budget_bytes() as u128;
     if need > have {
+        if let Some(advice) = advice {
+            return Err(Error::Refused(format!(
+                "this simulation would need about {:.1} GB (wall {} x {}, scene {} x {}: the transport and the light field) but {:.1} GB is available; {advice}",
+                need as f64 / 1e9, rig.wall.cells[0], rig.wall.cells[1], rig.scene.cells[0], rig.scene.cells[1], have as f64 / 1e9
+            )));
+        }
         let hint = if path == SolverPath::Dense { "try --solver cg, a smaller --components or a coarser grid" } else { "use a smaller --components or a coarser grid" };
         return Err(Error::Refused(format!(
             "this run would need about {:.1} GB (wall {} x {}, scene {} x {}, K = {components}, {} solver) but {:.1} GB is available; {hint}",
