@@ -10,6 +10,7 @@ use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 
+use crate::pipeline::edge_prior::PriorChoice;
 use crate::error::{Error, Result};
 use crate::io::output::{write_atomic, OutputDir};
 use crate::io::plot::{self, Series};
@@ -76,6 +77,16 @@ impl Scale {
             Scale::Four => (vec![25000, 100000], 0, vec![1e-3, 1e-4], 1),
         }
     }
+
+    /// Largest K also solved with `--prior tv` (dense path, ADMM on the dense system: 7 s at
+    /// K = 1000 on the small rig, where the Gaussian solve takes 3.7 s).
+    fn tv_max(self) -> usize {
+        match self {
+            Scale::Small => 1000,
+            Scale::Paper => 2000,
+            Scale::Four => 0,
+        }
+    }
 }
 
 /// One configuration of the sweep.
@@ -85,7 +96,7 @@ pub struct RunConfig {
     pub scale: Scale,
     /// Real unknowns K.
     pub components: usize,
-    /// "dense" or "cg".
+    /// "dense", "cg", or "tv" (dense with `--prior tv`).
     pub solver: String,
     /// CG tolerance (cg only).
     pub tolerance: Option<f64>,
@@ -154,7 +165,8 @@ pub const SEQUENCE_FRAMES: usize = 8;
 /// synthesis makes every view but keeps only those (its time is that of all of them).
 pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
     let rig = cfg.scale.rig()?;
-    let solver = if cfg.solver == "dense" { SolverChoice::Dense } else { SolverChoice::Iterative };
+    let solver = if cfg.solver == "cg" { SolverChoice::Iterative } else { SolverChoice::Dense };
+    let prior = if cfg.solver == "tv" { PriorChoice::Tv } else { PriorChoice::Gaussian };
     if let Err(e) = pipeline::check_memory_streaming(&rig, cfg.components, solver) {
         return Ok(RunRecord::refused(cfg, e.to_string()));
     }
@@ -169,7 +181,7 @@ pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
     let sequence: Vec<Vec<f64>> = if cfg.resolve { (0..SEQUENCE_FRAMES as u64).flat_map(|i| crate::sim::with_noise(clean.clone(), 20.0, cfg.seed + 2000 + i).noisy).collect() } else { Vec::new() };
     let observation = crate::sim::with_noise(clean, 20.0, cfg.seed).noisy;
     let cg = CgOptions { tolerance: cfg.tolerance.unwrap_or(1e-4), max_iterations: 1000, ..CgOptions::default() };
-    let opts = ReconstructOptions { solver, cg, ..ReconstructOptions::new(cfg.components, rig.depth_range, NoiseSpec::Auto, 2.0) };
+    let opts = ReconstructOptions { solver, cg, prior, ..ReconstructOptions::new(cfg.components, rig.depth_range, NoiseSpec::Auto, 2.0) };
     let solved = pipeline::solve_observation(&transport, &observation, &opts, 0, &|_| {})?;
     let t_synthesis = Instant::now();
     let op = crate::basis::Operator::new(&transport, &solved.basis);
@@ -317,6 +329,9 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
         if k <= dense_max {
             configs.push(RunConfig { scale: args.scale, components: k, solver: "dense".into(), tolerance: None, seed: 1, resolve: false });
         }
+        if k <= dense_max.min(args.scale.tv_max()) {
+            configs.push(RunConfig { scale: args.scale, components: k, solver: "tv".into(), tolerance: None, seed: 1, resolve: false });
+        }
         for &t in &tols {
             // The re-solve is timed once: at the largest K and the tightest tolerance.
             let resolve = Some(&k) == ks.iter().max() && t == tols[tols.len() - 1];
@@ -343,6 +358,9 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
     let mut summary = Vec::new();
     for &k in &ks {
         let dense = medians.iter().find(|r| r.config.components == k && r.config.solver == "dense" && r.refused.is_none());
+        if let (Some(d), Some(tv)) = (dense, medians.iter().find(|r| r.config.components == k && r.config.solver == "tv" && r.refused.is_none())) {
+            summary.push(format!("K = {k}: tv takes {:.1}x dense's time ({:.2} s vs {:.2} s), PSNR {:+.2} dB ({:.2} vs {:.2})", tv.seconds.total / d.seconds.total, tv.seconds.total, d.seconds.total, tv.psnr_db - d.psnr_db, tv.psnr_db, d.psnr_db));
+        }
         for cg in medians.iter().filter(|r| r.config.components == k && r.config.solver == "cg" && r.refused.is_none()) {
             if let Some(d) = dense {
                 summary.push(format!("K = {k}: {} is {:.1}x faster than dense ({:.2} s vs {:.2} s), PSNR {:+.2} dB ({:.2} vs {:.2})", label(cg), d.seconds.total / cg.seconds.total, cg.seconds.total, d.seconds.total, cg.psnr_db - d.psnr_db, cg.psnr_db, d.psnr_db));
