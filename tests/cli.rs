@@ -222,7 +222,12 @@ fn bench_writes_records_and_a_plot() {
     run_ok(bin().args(["bench", "--scale", "small", "--components", "300,2400", "--tolerances", "1e-3", "--repeats", "1", "--out"]).arg(&out));
     let b: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
     let runs = b["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 4, "dense and cg at two K");
+    // Dense and CG at both K, and TV (dense + --prior tv) at K = 300 only (the small scale runs
+    // it up to K = 1000).
+    assert_eq!(runs.len(), 5, "dense and cg at two K, tv at one");
+    let tv: Vec<_> = runs.iter().filter(|r| r["config"]["solver"] == "tv").collect();
+    assert_eq!(tv.len(), 1);
+    assert_eq!(tv[0]["config"]["components"], 300);
     for r in runs {
         let psnr = r["psnr_db"].as_f64().unwrap();
         assert!(psnr > 15.0 && psnr < 30.0, "{r}");
@@ -235,6 +240,8 @@ fn bench_writes_records_and_a_plot() {
     let cg = runs.iter().find(|r| r["config"]["solver"] == "cg" && r["config"]["components"] == 2400).unwrap();
     assert!(cg["iterations"].as_u64().unwrap() >= 1);
     assert!(cg["resolve"]["psnr_db"].as_f64().unwrap() > 15.0, "{}", cg["resolve"]);
+    assert!(cg["resolve"]["sequence_fps"].as_f64().unwrap() > 0.0, "{}", cg["resolve"]);
+    assert!(b["summary"].as_array().unwrap().iter().any(|s| s.as_str().unwrap().contains("tv takes")), "{}", b["summary"]);
     assert!(!b["summary"].as_array().unwrap().is_empty());
     let png = image::open(out.join("error_vs_time.png")).unwrap();
     assert!(png.width() > 400 && png.height() > 300);

@@ -90,6 +90,13 @@ fn bad_sequences_end_in_one_clear_error_and_leave_nothing() {
     let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--sequence").arg(&bad).arg("--out").arg(&out));
     assert_clean_error(&o, &["01.npy"]);
     assert!(!out.exists());
+    // So is one holding a NaN, before anything is solved.
+    let mut values = vec![1.0; 600];
+    values[17] = f64::NAN;
+    penumbra::io::npy::write_f64(&bad.join("01.npy"), &[20, 30], &values).unwrap();
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--sequence").arg(&bad).arg("--out").arg(&out));
+    assert_clean_error(&o, &["01.npy", "non-finite"]);
+    assert!(!out.exists());
     // Options a sequence cannot take are refused up front.
     let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--sequence").arg(&bad).args(["--prior", "tv", "--out"]).arg(&out));
     assert_clean_error(&o, &["--prior tv"]);

@@ -73,6 +73,24 @@ pub fn frame_files(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
+/// The captures of a folder, read as the solve asks for them (one batch at a time).
+struct FileFrames<'a> {
+    files: &'a [PathBuf],
+    variable: Option<&'a str>,
+    orientation: Orientation,
+    wall: crate::rig::Grid,
+}
+
+impl sequence::FrameSource for FileFrames<'_> {
+    fn frames(&self) -> usize {
+        self.files.len()
+    }
+
+    fn load(&mut self, f: usize) -> Result<Vec<Vec<f64>>> {
+        super::arrays::read_observation_oriented(&self.files[f], self.variable, self.orientation, &self.wall)
+    }
+}
+
 /// Runs `reconstruct --sequence`.
 pub fn run(args: &SequenceArgs) -> Result<PathBuf> {
     let p = super::progress("reconstruct");
@@ -86,9 +104,18 @@ pub fn run(args: &SequenceArgs) -> Result<PathBuf> {
     let opts = args.solve.options(&rig)?;
     let files = frame_files(&args.frames)?;
     let wall = rig.wall_grid();
-    let frames = files.iter().map(|f| super::arrays::read_observation_oriented(f, args.variable.as_deref(), args.orientation, &wall)).collect::<Result<Vec<_>>>()?;
-    if let Some((f, frame)) = files.iter().zip(&frames).find(|(_, fr)| fr.len() != frames[0].len()) {
-        return Err(Error::bad_array(f, format!("has {} channels, {} has {}; give captures of one camera", frame.len(), files[0].display(), frames[0].len())));
+    // Every capture is read and checked (its shape, channels and finite values) before anything
+    // is solved, so a bad one is named up front; then read again a batch at a time: a long
+    // recording is never held whole.
+    let mut source = FileFrames { files: &files, variable: args.variable.as_deref(), orientation: args.orientation, wall };
+    let mut channels = 0;
+    for (i, f) in files.iter().enumerate() {
+        let frame = sequence::FrameSource::load(&mut source, i)?;
+        if i == 0 {
+            channels = frame.len();
+        } else if frame.len() != channels {
+            return Err(Error::bad_array(f, format!("has {} channels, {} has {channels}; give captures of one camera", frame.len(), files[0].display())));
+        }
     }
     let out = OutputDir::create(&args.out, args.force)?;
     let t0 = Instant::now();
@@ -97,9 +124,8 @@ pub fn run(args: &SequenceArgs) -> Result<PathBuf> {
     let transport_seconds = t0.elapsed().as_secs_f64();
     let scene = transport.scene;
     let cell = views::view_cells(&wall, 1)[0];
-    let channels = frames[0].len();
     // The centre view of every frame, per channel (F x C x M); one inverse FFT per channel.
-    let mut shown: Vec<Vec<Vec<f64>>> = Vec::with_capacity(frames.len());
+    let mut shown: Vec<Vec<Vec<f64>>> = Vec::with_capacity(files.len());
     let mut output_seconds = 0.0;
     let mut sink = |_: usize, op: &crate::basis::Operator<'_>, coef: &[Vec<f64>]| -> Result<()> {
         let t = Instant::now();
@@ -119,7 +145,7 @@ pub fn run(args: &SequenceArgs) -> Result<PathBuf> {
         output_seconds += t.elapsed().as_secs_f64();
         Ok(())
     };
-    let (_, summary) = sequence::solve_sequence(&transport, &frames, &opts, args.batch, &p, &mut sink)?;
+    let (_, summary) = sequence::solve_sequence(&transport, &mut source, &opts, args.batch, &p, &mut sink)?;
     for w in &summary.warnings {
         eprintln!("warning: {w}");
     }

@@ -63,50 +63,87 @@ pub struct SequenceSummary {
     pub warnings: Vec<String>,
 }
 
-/// Solves every frame (`frames[f][c][n]`) and hands each frame's coefficients (one vector per
-/// channel) to `sink` in order, with the operator they are on. Frames must all have the
-/// channels and wall cells of the first. The white noise model is used (per-frame weights
-/// would change the system between frames) and no error bars are taken.
-pub fn solve_sequence(transport: &Transport, frames: &[Vec<Vec<f64>>], opts: &ReconstructOptions, batch: usize, progress: &dyn Fn(&str), sink: &mut dyn FnMut(usize, &Operator<'_>, &[Vec<f64>]) -> Result<()>) -> Result<(Basis, SequenceSummary)> {
-    let Some(first) = frames.first() else { return Err(Error::Refused("the sequence holds no frames".into())) };
-    let channels = first.len();
-    for (f, frame) in frames.iter().enumerate() {
-        if frame.len() != channels || frame.iter().any(|c| c.len() != transport.n_wall()) {
-            return Err(Error::Refused(format!("frame {f} has {} channels of {} wall cells, the first {channels} of {}", frame.len(), frame.first().map_or(0, Vec::len), transport.n_wall())));
-        }
-        for ch in frame {
-            super::check_finite("observation", &format!("frame {f}"), ch)?;
-        }
+/// Where a sequence's captures come from: loaded one batch at a time, so a long recording is
+/// never held whole.
+pub trait FrameSource {
+    /// Number of frames.
+    fn frames(&self) -> usize;
+    /// Frame `f` as `[channel][wall cell]`.
+    fn load(&mut self, f: usize) -> Result<Vec<Vec<f64>>>;
+}
+
+/// Frames held in memory (`[frame][channel][wall cell]`).
+impl FrameSource for Vec<Vec<Vec<f64>>> {
+    fn frames(&self) -> usize {
+        self.len()
     }
+
+    fn load(&mut self, f: usize) -> Result<Vec<Vec<f64>>> {
+        Ok(self[f].clone())
+    }
+}
+
+/// Checks that frame `f` has `channels` channels of `n_wall` wall cells, all finite.
+fn checked(f: usize, frame: Vec<Vec<f64>>, channels: usize, n_wall: usize) -> Result<Vec<Vec<f64>>> {
+    if frame.len() != channels || frame.iter().any(|c| c.len() != n_wall) {
+        return Err(Error::Refused(format!("frame {f} has {} channels of {} wall cells, the first {channels} of {n_wall}", frame.len(), frame.first().map_or(0, Vec::len))));
+    }
+    for ch in &frame {
+        super::check_finite("observation", &format!("frame {f}"), ch)?;
+    }
+    Ok(frame)
+}
+
+/// Loads the frames of `range` from `source`, each `checked`.
+fn load_checked(source: &mut dyn FrameSource, range: std::ops::Range<usize>, channels: usize, n_wall: usize) -> Result<Vec<Vec<Vec<f64>>>> {
+    range.map(|f| checked(f, source.load(f)?, channels, n_wall)).collect()
+}
+
+/// Solves every frame of `source` and hands each frame's coefficients (one vector per channel)
+/// to `sink` in order, with the operator they are on. Frames are loaded a batch at a time and
+/// must all have the channels and wall cells of the first. The white noise model is used
+/// (per-frame weights would change the system between frames) and no error bars are taken.
+pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts: &ReconstructOptions, batch: usize, progress: &dyn Fn(&str), sink: &mut dyn FnMut(usize, &Operator<'_>, &[Vec<f64>]) -> Result<()>) -> Result<(Basis, SequenceSummary)> {
+    let count = source.frames();
+    if count == 0 {
+        return Err(Error::Refused("the sequence holds no frames".into()));
+    }
+    let n_wall = transport.n_wall();
+    let first = source.load(0)?;
+    let channels = first.len();
+    let first = checked(0, first, channels, n_wall)?;
     let batch = batch.max(1);
+    // The later frames' batches: index ranges into the source.
+    let batches: Vec<std::ops::Range<usize>> = (1..count).step_by(batch).map(|a| a..(a + batch).min(count)).collect();
     let opts = ReconstructOptions { noise_model: NoiseModel::White, error_bars: false, ..opts.clone() };
     let mut warnings = Vec::new();
     let basis = choose_basis(transport, &opts, &mut warnings);
     let path = opts.solver.path(&transport.wall, &basis, super::fixed_bytes_streaming(transport.n_wall(), transport.n_scene()));
     let t0 = Instant::now();
-    let mut figures = Vec::with_capacity(frames.len());
-    let later = &frames[1..];
+    let mut figures = Vec::with_capacity(count);
+    let later = count - 1;
     let (summary_head, resolve_seconds) = match path {
         SolverPath::Dense => {
-            let solved = solve_observation(transport, first, &opts, super::fixed_bytes_streaming(transport.n_wall(), transport.n_scene()), progress)?;
+            let solved = solve_observation(transport, &first, &opts, super::fixed_bytes_streaming(transport.n_wall(), transport.n_scene()), progress)?;
             let op = Operator::new(transport, &solved.basis);
             let sol = &solved.solution;
             let b = FactoredB::build(&op);
             let resolver = FactorResolver::of_dense(&b, &op, sol)?;
             // The first frame's residual as every other frame's is measured (not the noise
             // level the search estimated).
-            let (_, first_sigma) = resolver.solve(std::slice::from_ref(first))?;
+            let (_, first_sigma) = resolver.solve(std::slice::from_ref(&first))?;
             figures.push(FrameFigures { seconds: t0.elapsed().as_secs_f64(), iterations: 0, residual_sigma: first_sigma.into_iter().next().unwrap_or_default() });
             sink(0, &op, &sol.coef)?;
             let first_seconds = t0.elapsed().as_secs_f64();
-            progress(&format!("sequence: first frame solved ({first_seconds:.2} s); {} more at its level, {batch} at a time", later.len()));
+            progress(&format!("sequence: first frame solved ({first_seconds:.2} s); {later} more at its level, {batch} at a time"));
             let t1 = Instant::now();
-            for (b, group) in later.chunks(batch).enumerate() {
+            for range in &batches {
+                let group = load_checked(source, range.clone(), channels, n_wall)?;
                 let tb = Instant::now();
-                let (coefs, sigmas) = resolver.solve(group)?;
+                let (coefs, sigmas) = resolver.solve(&group)?;
                 let share = tb.elapsed().as_secs_f64() / group.len() as f64;
                 for (i, (coef, sigma)) in coefs.into_iter().zip(sigmas).enumerate() {
-                    sink(1 + b * batch + i, &op, &coef)?;
+                    sink(range.start + i, &op, &coef)?;
                     figures.push(FrameFigures { seconds: share, iterations: 0, residual_sigma: sigma });
                 }
             }
@@ -118,14 +155,15 @@ pub fn solve_sequence(transport: &Transport, frames: &[Vec<Vec<f64>>], opts: &Re
             let op = Operator::new(transport, &basis);
             let b = FactoredB::build(&op);
             let prepared = solve::Prepared::new(&b, &basis.column_variances(), opts.cg.leading);
-            let (sol, recycled) = prepared.solve(first, opts.noise, opts.cg)?;
+            let (sol, recycled) = prepared.solve(&first, opts.noise, opts.cg)?;
             figures.push(FrameFigures { seconds: t0.elapsed().as_secs_f64(), iterations: sol.iterative.as_ref().map_or(0, |o| o.iterations), residual_sigma: sol.noise_sigma.clone() });
             sink(0, &op, &sol.coef)?;
             warnings.extend(sol.warnings.iter().cloned());
             let first_seconds = t0.elapsed().as_secs_f64();
-            progress(&format!("sequence: first frame solved ({first_seconds:.2} s); {} more at its level, {batch} at a time", later.len()));
+            progress(&format!("sequence: first frame solved ({first_seconds:.2} s); {later} more at its level, {batch} at a time"));
             let t1 = Instant::now();
-            for (bi, group) in later.chunks(batch).enumerate() {
+            for range in &batches {
+                let group = load_checked(source, range.clone(), channels, n_wall)?;
                 let tb = Instant::now();
                 let columns: Vec<Vec<f64>> = group.iter().flatten().cloned().collect();
                 let s = recycled.resolve(&columns, opts.cg)?;
@@ -135,7 +173,7 @@ pub fn solve_sequence(transport: &Transport, frames: &[Vec<Vec<f64>>], opts: &Re
                 let iterations = s.iterative.as_ref().map_or(0, |o| o.iterations);
                 let seconds = tb.elapsed().as_secs_f64();
                 for (i, (coef, sigma)) in coefs.into_iter().zip(sigmas).enumerate() {
-                    sink(1 + bi * batch + i, &op, &coef)?;
+                    sink(range.start + i, &op, &coef)?;
                     figures.push(FrameFigures { seconds: seconds / group.len() as f64, iterations, residual_sigma: sigma });
                 }
             }
@@ -152,7 +190,7 @@ pub fn solve_sequence(transport: &Transport, frames: &[Vec<Vec<f64>>], opts: &Re
         batch,
         first_frame_seconds,
         resolve_seconds,
-        frames_per_second: if later.is_empty() || resolve_seconds <= 0.0 { 0.0 } else { later.len() as f64 / resolve_seconds },
+        frames_per_second: if later == 0 || resolve_seconds <= 0.0 { 0.0 } else { later as f64 / resolve_seconds },
         frames: figures,
         warnings,
     };
