@@ -127,8 +127,10 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
             let solved = solve_observation(transport, &first, &opts, super::fixed_bytes_streaming(transport.n_wall(), transport.n_scene()), progress)?;
             let op = Operator::new(transport, &solved.basis);
             let sol = &solved.solution;
-            let b = FactoredB::build(&op);
-            let resolver = FactorResolver::of_dense(&b, &op, sol)?;
+            // The factored B where it fits beside the dense system; the operator's rows otherwise.
+            let need = super::solver_bytes(SolverPath::Dense, &transport.wall, &solved.basis) + FactoredB::bytes_for(&transport.wall, &solved.basis) + super::fixed_bytes_streaming(n_wall, transport.n_scene());
+            let b = (need < super::memory_budget_bytes() as u128).then(|| FactoredB::build(&op));
+            let resolver = FactorResolver::of_dense(b.as_ref(), &op, sol)?;
             // The first frame's residual as every other frame's is measured (not the noise
             // level the search estimated).
             let (_, first_sigma) = resolver.solve(std::slice::from_ref(&first))?;
@@ -198,11 +200,13 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
 }
 
 /// The dense path's re-solve by the first frame's factor of the posterior precision
-/// H = D^1/2 B^T B D^1/2 + lambda I: B^T Y through the
-/// factored f32 B (`basis::factored`: no FFT per wall row), the background columns' part in
-/// f64, two triangular solves for every column at once, and the residual from B f.
-struct FactorResolver<'b> {
-    b: &'b FactoredB,
+/// H = D^1/2 B^T B D^1/2 + lambda I: B^T Y through the factored f32 B (`basis::factored`: no
+/// FFT per wall row; the operator's rows where it does not fit in memory), the background
+/// columns' part in f64, two triangular solves for every column at once, and the residual from
+/// B f.
+struct FactorResolver<'b, 'o> {
+    b: Option<&'b FactoredB>,
+    op: &'b Operator<'o>,
     /// Column scales: the prior standard deviations, then the nuisance columns'.
     sd: Vec<f64>,
     factor: Mat<f64>,
@@ -210,9 +214,9 @@ struct FactorResolver<'b> {
     k: usize,
 }
 
-impl<'b> FactorResolver<'b> {
+impl<'b, 'o> FactorResolver<'b, 'o> {
     /// From a dense solve's posterior (its factor and scales, its background's columns).
-    fn of_dense(b: &'b FactoredB, op: &Operator<'_>, sol: &Solution) -> Result<FactorResolver<'b>> {
+    fn of_dense(b: Option<&'b FactoredB>, op: &'b Operator<'o>, sol: &Solution) -> Result<FactorResolver<'b, 'o>> {
         let missing = || Error::numerical("solve", "the dense solve kept no posterior system to re-solve the sequence with");
         let post = sol.posterior.as_deref().ok_or_else(missing)?;
         let (system, _) = post.system.as_ref().ok_or_else(missing)?;
@@ -222,7 +226,7 @@ impl<'b> FactorResolver<'b> {
         if k + nuisance.as_ref().map_or(0, |p| p.ncols()) != system.sd.len() {
             return Err(Error::numerical("solve", "the background's columns do not match the first frame's system"));
         }
-        Ok(FactorResolver { b, sd: system.sd.clone(), factor, nuisance, k })
+        Ok(FactorResolver { b, op, sd: system.sd.clone(), factor, nuisance, k })
     }
 
     /// The coefficients (per frame, per channel) and the residual standard deviations of a
@@ -230,17 +234,36 @@ impl<'b> FactorResolver<'b> {
     fn solve(&self, group: &[Vec<Vec<f64>>]) -> Result<(Vec<Vec<Vec<f64>>>, Vec<Vec<f64>>)> {
         let channels = group[0].len();
         let columns: Vec<Vec<f64>> = group.iter().flatten().cloned().collect();
-        let n_wall = self.b.rows();
-        let y = Mat::<f32>::from_fn(n_wall, columns.len(), |n, c| columns[c][n] as f32);
-        let mut bty = Mat::<f32>::zeros(self.k, columns.len());
-        self.b.apply_adjoint(y.as_ref(), bty.as_mut());
-        let nty = |j: usize, c: usize| self.nuisance.as_ref().map_or(0.0, |p| (0..n_wall).map(|n| p[(n, j)] * columns[c][n]).sum::<f64>());
+        let n_wall = self.op.rows();
         let sd = &self.sd;
-        let mut g = Mat::from_fn(sd.len(), columns.len(), |i, c| sd[i] * if i < self.k { bty[(i, c)] as f64 } else { nty(i - self.k, c) });
+        // B^T Y (then the background columns' N^T Y), scaled.
+        let mut g = match self.b {
+            Some(b) => {
+                let y = Mat::<f32>::from_fn(n_wall, columns.len(), |n, c| columns[c][n] as f32);
+                let mut bty = Mat::<f32>::zeros(self.k, columns.len());
+                b.apply_adjoint(y.as_ref(), bty.as_mut());
+                let nty = |j: usize, c: usize| self.nuisance.as_ref().map_or(0.0, |p| (0..n_wall).map(|n| p[(n, j)] * columns[c][n]).sum::<f64>());
+                Mat::from_fn(sd.len(), columns.len(), |i, c| sd[i] * if i < self.k { bty[(i, c)] as f64 } else { nty(i - self.k, c) })
+            }
+            None => {
+                let bty = solve::adjoint_with(self.op, &columns, self.nuisance.as_ref(), None);
+                Mat::from_fn(sd.len(), columns.len(), |i, c| sd[i] * bty[(i, c)])
+            }
+        };
         posterior::cholesky_solve_in_place(&self.factor, g.as_mut());
-        let f = Mat::<f32>::from_fn(self.k, columns.len(), |i, c| (sd[i] * g[(i, c)]) as f32);
-        let mut predicted = Mat::<f32>::zeros(n_wall, columns.len());
-        self.b.apply(f.as_ref(), predicted.as_mut());
+        let coef = |c: usize| (0..self.k).map(|i| sd[i] * g[(i, c)]).collect::<Vec<f64>>();
+        let predicted: Mat<f64> = match self.b {
+            Some(b) => {
+                let f = Mat::<f32>::from_fn(self.k, columns.len(), |i, c| (sd[i] * g[(i, c)]) as f32);
+                let mut p = Mat::<f32>::zeros(n_wall, columns.len());
+                b.apply(f.as_ref(), p.as_mut());
+                Mat::from_fn(n_wall, columns.len(), |n, c| p[(n, c)] as f64)
+            }
+            None => {
+                let cols: Vec<Vec<f64>> = (0..columns.len()).map(|c| self.op.apply(&coef(c))).collect();
+                Mat::from_fn(n_wall, columns.len(), |n, c| cols[c][n])
+            }
+        };
         let sigma: Vec<f64> = columns
             .iter()
             .enumerate()
@@ -248,14 +271,14 @@ impl<'b> FactorResolver<'b> {
                 let q: f64 = (0..n_wall)
                     .map(|n| {
                         let bg = self.nuisance.as_ref().map_or(0.0, |p| (0..p.ncols()).map(|j| p[(n, j)] * sd[self.k + j] * g[(self.k + j, c)]).sum::<f64>());
-                        let r = y[n] - predicted[(n, c)] as f64 - bg;
+                        let r = y[n] - predicted[(n, c)] - bg;
                         r * r
                     })
                     .sum();
                 (q / n_wall as f64).sqrt()
             })
             .collect();
-        let coefs = (0..group.len()).map(|fr| (0..channels).map(|ch| (0..self.k).map(|i| sd[i] * g[(i, fr * channels + ch)]).collect()).collect()).collect();
+        let coefs = (0..group.len()).map(|fr| (0..channels).map(|ch| coef(fr * channels + ch)).collect()).collect();
         let sigmas = sigma.chunks(channels).map(<[f64]>::to_vec).collect();
         Ok((coefs, sigmas))
     }
@@ -263,4 +286,36 @@ impl<'b> FactorResolver<'b> {
 
 fn not_definite() -> Error {
     Error::numerical("solve", "the posterior precision is not positive definite")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pipeline::SolverChoice;
+    use crate::solve::NoiseSpec;
+
+    /// The re-solve through the factored f32 B and through the operator's f64 rows (the
+    /// fallback where the factored B does not fit) give the same coefficients and residuals,
+    /// and re-solving the first frame gives the first frame's solve.
+    #[test]
+    fn factored_and_row_re_solves_agree_with_the_solve() {
+        let (t, _) = crate::basis::tests::sphere_rig([8.0, 6.0], [13, 10], "[0, 0.5]", 60);
+        let y: Vec<Vec<f64>> = (0..2).map(|c| (0..t.n_wall()).map(|n| 1.0 + 0.3 * c as f64 + (0.21 * n as f64).cos() + 0.05 * (n % 5) as f64).collect()).collect();
+        let opts = ReconstructOptions { solver: SolverChoice::Dense, ..ReconstructOptions::new(60, [0.0, 0.5], NoiseSpec::Evidence, 2.0) };
+        let solved = solve_observation(&t, &y, &opts, 0, &|_| {}).unwrap();
+        let op = Operator::new(&t, &solved.basis);
+        let b = FactoredB::build(&op);
+        let fast = FactorResolver::of_dense(Some(&b), &op, &solved.solution).unwrap();
+        let rows = FactorResolver::of_dense(None, &op, &solved.solution).unwrap();
+        let (cf, sf) = fast.solve(std::slice::from_ref(&y)).unwrap();
+        let (cr, sr) = rows.solve(std::slice::from_ref(&y)).unwrap();
+        for c in 0..2 {
+            let want = &solved.solution.coef[c];
+            let scale = want.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            let err = |got: &[f64]| got.iter().zip(want).fold(0.0f64, |a, (g, w)| a.max((g - w).abs())) / scale;
+            assert!(err(&cr[0][c]) < 1e-9, "rows: {:.2e}", err(&cr[0][c]));
+            assert!(err(&cf[0][c]) < 1e-4, "factored: {:.2e}", err(&cf[0][c]));
+            assert!((sf[0][c] / sr[0][c] - 1.0).abs() < 1e-4, "residual {} vs {}", sf[0][c], sr[0][c]);
+        }
+    }
 }
