@@ -118,17 +118,19 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
     let opts = ReconstructOptions { noise_model: NoiseModel::White, error_bars: false, ..opts.clone() };
     let mut warnings = Vec::new();
     let basis = choose_basis(transport, &opts, &mut warnings);
-    let path = opts.solver.path(&transport.wall, &basis, super::fixed_bytes_streaming(transport.n_wall(), transport.n_scene()));
+    // Nothing of a light field's size is held: only the views the sink keeps.
+    let fixed = super::fixed_bytes_streaming(n_wall, transport.n_scene());
+    let path = opts.solver.path(&transport.wall, &basis, fixed);
     let t0 = Instant::now();
     let mut figures = Vec::with_capacity(count);
     let later = count - 1;
     let (summary_head, resolve_seconds) = match path {
         SolverPath::Dense => {
-            let solved = solve_observation(transport, &first, &opts, super::fixed_bytes_streaming(transport.n_wall(), transport.n_scene()), progress)?;
+            let solved = solve_observation(transport, &first, &opts, fixed, progress)?;
             let op = Operator::new(transport, &solved.basis);
             let sol = &solved.solution;
             // The factored B where it fits beside the dense system; the operator's rows otherwise.
-            let need = super::solver_bytes(SolverPath::Dense, &transport.wall, &solved.basis) + FactoredB::bytes_for(&transport.wall, &solved.basis) + super::fixed_bytes_streaming(n_wall, transport.n_scene());
+            let need = super::solver_bytes(SolverPath::Dense, &transport.wall, &solved.basis) + FactoredB::bytes_for(&transport.wall, &solved.basis) + fixed;
             let b = (need < super::memory_budget_bytes() as u128).then(|| FactoredB::build(&op));
             let resolver = FactorResolver::of_dense(b.as_ref(), &op, sol)?;
             // The first frame's residual as every other frame's is measured (not the noise
@@ -138,20 +140,11 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
             sink(0, &op, &sol.coef)?;
             let first_seconds = t0.elapsed().as_secs_f64();
             progress(&format!("sequence: first frame solved ({first_seconds:.2} s); {later} more at its level, {batch} at a time"));
-            let t1 = Instant::now();
-            for range in &batches {
-                let group = load_checked(source, range.clone(), channels, n_wall)?;
-                let tb = Instant::now();
-                let (coefs, sigmas) = resolver.solve(&group)?;
-                let share = tb.elapsed().as_secs_f64() / group.len() as f64;
-                for (i, (coef, sigma)) in coefs.into_iter().zip(sigmas).enumerate() {
-                    sink(range.start + i, &op, &coef)?;
-                    figures.push(FrameFigures { seconds: share, iterations: 0, residual_sigma: sigma });
-                }
-            }
+            let mut by_factor = |group: &[Vec<Vec<f64>>]| resolver.solve(group).map(|(coefs, sigmas)| (coefs, sigmas, 0));
+            let seconds = resolve_batches(source, &batches, channels, n_wall, &op, sink, &mut figures, &mut by_factor)?;
             // (The solve made the same choice of components and says so itself.)
             warnings = solved.warnings.clone();
-            ((sol.solver.clone(), sol.lambda_relative, sol.noise_mode.clone(), sol.background_order, first_seconds), t1.elapsed().as_secs_f64())
+            ((sol.solver.clone(), sol.lambda_relative, sol.noise_mode.clone(), sol.background_order, first_seconds), seconds)
         }
         SolverPath::Iterative => {
             let op = Operator::new(transport, &basis);
@@ -163,23 +156,16 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
             warnings.extend(sol.warnings.iter().cloned());
             let first_seconds = t0.elapsed().as_secs_f64();
             progress(&format!("sequence: first frame solved ({first_seconds:.2} s); {later} more at its level, {batch} at a time"));
-            let t1 = Instant::now();
-            for range in &batches {
-                let group = load_checked(source, range.clone(), channels, n_wall)?;
-                let tb = Instant::now();
+            let mut by_cg = |group: &[Vec<Vec<f64>>]| -> Result<Resolved> {
                 let columns: Vec<Vec<f64>> = group.iter().flatten().cloned().collect();
                 let s = recycled.resolve(&columns, opts.cg)?;
                 warnings.extend(s.warnings.iter().cloned());
-                let coefs: Vec<Vec<Vec<f64>>> = s.coef.chunks(channels).map(<[Vec<f64>]>::to_vec).collect();
-                let sigmas: Vec<Vec<f64>> = s.noise_sigma.chunks(channels).map(<[f64]>::to_vec).collect();
-                let iterations = s.iterative.as_ref().map_or(0, |o| o.iterations);
-                let seconds = tb.elapsed().as_secs_f64();
-                for (i, (coef, sigma)) in coefs.into_iter().zip(sigmas).enumerate() {
-                    sink(range.start + i, &op, &coef)?;
-                    figures.push(FrameFigures { seconds: seconds / group.len() as f64, iterations, residual_sigma: sigma });
-                }
-            }
-            ((sol.solver.clone(), sol.lambda_relative, sol.noise_mode.clone(), None, first_seconds), t1.elapsed().as_secs_f64())
+                let coefs = s.coef.chunks(channels).map(<[Vec<f64>]>::to_vec).collect();
+                let sigmas = s.noise_sigma.chunks(channels).map(<[f64]>::to_vec).collect();
+                Ok((coefs, sigmas, s.iterative.as_ref().map_or(0, |o| o.iterations)))
+            };
+            let seconds = resolve_batches(source, &batches, channels, n_wall, &op, sink, &mut figures, &mut by_cg)?;
+            ((sol.solver.clone(), sol.lambda_relative, sol.noise_mode.clone(), None, first_seconds), seconds)
         }
     };
     let (solver, lambda_relative, noise_mode, background_order, first_frame_seconds) = summary_head;
@@ -197,6 +183,29 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
         warnings,
     };
     Ok((basis, summary))
+}
+
+/// A batch's re-solve: per frame its coefficients (per channel) and residuals, and the batch's
+/// CG iterations (0 for a direct solve).
+type Resolved = (Vec<Vec<Vec<f64>>>, Vec<Vec<f64>>, usize);
+
+/// Loads every batch of `source` in turn, re-solves it with `resolve` and hands each frame to
+/// `sink` (its figures to `figures`, each frame a share of its batch's solve time). Returns the
+/// seconds all batches took, loading included.
+#[allow(clippy::too_many_arguments)]
+fn resolve_batches(source: &mut dyn FrameSource, batches: &[std::ops::Range<usize>], channels: usize, n_wall: usize, op: &Operator<'_>, sink: &mut dyn FnMut(usize, &Operator<'_>, &[Vec<f64>]) -> Result<()>, figures: &mut Vec<FrameFigures>, resolve: &mut dyn FnMut(&[Vec<Vec<f64>>]) -> Result<Resolved>) -> Result<f64> {
+    let t0 = Instant::now();
+    for range in batches {
+        let group = load_checked(source, range.clone(), channels, n_wall)?;
+        let t = Instant::now();
+        let (coefs, sigmas, iterations) = resolve(&group)?;
+        let share = t.elapsed().as_secs_f64() / group.len() as f64;
+        for (i, (coef, sigma)) in coefs.into_iter().zip(sigmas).enumerate() {
+            sink(range.start + i, op, &coef)?;
+            figures.push(FrameFigures { seconds: share, iterations, residual_sigma: sigma });
+        }
+    }
+    Ok(t0.elapsed().as_secs_f64())
 }
 
 /// The dense path's re-solve by the first frame's factor of the posterior precision
@@ -239,9 +248,7 @@ impl<'b, 'o> FactorResolver<'b, 'o> {
         // B^T Y (then the background columns' N^T Y), scaled.
         let mut g = match self.b {
             Some(b) => {
-                let y = Mat::<f32>::from_fn(n_wall, columns.len(), |n, c| columns[c][n] as f32);
-                let mut bty = Mat::<f32>::zeros(self.k, columns.len());
-                b.apply_adjoint(y.as_ref(), bty.as_mut());
+                let bty = solve::cg::adjoint_of(b, &columns);
                 let nty = |j: usize, c: usize| self.nuisance.as_ref().map_or(0.0, |p| (0..n_wall).map(|n| p[(n, j)] * columns[c][n]).sum::<f64>());
                 Mat::from_fn(sd.len(), columns.len(), |i, c| sd[i] * if i < self.k { bty[(i, c)] as f64 } else { nty(i - self.k, c) })
             }
@@ -251,16 +258,17 @@ impl<'b, 'o> FactorResolver<'b, 'o> {
             }
         };
         posterior::cholesky_solve_in_place(&self.factor, g.as_mut());
-        let coef = |c: usize| (0..self.k).map(|i| sd[i] * g[(i, c)]).collect::<Vec<f64>>();
+        // The Fourier coefficients f = sd g of every column.
+        let flat: Vec<Vec<f64>> = (0..columns.len()).map(|c| (0..self.k).map(|i| sd[i] * g[(i, c)]).collect()).collect();
         let predicted: Mat<f64> = match self.b {
             Some(b) => {
-                let f = Mat::<f32>::from_fn(self.k, columns.len(), |i, c| (sd[i] * g[(i, c)]) as f32);
+                let f = Mat::<f32>::from_fn(self.k, columns.len(), |i, c| flat[c][i] as f32);
                 let mut p = Mat::<f32>::zeros(n_wall, columns.len());
                 b.apply(f.as_ref(), p.as_mut());
                 Mat::from_fn(n_wall, columns.len(), |n, c| p[(n, c)] as f64)
             }
             None => {
-                let cols: Vec<Vec<f64>> = (0..columns.len()).map(|c| self.op.apply(&coef(c))).collect();
+                let cols: Vec<Vec<f64>> = flat.iter().map(|f| self.op.apply(f)).collect();
                 Mat::from_fn(n_wall, columns.len(), |n, c| cols[c][n])
             }
         };
@@ -278,7 +286,7 @@ impl<'b, 'o> FactorResolver<'b, 'o> {
                 (q / n_wall as f64).sqrt()
             })
             .collect();
-        let coefs = (0..group.len()).map(|fr| (0..channels).map(|ch| coef(fr * channels + ch)).collect()).collect();
+        let coefs = flat.chunks(channels).map(<[Vec<f64>]>::to_vec).collect();
         let sigmas = sigma.chunks(channels).map(<[f64]>::to_vec).collect();
         Ok((coefs, sigmas))
     }
