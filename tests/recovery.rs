@@ -94,7 +94,7 @@ fn padding_the_periodic_basis_beats_no_padding() {
         let op = Operator::new(&s.transport, &basis);
         let normal = normal_equations(&op, &s.observation.noisy).unwrap();
         let sol = solve(normal, &basis.column_variances(), NoiseSpec::Auto).unwrap();
-        let lf = views::synthesize(&op, &sol.coef);
+        let lf = views::synthesize(&op, &sol.coef).unwrap();
         let v = views::views_psnr_db(&lf, &s.truth, &cells);
         v.iter().sum::<f64>() / v.len() as f64
     };

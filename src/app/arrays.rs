@@ -8,6 +8,7 @@ use crate::io::{mat, npy};
 use crate::io::orientation::Orientation;
 use crate::rig::Grid;
 use crate::sim::LightField;
+use crate::views::ReferenceViews;
 
 /// Reads a numeric array from a .npy or MATLAB .mat file (by extension, any case), as f64 in C
 /// order, with its leading axes of length 1 dropped (a (1, 128, 128, 3) MATLAB array becomes
@@ -104,6 +105,33 @@ pub fn read_lightfield(path: &Path, wall: &Grid, scene: &Grid) -> Result<LightFi
         return Err(Error::bad_array(path, "light field holds NaN or Inf"));
     }
     Ok(LightField { wall: *wall, scene: *scene, channels: deinterleave(&a.data, c) })
+}
+
+/// The views at wall cells `cells` of a ground-truth light field file (as
+/// [`read_lightfield`] reads it) and its channel count. A C-ordered float .npy is read view by
+/// view, seeking past the rest (a light field too large to hold); other files are read whole.
+/// The views read must be finite.
+pub fn read_lightfield_views(path: &Path, wall: &Grid, scene: &Grid, cells: &[usize]) -> Result<(usize, ReferenceViews)> {
+    let m = scene.len();
+    let row_len = |shape: &[usize]| {
+        let s = &shape[shape.iter().take_while(|&&d| d == 1).count().min(shape.len().saturating_sub(5))..];
+        match s {
+            [v, u, y, x, c] if *v == wall.ny && *u == wall.nx && *y == scene.ny && *x == scene.nx && *c >= 1 => Some(m * c),
+            _ => None,
+        }
+    };
+    let is_npy = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("npy"));
+    let read = if is_npy { npy::read_rows(path, row_len, cells)? } else { None };
+    let Some((shape, rows)) = read else {
+        let lf = read_lightfield(path, wall, scene)?;
+        return Ok((lf.channels.len(), ReferenceViews::of(&lf, cells)));
+    };
+    let c = shape.last().copied().unwrap_or(1);
+    if rows.iter().flatten().any(|v| !v.is_finite()) {
+        return Err(Error::bad_array(path, "light field holds NaN or Inf"));
+    }
+    let views = rows.iter().map(|r| deinterleave(r, c).concat()).collect();
+    Ok((c, ReferenceViews { cells: cells.to_vec(), views }))
 }
 
 #[cfg(test)]

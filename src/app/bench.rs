@@ -185,7 +185,7 @@ pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
     let solved = pipeline::solve_observation(&transport, &observation, &opts, 0, &|_| {})?;
     let t_synthesis = Instant::now();
     let op = crate::basis::Operator::new(&transport, &solved.basis);
-    let views = views::synthesize_streaming(&op, &solved.solution.coef, &cells);
+    let views = views::synthesize_streaming(&op, &solved.solution.coef, &cells)?;
     let psnr = mean(&refs.psnr_of_views(&views));
     let mut timings = solved.timings.clone();
     timings.synthesis = t_synthesis.elapsed().as_secs_f64();
@@ -221,12 +221,12 @@ fn time_resolve(transport: &crate::transport::Transport, basis: &crate::prior::B
     let t = Instant::now();
     let sol = recycled.resolve(y2, opts.cg)?;
     let seconds = t.elapsed().as_secs_f64();
-    let psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &sol.coef, &refs.cells)));
+    let psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &sol.coef, &refs.cells)?));
     let t = Instant::now();
     recycled.resolve(sequence, opts.cg)?;
     let sequence_fps = (sequence.len() / y2.len().max(1)) as f64 / t.elapsed().as_secs_f64();
     let (full, _) = prepared.solve(y2, opts.noise, opts.cg)?;
-    let full_psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &full.coef, &refs.cells)));
+    let full_psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &full.coef, &refs.cells)?));
     Ok(ResolveRecord { seconds, iterations: sol.iterative.as_ref().map_or(0, |o| o.iterations), psnr_db: psnr, full_psnr_db: full_psnr, sequence_fps })
 }
 

@@ -35,10 +35,10 @@ pub fn run(out_dir: &Path, force: bool) -> Result<PathBuf> {
     let out = OutputDir::create(out_dir, force)?;
     p("simulating the two-squares scene (green at a = 0, red at a = 0.3) behind the plant occluder, obs PSNR 20 dB");
     let s = super::simulate::simulate_in_memory(&rig, &scene, 20.0, 1, &p)?;
-    super::simulate::write_observation(&out, &s)?;
+    super::simulate::write_observation(&out, &s.transport.wall, &s.observation)?;
     write_lightfield_products(&out, "truth-", &s.truth, white_of(&s.truth))?;
     let opts = ReconstructOptions::new(super::reconstruct::DEFAULT_COMPONENTS, rig.depth_range, NoiseSpec::Auto, 2.0);
-    super::reconstruct::reconstruct_into(&out, "demo", format!("{} (built in)", rig.name), &s.transport, s.timings.transport, &s.observation.noisy, &opts, Some(&crate::views::ReferenceViews::montage_of(&s.truth)), |_| {}, &p)?;
+    super::reconstruct::reconstruct_into(&out, "demo", format!("{} (built in)", rig.name), &s.transport, s.timings.transport, &s.observation.noisy, &opts, &crate::pipeline::ViewSelection::All, Some(&crate::views::ReferenceViews::montage_of(&s.truth)), |_| {}, &p)?;
     let dir = out.commit()?;
     p(&format!("wrote {} (views.png: reconstruction, truth-views.png: ground truth)", dir.display()));
     Ok(dir)

@@ -9,7 +9,7 @@ use crate::io::output::OutputDir;
 use crate::pipeline::report::{peak_rss_bytes, Report};
 use crate::io::orientation::Orientation;
 use crate::pipeline::wall_model::{self, NoiseModel};
-use crate::pipeline::{self, write_lightfield_products, BackgroundChoice, ReconstructOptions, Reconstruction, SolverChoice, MONTAGE_VIEWS};
+use crate::pipeline::{self, BackgroundChoice, LightFieldWriter, ReconstructOptions, Reconstruction, SolverChoice, ViewSelection, MONTAGE_VIEWS};
 use crate::solve::cg::CgOptions;
 use crate::views::ReferenceViews;
 use crate::rig::Rig;
@@ -42,6 +42,8 @@ pub struct SolveArgs {
     pub error_bars: bool,
     /// The prior.
     pub prior: crate::pipeline::edge_prior::PriorChoice,
+    /// Which views are written as arrays (an output choice, carried with the solve's).
+    pub views: ViewSelection,
 }
 
 impl SolveArgs {
@@ -49,7 +51,7 @@ impl SolveArgs {
     /// the run fits in memory.
     pub fn options(&self, rig: &Rig) -> Result<ReconstructOptions> {
         let depth_range = check_depth_range(self.depth_range.unwrap_or(rig.depth_range))?;
-        crate::pipeline::check_memory(rig, self.components, self.solver)?;
+        crate::pipeline::check_memory_written(rig, self.components, self.solver, self.error_bars)?;
         Ok(ReconstructOptions { solver: self.solver, cg: self.cg, background: self.background, noise_model: self.noise_model, error_bars: self.error_bars, prior: self.prior, ..ReconstructOptions::new(self.components, depth_range, self.noise, self.gamma) })
     }
 }
@@ -89,8 +91,8 @@ pub fn check_depth_range(r: [f64; 2]) -> Result<[f64; 2]> {
 }
 
 /// Fills a report from a reconstruction (and a ground truth, when known).
-pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, rec: &Reconstruction, truth: Option<&ReferenceViews>) -> Report {
-    let cells = truth.map(|t| t.cells.clone()).unwrap_or_else(|| views::view_cells(&rec.lightfield.wall, MONTAGE_VIEWS));
+pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, rec: &Reconstruction<impl views::ViewSource>, truth: Option<&ReferenceViews>) -> Report {
+    let cells = truth.map(|t| t.cells.clone()).unwrap_or_else(|| views::view_cells(&rec.lightfield.wall(), MONTAGE_VIEWS));
     let views_psnr = truth.map(|t| t.psnr_db(&rec.lightfield)).unwrap_or_default();
     let s = &rec.solution;
     Report {
@@ -125,12 +127,18 @@ pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, re
     }
 }
 
-/// Reconstructs and writes the products and the report into `out`. Returns the report.
-/// `annotate` adds what only the caller knows to the report before it is written.
+/// Reconstructs and writes the products and the report into `out`: the light field streams to
+/// disk (`views`: which of its views become arrays) and only the views the pictures and the
+/// report need are kept. Returns the report. `annotate` adds what only the caller knows to the
+/// report before it is written.
 #[allow(clippy::too_many_arguments)]
-pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, transport: &Transport, t_transport: f64, observation: &[Vec<f64>], opts: &ReconstructOptions, truth: Option<&ReferenceViews>, annotate: impl FnOnce(&mut Report), progress: &dyn Fn(&str)) -> Result<Report> {
+pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, transport: &Transport, t_transport: f64, observation: &[Vec<f64>], opts: &ReconstructOptions, views: &ViewSelection, truth: Option<&ReferenceViews>, annotate: impl FnOnce(&mut Report), progress: &dyn Fn(&str)) -> Result<Report> {
     let t0 = Instant::now();
-    let mut rec = pipeline::reconstruct(transport, observation, opts, progress)?;
+    let (wall, scene) = (transport.wall, transport.scene);
+    let chosen = views.cells_on(&wall).map_err(|m| Error::invalid("<command line>", "--views", m))?;
+    let truth_cells = truth.map(|t| t.cells.clone()).unwrap_or_default();
+    let writer = |basis: &crate::prior::Basis| LightFieldWriter::new(out, "", wall, scene, observation.len(), views, &chosen, !basis.single_depth, &truth_cells);
+    let mut rec = pipeline::reconstruct_streamed(transport, observation, opts, writer, progress)?;
     for w in &rec.warnings {
         eprintln!("warning: {w}");
     }
@@ -139,15 +147,16 @@ pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, trans
     if rec.basis.single_depth {
         pipeline::write_scene_products(out, &rec.lightfield, white)?;
     } else {
-        write_lightfield_products(out, "", &rec.lightfield, white)?;
+        pipeline::write_lightfield_pictures(out, "", &rec.lightfield, white)?;
     }
     if let Some(u) = &rec.uncertainty {
-        pipeline::write_stddev_products(out, &rec.lightfield, u, rec.basis.single_depth)?;
+        pipeline::write_stddev_products(out, wall, scene, u, rec.basis.single_depth)?;
     }
     rec.timings.synthesis += t_write.elapsed().as_secs_f64();
     rec.timings.transport = t_transport;
     rec.timings.total = t_transport + t0.elapsed().as_secs_f64();
     let mut report = report_of(command, rig_label, opts, &rec, truth);
+    report.views_written = Some(views.describe());
     annotate(&mut report);
     super::write_report(out, &report)?;
     if let Some(p) = report.psnr_db {
@@ -168,15 +177,15 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
     let observation = super::arrays::read_observation_oriented(&args.observation, args.variable.as_deref(), args.orientation, &rig.wall_grid())?;
     let truth = match &args.solve.ground_truth {
         Some(g) => {
-            let t = super::arrays::read_lightfield(g, &rig.wall_grid(), &rig.scene_grid())?;
-            if t.channels.len() != observation.len() {
+            // Only the montage views are read: the whole truth need not be held while solving.
+            let (channels, t) = super::arrays::read_lightfield_views(g, &rig.wall_grid(), &rig.scene_grid(), &views::view_cells(&rig.wall_grid(), MONTAGE_VIEWS))?;
+            if channels != observation.len() {
                 return Err(Error::bad_array(g, format!(
-                    "ground truth has {} channels but the observation {} has {}; give matching files",
-                    t.channels.len(), args.observation.display(), observation.len()
+                    "ground truth has {channels} channels but the observation {} has {}; give matching files",
+                    args.observation.display(), observation.len()
                 )));
             }
-            // Only the montage views are kept: the whole truth need not be held while solving.
-            Some(ReferenceViews::montage_of(&t))
+            Some(t)
         }
         None => None,
     };
@@ -235,7 +244,7 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
         r.flat_field = flat.as_ref().map(|(_, name)| name.clone());
         r.camera_blur_fit = blur_fit;
     };
-    reconstruct_into(&out, "reconstruct", label, &transport, t_transport, &observed, &opts, truth.as_ref(), annotate, &p)?;
+    reconstruct_into(&out, "reconstruct", label, &transport, t_transport, &observed, &opts, &args.solve.views, truth.as_ref(), annotate, &p)?;
     let dir = out.commit()?;
     p(&format!("wrote {}", dir.display()));
     Ok(dir)

@@ -10,7 +10,6 @@ use std::time::Instant;
 use crate::error::{Error, Result};
 use crate::io::output::OutputDir;
 use crate::session::Session;
-use crate::views::ReferenceViews;
 
 /// Arguments of `reconstruct --session`.
 #[derive(Debug, Clone)]
@@ -33,8 +32,10 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
     let session = Session::load(&args.session)?;
     let rig = &session.rig;
     let opts = args.solve.options(rig)?;
+    // Only the montage views are read: the whole truth need not be held while solving.
+    let montage = crate::views::view_cells(&rig.wall_grid(), crate::pipeline::MONTAGE_VIEWS);
     let truth = match &args.solve.ground_truth {
-        Some(g) => Some(super::arrays::read_lightfield(g, &rig.wall_grid(), &rig.scene_grid())?),
+        Some(g) => Some(super::arrays::read_lightfield_views(g, &rig.wall_grid(), &rig.scene_grid(), &montage)?),
         None => None,
     };
     let target = args.out.join("reconstruction");
@@ -66,19 +67,18 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
             observation.iter_mut().for_each(|c| c[n] = 0.0);
         }
     }
-    if let (Some(t), Some(g)) = (&truth, &args.solve.ground_truth)
-        && t.channels.len() != observation.len()
+    if let (Some((channels, _)), Some(g)) = (&truth, &args.solve.ground_truth)
+        && *channels != observation.len()
     {
-        return Err(Error::bad_array(g, format!("ground truth has {} channels, the capture has {}", t.channels.len(), observation.len())));
+        return Err(Error::bad_array(g, format!("ground truth has {channels} channels, the capture has {}", observation.len())));
     }
     if dropped > 0 {
         p(&format!("dropping {dropped} wall cells without valid data"));
     }
     let out = OutputDir::create(&target, args.force)?;
-    // Only the montage views are kept: the whole truth need not be held while solving.
-    let truth = truth.as_ref().map(ReferenceViews::montage_of);
+    let truth = truth.map(|(_, t)| t);
     let label = format!("{} (session {})", rig.name, session.path.display());
-    super::reconstruct::reconstruct_into(&out, "reconstruct --session", label, &transport, t_transport, &observation, &opts, truth.as_ref(), |_| {}, &p)?;
+    super::reconstruct::reconstruct_into(&out, "reconstruct --session", label, &transport, t_transport, &observation, &opts, &args.solve.views, truth.as_ref(), |_| {}, &p)?;
     let dir = out.commit()?;
     p(&format!("wrote {}", dir.display()));
     Ok(dir)

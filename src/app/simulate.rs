@@ -8,7 +8,7 @@ use crate::error::Result;
 use crate::io::output::OutputDir;
 use crate::io::{npy, picture};
 use crate::pipeline::report::{peak_rss_bytes, Report};
-use crate::pipeline::{white_of, write_lightfield_products, Timings};
+use crate::pipeline::{white_of, write_lightfield_pictures, LightFieldWriter, Timings, ViewSelection};
 use crate::rig::emitter::EmitterProfile;
 use crate::rig::pose::Pose;
 use crate::rig::Rig;
@@ -34,6 +34,8 @@ pub struct SimulateArgs {
     pub emitter: Option<[f64; 2]>,
     /// The occluders' true pose relative to the rig file's.
     pub pose_error: Option<Pose>,
+    /// Which views of the ground truth are written as arrays.
+    pub views: ViewSelection,
     /// Output folder.
     pub out: PathBuf,
     /// Replace an existing output folder.
@@ -107,23 +109,26 @@ pub fn interleave(channels: &[Vec<f64>]) -> Vec<f64> {
     (0..n).flat_map(|i| channels.iter().map(move |c| c[i])).collect()
 }
 
-/// Writes the observation arrays and picture.
-pub fn write_observation(out: &OutputDir, s: &Simulated) -> Result<()> {
-    let w = s.transport.wall;
-    npy::write_f64(&out.file("observation.npy"), &[w.ny, w.nx, 3], &interleave(&s.observation.noisy))?;
-    npy::write_f64(&out.file("observation-clean.npy"), &[w.ny, w.nx, 3], &interleave(&s.observation.clean))?;
-    let refs: Vec<&[f64]> = s.observation.noisy.iter().map(|c| c.as_slice()).collect();
+/// Writes the observation arrays and picture of the wall `w`.
+pub fn write_observation(out: &OutputDir, w: &crate::rig::Grid, observation: &Observation) -> Result<()> {
+    npy::write_f64(&out.file("observation.npy"), &[w.ny, w.nx, 3], &interleave(&observation.noisy))?;
+    npy::write_f64(&out.file("observation-clean.npy"), &[w.ny, w.nx, 3], &interleave(&observation.clean))?;
+    let refs: Vec<&[f64]> = observation.noisy.iter().map(|c| c.as_slice()).collect();
     let pic = picture::Picture::from_channels(w.nx, w.ny, &refs);
-    let white = picture::white_level(s.observation.clean.iter().flatten().copied(), 0.999);
+    let white = picture::white_level(observation.clean.iter().flatten().copied(), 0.999);
     pic.save_png(&out.file("observation.png"), white, picture::zoom_for(w.nx, w.ny, w.dx, w.dy, 480))
 }
 
-/// Runs `simulate`.
+/// Runs `simulate`: the ground truth is rendered a block of wall rows at a time, written to
+/// `lightfield.npy` (or the `--views` chosen) as it goes and observed through the transport, so
+/// that no light field is held whole.
 pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
     let p = super::progress("simulate");
     let rig = Rig::load(&args.rig)?;
     let scene = Scene::load(&args.scene)?;
-    crate::pipeline::check_simulation_memory(&rig, "give the rig coarser wall or scene cells")?;
+    let wall = rig.wall_grid();
+    let chosen = args.views.cells_on(&wall).map_err(|m| crate::error::Error::invalid("<command line>", "--views", m))?;
+    crate::pipeline::check_simulation_memory(&rig, false, "give the rig coarser wall or scene cells")?;
     let out = OutputDir::create(&args.out, args.force)?;
     // The set-up as it truly is: the display's emission and the occluders' pose.
     let mut truth_rig = match &args.pose_error {
@@ -133,26 +138,33 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
     if let Some([x, y]) = args.emitter {
         truth_rig.emitter = Some(EmitterProfile { exponent_x: x, exponent_y: y, table: None });
     }
-    let s = simulate_with_camera(&truth_rig, &scene, args.obs_psnr_db, args.seed, &args.camera, &p)?;
-    write_observation(&out, &s)?;
+    let t0 = Instant::now();
+    p(&format!("transport: visibility of {} scene cells x {} wall cells", truth_rig.scene_grid().len(), wall.len()));
+    let transport = transport::compute(&truth_rig)?;
+    let t_transport = t0.elapsed().as_secs_f64();
+    p(&format!("rendering the ground truth and writing it ({:.2} s so far)", t_transport));
+    let writer = LightFieldWriter::new(&out, "", transport.wall, transport.scene, 3, &args.views, &chosen, true, &[])?;
+    let (clean, kept) = crate::views::stream::render_into(&scene, &transport, TRUTH_SUPERSAMPLE, writer)?;
+    let observation = photographed(&transport.wall, clean, &args.camera, args.obs_psnr_db, args.seed);
+    write_observation(&out, &transport.wall, &observation)?;
     if args.camera.has_gain() {
-        let flat = flat_field(&s.transport, &args.camera, args.seed);
-        let w = s.transport.wall;
-        npy::write_f64(&out.file("flat-field.npy"), &[w.ny, w.nx, 3], &interleave(&flat))?;
+        let flat = flat_field(&transport, &args.camera, args.seed);
+        npy::write_f64(&out.file("flat-field.npy"), &[wall.ny, wall.nx, 3], &interleave(&flat))?;
         p("wrote flat-field.npy: the wall under the whole display lit (reconstruct --flat-field)");
     }
-    write_lightfield_products(&out, "", &s.truth, white_of(&s.truth))?;
+    write_lightfield_pictures(&out, "", &kept, white_of(&kept))?;
     let report = Report {
         command: "simulate".into(),
         rig: format!("{} ({})", rig.name, args.rig.display()),
         scene: Some(scene.name.clone()),
         depth_range: rig.depth_range,
         observation_psnr_db: Some(args.obs_psnr_db),
-        simulated_noise_sigma: Some(s.observation.sigma),
+        simulated_noise_sigma: Some(observation.sigma),
         simulated_camera: (!args.camera.is_ideal()).then_some(args.camera),
-        timings_s: s.timings.clone(),
+        timings_s: Timings { transport: t_transport, total: t0.elapsed().as_secs_f64(), ..Default::default() },
         peak_rss_bytes: peak_rss_bytes(),
         solver: "none".into(),
+        views_written: Some(args.views.describe()),
         ..Default::default()
     };
     super::write_report(&out, &report)?;

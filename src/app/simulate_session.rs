@@ -183,7 +183,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     }
     let rig = Rig::load(&args.rig)?;
     let scene = Scene::load(&args.scene)?;
-    crate::pipeline::check_simulation_memory(&rig, "give the rig coarser wall or scene cells")?;
+    crate::pipeline::check_simulation_memory(&rig, true, "give the rig coarser wall or scene cells")?;
     let out = OutputDir::create(&args.out, args.force)?;
     let (wall, grid) = (rig.wall_grid(), rig.scene_grid());
     let s = args.wall_supersample;
@@ -196,7 +196,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     let mut fine_rig = world.clone();
     fine_rig.wall.cells = [rig.wall.cells[0] * s, rig.wall.cells[1] * s];
     fine_rig.visibility_supersample = rig.visibility_supersample.max(PHOTO_SCENE_SUPERSAMPLE);
-    crate::pipeline::check_simulation_memory(&fine_rig, "use a smaller --wall-supersample or give the rig coarser wall or scene cells")?;
+    crate::pipeline::check_simulation_memory(&fine_rig, true, "use a smaller --wall-supersample or give the rig coarser wall or scene cells")?;
     let fine_wall = fine_rig.wall_grid();
     p(&format!("transport: {} scene cells x {} wall cells ({s} x {s} finer than the rig's for the photographs)", grid.len(), fine_wall.len()));
     // The photographed wall (fine) and the model's (the rig's grid: ground truth, ideal observation).

@@ -238,6 +238,10 @@ enum Command {
         /// their centroid) from where the rig file states them.
         #[arg(long = "pose-error", value_delimiter = ',', allow_hyphen_values = true)]
         pose_error: Option<Vec<f64>>,
+        /// Which views of the ground truth are written as arrays: all (lightfield.npy), none
+        /// (pictures only), or wall cells U,V;U,V... (views.npy, shape (V, My, Mx, C)).
+        #[arg(long, default_value = "all")]
+        views: String,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -345,6 +349,11 @@ enum Command {
         /// is chosen (0: 0.3 K between 2000 and 4000).
         #[arg(long = "cg-leading", default_value_t = 0)]
         cg_leading: usize,
+        /// Which views are written as arrays: all (lightfield.npy, every wall cell), none
+        /// (pictures only), or wall cells U,V;U,V... (views.npy, shape (V, My, Mx, C); U the
+        /// column, V the row, row 0 at the smallest v).
+        #[arg(long, default_value = "all", conflicts_with = "sequence")]
+        views: String,
         /// Replace the output folder if it exists.
         #[arg(long)]
         force: bool,
@@ -512,6 +521,11 @@ fn parse_components(s: &str) -> Result<usize> {
     }
 }
 
+/// `--views`: all, none or wall cells U,V;U,V...
+fn parse_views(text: &str) -> Result<penumbra::pipeline::ViewSelection> {
+    penumbra::pipeline::ViewSelection::parse(text).map_err(|m| anyhow::anyhow!("--views: {m} (give all, none or wall cells U,V;U,V...)"))
+}
+
 fn parse_solver(s: &str) -> SolverChoice {
     match s {
         "dense" => SolverChoice::Dense,
@@ -569,7 +583,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             penumbra::stability::run(&out, force)?;
             Ok(out)
         }
-        Command::Simulate { rig, scene, obs_psnr, seed, camera, emitter, pose_error, out, force } => {
+        Command::Simulate { rig, scene, obs_psnr, seed, camera, emitter, pose_error, views, out, force } => {
             if obs_psnr.is_nan() || obs_psnr == f64::NEG_INFINITY {
                 bail!("--obs-psnr: expected a number of dB, or inf for no noise");
             }
@@ -580,9 +594,9 @@ fn run(cli: Cli) -> Result<PathBuf> {
             };
             let pose_error = parse_pose_error(pose_error.as_deref())?;
             let camera = camera.camera()?;
-            Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, camera, emitter, pose_error, out, force })?)
+            Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, camera, emitter, pose_error, views: parse_views(&views)?, out, force })?)
         }
-        Command::Reconstruct { rig, observation, sequence, batch, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, variable, orientation, fit_occluder, prior, no_error_bars, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, force } => {
+        Command::Reconstruct { rig, observation, sequence, batch, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, variable, orientation, fit_occluder, prior, no_error_bars, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, views, force } => {
             if !(cg_tolerance.is_finite() && cg_tolerance > 0.0 && cg_tolerance < 1.0) {
                 bail!("--cg-tolerance: expected a relative residual between 0 and 1 (e.g. 1e-4), got {cg_tolerance}");
             }
@@ -604,7 +618,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
             };
             let noise_model = parse_noise_model(&noise_model);
-            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, background, gamma, ground_truth, solver, cg, noise_model, error_bars: !no_error_bars, prior: if prior == "tv" { penumbra::pipeline::edge_prior::PriorChoice::Tv } else { penumbra::pipeline::edge_prior::PriorChoice::Gaussian } };
+            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, background, gamma, ground_truth, solver, cg, noise_model, error_bars: !no_error_bars, views: parse_views(&views)?, prior: if prior == "tv" { penumbra::pipeline::edge_prior::PriorChoice::Tv } else { penumbra::pipeline::edge_prior::PriorChoice::Gaussian } };
             if let Some(session) = session {
                 let args = app::session_reconstruct::SessionReconstructArgs { session, replay, out, solve, force };
                 return Ok(app::session_reconstruct::run(&args)?);

@@ -26,6 +26,116 @@ fn write<T: npyz::AutoSerialize + npyz::Serialize>(path: &Path, shape: &[usize],
     super::output::write_atomic(path, &bytes)
 }
 
+/// A float32 `.npy` written as its values arrive (C order), for arrays too large to hold: the
+/// header comes from npyz, the values go little-endian to a temporary file beside `path`
+/// (through the full-disk hook), renamed into place by [`F32Stream::finish`] only when every
+/// value has come; dropped unfinished, it is removed.
+pub struct F32Stream {
+    path: std::path::PathBuf,
+    tmp: std::path::PathBuf,
+    file: Option<std::io::BufWriter<std::fs::File>>,
+    left: u64,
+    bytes: Vec<u8>,
+}
+
+impl F32Stream {
+    /// Starts `path` with `shape`.
+    pub fn create(path: &Path, shape: &[usize]) -> Result<F32Stream> {
+        use std::io::Write;
+        let dims: Vec<u64> = shape.iter().map(|&s| s as u64).collect();
+        // npyz writes the header as soon as the writer begins; no value is pushed into it.
+        let mut header = Vec::new();
+        drop(npyz::WriteOptions::<f32>::new().default_dtype().shape(&dims).writer(&mut header).begin_nd().map_err(|e| Error::io(path, "encoding the .npy header", e))?);
+        let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
+        let file = std::fs::File::create(&tmp).map_err(|e| Error::io(path, "creating", e))?;
+        let mut file = std::io::BufWriter::with_capacity(1 << 20, file);
+        let started = super::output::write_all_budgeted(&mut file, &header).and_then(|()| file.flush());
+        let stream = F32Stream { path: path.into(), tmp, file: Some(file), left: dims.iter().product(), bytes: Vec::new() };
+        started.map_err(|e| Error::io(path, "writing", e))?;
+        Ok(stream)
+    }
+
+    /// Appends values (C order).
+    pub fn append(&mut self, values: impl IntoIterator<Item = f32>) -> Result<()> {
+        self.bytes.clear();
+        self.bytes.extend(values.into_iter().flat_map(f32::to_le_bytes));
+        let count = (self.bytes.len() / 4) as u64;
+        if count > self.left {
+            return Err(Error::io(&self.path, "writing", std::io::Error::other("more values than its shape holds")));
+        }
+        self.left -= count;
+        let file = self.file.as_mut().expect("not finished");
+        super::output::write_all_budgeted(file, &self.bytes).map_err(|e| Error::io(&self.path, "writing", e))
+    }
+
+    /// Checks every value came, flushes, syncs and renames the file into place.
+    pub fn finish(mut self) -> Result<()> {
+        if self.left != 0 {
+            return Err(Error::io(&self.path, "writing", std::io::Error::other(format!("{} values short of its shape", self.left))));
+        }
+        let file = self.file.take().expect("not finished");
+        let done = file.into_inner().map_err(|e| e.into_error()).and_then(|f| f.sync_all()).and_then(|()| std::fs::rename(&self.tmp, &self.path));
+        if let Err(e) = done {
+            let _ = std::fs::remove_file(&self.tmp);
+            return Err(Error::io(&self.path, "writing", e));
+        }
+        Ok(())
+    }
+}
+
+impl Drop for F32Stream {
+    fn drop(&mut self) {
+        if self.file.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Reads, from a C-ordered float `.npy`, only the listed rows (as f64, in the order given) of
+/// `row_len(shape)` values each, seeking past the rest: a few views of a light field too large
+/// to read whole. Returns None for files it does not read this way (Fortran order, integer
+/// dtypes, a shape `row_len` refuses), which the caller reads whole.
+pub fn read_rows(path: &Path, row_len: impl FnOnce(&[usize]) -> Option<usize>, rows: &[usize]) -> Result<Option<(Vec<usize>, Vec<Vec<f64>>)>> {
+    use std::io::Read;
+    let mut head = Vec::new();
+    let file = std::fs::File::open(path).map_err(|e| Error::io(path, "reading", e))?;
+    file.take(1 << 16).read_to_end(&mut head).map_err(|e| Error::io(path, "reading", e))?;
+    check_header(&head).map_err(|m| Error::bad_array(path, format!("not a valid .npy file: {m}")))?;
+    let npy = npyz::NpyFile::new(std::io::BufReader::new(std::fs::File::open(path).map_err(|e| Error::io(path, "reading", e))?)).map_err(|e| Error::bad_array(path, format!("not a valid .npy file: {e}")))?;
+    let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
+    let total: usize = shape.iter().product();
+    let row_len = match row_len(&shape) {
+        Some(r) if r > 0 && total % r == 0 && npy.order() == npyz::Order::C => r,
+        _ => return Ok(None),
+    };
+    let have_rows = total / row_len;
+    if let Some(&r) = rows.iter().find(|&&r| r >= have_rows) {
+        return Err(Error::bad_array(path, format!("has {have_rows} rows of {row_len} values; row {r} is past its end")));
+    }
+    let descr = npy.dtype().descr();
+    let bad = |e: std::io::Error| Error::bad_array(path, format!("cannot read the values ({descr}): {e}; the file may be truncated"));
+    macro_rules! rows_as {
+        ($t:ty) => {{
+            let mut reader = npy.data::<$t>().map_err(|e| Error::bad_array(path, e.to_string()))?;
+            let mut out = Vec::with_capacity(rows.len());
+            for &r in rows {
+                reader.seek_to((r * row_len) as u64).map_err(bad)?;
+                let mut row = Vec::with_capacity(row_len);
+                for _ in 0..row_len {
+                    row.push(reader.next().ok_or_else(|| bad(std::io::ErrorKind::UnexpectedEof.into()))?.map_err(bad)? as f64);
+                }
+                out.push(row);
+            }
+            Ok(Some((shape, out)))
+        }};
+    }
+    match descr.as_str() {
+        "<f4" => rows_as!(f32),
+        "<f8" => rows_as!(f64),
+        _ => Ok(None),
+    }
+}
+
 /// A numeric array read from a .npy (or MATLAB .mat, [`super::mat`]) file, converted to f64.
 #[derive(Debug, Clone)]
 pub struct Array {
@@ -216,6 +326,48 @@ fn check_header(bytes: &[u8]) -> Result<(), String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A streamed file is the one written whole; a short or long stream is an error and leaves
+    /// no file under any name; rows read by seeking are the file's rows (f32 and f64), and
+    /// files not read that way (Fortran order, a refused shape) say so.
+    #[test]
+    fn streamed_writes_and_row_reads() {
+        let dir = std::env::temp_dir().join(format!("penumbra-npy-stream-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let values: Vec<f32> = (0..24).map(|i| i as f32 * 0.5 - 3.0).collect();
+        let (whole, streamed) = (dir.join("whole.npy"), dir.join("streamed.npy"));
+        write_f32(&whole, &[2, 3, 4], values.iter().copied()).unwrap();
+        let mut s = F32Stream::create(&streamed, &[2, 3, 4]).unwrap();
+        s.append(values[..10].iter().copied()).unwrap();
+        s.append(values[10..].iter().copied()).unwrap();
+        s.finish().unwrap();
+        assert_eq!(std::fs::read(&whole).unwrap(), std::fs::read(&streamed).unwrap());
+        let short = dir.join("short.npy");
+        let mut s = F32Stream::create(&short, &[2, 3, 4]).unwrap();
+        s.append(values[..23].iter().copied()).unwrap();
+        assert!(s.finish().unwrap_err().to_string().contains("1 values short of its shape"));
+        let mut s = F32Stream::create(&short, &[2, 3]).unwrap();
+        assert!(s.append(values.iter().copied()).is_err());
+        drop(s);
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2, "nothing left of the failed streams");
+        let f64s: Vec<f64> = values.iter().map(|&v| v as f64).collect();
+        write_f64(&dir.join("f64.npy"), &[2, 3, 4], &f64s).unwrap();
+        for p in [&whole, &dir.join("f64.npy")] {
+            let (shape, rows) = read_rows(p, |s| Some(s[2]), &[5, 0, 2]).unwrap().unwrap();
+            assert_eq!(shape, vec![2, 3, 4]);
+            assert_eq!(rows, vec![f64s[20..24].to_vec(), f64s[0..4].to_vec(), f64s[8..12].to_vec()]);
+            assert!(read_rows(p, |s| Some(s[2]), &[6]).unwrap_err().to_string().contains("row 6 is past its end"));
+            assert!(read_rows(p, |_| None, &[0]).unwrap().is_none());
+        }
+        let fortran = dir.join("fortran.npy");
+        let mut bytes = Vec::new();
+        let mut w = npyz::WriteOptions::new().default_dtype().shape(&[2, 3]).order(npyz::Order::Fortran).writer(&mut bytes).begin_nd().unwrap();
+        w.extend(f64s[..6].iter().copied()).unwrap();
+        w.finish().unwrap();
+        std::fs::write(&fortran, &bytes).unwrap();
+        assert!(read_rows(&fortran, |s| Some(s[1]), &[0]).unwrap().is_none());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn round_trip_and_dtype_conversion() {

@@ -4,6 +4,7 @@
 
 pub mod edge_prior;
 pub mod orientation_check;
+pub mod products;
 pub mod report;
 pub mod sequence;
 pub mod uncertainty;
@@ -15,15 +16,15 @@ use crate::basis::factored::FactoredB;
 use crate::basis::reduction::SceneSpan;
 use crate::basis::Operator;
 use crate::error::{Error, Result};
-use crate::io::output::OutputDir;
-use crate::io::{npy, picture};
 use crate::prior::{self, Basis, PriorParams};
 use crate::sim::LightField;
 use crate::solve::cg::CgOptions;
 use crate::solve::{self, background, NoiseSpec, Solution, WallFolds};
 use crate::rig::Grid;
 use crate::transport::Transport;
-use crate::views;
+use crate::views::stream::{self, ViewSink};
+
+pub use products::{white_of, write_lightfield_pictures, write_lightfield_products, write_scene_products, write_stddev_products, LightFieldWriter, ViewSelection, MONTAGE_VIEWS};
 
 /// What the user chose for a reconstruction.
 #[derive(Debug, Clone)]
@@ -180,14 +181,15 @@ pub struct Timings {
     pub total: f64,
 }
 
-/// A finished reconstruction.
-pub struct Reconstruction {
+/// A finished reconstruction: `V` is what is held of its light field (the whole of it, or the
+/// views kept of it as it streamed to disk).
+pub struct Reconstruction<V = LightField> {
     /// The kept components.
     pub basis: Basis,
     /// The solve's result and figures.
     pub solution: Solution,
-    /// The light field at every wall cell.
-    pub lightfield: LightField,
+    /// The light field at every wall cell, or the views kept of it.
+    pub lightfield: V,
     /// Seconds per stage (transport left for the caller to fill).
     pub timings: Timings,
     /// Things the user should know (open rig, clamped K, ...).
@@ -219,6 +221,16 @@ fn fixed_bytes_streaming(wall_cells: usize, scene_cells: usize) -> u128 {
     wall_cells as u128 * scene_cells as u128 * 8
 }
 
+/// `fixed_bytes` of a run that streams its light field ([`reconstruct_streamed`]): the
+/// transport, a block of views (f64) and its f32 copy on the way to disk, the kept views (the
+/// middle wall row's, 3 channels), and the 4-D error bars' light fields (32 bytes a pair).
+fn fixed_bytes_written(wall: &Grid, scene_cells: usize, error_bars: bool) -> u128 {
+    let pairs = wall.len() as u128 * scene_cells as u128;
+    let block = (stream::block_rows(wall, scene_cells, 3) * wall.nx * scene_cells * 3) as u128 * 12;
+    let kept = (wall.nx + 12) as u128 * scene_cells as u128 * 24;
+    pairs * if error_bars { 40 } else { 8 } + block + kept
+}
+
 /// The basis a run on `rig` with K = `components` would choose (default prior settings).
 fn expected_basis(rig: &crate::rig::Rig, components: usize) -> Basis {
     let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
@@ -232,10 +244,19 @@ pub fn check_memory(rig: &crate::rig::Rig, components: usize, solver: SolverChoi
     check_memory_with(rig, components, solver, fixed_bytes(rig.wall_grid().len(), rig.scene_grid().len()), None)
 }
 
-/// `check_memory` for a command that simulates `rig` (its transport and ground-truth light
-/// field) and solves nothing: the refusal's advice is `advice` (what that command can change).
-pub fn check_simulation_memory(rig: &crate::rig::Rig, advice: &str) -> Result<()> {
-    check_memory_with(rig, 0, SolverChoice::Dense, fixed_bytes(rig.wall_grid().len(), rig.scene_grid().len()), Some(advice)).map(|_| ())
+/// `check_memory` for a run that streams its light field to disk ([`reconstruct_streamed`]),
+/// holding a whole light field only for 4-D error bars.
+pub fn check_memory_written(rig: &crate::rig::Rig, components: usize, solver: SolverChoice, error_bars: bool) -> Result<SolverPath> {
+    check_memory_with(rig, components, solver, fixed_bytes_written(&rig.wall_grid(), rig.scene_grid().len(), error_bars), None)
+}
+
+/// `check_memory` for a command that simulates `rig` (its transport, and its ground-truth
+/// light field when `holds_lightfield`, else streamed) and solves nothing: the refusal's advice
+/// is `advice` (what that command can change).
+pub fn check_simulation_memory(rig: &crate::rig::Rig, holds_lightfield: bool, advice: &str) -> Result<()> {
+    let (wall, m) = (rig.wall_grid(), rig.scene_grid().len());
+    let fixed = if holds_lightfield { fixed_bytes(wall.len(), m) } else { fixed_bytes_written(&wall, m, false) };
+    check_memory_with(rig, 0, SolverChoice::Dense, fixed, Some(advice)).map(|_| ())
 }
 
 /// `check_memory` for a run that holds no light field (simulated view by view, synthesised
@@ -276,17 +297,29 @@ pub fn check_finite(stage: &'static str, what: &str, values: &[f64]) -> Result<(
     }
 }
 
-/// Reconstructs the light field from an observation (`observation[c][n]`, one row per channel).
-/// `progress` receives one line per stage.
+/// Reconstructs the light field from an observation (`observation[c][n]`, one row per channel),
+/// held whole. `progress` receives one line per stage.
 pub fn reconstruct(transport: &Transport, observation: &[Vec<f64>], opts: &ReconstructOptions, progress: &dyn Fn(&str)) -> Result<Reconstruction> {
-    let Solved { basis, solution, mut timings, warnings, noise_fit } = solve_observation(transport, observation, opts, fixed_bytes(transport.n_wall(), transport.n_scene()), progress)?;
-    progress(&format!("synthesis: light field at {} wall cells ({:.2} s so far)", transport.n_wall(), timings.basis + timings.solve));
+    let fixed = fixed_bytes(transport.n_wall(), transport.n_scene());
+    reconstruct_with(transport, observation, opts, fixed, |_| Ok(stream::Collector::new(transport.wall, transport.scene, observation.len())), progress)
+}
+
+/// Reconstructs like [`reconstruct`], streaming the light field into the sink `make_sink`
+/// gives for the chosen basis (whether the scene lies at one depth decides what a sink keeps):
+/// no light field is held whole unless the sink holds it.
+pub fn reconstruct_streamed<S: ViewSink>(transport: &Transport, observation: &[Vec<f64>], opts: &ReconstructOptions, make_sink: impl FnOnce(&Basis) -> Result<S>, progress: &dyn Fn(&str)) -> Result<Reconstruction<S::Output>> {
+    let fixed = fixed_bytes_written(&transport.wall, transport.n_scene(), opts.error_bars);
+    reconstruct_with(transport, observation, opts, fixed, make_sink, progress)
+}
+
+fn reconstruct_with<S: ViewSink>(transport: &Transport, observation: &[Vec<f64>], opts: &ReconstructOptions, fixed: u128, make_sink: impl FnOnce(&Basis) -> Result<S>, progress: &dyn Fn(&str)) -> Result<Reconstruction<S::Output>> {
+    let Solved { basis, solution, mut timings, warnings, noise_fit } = solve_observation(transport, observation, opts, fixed, progress)?;
+    let sink = make_sink(&basis)?;
+    let rows = sink.rows_needed().len();
+    progress(&format!("synthesis: the views of {} of {} wall rows ({:.2} s so far)", rows, transport.wall.ny, timings.basis + timings.solve));
     let t2 = Instant::now();
     let op = Operator::new(transport, &basis);
-    let lightfield = views::synthesize(&op, &solution.coef);
-    for ch in &lightfield.channels {
-        check_finite("synthesis", "the light field", ch)?;
-    }
+    let lightfield = stream::synthesize_into(&op, &solution.coef, sink)?;
     timings.synthesis = t2.elapsed().as_secs_f64();
     let uncertainty = if opts.error_bars {
         progress("uncertainty: the posterior's standard deviation of every ray");
@@ -447,80 +480,4 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     warnings.extend(solution.warnings.iter().cloned());
     let timings = Timings { basis: t_basis, solve: t_solve, ..Timings::default() };
     Ok(Solved { basis, solution, timings, warnings, noise_fit })
-}
-
-/// Views shown in the montage per axis.
-pub const MONTAGE_VIEWS: usize = 3;
-
-/// Writes a light field's products into `out`: `lightfield.npy` (float32, shape (Nv, Nu, My, Mx, C)),
-/// `views.png` (montage of a 3 x 3 grid of wall positions), `center-view.png`, `epi.png`,
-/// `parallax.gif`. `white` maps to full brightness in the pictures.
-pub fn write_lightfield_products(out: &OutputDir, prefix: &str, lf: &LightField, white: f64) -> Result<()> {
-    let (w, s) = (lf.wall, lf.scene);
-    write_lightfield_npy(&out.file(&format!("{prefix}lightfield.npy")), lf)?;
-    let zoom = picture::zoom_for(s.nx, s.ny, s.dx, s.dy, 192);
-    let cells = views::view_cells(&w, MONTAGE_VIEWS);
-    let pics: Vec<_> = cells.iter().map(|&n| views::view_picture(lf, n)).collect();
-    picture::save(&out.file(&format!("{prefix}views.png")), &picture::montage(&pics, MONTAGE_VIEWS, white, zoom, 4))?;
-    views::view_picture(lf, views::view_cells(&w, 1)[0]).save_png(&out.file(&format!("{prefix}center-view.png")), white, zoom)?;
-    let epi = views::epi_picture(lf);
-    // x across (scene cells), u up (wall cells): each axis stretched to a readable size.
-    let epi_zoom = [(256 / epi.width).clamp(1, 32), (256 / epi.height).clamp(1, 32)];
-    epi.save_png(&out.file(&format!("{prefix}epi.png")), white, epi_zoom)?;
-    let frames: Vec<_> = views::parallax_cells(&w, 16).iter().map(|&n| views::view_picture(lf, n)).collect();
-    picture::save_gif(&out.file(&format!("{prefix}parallax.gif")), &frames, white, zoom, 120)?;
-    Ok(())
-}
-
-/// Writes the products of a scene at one known depth (a 2-D reconstruction, every view the same
-/// texture up to a shift): `scene.npy` (float32, shape (My, Mx, C), row 0 at the smallest y: the
-/// view from the wall's centre) and `scene.png` (row 0 at the top, as pictures are shown). The
-/// 4-D light field is left out: it would hold Nu x Nv copies of the same picture.
-pub fn write_scene_products(out: &OutputDir, lf: &LightField, white: f64) -> Result<()> {
-    let s = lf.scene;
-    let centre = views::view_cells(&lf.wall, 1)[0];
-    let views_of: Vec<&[f64]> = (0..lf.channels.len()).map(|ch| lf.view(ch, centre)).collect();
-    write_scene_npy(&out.file("scene.npy"), &s, &views_of)?;
-    let zoom = picture::zoom_for(s.nx, s.ny, s.dx, s.dy, 384);
-    views::view_picture(lf, centre).save_png(&out.file("scene.png"), white, zoom)?;
-    Ok(())
-}
-
-/// Writes the posterior's standard deviations: `stddev.npy` (float32, the scene's shape
-/// (My, Mx, C) in 2-D, the light field's (Nv, Nu, My, Mx, C) in 4-D) and a picture of them
-/// (`stddev.png` of the scene, `center-stddev.png` of the centre view; white at their 99.5th
-/// percentile).
-pub fn write_stddev_products(out: &OutputDir, lf: &LightField, u: &uncertainty::Uncertainty, single_depth: bool) -> Result<()> {
-    let (w, s) = (lf.wall, lf.scene);
-    let zoom = picture::zoom_for(s.nx, s.ny, s.dx, s.dy, if single_depth { 384 } else { 192 });
-    let white = picture::white_level(u.stddev.iter().flatten().copied(), 0.995);
-    if single_depth {
-        let views: Vec<&[f64]> = u.stddev.iter().map(|ch| &ch[..]).collect();
-        write_scene_npy(&out.file("stddev.npy"), &s, &views)?;
-        picture::Picture::from_channels(s.nx, s.ny, &views).save_png(&out.file("stddev.png"), white, zoom)?;
-    } else {
-        let sd = LightField { wall: w, scene: s, channels: u.stddev.clone() };
-        write_lightfield_npy(&out.file("stddev.npy"), &sd)?;
-        views::view_picture(&sd, views::view_cells(&w, 1)[0]).save_png(&out.file("center-stddev.png"), white, zoom)?;
-    }
-    Ok(())
-}
-
-/// A light field as float32 `.npy` of shape (Nv, Nu, My, Mx, C).
-fn write_lightfield_npy(path: &std::path::Path, lf: &LightField) -> Result<()> {
-    let (w, s, c) = (lf.wall, lf.scene, lf.channels.len());
-    let m = s.len();
-    let data = (0..w.len()).flat_map(|n| (0..m).flat_map(move |k| (0..c).map(move |ch| (n, k, ch)))).map(|(n, k, ch)| lf.channels[ch][n * m + k] as f32);
-    npy::write_f32(path, &[w.ny, w.nx, s.ny, s.nx, c], data)
-}
-
-/// One value per scene cell and channel (`channels[c][k]`) as float32 `.npy` of shape (My, Mx, C).
-fn write_scene_npy(path: &std::path::Path, scene: &Grid, channels: &[&[f64]]) -> Result<()> {
-    let data = (0..scene.len()).flat_map(|k| channels.iter().map(move |v| v[k] as f32));
-    npy::write_f32(path, &[scene.ny, scene.nx, channels.len()], data)
-}
-
-/// A white level for pictures of a light field: its 99.5th percentile over the montage views.
-pub fn white_of(lf: &LightField) -> f64 {
-    views::ReferenceViews::montage_of(lf).white()
 }

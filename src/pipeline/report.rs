@@ -29,6 +29,9 @@ pub struct Report {
     pub views_psnr_db: Vec<f64>,
     /// Wall cells (n = row * Nu + col) of those views.
     pub view_cells: Vec<usize>,
+    /// Which views were written as arrays (`--views`: all, none, or the wall cells U,V).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub views_written: Option<String>,
     /// Real unknowns K kept.
     pub components: usize,
     /// Kept components with a free angular frequency (0 in 2-D mode).

@@ -14,7 +14,6 @@ use serde::Serialize;
 
 use crate::basis::{Operator, ViewWorkspace};
 use crate::error::{Error, Result};
-use crate::sim::LightField;
 use crate::solve::posterior::Posterior;
 use crate::solve::Solution;
 use crate::views;
@@ -56,7 +55,7 @@ pub struct UncertaintyReport {
 }
 
 /// The posterior's error bars of the light field `lf` solved as `solution` on `op`.
-pub fn error_bars(op: &Operator<'_>, solution: &Solution, lf: &LightField, single_depth: bool) -> Result<Uncertainty> {
+pub fn error_bars(op: &Operator<'_>, solution: &Solution, lf: &(impl views::ViewSource + ?Sized), single_depth: bool) -> Result<Uncertainty> {
     let t0 = std::time::Instant::now();
     let Some(post) = solution.posterior.as_deref() else {
         return Err(Error::numerical("uncertainty", "the solve kept no posterior to take error bars from"));
@@ -178,8 +177,8 @@ mod tests {
                 let s = 0.05 * clean[0].iter().map(|v| v * v).sum::<f64>().sqrt() / (clean[0].len() as f64).sqrt();
                 let ys: Vec<Vec<f64>> = clean.iter().map(|y| y.iter().map(|v| v + s * draw()).collect()).collect();
                 let sol = solve(normal_equations(&op, &ys).unwrap(), &variances, NoiseSpec::Sigma(s)).unwrap();
-                let est = views::synthesize(&op, &sol.coef);
-                let tru = views::synthesize(&op, &truth);
+                let est = views::synthesize(&op, &sol.coef).unwrap();
+                let tru = views::synthesize(&op, &truth).unwrap();
                 let u = error_bars(&op, &sol, &est, single).unwrap();
                 let m = t.n_scene();
                 for c in 0..3 {

@@ -2,76 +2,54 @@
 //! grid of wall positions, the centre view, an epipolar-plane image and a parallax sweep, plus the
 //! PSNR of views against a ground truth.
 
-use rayon::prelude::*;
-use rustfft::num_complex::Complex64;
-
-use crate::basis::{Operator, ViewWorkspace};
+use crate::basis::Operator;
 use crate::io::picture::Picture;
 use crate::rig::Grid;
 use crate::sim::{psnr_db, LightField};
 
-/// The light field the coefficients stand for, at every wall cell (`coef[c]` per channel).
-/// Up to three channels are synthesised per pass over the wall (each component's wall phase
-/// formed once for all of them), each view written in place.
-pub fn synthesize(op: &Operator<'_>, coef: &[Vec<f64>]) -> LightField {
-    let (wall, scene) = (op.transport.wall, op.transport.scene);
-    let m = scene.len();
-    let complex: Vec<Vec<Complex64>> = coef.iter().map(|c| op.complex_coefficients(c)).collect();
-    let mut channels: Vec<Vec<f64>> = coef.iter().map(|_| vec![0.0; wall.len() * m]).collect();
-    let synth = op.row_synthesis();
-    for (group, outs) in complex.chunks(3).zip(channels.chunks_mut(3)) {
-        let sorted = op.by_bin(group);
-        let mut views: Vec<_> = outs.iter_mut().map(|ch| ch.chunks_mut(m)).collect();
-        let mut per_cell: Vec<Vec<&mut [f64]>> = (0..wall.len()).map(|_| views.iter_mut().map(|v| v.next().expect("one view per wall cell")).collect()).collect();
-        // One task per wall row: its pair coefficients are formed once for all of its cells.
-        per_cell.par_chunks_mut(wall.nx).enumerate().for_each_init(
-            || (ViewWorkspace::default(), Vec::new()),
-            |(ws, pairs), (j, row)| {
-                op.row_pairs(j, &sorted, pairs);
-                synth.row(pairs, group.len(), ws, |i, c, view| row[i][c].copy_from_slice(view));
-            },
-        );
+pub mod stream;
+
+/// Anything that can show the view from a wall cell: a whole light field, or the few views
+/// kept of one that streamed to disk ([`stream::KeptViews`]). Pictures, the view PSNR and the
+/// error bars' peak read views through it.
+pub trait ViewSource {
+    /// The wall grid (u, v).
+    fn wall(&self) -> Grid;
+    /// The scene grid (x, y).
+    fn scene(&self) -> Grid;
+    /// Colour channels.
+    fn channel_count(&self) -> usize;
+    /// The view from wall cell `n` of channel `c`: one value per scene cell (row-major, My rows).
+    fn view(&self, c: usize, n: usize) -> &[f64];
+}
+
+impl ViewSource for LightField {
+    fn wall(&self) -> Grid {
+        self.wall
     }
-    LightField { wall, scene, channels }
+    fn scene(&self) -> Grid {
+        self.scene
+    }
+    fn channel_count(&self) -> usize {
+        self.channels.len()
+    }
+    fn view(&self, c: usize, n: usize) -> &[f64] {
+        LightField::view(self, c, n)
+    }
+}
+
+/// The light field the coefficients stand for, at every wall cell (`coef[c]` per channel).
+pub fn synthesize(op: &Operator<'_>, coef: &[Vec<f64>]) -> crate::error::Result<LightField> {
+    stream::synthesize_into(op, coef, stream::Collector::new(op.transport.wall, op.transport.scene, coef.len()))
 }
 
 /// Synthesises the view from every wall cell, like `synthesize`, without holding the light
 /// field: the views of the wall cells in `keep` are returned, the others are computed and
 /// dropped (what writing them out one at a time costs). For light fields too large to hold.
-pub fn synthesize_streaming(op: &Operator<'_>, coef: &[Vec<f64>], keep: &[usize]) -> ReferenceViews {
-    let m = op.transport.scene.len();
-    let complex: Vec<Vec<Complex64>> = coef.iter().map(|c| op.complex_coefficients(c)).collect();
-    let mut views = vec![Vec::with_capacity(coef.len() * m); keep.len()];
-    let synth = op.row_synthesis();
-    let nx = op.transport.wall.nx;
-    for group in complex.chunks(3) {
-        let sorted = op.by_bin(group);
-        let kept: Vec<(usize, Vec<f64>)> = (0..op.transport.wall.ny)
-            .into_par_iter()
-            .map_init(
-                || (ViewWorkspace::default(), Vec::new()),
-                |(ws, pairs), j| {
-                    op.row_pairs(j, &sorted, pairs);
-                    // Channels of a cell come in order: each kept cell's views are appended.
-                    let mut kept: Vec<(usize, Vec<f64>)> = Vec::new();
-                    synth.row(pairs, group.len(), ws, |i, c, view| {
-                        if let Some(slot) = keep.iter().position(|&k| k == j * nx + i) {
-                            if c == 0 {
-                                kept.push((slot, Vec::with_capacity(group.len() * m)));
-                            }
-                            kept.last_mut().expect("channel 0 came first").1.extend_from_slice(view);
-                        }
-                    });
-                    kept
-                },
-            )
-            .flatten()
-            .collect();
-        for (i, v) in kept {
-            views[i].extend(v);
-        }
-    }
-    ReferenceViews { cells: keep.to_vec(), views }
+pub fn synthesize_streaming(op: &Operator<'_>, coef: &[Vec<f64>], keep: &[usize]) -> crate::error::Result<ReferenceViews> {
+    let (wall, scene) = (op.transport.wall, op.transport.scene);
+    let kept = stream::synthesize_into(op, coef, stream::EveryRow { sink: stream::KeptViews::new(wall, scene, coef.len(), keep.iter().copied()), wall_rows: wall.ny })?;
+    Ok(ReferenceViews::of(&kept, keep))
 }
 
 /// Wall cells of a `per_axis` x `per_axis` grid of views, spaced evenly inside the wall, in
@@ -82,20 +60,25 @@ pub fn view_cells(wall: &Grid, per_axis: usize) -> Vec<usize> {
 }
 
 /// The view from wall cell n as a picture (scene grid, y up).
-pub fn view_picture(lf: &LightField, n: usize) -> Picture {
-    let views: Vec<&[f64]> = (0..lf.channels.len()).map(|c| lf.view(c, n)).collect();
-    Picture::from_channels(lf.scene.nx, lf.scene.ny, &views)
+pub fn view_picture(lf: &(impl ViewSource + ?Sized), n: usize) -> Picture {
+    let views: Vec<&[f64]> = (0..lf.channel_count()).map(|c| lf.view(c, n)).collect();
+    Picture::from_channels(lf.scene().nx, lf.scene().ny, &views)
+}
+
+/// The wall row the epipolar-plane image and the parallax sweep are taken along.
+pub fn middle_wall_row(wall: &Grid) -> usize {
+    wall.ny / 2
 }
 
 /// The epipolar-plane image at the middle scene row and middle wall row: x across, u up.
-pub fn epi_picture(lf: &LightField) -> Picture {
-    let (s, w) = (lf.scene, lf.wall);
-    let (y, v) = (s.ny / 2, w.ny / 2);
+pub fn epi_picture(lf: &(impl ViewSource + ?Sized)) -> Picture {
+    let (s, w) = (lf.scene(), lf.wall());
+    let (y, v) = (s.ny / 2, middle_wall_row(&w));
     let rgb = (0..w.nx)
         .flat_map(|i| (0..s.nx).map(move |x| (i, x)))
         .map(|(i, x)| {
             let n = v * w.nx + i;
-            std::array::from_fn(|c| lf.view(c.min(lf.channels.len() - 1), n)[y * s.nx + x])
+            std::array::from_fn(|c| lf.view(c.min(lf.channel_count() - 1), n)[y * s.nx + x])
         })
         .collect();
     Picture { width: s.nx, height: w.nx, rgb }
@@ -104,13 +87,13 @@ pub fn epi_picture(lf: &LightField) -> Picture {
 /// Views along the middle wall row, `frames` of them, for a parallax animation.
 pub fn parallax_cells(wall: &Grid, frames: usize) -> Vec<usize> {
     let f = frames.clamp(1, wall.nx);
-    let row = wall.ny / 2;
+    let row = middle_wall_row(wall);
     (0..f).map(|k| row * wall.nx + if f == 1 { wall.nx / 2 } else { k * (wall.nx - 1) / (f - 1) }).collect()
 }
 
 /// PSNR (dB) of each listed view against the ground truth, the peak being the truth's range
 /// (max - min) over all of those views and channels.
-pub fn views_psnr_db(est: &LightField, truth: &LightField, cells: &[usize]) -> Vec<f64> {
+pub fn views_psnr_db(est: &impl ViewSource, truth: &impl ViewSource, cells: &[usize]) -> Vec<f64> {
     ReferenceViews::of(truth, cells).psnr_db(est)
 }
 
@@ -127,8 +110,8 @@ pub struct ReferenceViews {
 
 impl ReferenceViews {
     /// The views of `lf` at `cells`.
-    pub fn of(lf: &LightField, cells: &[usize]) -> ReferenceViews {
-        let views = cells.iter().map(|&n| (0..lf.channels.len()).flat_map(|c| lf.view(c, n).iter().copied()).collect()).collect();
+    pub fn of(lf: &(impl ViewSource + ?Sized), cells: &[usize]) -> ReferenceViews {
+        let views = cells.iter().map(|&n| (0..lf.channel_count()).flat_map(|c| lf.view(c, n).iter().copied()).collect()).collect();
         ReferenceViews { cells: cells.to_vec(), views }
     }
 
@@ -149,12 +132,12 @@ impl ReferenceViews {
     }
 
     /// The montage views of `lf`.
-    pub fn montage_of(lf: &LightField) -> ReferenceViews {
-        ReferenceViews::of(lf, &view_cells(&lf.wall, crate::pipeline::MONTAGE_VIEWS))
+    pub fn montage_of(lf: &(impl ViewSource + ?Sized)) -> ReferenceViews {
+        ReferenceViews::of(lf, &view_cells(&lf.wall(), crate::pipeline::MONTAGE_VIEWS))
     }
 
     /// PSNR (dB) of each view of `est` against these, the peak being their range (max - min).
-    pub fn psnr_db(&self, est: &LightField) -> Vec<f64> {
+    pub fn psnr_db(&self, est: &(impl ViewSource + ?Sized)) -> Vec<f64> {
         self.psnr_of_views(&ReferenceViews::of(est, &self.cells))
     }
 
