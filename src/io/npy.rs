@@ -130,8 +130,8 @@ pub fn read_rows(path: &Path, row_len: impl FnOnce(&[usize]) -> Option<usize>, r
         }};
     }
     match descr.as_str() {
-        "<f4" => rows_as!(f32),
-        "<f8" => rows_as!(f64),
+        "'<f4'" => rows_as!(f32),
+        "'<f8'" => rows_as!(f64),
         _ => Ok(None),
     }
 }
