@@ -56,14 +56,16 @@ impl F32Stream {
     }
 
     /// Appends values (C order).
-    pub fn append(&mut self, values: impl IntoIterator<Item = f32>) -> Result<()> {
-        self.bytes.clear();
-        self.bytes.extend(values.into_iter().flat_map(f32::to_le_bytes));
-        let count = (self.bytes.len() / 4) as u64;
-        if count > self.left {
+    pub fn append(&mut self, values: &[f32]) -> Result<()> {
+        if values.len() as u64 > self.left {
             return Err(Error::io(&self.path, "writing", std::io::Error::other("more values than its shape holds")));
         }
-        self.left -= count;
+        self.left -= values.len() as u64;
+        self.bytes.clear();
+        self.bytes.reserve(4 * values.len());
+        for v in values {
+            self.bytes.extend_from_slice(&v.to_le_bytes());
+        }
         let file = self.file.as_mut().expect("not finished");
         super::output::write_all_budgeted(file, &self.bytes).map_err(|e| Error::io(&self.path, "writing", e))
     }
@@ -338,16 +340,16 @@ mod tests {
         let (whole, streamed) = (dir.join("whole.npy"), dir.join("streamed.npy"));
         write_f32(&whole, &[2, 3, 4], values.iter().copied()).unwrap();
         let mut s = F32Stream::create(&streamed, &[2, 3, 4]).unwrap();
-        s.append(values[..10].iter().copied()).unwrap();
-        s.append(values[10..].iter().copied()).unwrap();
+        s.append(&values[..10]).unwrap();
+        s.append(&values[10..]).unwrap();
         s.finish().unwrap();
         assert_eq!(std::fs::read(&whole).unwrap(), std::fs::read(&streamed).unwrap());
         let short = dir.join("short.npy");
         let mut s = F32Stream::create(&short, &[2, 3, 4]).unwrap();
-        s.append(values[..23].iter().copied()).unwrap();
+        s.append(&values[..23]).unwrap();
         assert!(s.finish().unwrap_err().to_string().contains("1 values short of its shape"));
         let mut s = F32Stream::create(&short, &[2, 3]).unwrap();
-        assert!(s.append(values.iter().copied()).is_err());
+        assert!(s.append(&values).is_err());
         drop(s);
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 2, "nothing left of the failed streams");
         let f64s: Vec<f64> = values.iter().map(|&v| v as f64).collect();

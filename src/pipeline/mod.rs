@@ -222,11 +222,12 @@ fn fixed_bytes_streaming(wall_cells: usize, scene_cells: usize) -> u128 {
 }
 
 /// `fixed_bytes` of a run that streams its light field ([`reconstruct_streamed`]): the
-/// transport, a block of views (f64) and its f32 copy on the way to disk, the kept views (the
-/// middle wall row's, 3 channels), and the 4-D error bars' light fields (32 bytes a pair).
+/// transport, a block of views (f64) with its f32 copy and bytes on the way to disk, the kept
+/// views (the middle wall row's, 3 channels), and the 4-D error bars' light fields (32 bytes a
+/// pair).
 fn fixed_bytes_written(wall: &Grid, scene_cells: usize, error_bars: bool) -> u128 {
     let pairs = wall.len() as u128 * scene_cells as u128;
-    let block = (stream::block_rows(wall, scene_cells, 3) * wall.nx * scene_cells * 3) as u128 * 12;
+    let block = (stream::block_rows(wall, scene_cells, 3) * wall.nx * scene_cells * 3) as u128 * 16;
     let kept = (wall.nx + 12) as u128 * scene_cells as u128 * 24;
     pairs * if error_bars { 40 } else { 8 } + block + kept
 }
@@ -247,7 +248,16 @@ pub fn check_memory(rig: &crate::rig::Rig, components: usize, solver: SolverChoi
 /// `check_memory` for a run that streams its light field to disk ([`reconstruct_streamed`]),
 /// holding a whole light field only for 4-D error bars.
 pub fn check_memory_written(rig: &crate::rig::Rig, components: usize, solver: SolverChoice, error_bars: bool) -> Result<SolverPath> {
-    check_memory_with(rig, components, solver, fixed_bytes_written(&rig.wall_grid(), rig.scene_grid().len(), error_bars), None)
+    let (wall, m) = (rig.wall_grid(), rig.scene_grid().len());
+    let checked = check_memory_with(rig, components, solver, fixed_bytes_written(&wall, m, error_bars), None);
+    if error_bars && checked.is_err() && check_memory_with(rig, components, solver, fixed_bytes_written(&wall, m, false), None).is_ok() {
+        let bars = (fixed_bytes_written(&wall, m, true) - fixed_bytes_written(&wall, m, false)) as f64 / 1e9;
+        return Err(Error::Refused(format!(
+            "this run's error bars (the posterior's standard deviation of each of its {} rays, held whole) would need about {bars:.1} GB more, which does not fit in the {:.1} GB available; add --no-error-bars, or give the rig coarser wall or scene cells",
+            wall.len() * m, memory_budget_bytes() as f64 / 1e9
+        )));
+    }
+    checked
 }
 
 /// `check_memory` for a command that simulates `rig` (its transport, and its ground-truth

@@ -4,6 +4,8 @@
 
 use std::path::PathBuf;
 
+use rayon::prelude::*;
+
 use crate::error::Result;
 use crate::io::output::OutputDir;
 use crate::io::{npy, picture};
@@ -94,6 +96,8 @@ pub struct LightFieldWriter {
     chosen_path: PathBuf,
     kept: KeptViews,
     channels: usize,
+    /// A block's values in the file's order (reused).
+    values: Vec<f32>,
 }
 
 impl LightFieldWriter {
@@ -108,7 +112,7 @@ impl LightFieldWriter {
             _ => None,
         };
         let cells = picture_cells(&wall, four_d).into_iter().chain(chosen.iter().copied()).chain(extra.iter().copied());
-        Ok(LightFieldWriter { stream, chosen: chosen.to_vec(), chosen_path: out.file(&format!("{prefix}views.npy")), kept: KeptViews::new(wall, scene, channels, cells), channels })
+        Ok(LightFieldWriter { stream, chosen: chosen.to_vec(), chosen_path: out.file(&format!("{prefix}views.npy")), kept: KeptViews::new(wall, scene, channels, cells), channels, values: Vec::new() })
     }
 }
 
@@ -123,8 +127,17 @@ impl ViewSink for LightFieldWriter {
         self.kept.take(block);
         if let Some(stream) = &mut self.stream {
             // (Nv, Nu, My, Mx, C): per wall cell, per scene cell, the channels.
-            let c = self.channels;
-            stream.append(block.cells().flat_map(|(r, i, _)| (0..block.m).flat_map(move |k| (0..c).map(move |ch| block.view(ch, r, i)[k] as f32))))?;
+            let (c, m) = (self.channels, block.m);
+            self.values.resize(block.rows.len() * block.nx * m * c, 0.0);
+            let cells: Vec<(usize, usize, usize)> = block.cells().collect();
+            self.values.par_chunks_mut(m * c).zip(&cells).for_each(|(out, &(r, i, _))| {
+                for ch in 0..c {
+                    for (k, &v) in block.view(ch, r, i).iter().enumerate() {
+                        out[k * c + ch] = v as f32;
+                    }
+                }
+            });
+            stream.append(&self.values)?;
         }
         Ok(())
     }
