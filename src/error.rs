@@ -147,3 +147,11 @@ mod tests {
         assert_eq!(Error::bad_array("a.npy", "plain").to_string(), "a.npy: plain");
     }
 }
+
+/// Checks that every value of a stage's data is finite (the check at each stage boundary).
+pub fn check_finite(stage: &'static str, what: &str, values: &[f64]) -> Result<()> {
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(Error::numerical(stage, format!("{what} holds a non-finite value at index {i}"))),
+        None => Ok(()),
+    }
+}

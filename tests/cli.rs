@@ -262,4 +262,22 @@ fn a_run_that_would_not_fit_is_refused_up_front_with_its_estimate() {
     let o = run(bin().args(["reconstruct", "--rig"]).arg(&big).arg("--observation").arg(sim.join("observation.npy")).args(["--components", "100000", "--solver", "dense", "--out"]).arg(&out));
     assert_clean_error(&o, &["would need about", "GB", "--solver cg"]);
     assert!(!out.exists(), "nothing written");
+    // The same rig by iterations with its 4-D error bars (about 24.5 GB, 15.6 GB of them the
+    // standard deviations): where only the run without them fits, the refusal names the error
+    // bars and the flag that leaves them out.
+    let budget = penumbra::pipeline::memory_budget_bytes() as f64 / 1e9;
+    if (9.5..24.0).contains(&budget) {
+        let o = run(bin().args(["reconstruct", "--rig"]).arg(&big).arg("--observation").arg(sim.join("observation.npy")).args(["--components", "100000", "--out"]).arg(&out));
+        assert_clean_error(&o, &["error bars", "GB more", "--no-error-bars"]);
+        assert!(!out.exists(), "nothing written");
+    }
+    // The 8x bench (wall 900 x 600, scene 120 x 120, K = 4 x 10^5: about 96 GB) is refused with
+    // its estimate in bench.json, where the memory is short (docs/performance.md has the plan).
+    if budget < 90.0 {
+        let b8 = dir.join("bench-8x");
+        run_ok(bin().args(["bench", "--scale", "8x", "--out"]).arg(&b8));
+        let b: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(b8.join("bench.json")).unwrap()).unwrap();
+        let why = b["runs"][0]["refused"].as_str().unwrap();
+        assert!(why.contains("would need about") && why.contains("wall 900 x 600, scene 120 x 120, K = 400000"), "{why}");
+    }
 }

@@ -31,15 +31,20 @@ pub enum Scale {
     /// Four times the paper's cells (wall 450 x 300, scene 60 x 60), K up to 10^5.
     #[serde(rename = "4x")]
     Four,
+    /// Eight times the paper's cells (wall 900 x 600, scene 120 x 120), K = 4 x 10^5: refused
+    /// on a machine without the memory, with the estimate (docs/performance.md has the plan).
+    #[serde(rename = "8x")]
+    Eight,
 }
 
 impl Scale {
-    /// Parses `small`, `paper` or `4x`.
+    /// Parses `small`, `paper`, `4x` or `8x`.
     pub fn parse(s: &str) -> Option<Scale> {
         match s {
             "small" => Some(Scale::Small),
             "paper" => Some(Scale::Paper),
             "4x" => Some(Scale::Four),
+            "8x" => Some(Scale::Eight),
             _ => None,
         }
     }
@@ -50,6 +55,7 @@ impl Scale {
             Scale::Small => "small",
             Scale::Paper => "paper",
             Scale::Four => "4x",
+            Scale::Eight => "8x",
         }
     }
 
@@ -59,11 +65,12 @@ impl Scale {
         match self {
             Scale::Small => super::demo::demo_rig(),
             Scale::Paper => Rig::from_json(PAPER, Path::new("<built-in paper-rig.json>")),
-            Scale::Four => {
+            Scale::Four | Scale::Eight => {
+                let f = if self == Scale::Four { 2 } else { 4 };
                 let mut rig = Rig::from_json(PAPER, Path::new("<built-in paper-rig.json>"))?;
-                rig.name = "paper-rig at 4x".into();
-                rig.wall.cells = [rig.wall.cells[0] * 2, rig.wall.cells[1] * 2];
-                rig.scene.cells = [rig.scene.cells[0] * 2, rig.scene.cells[1] * 2];
+                rig.name = format!("paper-rig at {}", self.name());
+                rig.wall.cells = [rig.wall.cells[0] * f, rig.wall.cells[1] * f];
+                rig.scene.cells = [rig.scene.cells[0] * f, rig.scene.cells[1] * f];
                 Ok(rig)
             }
         }
@@ -75,6 +82,7 @@ impl Scale {
             Scale::Small => (vec![500, 1000, 2000, 4000], 4000, vec![1e-2, 1e-3, 1e-4], 3),
             Scale::Paper => (vec![1000, 2000, 5000, 10000, 20000], 10000, vec![1e-2, 1e-3, 1e-4], 1),
             Scale::Four => (vec![25000, 100000], 0, vec![1e-3, 1e-4], 1),
+            Scale::Eight => (vec![400000], 0, vec![1e-4], 1),
         }
     }
 
@@ -84,7 +92,7 @@ impl Scale {
         match self {
             Scale::Small => 1000,
             Scale::Paper => 2000,
-            Scale::Four => 0,
+            Scale::Four | Scale::Eight => 0,
         }
     }
 }

@@ -181,8 +181,9 @@ enum Command {
     },
     /// Error against run time: a sweep of K and solvers on one simulated scene (bench.json, error_vs_time.png).
     Bench {
-        /// Problem size: small (the demo's rig), paper (wall 225 x 150, scene 30 x 30) or 4x.
-        #[arg(long, default_value = "small", value_parser = ["small", "paper", "4x"])]
+        /// Problem size: small (the demo's rig), paper (wall 225 x 150, scene 30 x 30), 4x or 8x (refused
+        /// where the memory is short, with its estimate).
+        #[arg(long, default_value = "small", value_parser = ["small", "paper", "4x", "8x"])]
         scale: String,
         /// K values to sweep (default: the scale's).
         #[arg(long, value_delimiter = ',')]

@@ -24,7 +24,8 @@ use crate::rig::Grid;
 use crate::transport::Transport;
 use crate::views::stream::{self, ViewSink};
 
-pub use products::{white_of, write_lightfield_pictures, write_lightfield_products, write_scene_products, write_stddev_products, LightFieldWriter, ViewSelection, MONTAGE_VIEWS};
+pub use crate::views::MONTAGE_VIEWS;
+pub use products::{white_of, write_lightfield_pictures, write_lightfield_products, write_scene_products, write_stddev_products, LightFieldWriter, ViewSelection};
 
 /// What the user chose for a reconstruction.
 #[derive(Debug, Clone)]
@@ -299,13 +300,7 @@ fn check_memory_with(rig: &crate::rig::Rig, components: usize, solver: SolverCho
     Ok(path)
 }
 
-/// Checks that every value of a stage's data is finite.
-pub fn check_finite(stage: &'static str, what: &str, values: &[f64]) -> Result<()> {
-    match values.iter().position(|v| !v.is_finite()) {
-        Some(i) => Err(Error::numerical(stage, format!("{what} holds a non-finite value at index {i}"))),
-        None => Ok(()),
-    }
-}
+pub use crate::error::check_finite;
 
 /// Reconstructs the light field from an observation (`observation[c][n]`, one row per channel),
 /// held whole. `progress` receives one line per stage.

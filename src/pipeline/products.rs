@@ -12,12 +12,9 @@ use crate::io::{npy, picture};
 use crate::rig::Grid;
 use crate::sim::LightField;
 use crate::views::stream::{KeptViews, ViewBlock, ViewSink};
-use crate::views::{self, ViewSource};
+use crate::views::{self, ViewSource, MONTAGE_VIEWS};
 
 use super::uncertainty;
-
-/// Views shown in the montage per axis.
-pub const MONTAGE_VIEWS: usize = 3;
 
 /// Which views of a light field are written as arrays (`--views`).
 #[derive(Debug, Clone, PartialEq, Default)]

@@ -9,6 +9,9 @@ use crate::sim::{psnr_db, LightField};
 
 pub mod stream;
 
+/// Views shown in the montage per axis.
+pub const MONTAGE_VIEWS: usize = 3;
+
 /// Anything that can show the view from a wall cell: a whole light field, or the few views
 /// kept of one that streamed to disk ([`stream::KeptViews`]). Pictures, the view PSNR and the
 /// error bars' peak read views through it.
@@ -133,7 +136,7 @@ impl ReferenceViews {
 
     /// The montage views of `lf`.
     pub fn montage_of(lf: &(impl ViewSource + ?Sized)) -> ReferenceViews {
-        ReferenceViews::of(lf, &view_cells(&lf.wall(), crate::pipeline::MONTAGE_VIEWS))
+        ReferenceViews::of(lf, &view_cells(&lf.wall(), MONTAGE_VIEWS))
     }
 
     /// PSNR (dB) of each view of `est` against these, the peak being their range (max - min).

@@ -76,7 +76,7 @@ fn rows_of(channels: &mut [Vec<f64>], row_len: usize) -> Vec<Vec<&mut [f64]>> {
 /// Checks a block's values are finite (the synthesis stage's boundary).
 fn check_block(stage: &'static str, what: &str, channels: &[Vec<f64>]) -> Result<()> {
     for ch in channels {
-        crate::pipeline::check_finite(stage, what, ch)?;
+        crate::error::check_finite(stage, what, ch)?;
     }
     Ok(())
 }
