@@ -12,7 +12,7 @@ use serde::Serialize;
 
 use crate::basis::Operator;
 use crate::error::{Error, Result};
-use crate::pipeline::BackgroundChoice;
+use crate::solve::background::BackgroundChoice;
 use crate::prior::{self, PriorParams};
 use crate::rig::Rig;
 use crate::solve::{self, background, System, WallFolds};

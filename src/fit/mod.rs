@@ -40,7 +40,7 @@ use serde::Serialize;
 
 use crate::basis::Operator;
 use crate::error::{Error, Result};
-use crate::pipeline::BackgroundChoice;
+use crate::solve::background::BackgroundChoice;
 use crate::prior::{self, Basis, PriorParams};
 use crate::rig::pose::Pose;
 use crate::rig::{Grid, PlaneSpec, Rig};
@@ -201,7 +201,7 @@ impl PoseScorer {
         }
         let n = rig.wall_grid().len();
         for ch in observation {
-            crate::pipeline::check_finite("observation", "the observation", ch)?;
+            crate::error::check_finite("observation", "the observation", ch)?;
             if ch.len() != n {
                 return Err(Error::Refused(format!("observation has {} wall cells, the rig has {n}", ch.len())));
             }

@@ -24,6 +24,7 @@ use crate::rig::Grid;
 use crate::transport::Transport;
 use crate::views::stream::{self, ViewSink};
 
+pub use crate::solve::background::BackgroundChoice;
 pub use crate::views::MONTAGE_VIEWS;
 pub use products::{white_of, write_lightfield_pictures, write_lightfield_products, write_scene_products, write_stddev_products, LightFieldWriter, ViewSelection};
 
@@ -59,30 +60,6 @@ impl ReconstructOptions {
     }
 }
 
-/// The user's choice of wall background (`--background`): a polynomial per channel estimated
-/// jointly with the scene (ambient light, offsets, smooth misfit; `solve::background`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BackgroundChoice {
-    /// Where block cross-validation chooses the noise level, it also chooses among no
-    /// background and degrees 0 to 3; no background elsewhere.
-    Auto,
-    /// No background.
-    None,
-    /// A polynomial of this total degree (0 = a constant per channel).
-    Degree(usize),
-}
-
-impl BackgroundChoice {
-    /// The background models this choice compares (None: no background; Some(d): degree d).
-    pub fn candidates(self) -> Vec<Option<usize>> {
-        match self {
-            BackgroundChoice::Auto => AUTO_BACKGROUNDS.to_vec(),
-            BackgroundChoice::None => vec![None],
-            BackgroundChoice::Degree(d) => vec![Some(d)],
-        }
-    }
-}
-
 /// Multiply-adds the cross-validated choice may spend (folds x levels x candidates x K^3 / 3)
 /// before `--noise auto` falls back to the marginal likelihood: about 20 s on 2 cores (K = 2000
 /// with the five background candidates; measured 19.6 s on the real 2-D case of
@@ -96,9 +73,6 @@ pub fn cv_affordable(k: usize, candidates: usize) -> bool {
     let kf = (k + crate::solve::background::count(crate::solve::background::MAX_ORDER)) as f64;
     crate::solve::crossval::FOLDS as f64 * 12.0 * candidates.max(1) as f64 * kf * kf * kf / 3.0 <= CV_WORK_LIMIT
 }
-
-/// The background models block cross-validation compares under `BackgroundChoice::Auto`.
-const AUTO_BACKGROUNDS: [Option<usize>; 5] = [None, Some(0), Some(1), Some(2), Some(3)];
 
 /// The user's choice of solver (`--solver`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -152,7 +126,7 @@ pub fn solver_bytes(path: SolverPath, wall: &Grid, basis: &Basis) -> u128 {
     match path {
         SolverPath::Dense => {
             let kb = k + background::count(background::MAX_ORDER) as u128;
-            let cv = if cv_affordable(basis.n_real, AUTO_BACKGROUNDS.len()) { (crate::solve::crossval::FOLDS as u128 + 4) * 8 * kb * kb } else { 0 };
+            let cv = if cv_affordable(basis.n_real, background::AUTO_BACKGROUNDS.len()) { (crate::solve::crossval::FOLDS as u128 + 4) * 8 * kb * kb } else { 0 };
             16 * k * k + cv
         }
         SolverPath::Iterative => {

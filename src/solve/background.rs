@@ -45,6 +45,34 @@ pub fn image(wall: &Grid, coefficients: &[f64]) -> Vec<f64> {
     (0..wall.len()).map(|n| (0..coefficients.len()).map(|c| cols[(n, c)] * coefficients[c]).sum()).collect()
 }
 
+/// The user's choice of wall background (`--background`): a polynomial per channel estimated
+/// jointly with the scene (ambient light, offsets, smooth misfit).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BackgroundChoice {
+    /// Where block cross-validation chooses the noise level, it also chooses among no
+    /// background and degrees 0 to 3; no background elsewhere.
+    Auto,
+    /// No background.
+    None,
+    /// A polynomial of this total degree (0 = a constant per channel).
+    Degree(usize),
+}
+
+impl BackgroundChoice {
+    /// The background models this choice compares (None: no background; Some(d): degree d).
+    pub fn candidates(self) -> Vec<Option<usize>> {
+        match self {
+            BackgroundChoice::Auto => AUTO_BACKGROUNDS.to_vec(),
+            BackgroundChoice::None => vec![None],
+            BackgroundChoice::Degree(d) => vec![Some(d)],
+        }
+    }
+}
+
+/// The background models block cross-validation compares under `BackgroundChoice::Auto`: none,
+/// and total degrees 0 to 3.
+pub const AUTO_BACKGROUNDS: [Option<usize>; 5] = [None, Some(0), Some(1), Some(2), Some(3)];
+
 #[cfg(test)]
 mod tests {
     use super::*;
