@@ -61,13 +61,16 @@ impl F32Stream {
             return Err(Error::io(&self.path, "writing", std::io::Error::other("more values than its shape holds")));
         }
         self.left -= values.len() as u64;
-        self.bytes.clear();
-        self.bytes.reserve(4 * values.len());
-        for v in values {
-            self.bytes.extend_from_slice(&v.to_le_bytes());
-        }
+        // .npy '<f4' is little-endian: on such targets the values are their own bytes.
+        let bytes: &[u8] = if cfg!(target_endian = "little") {
+            bytemuck::cast_slice(values)
+        } else {
+            self.bytes.clear();
+            self.bytes.extend(values.iter().flat_map(|v| v.to_le_bytes()));
+            &self.bytes
+        };
         let file = self.file.as_mut().expect("not finished");
-        super::output::write_all_budgeted(file, &self.bytes).map_err(|e| Error::io(&self.path, "writing", e))
+        super::output::write_all_budgeted(file, bytes).map_err(|e| Error::io(&self.path, "writing", e))
     }
 
     /// Checks every value came, flushes, syncs and renames the file into place.
