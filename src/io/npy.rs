@@ -101,12 +101,12 @@ impl Drop for F32Stream {
 /// to read whole. Returns None for files it does not read this way (Fortran order, integer
 /// dtypes, a shape `row_len` refuses), which the caller reads whole.
 pub fn read_rows(path: &Path, row_len: impl FnOnce(&[usize]) -> Option<usize>, rows: &[usize]) -> Result<Option<(Vec<usize>, Vec<Vec<f64>>)>> {
-    use std::io::Read;
+    use std::io::{Read, Seek};
     let mut head = Vec::new();
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, "reading", e))?;
-    file.take(1 << 16).read_to_end(&mut head).map_err(|e| Error::io(path, "reading", e))?;
+    let mut file = std::fs::File::open(path).map_err(|e| Error::io(path, "reading", e))?;
+    file.by_ref().take(1 << 16).read_to_end(&mut head).and_then(|_| file.rewind()).map_err(|e| Error::io(path, "reading", e))?;
     check_header(&head).map_err(|m| Error::bad_array(path, format!("not a valid .npy file: {m}")))?;
-    let npy = npyz::NpyFile::new(std::io::BufReader::new(std::fs::File::open(path).map_err(|e| Error::io(path, "reading", e))?)).map_err(|e| Error::bad_array(path, format!("not a valid .npy file: {e}")))?;
+    let npy = npyz::NpyFile::new(std::io::BufReader::new(file)).map_err(|e| Error::bad_array(path, format!("not a valid .npy file: {e}")))?;
     let shape: Vec<usize> = npy.shape().iter().map(|&s| s as usize).collect();
     let total: usize = shape.iter().product();
     let row_len = match row_len(&shape) {
