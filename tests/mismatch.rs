@@ -1,8 +1,8 @@
 //! `penumbra check-mismatch` end to end: the table's numbers (measured: ambient 19.68 -> 20.28 dB
 //! against 20.29 matched, emitter 18.95 -> 20.03 against 20.03, pose 1 cm 20.26 -> 16.61 and
 //! 20.25 with the fitted pose, the
-//! noise level by cross-validation 18.95 against the evidence's 18.97 under the unmodelled
-//! emitter, wall gain 17.52 -> 19.74 against 20.13 by the flat field, photon noise 19.57 ->
+//! noise level under model error 15.26 dB by the evidence, 15.62 by cross-validation, 15.69 at
+//! the best level in hindsight, wall gain 17.52 -> 19.74 against 20.13 by the flat field, photon noise 19.57 ->
 //! 19.65 against 19.69 by the fitted Poisson-Gaussian weights, blur of 1.5 cells 14.52 -> 18.50
 //! against 18.50 by the fitted blur of 1.45 cells).
 
@@ -31,9 +31,14 @@ fn mitigations_win_back_what_their_mismatches_cost() {
     assert!(f(&blur, "recovered_fraction") >= 0.8, "the fitted blur is about the true one (measured 1.45 of 1.5 cells, 100 %): {blur}");
     let pose = get("pose");
     assert!(f(&pose, "matched_db") - f(&pose, "mismatched_db") > 1.0, "1 cm of pose costs more than 1 dB: {pose}");
-    // Under a structured misfit cross-validation is no worse than the evidence (on the real
-    // photo it is far better: docs/real-data.md).
+    // When the misfit is model error (a 50 dB capture, blur and emitter unmodelled) the
+    // evidence under-regularises (measured: lambda 1.4e-3, 15.26 dB, against 1e-2, 15.69 dB in
+    // hindsight, seeds 1-5) and block cross-validation wins most of it back (4.9e-3, 15.61-15.62:
+    // 80-84 %), as on the real photo (docs/real-data.md). Its "matched" is the best level in
+    // hindsight, so no level choice can exceed it by more than the scan's quarter-decade step.
     let reg = get("regularisation");
-    assert!(f(&reg, "mitigated_db") > f(&reg, "mismatched_db") - 0.2, "{reg}");
+    assert!(f(&reg, "matched_db") - f(&reg, "mismatched_db") > 0.2, "the evidence's level costs something here: {reg}");
+    assert!(f(&reg, "recovered_fraction") >= 0.5, "cross-validation wins back at least half: {reg}");
+    assert!(f(&reg, "mitigated_db") <= f(&reg, "matched_db") + 0.05, "{reg}");
     std::fs::remove_dir_all(&dir).ok();
 }

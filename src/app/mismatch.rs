@@ -10,8 +10,11 @@
 //! - emitter: a display emitting cos^1 along x and cos^18 along y, the rig file Lambertian;
 //!   mitigation: the profile and cell gains `calibrate` measures from impulse frames (simulated
 //!   here as the true transfer's columns with 2 % noise).
-//! - regularisation under model error: the emitter mismatch left unmodelled, the noise level by
-//!   the marginal likelihood (no mitigation) or by block cross-validation (mitigation).
+//! - regularisation under model error: a well-averaged capture (50 dB) whose misfit is model
+//!   error, not noise (the camera's blur of 1 wall cell and the cos^18 display left unmodelled);
+//!   the noise level by the marginal likelihood (no mitigation) or by block cross-validation
+//!   (mitigation), against the best level in hindsight (the row's "matched": no level choice
+//!   can do better under that model error).
 //! - occluder pose: the occluder 1 cm (0.39 in) off laterally; mitigation: the pose fitted to
 //!   the capture (`fit-occluder`, translation only).
 //! - wall gain: an albedo texture (10 % RMS) and vignetting (30 % at the corners); mitigation:
@@ -145,12 +148,8 @@ pub fn cases(progress: &dyn Fn(&str)) -> Result<Vec<MismatchRow>> {
     rows.push(row("emitter", "display cos^1 along x, cos^18 along y; rig file Lambertian", &what, matched, mismatched, mitigated));
     progress(&format!("emitter: matched {matched:.2} dB, unmitigated {mismatched:.2}, mitigated {:.2}", mitigated.unwrap_or(f64::NAN)));
 
-    // The same unmodelled emitter: the noise level under model error.
-    let evidence = ReconstructOptions { noise: NoiseSpec::Evidence, ..plain.clone() };
-    let by_evidence = psnr(&model, &s.observation.noisy, &truth, &evidence)?;
-    let by_cv = psnr(&model, &s.observation.noisy, &truth, &plain)?;
-    rows.push(row("regularisation", "the emitter mismatch left unmodelled (structured misfit)", "noise level by block cross-validation instead of the marginal likelihood", matched, by_evidence, Some(by_cv)));
-    progress(&format!("regularisation: evidence {by_evidence:.2} dB, block cross-validation {by_cv:.2}"));
+    rows.push(regularisation_row(&rig, &directed, &scene, &plain)?);
+    progress(&format!("regularisation: {}", brief(rows.last().expect("a row"))));
 
     // The occluder 1 cm off.
     let mut moved = rig.clone();
@@ -182,6 +181,50 @@ pub fn cases(progress: &dyn Fn(&str)) -> Result<Vec<MismatchRow>> {
 /// A row's three figures in one line.
 fn brief(r: &MismatchRow) -> String {
     format!("matched {:.2} dB, unmitigated {:.2}, mitigated {:.2}", r.matched_db, r.mismatched_db, r.mitigated_db.unwrap_or(f64::NAN))
+}
+
+/// The view PSNR (montage mean) at the best regularisation level in hindsight, and that level
+/// (relative): half-decades from 1e-7 to 1e2, then quarter-decades beside the best.
+fn best_level_in_hindsight(transport: &Transport, observation: &[Vec<f64>], truth: &ReferenceViews, opts: &ReconstructOptions) -> Result<(f64, f64)> {
+    let at = |exponent: f64| -> Result<(f64, f64)> {
+        let lambda = 10f64.powf(exponent);
+        Ok((psnr(transport, observation, truth, &ReconstructOptions { noise: NoiseSpec::Lambda(lambda), ..opts.clone() })?, lambda))
+    };
+    let mut best = (f64::NEG_INFINITY, f64::NAN);
+    for i in -14..=4 {
+        let p = at(i as f64 / 2.0)?;
+        if p.0 > best.0 {
+            best = p;
+        }
+    }
+    for step in [-0.25, 0.25] {
+        let p = at(best.1.log10() + step)?;
+        if p.0 > best.0 {
+            best = p;
+        }
+    }
+    Ok(best)
+}
+
+/// The noise level under model error: a 50 dB capture through a camera blurring 1 wall cell
+/// from a cos^1 x cos^18 display, both left out of the model, so its misfit is mostly model
+/// error (as on a real, well-averaged photo); the evidence's level against block
+/// cross-validation's, and the best level in hindsight as the reference.
+fn regularisation_row(rig: &Rig, directed: &Rig, scene: &crate::sim::Scene, plain: &ReconstructOptions) -> Result<MismatchRow> {
+    let cam = WallCamera { blur_cells: 1.0, ..Default::default() };
+    let s = super::simulate::simulate_with_camera(directed, scene, 50.0, 8, &cam, &|_| {})?;
+    let truth = ReferenceViews::montage_of(&s.truth);
+    let model = transport::compute(rig)?;
+    let level = |noise: NoiseSpec| -> Result<(f64, f64)> {
+        let rec = reconstruct(&model, &s.observation.noisy, &ReconstructOptions { noise, ..plain.clone() }, &|_| {})?;
+        let v = truth.psnr_db(&rec.lightfield);
+        Ok((v.iter().sum::<f64>() / v.len() as f64, rec.solution.lambda_relative))
+    };
+    let (by_evidence, evidence_lambda) = level(NoiseSpec::Evidence)?;
+    let (by_cv, cv_lambda) = level(NoiseSpec::CrossValidation)?;
+    let (best, best_lambda) = best_level_in_hindsight(&model, &s.observation.noisy, &truth, plain)?;
+    let what = format!("noise level by block cross-validation (lambda {cv_lambda:.1e}) instead of the marginal likelihood ({evidence_lambda:.1e}); matched = the best level in hindsight ({best_lambda:.1e})");
+    Ok(row("regularisation", "50 dB capture whose misfit is model error: camera blur of 1 wall cell and a cos^18 display, both unmodelled", &what, best, by_evidence, Some(by_cv)))
 }
 
 /// Albedo texture (10 % RMS) and vignetting (30 % at the corners): matched divides the capture
