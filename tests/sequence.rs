@@ -39,9 +39,10 @@ fn every_frame_is_solved_as_the_single_capture_would_be() {
     let (nu, m, c) = (30, 64, 3);
     let centre = 10 * nu + 15;
     let view: Vec<f64> = lf.data[centre * m * c..(centre + 1) * m * c].to_vec();
-    for (solver, tolerance) in [("dense", 1e-3), ("cg", 2e-3)] {
-        let out = dir.join(format!("seq-{solver}"));
-        run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--sequence").arg(&seq).args(["--components", "400", "--batch", "2", "--solver", solver, "--out"]).arg(&out));
+    // The third run: the iterative path with a wall background projected out of every frame.
+    for (solver, background, tolerance) in [("dense", "auto", 1e-3), ("cg", "auto", 2e-3), ("cg", "0", 2e-3)] {
+        let out = dir.join(format!("seq-{solver}-{background}"));
+        run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--sequence").arg(&seq).args(["--components", "400", "--batch", "2", "--solver", solver, "--background", background, "--out"]).arg(&out));
         let s = penumbra::io::npy::read(&out.join("sequence.npy")).unwrap();
         assert_eq!(s.shape, vec![3, 8, 8, 3], "{solver}");
         let frame = |f: usize| s.data[f * m * c..(f + 1) * m * c].to_vec();
@@ -66,6 +67,9 @@ fn every_frame_is_solved_as_the_single_capture_would_be() {
         let sigma = |f: usize| figures[f]["residual_sigma"][0].as_f64().unwrap();
         assert!(sigma(0) > 0.0 && (sigma(2) / sigma(0) - 1.0).abs() < 0.01, "{} {}", sigma(0), sigma(2));
         assert!(out.join("sequence.gif").exists());
+        if background == "0" {
+            assert_eq!(r["background_order"].as_u64(), Some(0), "{r}");
+        }
     }
     std::fs::remove_dir_all(&dir).ok();
 }

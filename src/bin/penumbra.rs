@@ -285,9 +285,10 @@ enum Command {
         /// Depth range a0,a1 of the prior (a0 = a1: one known depth, a 2-D reconstruction).
         #[arg(long = "depth-range", value_delimiter = ',', allow_hyphen_values = true)]
         depth_range: Option<Vec<f64>>,
-        /// Noise level: "auto" (block cross-validation over the wall where it is affordable, the
-        /// marginal likelihood otherwise), "cv", "evidence", or a standard deviation in
-        /// observation units.
+        /// Noise level: "auto" (block cross-validation over the wall where it is affordable on
+        /// the dense path, the marginal likelihood otherwise), "cv" (cross-validation; on the
+        /// iterative path over its leading 2000 components), "evidence", or a standard
+        /// deviation in observation units.
         #[arg(long, default_value = "auto")]
         noise: String,
         /// Wall background estimated with the scene, per channel: "auto" (chosen by block

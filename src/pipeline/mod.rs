@@ -3,23 +3,24 @@
 //! Also the products written for people (arrays and pictures) and the run report.
 
 pub mod edge_prior;
+pub mod iterative;
 pub mod orientation_check;
 pub mod products;
 pub mod report;
 pub mod sequence;
+pub mod systems;
 pub mod uncertainty;
 pub mod wall_model;
 
 use std::time::Instant;
 
 use crate::basis::factored::FactoredB;
-use crate::basis::reduction::SceneSpan;
 use crate::basis::Operator;
 use crate::error::{Error, Result};
 use crate::prior::{self, Basis, PriorParams};
 use crate::sim::LightField;
 use crate::solve::cg::CgOptions;
-use crate::solve::{self, background, NoiseSpec, Solution, WallFolds};
+use crate::solve::{self, background, NoiseSpec, Solution};
 use crate::rig::Grid;
 use crate::transport::Transport;
 use crate::views::stream::{self, ViewSink};
@@ -120,7 +121,7 @@ impl SolverChoice {
 /// cross-validates, each fold's normal equations, the kept copy for the orientation check and a
 /// candidate's standardised system with its work buffer (FOLDS + 4 more, K + 10 columns); or
 /// the factored B plus the leading blocks' matrices (iterative; the grown block a stiff system
-/// may take).
+/// may take), or the cross-validated search on its leading components before it if that is more.
 pub fn solver_bytes(path: SolverPath, wall: &Grid, basis: &Basis) -> u128 {
     let k = basis.n_real as u128;
     match path {
@@ -133,7 +134,13 @@ pub fn solver_bytes(path: SolverPath, wall: &Grid, basis: &Basis) -> u128 {
             // The first leading block stays held while a stiff system's grown one is made.
             let l = solve::leading_for(basis.n_real) as u128;
             let grown = solve::grown_leading(l as usize, basis.n_real) as u128;
-            FactoredB::bytes_for(wall, basis) + 8 * l * l + 32 * grown * grown + 64 * k
+            let solve = FactoredB::bytes_for(wall, basis) + 8 * l * l + 32 * grown * grown + 64 * k;
+            // `--noise cv`: the level cross-validated on the leading components, before B is factored.
+            let cv = iterative::cv_leading(basis.n_real, background::AUTO_BACKGROUNDS.len()).map_or(0, |lc| {
+                let lb = (lc + background::count(background::MAX_ORDER)) as u128;
+                (crate::solve::crossval::FOLDS as u128 + 6) * 8 * lb * lb
+            });
+            solve.max(cv)
         }
     }
 }
@@ -384,46 +391,11 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     let variances = basis.column_variances();
     let (mut solution, t_basis, mut t_solve) = match path {
         SolverPath::Dense => {
-            let cv_wanted = matches!(opts.noise, NoiseSpec::Auto | NoiseSpec::CrossValidation);
-            let mut candidates = opts.background.candidates();
-            let mut folds = None;
-            // A 2-D scene searches its level in the scene's span (r unknowns, not K).
-            let span = cv_wanted.then(|| SceneSpan::of(&op, &variances)).flatten().map(std::sync::Arc::new);
-            let searched = span.as_ref().map_or(basis.n_real, |s| s.rank());
-            if cv_wanted && (opts.noise == NoiseSpec::CrossValidation || cv_affordable(searched, candidates.len())) {
-                folds = WallFolds::new(&transport.wall);
-            }
-            let span = span.filter(|_| folds.is_some());
-            // Without occluders nothing tells a background from the scene's mean: it stays out.
-            if (folds.is_none() && opts.background == BackgroundChoice::Auto) || !transport.occluded {
-                if opts.background != BackgroundChoice::Auto && opts.background != BackgroundChoice::None {
-                    warnings.push("the rig has no occluder: a wall background cannot be told from the scene's mean; estimating none".into());
-                }
-                candidates = vec![None];
-            }
-            let nuisance_order = candidates.iter().flatten().copied().max();
-            let nuisance = nuisance_order.map(|o| {
-                let mut cols = background::columns(&transport.wall, o);
-                if let Some(s) = &row_scale {
-                    for c in 0..cols.ncols() {
-                        for (n, sn) in s.iter().enumerate() {
-                            cols[(n, c)] *= sn;
-                        }
-                    }
-                }
-                cols
-            });
-            let (normal, fold_normals) = solve::normal_equations_with(&op, observation, nuisance.as_ref(), folds.as_ref(), span.as_deref())?;
+            let (system, how) = systems::dense_system(&op, observation, &variances, opts, transport.occluded, row_scale.as_deref(), &mut warnings)?;
             let t_basis = t0.elapsed().as_secs_f64();
-            let how = match (&folds, &span) {
-                (Some(_), Some(sp)) => format!(" by block cross-validation in the scene's span ({} of {} unknowns)", sp.rank(), sp.components()),
-                (Some(_), None) => " by block cross-validation".to_string(),
-                _ => String::new(),
-            };
             progress(&format!("solve: choosing the noise level{how} and factorising ({t_basis:.2} s so far)"));
             let t1 = Instant::now();
             // The orientation check runs where cross-validation does (its cost is of that order).
-            let system = solve::System { normal, folds: fold_normals, wall_folds: folds, candidates, reduction: span };
             let kept = system.wall_folds.is_some().then(|| (system.normal.clone(), system.reduction.clone()));
             let solution = solve::solve_system(system, &variances, opts.noise)?;
             if let Some(w) = kept.and_then(|(normal, span)| orientation_check::warning(&op, &normal, span.as_deref(), &transport.wall, observation, &variances, &solution)) {
@@ -432,18 +404,13 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }
         SolverPath::Iterative => {
-            if let BackgroundChoice::Degree(d) = opts.background {
-                warnings.push(format!("--background {d}: the iterative path estimates no background yet; solving without one (use --solver dense)"));
-            }
-            if opts.noise == NoiseSpec::CrossValidation {
-                warnings.push("--noise cv: the iterative path chooses the noise level by the marginal likelihood on its leading block (use --solver dense to cross-validate)".into());
-            }
-            let b = FactoredB::build(&op);
+            let problem = iterative::prepare(&op, &basis, observation, opts, row_scale.as_deref(), &mut warnings, progress)?;
             let t_basis = t0.elapsed().as_secs_f64();
-            progress(&format!("solve: noise level on the leading components, then conjugate gradients ({:.2} s so far)", t_basis));
+            progress(&format!("solve: conjugate gradients{} ({:.2} s so far)", if problem.choice.is_some() { " at the cross-validated level" } else { ", the noise level on the leading components" }, t_basis));
             let t1 = Instant::now();
-            let prepared = solve::Prepared::new(&b, &variances, opts.cg.leading);
-            let (solution, _) = prepared.solve(observation, opts.noise, opts.cg)?;
+            let prepared = solve::Prepared::new(&problem.b, &variances, opts.cg.leading);
+            let (mut solution, _) = prepared.solve(&problem.b.project(observation), problem.noise(&prepared, opts.noise), opts.cg)?;
+            problem.annotate(&mut solution, observation);
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }
     };

@@ -148,16 +148,17 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
         }
         SolverPath::Iterative => {
             let op = Operator::new(transport, &basis);
-            let b = FactoredB::build(&op);
-            let prepared = solve::Prepared::new(&b, &basis.column_variances(), opts.cg.leading);
-            let (sol, recycled) = prepared.solve(&first, opts.noise, opts.cg)?;
+            let problem = super::iterative::prepare(&op, &basis, &first, &opts, None, &mut warnings, progress)?;
+            let prepared = solve::Prepared::new(&problem.b, &basis.column_variances(), opts.cg.leading);
+            let (mut sol, recycled) = prepared.solve(&problem.b.project(&first), problem.noise(&prepared, opts.noise), opts.cg)?;
+            problem.annotate(&mut sol, &first);
             figures.push(FrameFigures { seconds: t0.elapsed().as_secs_f64(), iterations: sol.iterative.as_ref().map_or(0, |o| o.iterations), residual_sigma: sol.noise_sigma.clone() });
             sink(0, &op, &sol.coef)?;
             warnings.extend(sol.warnings.iter().cloned());
             let first_seconds = t0.elapsed().as_secs_f64();
             progress(&format!("sequence: first frame solved ({first_seconds:.2} s); {later} more at its level, {batch} at a time"));
             let mut by_cg = |group: &[Vec<Vec<f64>>]| -> Result<Resolved> {
-                let columns: Vec<Vec<f64>> = group.iter().flatten().cloned().collect();
+                let columns: Vec<Vec<f64>> = problem.b.project(&group.iter().flatten().cloned().collect::<Vec<_>>());
                 let s = recycled.resolve(&columns, opts.cg)?;
                 warnings.extend(s.warnings.iter().cloned());
                 let coefs = s.coef.chunks(channels).map(<[Vec<f64>]>::to_vec).collect();
@@ -165,7 +166,7 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
                 Ok((coefs, sigmas, s.iterative.as_ref().map_or(0, |o| o.iterations)))
             };
             let seconds = resolve_batches(source, &batches, channels, n_wall, &op, sink, &mut figures, &mut by_cg)?;
-            ((sol.solver.clone(), sol.lambda_relative, sol.noise_mode.clone(), None, first_seconds), seconds)
+            ((sol.solver.clone(), sol.lambda_relative, sol.noise_mode.clone(), sol.background_order, first_seconds), seconds)
         }
     };
     let (solver, lambda_relative, noise_mode, background_order, first_frame_seconds) = summary_head;

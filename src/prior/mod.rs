@@ -99,6 +99,19 @@ impl Basis {
         v
     }
 
+    /// The leading components: the highest-variance frequencies whose real columns number at
+    /// least `l` (a cosine and sine stay together), the first columns of this basis in order.
+    pub fn leading(&self, l: usize) -> Basis {
+        let (mut n_real, mut kept) = (0, 0);
+        while kept < self.freqs.len() && n_real < l {
+            n_real += 1 + self.freqs[kept].with_sin as usize;
+            kept += 1;
+        }
+        let freqs = self.freqs[..kept].to_vec();
+        let free_angular = if self.single_depth { 0 } else { freqs.iter().filter(|f| f.fu != 0.0 || f.fv != 0.0).count() };
+        Basis { scene_pad: self.scene_pad, freqs, n_real, single_depth: self.single_depth, free_angular }
+    }
+
     /// A basis of the DC term alone: what an open rig (no occluder) can recover.
     pub fn mean_only(scene: &Grid, params: &PriorParams) -> Basis {
         let p = padded(scene, params.scene_pad);

@@ -84,6 +84,11 @@ impl<'a> Prepared<'a> {
         Prepared { b, variances: variances.to_vec(), norms, tau, lead_btb }
     }
 
+    /// trace(M) / K: the unit of `NoiseSpec::Lambda`'s relative level on this system.
+    pub fn tau(&self) -> f64 {
+        self.tau
+    }
+
     /// The MAP estimate by preconditioned conjugate gradients. The noise level (lambda) is
     /// chosen by the marginal likelihood of the leading components, solved densely: lambda in
     /// standardised units is s^2 / sigma_p^2, which does not depend on K, so it carries over to

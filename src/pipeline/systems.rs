@@ -1,0 +1,63 @@
+//! The dense system a solve chooses its level on: the normal equations of B (or of its leading
+//! components, on the iterative path) beside the wall background's columns, each fold's for
+//! block cross-validation where it runs, in the scene's span for a 2-D scene.
+
+use std::sync::Arc;
+
+use faer::Mat;
+
+use super::{cv_affordable, BackgroundChoice, ReconstructOptions};
+use crate::basis::reduction::SceneSpan;
+use crate::basis::Operator;
+use crate::error::Result;
+use crate::rig::Grid;
+use crate::solve::{self, background, NoiseSpec, WallFolds};
+
+/// The background columns of total degree `order` on the wall, each row scaled like B's
+/// (`row_scale`: the square roots of the Poisson-Gaussian weights, None for white noise).
+pub fn scaled_background(wall: &Grid, order: usize, row_scale: Option<&[f64]>) -> Mat<f64> {
+    let mut cols = background::columns(wall, order);
+    if let Some(s) = row_scale {
+        for c in 0..cols.ncols() {
+            for (n, sn) in s.iter().enumerate() {
+                cols[(n, c)] *= sn;
+            }
+        }
+    }
+    cols
+}
+
+/// The system of `op` (prior variances `variances`) for the observation: with every background
+/// candidate's columns and the folds where the level is cross-validated (`--noise auto` within
+/// the budget, or `--noise cv`), the candidates cut to none where nothing can tell a background
+/// from the scene (no folds under `--background auto`, or an open rig: `occluded` false, with a
+/// warning where the user asked for one). Returns the system and how the level will be chosen
+/// (for the progress line).
+pub fn dense_system(op: &Operator<'_>, observation: &[Vec<f64>], variances: &[f64], opts: &ReconstructOptions, occluded: bool, row_scale: Option<&[f64]>, warnings: &mut Vec<String>) -> Result<(solve::System, String)> {
+    let wall = &op.transport.wall;
+    let cv_wanted = matches!(opts.noise, NoiseSpec::Auto | NoiseSpec::CrossValidation);
+    let mut candidates = opts.background.candidates();
+    let mut folds = None;
+    // A 2-D scene searches its level in the scene's span (r unknowns, not K).
+    let span = cv_wanted.then(|| SceneSpan::of(op, variances)).flatten().map(Arc::new);
+    let searched = span.as_ref().map_or(variances.len(), |s| s.rank());
+    if cv_wanted && (opts.noise == NoiseSpec::CrossValidation || cv_affordable(searched, candidates.len())) {
+        folds = WallFolds::new(wall);
+    }
+    let span = span.filter(|_| folds.is_some());
+    // Without occluders nothing tells a background from the scene's mean: it stays out.
+    if (folds.is_none() && opts.background == BackgroundChoice::Auto) || !occluded {
+        if opts.background != BackgroundChoice::Auto && opts.background != BackgroundChoice::None {
+            warnings.push("the rig has no occluder: a wall background cannot be told from the scene's mean; estimating none".into());
+        }
+        candidates = vec![None];
+    }
+    let nuisance = candidates.iter().flatten().copied().max().map(|o| scaled_background(wall, o, row_scale));
+    let (normal, fold_normals) = solve::normal_equations_with(op, observation, nuisance.as_ref(), folds.as_ref(), span.as_deref())?;
+    let how = match (&folds, &span) {
+        (Some(_), Some(sp)) => format!(" by block cross-validation in the scene's span ({} of {} unknowns)", sp.rank(), sp.components()),
+        (Some(_), None) => " by block cross-validation".to_string(),
+        _ => String::new(),
+    };
+    Ok((solve::System { normal, folds: fold_normals, wall_folds: folds, candidates, reduction: span }, how))
+}
