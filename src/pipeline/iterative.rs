@@ -7,8 +7,9 @@
 //! `--background D` names its degree. Measured at the paper's scale (two squares, K = 10^4):
 //! cross-validation on 2000 leading components chose the evidence's level at 20 dB (20.70
 //! against 20.72 dB) and a larger, better one under 20 % ambient light at 30 dB (22.14 against
-//! 21.54), but took 41-47 s against 12-21 s; on 1000 components it under-regularised (0.25-0.4
-//! dB below the evidence). So `auto` stays the evidence here.
+//! 21.54), but took 34-38 s against 10-21 s (41-47 s before the candidates shared their
+//! factorisations); on 1000 components it under-regularised (0.25-0.4 dB below the evidence).
+//! So `auto` stays the evidence here.
 //!
 //! The level carries over from the leading problem because in standardised unknowns it is
 //! s^2 / sigma_p^2, which does not depend on K (the same argument as the marginal likelihood's

@@ -136,32 +136,75 @@ pub(crate) fn standardise_folds(folds: Vec<Normal>, sd: &[f64]) -> Vec<StdFold> 
 /// The held-out squared error of every fold and channel (`[fold][channel]`) at lambda
 /// (absolute, standardised units); None when a training system is not positive definite.
 pub(crate) fn held_out_error(s: &Standardised, folds: &[StdFold], lambda: f64) -> Option<Vec<Vec<f64>>> {
-    let (k, channels) = (s.sd.len(), s.rhs.ncols());
-    let mut errors = Vec::with_capacity(folds.len());
+    held_out_errors_nested(s, folds, lambda, &[s.sd.len()]).pop().flatten()
+}
+
+/// The held-out squared errors (`[candidate][fold][channel]`) at lambda of nested candidate
+/// models: candidate i keeps the first `sizes[i]` columns of `s` (its penalised columns and a
+/// prefix of the background's, which are ordered by degree). One Cholesky factorisation per
+/// fold, of the largest, serves them all, since the leading block of a Cholesky factor is the
+/// factor of the leading block; where it fails (not positive definite), each candidate's own
+/// block is factorised. None for a candidate whose training system is not positive definite.
+pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda: f64, sizes: &[usize]) -> Vec<Option<Vec<Vec<f64>>>> {
+    let k = sizes.iter().copied().max().unwrap_or(0).min(s.sd.len());
+    let mut errors: Vec<Option<Vec<Vec<f64>>>> = sizes.iter().map(|_| Some(Vec::with_capacity(folds.len()))).collect();
     let mut a = s.work.borrow_mut();
-    for f in folds {
-        let mut err = vec![0.0; channels];
+    let training = |a: &mut Mat<f64>, f: &StdFold, k: usize| {
         for j in 0..k {
             for i in j..k {
                 a[(i, j)] = s.m[(i, j)] - f.m[(i, j)];
             }
             a[(j, j)] += if j < s.pen { lambda } else { NUISANCE_RIDGE * s.tau };
         }
-        let rhs = Mat::from_fn(k, channels, |i, c| s.rhs[(i, c)] - f.rhs[(i, c)]);
-        let (g, _) = super::cholesky_solve(a.as_mut(), rhs)?;
-        let mut mg = Mat::<f64>::zeros(k, channels);
-        faer::linalg::matmul::matmul(mg.as_mut(), Accum::Replace, f.m.as_ref(), g.as_ref(), 1.0, Par::rayon(0));
-        for (c, e) in err.iter_mut().enumerate() {
-            let (mut gb, mut gmg) = (0.0, 0.0);
-            for i in 0..k {
-                gb += g[(i, c)] * f.rhs[(i, c)];
-                gmg += g[(i, c)] * mg[(i, c)];
+    };
+    for f in folds {
+        training(&mut a, f, k);
+        let shared = super::cholesky_factor_in_place(a.as_mut().submatrix_mut(0, 0, k, k));
+        for (slot, &kc) in errors.iter_mut().zip(sizes) {
+            let Some(fold_errors) = slot.as_mut() else { continue };
+            let kc = kc.min(k);
+            if !shared {
+                // Factorise this candidate's own block (the shared factor is then overwritten,
+                // so the next candidate does the same).
+                training(&mut a, f, kc);
+                if !super::cholesky_factor_in_place(a.as_mut().submatrix_mut(0, 0, kc, kc)) {
+                    *slot = None;
+                    continue;
+                }
             }
-            *e = (f.yty[c] - 2.0 * gb + gmg).max(0.0);
+            match fold_error(a.as_ref().submatrix(0, 0, kc, kc), s, f) {
+                Some(e) => fold_errors.push(e),
+                None => *slot = None,
+            }
         }
-        errors.push(err);
     }
-    Some(errors)
+    errors
+}
+
+/// One fold's held-out error per channel from the Cholesky factor `l` (kc x kc) of its training
+/// system's leading block: g = (M - M_f + lambda I)^-1 (rhs - rhs_f), then
+/// y_f^T y_f - 2 g^T rhs_f + g^T M_f g. None when g is not finite.
+fn fold_error(l: faer::MatRef<'_, f64>, s: &Standardised, f: &StdFold) -> Option<Vec<f64>> {
+    let (kc, channels) = (l.nrows(), s.rhs.ncols());
+    let mut g = Mat::from_fn(kc, channels, |i, c| s.rhs[(i, c)] - f.rhs[(i, c)]);
+    super::posterior::cholesky_solve_in_place_ref(l, g.as_mut());
+    if !(0..kc).all(|i| (0..channels).all(|c| g[(i, c)].is_finite())) {
+        return None;
+    }
+    let mut mg = Mat::<f64>::zeros(kc, channels);
+    faer::linalg::matmul::matmul(mg.as_mut(), Accum::Replace, f.m.as_ref().submatrix(0, 0, kc, kc), g.as_ref(), 1.0, Par::rayon(0));
+    Some(
+        (0..channels)
+            .map(|c| {
+                let (mut gb, mut gmg) = (0.0, 0.0);
+                for i in 0..kc {
+                    gb += g[(i, c)] * f.rhs[(i, c)];
+                    gmg += g[(i, c)] * mg[(i, c)];
+                }
+                (f.yty[c] - 2.0 * gb + gmg).max(0.0)
+            })
+            .collect(),
+    )
 }
 
 /// Per channel, the held-out error summed over the folds.

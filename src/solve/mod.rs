@@ -358,6 +358,17 @@ fn standardise_over(normal: Normal, variances: &[f64], tau_columns: usize) -> St
     Standardised { m, pen: variances.len(), work: std::cell::RefCell::new(Mat::zeros(total, total)), factored_at: std::cell::Cell::new(f64::NAN), rhs, sd, tau, yty, n_obs }
 }
 
+/// Cholesky-factorises `a` in place (its lower triangle); false when it is not positive definite
+/// or the factor is not finite.
+pub(crate) fn cholesky_factor_in_place(mut a: faer::MatMut<'_, f64>) -> bool {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::cholesky::llt;
+    let k = a.nrows();
+    let par = Par::rayon(0);
+    let mut buf = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(k, par, Default::default()));
+    llt::factor::cholesky_in_place(a.as_mut(), Default::default(), par, MemStack::new(&mut buf), Default::default()).is_ok() && (0..k).all(|i| a[(i, i)].is_finite() && a[(i, i)] > 0.0)
+}
+
 /// Cholesky-factorises `a` in place (its lower triangle) and solves a x = rhs for every column.
 /// Returns x with (log det a, max L_ii, min L_ii); None when `a` is not positive definite or the
 /// result is not finite.
@@ -639,26 +650,48 @@ fn truncated(n: &Normal, cols: usize) -> Normal {
 /// transfer is zero (nothing to cross-validate).
 pub fn cross_validate(sys: &System, variances: &[f64], cand: Option<usize>) -> Result<Option<(crossval::CvCandidate, usize)>> {
     let Some((s, folds)) = standardised_with_folds(sys, variances, cand) else { return Ok(None) };
+    let (mut tried, tries) = search_candidates(&s, &folds, &[cand])?;
+    Ok(tried.pop().map(|c| (c, tries)))
+}
+
+/// Each nested candidate's best level by `search_log_lambda` over its held-out score, on the
+/// system `s` standardised with the largest candidate's columns; every level evaluated serves
+/// all candidates from one factorisation per fold (`crossval::held_out_errors_nested`), and a
+/// candidate's search looks up the levels another's has visited. Also the factorisations taken.
+fn search_candidates(s: &Standardised, folds: &[crossval::StdFold], candidates: &[Option<usize>]) -> Result<(Vec<crossval::CvCandidate>, usize)> {
+    let sizes: Vec<usize> = candidates.iter().map(|c| s.pen + c.map_or(0, background::count)).collect();
+    let mut evaluated: Vec<(f64, Vec<Option<Vec<Vec<f64>>>>)> = Vec::new();
     let mut tries = 0;
-    let mut best: Option<(f64, f64, Vec<Vec<f64>>)> = None;
-    let mut score = |x: f64| {
-        tries += folds.len();
-        match crossval::held_out_error(&s, &folds, 10f64.powf(x) * s.tau) {
-            Some(errors) => {
-                let sc = crossval::score_of(&crossval::total_error(&errors), s.n_obs);
-                if best.as_ref().is_none_or(|b| sc < b.0) {
-                    best = Some((sc, x, errors));
+    let mut tried = Vec::with_capacity(candidates.len());
+    for (ci, &cand) in candidates.iter().enumerate() {
+        let mut best: Option<(f64, f64, Vec<Vec<f64>>)> = None;
+        let mut score = |x: f64| {
+            let at = match evaluated.iter().position(|(seen, _)| (seen - x).abs() < 1e-12) {
+                Some(i) => i,
+                None => {
+                    tries += folds.len();
+                    evaluated.push((x, crossval::held_out_errors_nested(s, folds, 10f64.powf(x) * s.tau, &sizes)));
+                    evaluated.len() - 1
                 }
-                sc
+            };
+            match &evaluated[at].1[ci] {
+                Some(errors) => {
+                    let sc = crossval::score_of(&crossval::total_error(errors), s.n_obs);
+                    if best.as_ref().is_none_or(|b| sc < b.0) {
+                        best = Some((sc, x, errors.clone()));
+                    }
+                    sc
+                }
+                None => f64::INFINITY,
             }
-            None => f64::INFINITY,
-        }
-    };
-    search_log_lambda(&mut score, crossval::BRACKET_DECADES)?;
-    let (score, x, fold_errors) = best.expect("a finite score was seen");
-    let n = s.n_obs as f64;
-    let rms_error = crossval::total_error(&fold_errors).iter().map(|e| (e / n).sqrt()).collect();
-    Ok(Some((crossval::CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error, fold_errors }, tries)))
+        };
+        search_log_lambda(&mut score, crossval::BRACKET_DECADES)?;
+        let (score, x, fold_errors) = best.expect("a finite score was seen");
+        let n = s.n_obs as f64;
+        let rms_error = crossval::total_error(&fold_errors).iter().map(|e| (e / n).sqrt()).collect();
+        tried.push(crossval::CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error, fold_errors });
+    }
+    Ok((tried, tries))
 }
 
 /// The whole system and its folds restricted to candidate `cand`'s columns and standardised
@@ -695,20 +728,13 @@ pub fn map_score(normal: &Normal, variances: &[f64], cand: Option<usize>, lambda
 
 /// Every candidate model of a system cross-validated at its best level, the index of the one
 /// the one-standard-error rule chooses, and the factorisations it took; None when the transfer
-/// is zero.
+/// is zero. The candidates are nested (none, then backgrounds of rising degree, whose columns
+/// extend each other), so they share their factorisations (`search_candidates`).
 pub fn choose_by_cross_validation(sys: &System, variances: &[f64]) -> Result<Option<(Vec<crossval::CvCandidate>, usize, usize)>> {
     // No candidate listed: the system as it is, without a background.
     let candidates: &[Option<usize>] = if sys.candidates.is_empty() { &[None] } else { &sys.candidates };
-    let (mut tried, mut tries) = (Vec::new(), 0);
-    for &cand in candidates {
-        match cross_validate(sys, variances, cand)? {
-            Some((c, n)) => {
-                tried.push(c);
-                tries += n;
-            }
-            None => return Ok(None),
-        }
-    }
+    let Some((s, folds)) = standardised_with_folds(sys, variances, candidates.iter().flatten().copied().max()) else { return Ok(None) };
+    let (tried, tries) = search_candidates(&s, &folds, candidates)?;
     let chosen = crossval::parsimonious(&tried);
     Ok(Some((tried, chosen, tries)))
 }

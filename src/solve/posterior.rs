@@ -100,12 +100,17 @@ pub fn cholesky_factor(a: &Mat<f64>) -> Option<Mat<f64>> {
 }
 
 /// Solves (L L^T) x = b in place for every column of b.
-pub fn cholesky_solve_in_place(l: &Mat<f64>, mut b: faer::MatMut<'_, f64>) {
+pub fn cholesky_solve_in_place(l: &Mat<f64>, b: faer::MatMut<'_, f64>) {
+    cholesky_solve_in_place_ref(l.as_ref(), b)
+}
+
+/// `cholesky_solve_in_place` with the factor given as a view (a leading block of a larger one).
+pub fn cholesky_solve_in_place_ref(l: faer::MatRef<'_, f64>, mut b: faer::MatMut<'_, f64>) {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::cholesky::llt;
     let par = Par::rayon(0);
     let mut buf = MemBuffer::new(llt::solve::solve_in_place_scratch::<f64>(l.nrows(), b.ncols(), par));
-    llt::solve::solve_in_place_with_conj(l.as_ref(), faer::Conj::No, b.as_mut(), par, MemStack::new(&mut buf));
+    llt::solve::solve_in_place_with_conj(l, faer::Conj::No, b.as_mut(), par, MemStack::new(&mut buf));
 }
 
 /// The posterior of one solve, for unit noise (multiply variances by `noise_sigma[c]^2`).
