@@ -64,6 +64,9 @@ pub fn prepare(op: &Operator<'_>, basis: &Basis, observation: &[Vec<f64>], opts:
     let candidates = opts.background.candidates().len();
     let cv_wanted = opts.noise == NoiseSpec::CrossValidation;
     let lead = cv_leading(basis.n_real, candidates).filter(|_| cv_wanted && WallFolds::new(&transport.wall).is_some());
+    if cv_wanted && lead.is_none() {
+        warnings.push("--noise cv needs a wall large enough to cut into blocks: the marginal likelihood of the leading components chose the noise level".into());
+    }
     let (choice, order, leading) = match lead {
         Some(l) => {
             let lead_basis = basis.leading(l);
