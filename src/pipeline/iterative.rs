@@ -116,14 +116,20 @@ impl IterativeProblem {
     /// cross-validation report, the background's order and coefficients (from the observation
     /// and the coefficients, `observation` as the rows of B see it).
     pub fn annotate(&self, solution: &mut Solution, observation: &[Vec<f64>]) {
+        if let Some(tau) = self.tau_unprojected {
+            solution.lambda_relative = solution.lambda_absolute / tau;
+        }
         if let Some(c) = &self.choice {
             solution.noise_mode = format!("{} on the leading {} of {} components", c.noise_mode, self.leading, solution.coef.first().map_or(0, Vec::len));
             solution.cross_validation = c.cross_validation.clone();
+            // The candidates' levels in the full system's unit, as the solution's own: they were
+            // relative to the leading block's trace / L (one unit for all of them).
+            let (lead_tau, tau) = (c.lambda_absolute / c.lambda_relative, solution.lambda_absolute / solution.lambda_relative);
+            if let Some(report) = solution.cross_validation.as_mut().filter(|_| lead_tau.is_finite() && tau.is_finite() && tau > 0.0) {
+                report.candidates.iter_mut().for_each(|cand| cand.lambda_relative *= lead_tau / tau);
+            }
             solution.factorisations += c.factorisations;
             solution.warnings.extend(c.warnings.iter().cloned());
-        }
-        if let Some(tau) = self.tau_unprojected {
-            solution.lambda_relative = solution.lambda_absolute / tau;
         }
         if self.b.has_background() {
             solution.background = self.b.background(observation, &solution.coef);
@@ -178,6 +184,9 @@ mod tests {
         let s = solve_observation(&t, &y, &cv, 0, &|_| {}).unwrap().solution;
         assert!(s.noise_mode.contains("block cross-validation") && s.noise_mode.ends_with("on the leading 599 of 599 components"), "{}", s.noise_mode);
         assert!(s.background_order.is_some() && s.cross_validation.is_some(), "{:?}", s.background_order);
+        let report = s.cross_validation.as_ref().unwrap();
+        let chosen = report.candidates[report.chosen].lambda_relative;
+        assert!((chosen / s.lambda_relative - 1.0).abs() < 1e-9, "the report's level {chosen:e} is the solution's {:e}", s.lambda_relative);
         assert!((s.background[0][0] - offsets[0]).abs() < 0.25 * offsets[0], "{:?} against {}", s.background[0], offsets[0]);
     }
 }
