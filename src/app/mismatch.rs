@@ -69,9 +69,14 @@ pub struct MismatchRow {
 
 /// The view PSNR (montage mean) of a reconstruction with `opts` on `transport`.
 fn psnr(transport: &Transport, observation: &[Vec<f64>], truth: &ReferenceViews, opts: &ReconstructOptions) -> Result<f64> {
+    psnr_and_level(transport, observation, truth, opts).map(|(p, _)| p)
+}
+
+/// `psnr`, and the regularisation level (relative) the reconstruction chose.
+fn psnr_and_level(transport: &Transport, observation: &[Vec<f64>], truth: &ReferenceViews, opts: &ReconstructOptions) -> Result<(f64, f64)> {
     let rec = reconstruct(transport, observation, opts, &|_| {})?;
     let v = truth.psnr_db(&rec.lightfield);
-    Ok(v.iter().sum::<f64>() / v.len() as f64)
+    Ok((v.iter().sum::<f64>() / v.len() as f64, rec.solution.lambda_relative))
 }
 
 fn row(name: &str, mismatch: &str, mitigation: &str, matched: f64, mismatched: f64, mitigated: Option<f64>) -> MismatchRow {
@@ -215,11 +220,7 @@ fn regularisation_row(rig: &Rig, directed: &Rig, scene: &crate::sim::Scene, plai
     let s = super::simulate::simulate_with_camera(directed, scene, 50.0, 8, &cam, &|_| {})?;
     let truth = ReferenceViews::montage_of(&s.truth);
     let model = transport::compute(rig)?;
-    let level = |noise: NoiseSpec| -> Result<(f64, f64)> {
-        let rec = reconstruct(&model, &s.observation.noisy, &ReconstructOptions { noise, ..plain.clone() }, &|_| {})?;
-        let v = truth.psnr_db(&rec.lightfield);
-        Ok((v.iter().sum::<f64>() / v.len() as f64, rec.solution.lambda_relative))
-    };
+    let level = |noise: NoiseSpec| psnr_and_level(&model, &s.observation.noisy, &truth, &ReconstructOptions { noise, ..plain.clone() });
     let (by_evidence, evidence_lambda) = level(NoiseSpec::Evidence)?;
     let (by_cv, cv_lambda) = level(NoiseSpec::CrossValidation)?;
     let (best, best_lambda) = best_level_in_hindsight(&model, &s.observation.noisy, &truth, plain)?;

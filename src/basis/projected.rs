@@ -8,7 +8,10 @@
 //! B'^T y = B^T y - C Q^T y, B'^T B' = B^T B - C C^T (a rank-p correction of every product, of
 //! the column norms and of the leading block's Gram matrix).
 
-use faer::{Mat, MatMut, MatRef};
+use std::borrow::Cow;
+
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatMut, MatRef, Par};
 
 use super::Products;
 
@@ -25,6 +28,9 @@ struct Projection {
     q: Mat<f64>,
     /// C = B^T Q (K x p).
     c: Mat<f64>,
+    /// The squared column norms of the unprojected B (the projected ones are these less the
+    /// rows of C squared), computed once.
+    inner_norms: Vec<f64>,
 }
 
 impl<P: Products> Projected<P> {
@@ -35,17 +41,19 @@ impl<P: Products> Projected<P> {
 
     /// B with the span of `columns` (N x p, linearly independent) projected out.
     pub fn new(inner: P, columns: Mat<f64>) -> Projected<P> {
-        let q = orthonormal(columns.as_ref());
+        let q = columns.qr().compute_thin_Q();
         let q32 = Mat::<f32>::from_fn(q.nrows(), q.ncols(), |i, j| q[(i, j)] as f32);
         let mut c32 = Mat::<f32>::zeros(inner.cols(), q.ncols());
         inner.apply_adjoint(q32.as_ref(), c32.as_mut());
         let c = Mat::from_fn(c32.nrows(), c32.ncols(), |i, j| c32[(i, j)] as f64);
-        Projected { inner, projection: Some(Projection { columns, q, c }) }
+        let inner_norms = inner.column_norms_squared();
+        Projected { inner, projection: Some(Projection { columns, q, c, inner_norms }) }
     }
 
-    /// The unprojected B.
-    pub fn inner(&self) -> &P {
-        &self.inner
+    /// The squared column norms of B before the projection, where one is made (the diagonal of
+    /// B^T B: what the dense path's unit of a relative level is taken over).
+    pub fn unprojected_norms(&self) -> Option<&[f64]> {
+        self.projection.as_ref().map(|p| p.inner_norms.as_slice())
     }
 
     /// Whether a background is projected out.
@@ -54,10 +62,10 @@ impl<P: Products> Projected<P> {
     }
 
     /// (I - Q Q^T) y for every channel: the observation with its best background fit removed.
-    pub fn project(&self, channels: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    pub fn project<'y>(&self, channels: &'y [Vec<f64>]) -> Cow<'y, [Vec<f64>]> {
         match &self.projection {
-            None => channels.to_vec(),
-            Some(p) => channels.iter().map(|y| p.residual(y)).collect(),
+            None => Cow::Borrowed(channels),
+            Some(p) => Cow::Owned(channels.iter().map(|y| p.residual(y)).collect()),
         }
     }
 
@@ -83,27 +91,6 @@ impl Projection {
         let coef: Vec<f64> = (0..self.q.ncols()).map(|j| (0..y.len()).map(|n| self.q[(n, j)] * y[n]).sum()).collect();
         (0..y.len()).map(|n| y[n] - (0..self.q.ncols()).map(|j| self.q[(n, j)] * coef[j]).sum::<f64>()).collect()
     }
-}
-
-/// An orthonormal basis of the columns' span (modified Gram-Schmidt, twice: p is at most ten).
-fn orthonormal(columns: MatRef<'_, f64>) -> Mat<f64> {
-    let mut q = columns.to_owned();
-    for j in 0..q.ncols() {
-        for _ in 0..2 {
-            for i in 0..j {
-                let d: f64 = (0..q.nrows()).map(|n| q[(n, i)] * q[(n, j)]).sum();
-                for n in 0..q.nrows() {
-                    let v = q[(n, i)];
-                    q[(n, j)] -= d * v;
-                }
-            }
-        }
-        let norm = (0..q.nrows()).map(|n| q[(n, j)] * q[(n, j)]).sum::<f64>().sqrt();
-        for n in 0..q.nrows() {
-            q[(n, j)] = if norm > 0.0 { q[(n, j)] / norm } else { 0.0 };
-        }
-    }
-    q
 }
 
 /// out -= a (b^T x) with a: R x p (f64), b: S x p (f64), x: S x C (f32), out: R x C (f32).
@@ -151,24 +138,18 @@ impl<P: Products> Products for Projected<P> {
     }
 
     fn column_norms_squared(&self) -> Vec<f64> {
-        let mut norms = self.inner.column_norms_squared();
-        if let Some(p) = &self.projection {
-            for (i, v) in norms.iter_mut().enumerate() {
-                *v = (*v - (0..p.c.ncols()).map(|j| p.c[(i, j)] * p.c[(i, j)]).sum::<f64>()).max(0.0);
-            }
+        match &self.projection {
+            None => self.inner.column_norms_squared(),
+            Some(p) => p.inner_norms.iter().enumerate().map(|(i, v)| (v - (0..p.c.ncols()).map(|j| p.c[(i, j)] * p.c[(i, j)]).sum::<f64>()).max(0.0)).collect(),
         }
-        norms
     }
 
     fn leading_gram(&self, l: usize) -> Mat<f64> {
         let mut g = self.inner.leading_gram(l);
         if let Some(p) = &self.projection {
-            let l = g.nrows();
-            for j in 0..l {
-                for i in j..l {
-                    g[(i, j)] -= (0..p.c.ncols()).map(|m| p.c[(i, m)] * p.c[(j, m)]).sum::<f64>();
-                }
-            }
+            // g -= C_l C_l^T (the whole block; only its lower triangle is read).
+            let cl = p.c.as_ref().subrows(0, g.nrows());
+            matmul(g.as_mut(), Accum::Add, cl, cl.transpose(), -1.0, Par::rayon(0));
         }
         g
     }
@@ -193,7 +174,7 @@ mod tests {
         let dense = op.dense();
         let cols = background::columns(&t.wall, 1);
         let proj = Projected::new(FactoredB::build(&op), cols.clone());
-        let q = orthonormal(cols.as_ref());
+        let q = cols.qr().compute_thin_Q();
         let dense_p = &dense - &q * (q.transpose() * &dense);
         let (n, k) = (dense.nrows(), dense.ncols());
         let x = Mat::<f32>::from_fn(k, 2, |i, j| ((i * 7 + j * 3) % 11) as f32 / 11.0 - 0.4);

@@ -15,11 +15,11 @@
 //! s^2 / sigma_p^2, which does not depend on K (the same argument as the marginal likelihood's
 //! on the leading block, `solve::iterative`).
 
-use super::systems::{dense_system, scaled_background};
+use super::systems::{dense_system, scaled_background, NO_BACKGROUND_WITHOUT_OCCLUDER};
 use super::{cv_affordable, BackgroundChoice, ReconstructOptions};
 use crate::basis::factored::FactoredB;
 use crate::basis::projected::Projected;
-use crate::basis::{Operator, Products};
+use crate::basis::Operator;
 use crate::error::Result;
 use crate::prior::Basis;
 use crate::solve::{self, NoiseSpec, Solution, WallFolds};
@@ -73,7 +73,7 @@ pub fn prepare(op: &Operator<'_>, basis: &Basis, observation: &[Vec<f64>], opts:
             let lead_op = Operator::new(transport, &lead_basis);
             let variances = lead_basis.column_variances();
             let lead_opts = ReconstructOptions { noise: NoiseSpec::CrossValidation, ..opts.clone() };
-            let (system, how) = dense_system(&lead_op, observation, &variances, &lead_opts, transport.occluded, row_scale, warnings)?;
+            let (system, how) = dense_system(&lead_op, observation, &variances, &lead_opts, row_scale, warnings)?;
             progress(&format!("solve: choosing the noise level{how} on the leading {} of {} components", lead_basis.n_real, basis.n_real));
             let sol = solve::solve_system(system, &variances, NoiseSpec::CrossValidation)?;
             let order = sol.background_order;
@@ -83,7 +83,7 @@ pub fn prepare(op: &Operator<'_>, basis: &Basis, observation: &[Vec<f64>], opts:
             let order = match opts.background {
                 BackgroundChoice::Degree(d) if transport.occluded => Some(d),
                 BackgroundChoice::Degree(_) => {
-                    warnings.push("the rig has no occluder: a wall background cannot be told from the scene's mean; estimating none".into());
+                    warnings.push(NO_BACKGROUND_WITHOUT_OCCLUDER.into());
                     None
                 }
                 _ => None,
@@ -92,19 +92,28 @@ pub fn prepare(op: &Operator<'_>, basis: &Basis, observation: &[Vec<f64>], opts:
         }
     };
     let factored = FactoredB::build(op);
-    let tau_unprojected = order.map(|_| basis.column_variances().iter().zip(factored.column_norms_squared()).map(|(d, c)| d * c).sum::<f64>() / basis.n_real as f64);
     let b = match order {
         Some(o) => Projected::new(factored, scaled_background(&transport.wall, o, row_scale)),
         None => Projected::plain(factored),
     };
+    let tau_unprojected = b.unprojected_norms().map(|norms| basis.column_variances().iter().zip(norms).map(|(d, c)| d * c).sum::<f64>() / basis.n_real as f64);
     Ok(IterativeProblem { b, choice, leading, tau_unprojected })
 }
 
 impl IterativeProblem {
+    /// The first capture's solve on `prepared` (made from this problem's `b`): the observation
+    /// projected, at the level chosen here or as `noise` asks, the solution annotated with what
+    /// was chosen; and what a re-solve of later captures reuses.
+    pub fn solve<'p, 'a>(&self, prepared: &'p solve::Prepared<'a>, observation: &[Vec<f64>], noise: NoiseSpec, cg: crate::solve::cg::CgOptions) -> Result<(Solution, solve::Recycled<'p, 'a>)> {
+        let (mut solution, recycled) = prepared.solve(&self.b.project(observation), self.noise(prepared, noise), cg)?;
+        self.annotate(&mut solution, observation);
+        Ok((solution, recycled))
+    }
+
     /// The noise level to solve at: the cross-validated one (absolute, as `prepared`'s tau
     /// measures it), a fixed relative level converted from the unprojected B's unit, or the
     /// user's `noise` where no choice was made here.
-    pub fn noise(&self, prepared: &solve::Prepared<'_>, noise: NoiseSpec) -> NoiseSpec {
+    fn noise(&self, prepared: &solve::Prepared<'_>, noise: NoiseSpec) -> NoiseSpec {
         match (&self.choice, noise, self.tau_unprojected) {
             (Some(c), _, _) => NoiseSpec::Lambda(c.lambda_absolute / prepared.tau()),
             (None, NoiseSpec::Lambda(l), Some(tau)) => NoiseSpec::Lambda(l * tau / prepared.tau()),
@@ -115,7 +124,7 @@ impl IterativeProblem {
     /// Writes what was chosen here into the full solve's solution: the mode, the
     /// cross-validation report, the background's order and coefficients (from the observation
     /// and the coefficients, `observation` as the rows of B see it).
-    pub fn annotate(&self, solution: &mut Solution, observation: &[Vec<f64>]) {
+    fn annotate(&self, solution: &mut Solution, observation: &[Vec<f64>]) {
         if let Some(tau) = self.tau_unprojected {
             solution.lambda_relative = solution.lambda_absolute / tau;
         }

@@ -391,7 +391,7 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     let variances = basis.column_variances();
     let (mut solution, t_basis, mut t_solve) = match path {
         SolverPath::Dense => {
-            let (system, how) = systems::dense_system(&op, observation, &variances, opts, transport.occluded, row_scale.as_deref(), &mut warnings)?;
+            let (system, how) = systems::dense_system(&op, observation, &variances, opts, row_scale.as_deref(), &mut warnings)?;
             let t_basis = t0.elapsed().as_secs_f64();
             progress(&format!("solve: choosing the noise level{how} and factorising ({t_basis:.2} s so far)"));
             let t1 = Instant::now();
@@ -409,8 +409,7 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             progress(&format!("solve: conjugate gradients{} ({:.2} s so far)", if problem.choice.is_some() { " at the cross-validated level" } else { ", the noise level on the leading components" }, t_basis));
             let t1 = Instant::now();
             let prepared = solve::Prepared::new(&problem.b, &variances, opts.cg.leading);
-            let (mut solution, _) = prepared.solve(&problem.b.project(observation), problem.noise(&prepared, opts.noise), opts.cg)?;
-            problem.annotate(&mut solution, observation);
+            let (solution, _) = problem.solve(&prepared, observation, opts.noise, opts.cg)?;
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }
     };

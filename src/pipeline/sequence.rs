@@ -150,16 +150,15 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
             let op = Operator::new(transport, &basis);
             let problem = super::iterative::prepare(&op, &basis, &first, &opts, None, &mut warnings, progress)?;
             let prepared = solve::Prepared::new(&problem.b, &basis.column_variances(), opts.cg.leading);
-            let (mut sol, recycled) = prepared.solve(&problem.b.project(&first), problem.noise(&prepared, opts.noise), opts.cg)?;
-            problem.annotate(&mut sol, &first);
+            let (sol, recycled) = problem.solve(&prepared, &first, opts.noise, opts.cg)?;
             figures.push(FrameFigures { seconds: t0.elapsed().as_secs_f64(), iterations: sol.iterative.as_ref().map_or(0, |o| o.iterations), residual_sigma: sol.noise_sigma.clone() });
             sink(0, &op, &sol.coef)?;
             warnings.extend(sol.warnings.iter().cloned());
             let first_seconds = t0.elapsed().as_secs_f64();
             progress(&format!("sequence: first frame solved ({first_seconds:.2} s); {later} more at its level, {batch} at a time"));
             let mut by_cg = |group: &[Vec<Vec<f64>>]| -> Result<Resolved> {
-                let columns: Vec<Vec<f64>> = problem.b.project(&group.iter().flatten().cloned().collect::<Vec<_>>());
-                let s = recycled.resolve(&columns, opts.cg)?;
+                let columns: Vec<Vec<f64>> = group.iter().flatten().cloned().collect();
+                let s = recycled.resolve(&problem.b.project(&columns), opts.cg)?;
                 warnings.extend(s.warnings.iter().cloned());
                 let coefs = s.coef.chunks(channels).map(<[Vec<f64>]>::to_vec).collect();
                 let sigmas = s.noise_sigma.chunks(channels).map(<[f64]>::to_vec).collect();
@@ -258,7 +257,7 @@ impl<'b, 'o> FactorResolver<'b, 'o> {
                 Mat::from_fn(sd.len(), columns.len(), |i, c| sd[i] * bty[(i, c)])
             }
         };
-        posterior::cholesky_solve_in_place(&self.factor, g.as_mut());
+        posterior::cholesky_solve_in_place(self.factor.as_ref(), g.as_mut());
         // The Fourier coefficients f = sd g of every column.
         let flat: Vec<Vec<f64>> = (0..columns.len()).map(|c| (0..self.k).map(|i| sd[i] * g[(i, c)]).collect()).collect();
         let predicted: Mat<f64> = match self.b {

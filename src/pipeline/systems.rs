@@ -13,6 +13,9 @@ use crate::error::Result;
 use crate::rig::Grid;
 use crate::solve::{self, background, NoiseSpec, WallFolds};
 
+/// The warning where `--background D` meets an open rig.
+pub const NO_BACKGROUND_WITHOUT_OCCLUDER: &str = "the rig has no occluder: a wall background cannot be told from the scene's mean; estimating none";
+
 /// The background columns of total degree `order` on the wall, each row scaled like B's
 /// (`row_scale`: the square roots of the Poisson-Gaussian weights, None for white noise).
 pub fn scaled_background(wall: &Grid, order: usize, row_scale: Option<&[f64]>) -> Mat<f64> {
@@ -30,10 +33,10 @@ pub fn scaled_background(wall: &Grid, order: usize, row_scale: Option<&[f64]>) -
 /// The system of `op` (prior variances `variances`) for the observation: with every background
 /// candidate's columns and the folds where the level is cross-validated (`--noise auto` within
 /// the budget, or `--noise cv`), the candidates cut to none where nothing can tell a background
-/// from the scene (no folds under `--background auto`, or an open rig: `occluded` false, with a
-/// warning where the user asked for one). Returns the system and how the level will be chosen
+/// from the scene (no folds under `--background auto`, or an open rig, with a warning where the
+/// user asked for one). Returns the system and how the level will be chosen
 /// (for the progress line).
-pub fn dense_system(op: &Operator<'_>, observation: &[Vec<f64>], variances: &[f64], opts: &ReconstructOptions, occluded: bool, row_scale: Option<&[f64]>, warnings: &mut Vec<String>) -> Result<(solve::System, String)> {
+pub fn dense_system(op: &Operator<'_>, observation: &[Vec<f64>], variances: &[f64], opts: &ReconstructOptions, row_scale: Option<&[f64]>, warnings: &mut Vec<String>) -> Result<(solve::System, String)> {
     let wall = &op.transport.wall;
     let cv_wanted = matches!(opts.noise, NoiseSpec::Auto | NoiseSpec::CrossValidation);
     let mut candidates = opts.background.candidates();
@@ -46,9 +49,9 @@ pub fn dense_system(op: &Operator<'_>, observation: &[Vec<f64>], variances: &[f6
     }
     let span = span.filter(|_| folds.is_some());
     // Without occluders nothing tells a background from the scene's mean: it stays out.
-    if (folds.is_none() && opts.background == BackgroundChoice::Auto) || !occluded {
+    if (folds.is_none() && opts.background == BackgroundChoice::Auto) || !op.transport.occluded {
         if opts.background != BackgroundChoice::Auto && opts.background != BackgroundChoice::None {
-            warnings.push("the rig has no occluder: a wall background cannot be told from the scene's mean; estimating none".into());
+            warnings.push(NO_BACKGROUND_WITHOUT_OCCLUDER.into());
         }
         candidates = vec![None];
     }

@@ -187,7 +187,7 @@ pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda
 fn fold_error(l: faer::MatRef<'_, f64>, s: &Standardised, f: &StdFold) -> Option<Vec<f64>> {
     let (kc, channels) = (l.nrows(), s.rhs.ncols());
     let mut g = Mat::from_fn(kc, channels, |i, c| s.rhs[(i, c)] - f.rhs[(i, c)]);
-    super::posterior::cholesky_solve_in_place_ref(l, g.as_mut());
+    super::posterior::cholesky_solve_in_place(l, g.as_mut());
     if !(0..kc).all(|i| (0..channels).all(|c| g[(i, c)].is_finite())) {
         return None;
     }

@@ -373,23 +373,19 @@ pub(crate) fn cholesky_factor_in_place(mut a: faer::MatMut<'_, f64>) -> bool {
 /// Returns x with (log det a, max L_ii, min L_ii); None when `a` is not positive definite or the
 /// result is not finite.
 pub(crate) fn cholesky_solve(mut a: faer::MatMut<'_, f64>, rhs: Mat<f64>) -> Option<(Mat<f64>, (f64, f64, f64))> {
-    use faer::dyn_stack::{MemBuffer, MemStack};
-    use faer::linalg::cholesky::llt;
-    let k = a.nrows();
-    let par = Par::rayon(0);
-    let mut buf = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(k, par, Default::default()));
-    llt::factor::cholesky_in_place(a.as_mut(), Default::default(), par, MemStack::new(&mut buf), Default::default()).ok()?;
+    if !cholesky_factor_in_place(a.as_mut()) {
+        return None;
+    }
     let (mut logdet, mut dmax, mut dmin) = (0.0, 0.0f64, f64::INFINITY);
-    for i in 0..k {
+    for i in 0..a.nrows() {
         let d = a[(i, i)];
         logdet += 2.0 * d.ln();
         dmax = dmax.max(d);
         dmin = dmin.min(d);
     }
     let mut g = rhs;
-    let mut buf = MemBuffer::new(llt::solve::solve_in_place_scratch::<f64>(k, g.ncols(), par));
-    llt::solve::solve_in_place_with_conj(a.as_ref(), faer::Conj::No, g.as_mut(), par, MemStack::new(&mut buf));
-    if !logdet.is_finite() || !(0..k).all(|i| (0..g.ncols()).all(|c| g[(i, c)].is_finite())) {
+    posterior::cholesky_solve_in_place(a.as_ref(), g.as_mut());
+    if !logdet.is_finite() || !(0..g.nrows()).all(|i| (0..g.ncols()).all(|c| g[(i, c)].is_finite())) {
         return None;
     }
     Some((g, (logdet, dmax, dmin)))

@@ -84,13 +84,11 @@ pub fn symmetric_product(a: &Mat<f64>, x: MatRef<'_, f64>) -> Mat<f64> {
 
 /// Cholesky factor (lower) of the lower triangle of `a` (copied), None when not positive definite.
 pub fn cholesky_factor(a: &Mat<f64>) -> Option<Mat<f64>> {
-    use faer::dyn_stack::{MemBuffer, MemStack};
-    use faer::linalg::cholesky::llt;
     let k = a.nrows();
     let mut l = a.clone();
-    let par = Par::rayon(0);
-    let mut buf = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(k, par, Default::default()));
-    llt::factor::cholesky_in_place(l.as_mut(), Default::default(), par, MemStack::new(&mut buf), Default::default()).ok()?;
+    if !super::cholesky_factor_in_place(l.as_mut()) {
+        return None;
+    }
     for j in 0..k {
         for i in 0..j {
             l[(i, j)] = 0.0;
@@ -99,13 +97,9 @@ pub fn cholesky_factor(a: &Mat<f64>) -> Option<Mat<f64>> {
     Some(l)
 }
 
-/// Solves (L L^T) x = b in place for every column of b.
-pub fn cholesky_solve_in_place(l: &Mat<f64>, b: faer::MatMut<'_, f64>) {
-    cholesky_solve_in_place_ref(l.as_ref(), b)
-}
-
-/// `cholesky_solve_in_place` with the factor given as a view (a leading block of a larger one).
-pub fn cholesky_solve_in_place_ref(l: faer::MatRef<'_, f64>, mut b: faer::MatMut<'_, f64>) {
+/// Solves (L L^T) x = b in place for every column of b (`l` may be the leading block of a
+/// larger factor: it is the factor of the leading block).
+pub fn cholesky_solve_in_place(l: faer::MatRef<'_, f64>, mut b: faer::MatMut<'_, f64>) {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::cholesky::llt;
     let par = Par::rayon(0);
@@ -273,7 +267,7 @@ mod tests {
         let p = Posterior::leading_and_diagonal(LeadingBlock::Precision(h.clone()), sd.clone(), Vec::new(), vec![1.0]);
         let var = p.variance_of_map(s.as_ref()).unwrap();
         let mut hinv = Mat::<f64>::identity(k, k);
-        cholesky_solve_in_place(&cholesky_factor(&h).unwrap(), hinv.as_mut());
+        cholesky_solve_in_place(cholesky_factor(&h).unwrap().as_ref(), hinv.as_mut());
         for r in 0..3 {
             let want: f64 = (0..k).flat_map(|i| (0..k).map(move |j| (i, j))).map(|(i, j)| s[(r, i)] * sd[i] * hinv[(i, j)] * sd[j] * s[(r, j)]).sum();
             assert!((var[r] - want).abs() < 1e-10 * want.max(1.0), "row {r}: {} vs {want}", var[r]);

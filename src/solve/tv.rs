@@ -326,7 +326,7 @@ fn admm(maps: &ViewMaps, l: &Mat<f64>, hg0: &Mat<f64>, rho: f64, mu: &[f64], st:
         let mut rhs = maps.adjoint((&st.z - &st.uz).as_ref(), (&st.w - &st.uw).as_ref());
         rhs *= faer::Scale(rho);
         rhs += hg0;
-        cholesky_solve_in_place(l, rhs.as_mut());
+        cholesky_solve_in_place(l.as_ref(), rhs.as_mut());
         st.g = rhs;
         let x = &maps.a * &st.g;
         let dx = maps.d(x.as_ref());
