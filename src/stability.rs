@@ -70,7 +70,7 @@ pub struct Outcome {
 /// The base rig of the cases: wall 30 x 20, scene 8 x 8, D = 45 in, 12 spheres.
 pub const BASE_RIG: &str = r#"{"name":"stability","units":"inches","distance":45,
   "wall":{"width":36,"height":24,"cells":[30,20]},"scene":{"width":14,"height":14,"cells":[8,8]},
-  "depth_range":[0,0.5],
+  "depth_range":[0,0.5],"visibility_supersample":1,
   "occluders":[{"type":"sphere_cloud","count":12,"radius":1.2,"min":[-8,-6,15],"max":[8,6,30],"seed":2}]}"#;
 
 fn base() -> Rig {

@@ -4,7 +4,8 @@
 //! noise level under model error 15.26 dB by the evidence, 15.62 by cross-validation, 15.69 at
 //! the best level in hindsight, wall gain 17.52 -> 19.74 against 20.13 by the flat field, photon noise 19.57 ->
 //! 19.65 against 19.69 by the fitted Poisson-Gaussian weights, blur of 1.5 cells 14.52 -> 18.50
-//! against 18.50 by the fitted blur of 1.45 cells).
+//! against 18.50 by the fitted blur of 1.45 cells, LCD cells' area 15.66 -> 19.50 with 4 x 4
+//! sub-samples chosen from the geometry against 19.55 with the true 6 x 6).
 
 mod common;
 use common::{bin, run_ok, tmp};
@@ -17,7 +18,7 @@ fn mitigations_win_back_what_their_mismatches_cost() {
     let rows: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("mismatch.json")).unwrap()).unwrap();
     let get = |name: &str| rows.as_array().unwrap().iter().find(|r| r["name"] == name).unwrap_or_else(|| panic!("{name} missing")).clone();
     let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
-    for name in ["ambient", "emitter", "pose", "wall gain", "blur"] {
+    for name in ["ambient", "emitter", "pose", "wall gain", "blur", "LCD cell area"] {
         let r = get(name);
         assert!(f(&r, "matched_db") - f(&r, "mismatched_db") > 0.3, "{name}: the mismatch costs something: {r}");
         assert!(f(&r, "recovered_fraction") >= 0.5, "{name}: at least half won back: {r}");

@@ -50,7 +50,18 @@ fn replayed_session_calibrates_and_reconstructs_like_the_analytic_transfer() {
     eprintln!("visibility agreement {:.3}%", 100.0 * agreement);
     assert!(agreement >= 0.98, "agreement {agreement}");
     let transfer = npy::read(&out.join("calibration/transfer.npy")).unwrap();
-    assert!(transfer.data.iter().zip(&vis.data).all(|(w, v)| (*w > 0.0) == (*v > 0.5)));
+    assert!(transfer.data.iter().zip(&vis.data).all(|(w, v)| (*w > 0.0) == (*v > 0.0)));
+    // The default visibility is fractional: values between 0 and 1 at shadow edges.
+    assert!(vis.data.iter().filter(|v| **v > 0.05 && **v < 0.95).count() > vis.data.len() / 100);
+    // The display is Lambertian and every LCD cell alike: the emitter fit, its partly shadowed
+    // pairs left out, says so (untrimmed, the small rig's fit read cos^-0.14 x cos^0.24 with
+    // cell gains 0.94 to 1.04).
+    let emitter = &json(&out.join("calibration/calibration.json"))["emitter"];
+    let (px, py) = (emitter["profile"]["exponent_x"].as_f64().unwrap(), emitter["profile"]["exponent_y"].as_f64().unwrap());
+    let gains: Vec<f64> = emitter["gains"].as_array().unwrap().iter().map(|g| g.as_f64().unwrap()).collect();
+    let spread = gains.iter().fold(0.0f64, |a, g| a.max((g - 1.0).abs()));
+    eprintln!("emitter cos^{px:.3} x cos^{py:.3}, gains within {spread:.4} of 1");
+    assert!(px.abs() < 0.1 && py.abs() < 0.1 && spread < 0.01, "cos^{px} x cos^{py}, gains {spread} from 1");
     assert!(out.join("calibration/masks.png").exists());
 
     // The processed capture is close to the ideal observation (same units).
@@ -64,29 +75,32 @@ fn replayed_session_calibrates_and_reconstructs_like_the_analytic_transfer() {
     // The glint saturates the sensor (it lies in the ignore region, which the mask also covers).
     assert!(json(&out.join("capture/capture.json"))["saturated_pixels"].as_u64().unwrap() > 0);
 
-    // The same observation through the analytic transfer.
+    // The same observation through the analytic transfer, the LCD cells' area sub-sampled as a
+    // rig without `visibility_supersample` has it (the photos integrate over it).
     let analytic = dir.join("analytic");
-    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(out.join("capture/observation.npy")).arg("--ground-truth").arg(sess.join("lightfield.npy")).args(["--components", "600", "--out"]).arg(&analytic));
+    let area_rig = dir.join("rig-area.json");
+    std::fs::write(&area_rig, TINY_RIG.replace(r#""visibility_supersample":1,"#, "")).unwrap();
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&area_rig).arg("--observation").arg(out.join("capture/observation.npy")).arg("--ground-truth").arg(sess.join("lightfield.npy")).args(["--components", "600", "--out"]).arg(&analytic));
     let p_session = json(&out.join("reconstruction/report.json"))["psnr_db"].as_f64().unwrap();
     let p_analytic = json(&analytic.join("report.json"))["psnr_db"].as_f64().unwrap();
     eprintln!("view PSNR: session {p_session:.2} dB, analytic transfer {p_analytic:.2} dB");
     assert!((p_session - p_analytic).abs() <= 1.0, "session {p_session} dB vs analytic {p_analytic} dB");
     assert!(p_analytic > 15.0, "{p_analytic}");
 
-    // Fractional visibility (no threshold) from the same frames: values between 0 and 1 at shadow
-    // edges, and a better model of the wall cells' area averages than the binary rows.
-    let frac = dir.join("fraction");
+    // The paper's binary rows from the same frames: a worse model of the wall cells' area
+    // averages (every partly lit cell counted whole or not at all).
+    let frac = dir.join("binary");
     std::fs::create_dir_all(&frac).unwrap();
     let mut m = manifest.clone();
-    m["threshold"]["method"] = "fraction".into();
+    m["threshold"]["method"] = "relative".into();
     std::fs::write(frac.join("session.json"), serde_json::to_string(&m).unwrap()).unwrap();
-    let frac_out = dir.join("rec-fraction");
+    let frac_out = dir.join("rec-binary");
     run_ok(bin().args(["reconstruct", "--session"]).arg(&frac).arg("--replay").arg(&sess).arg("--ground-truth").arg(sess.join("lightfield.npy")).args(["--components", "600", "--out"]).arg(&frac_out));
-    let fv = npy::read(&frac_out.join("calibration/visibility.npy")).unwrap();
-    assert!(fv.data.iter().filter(|v| **v > 0.05 && **v < 0.95).count() > fv.data.len() / 100);
-    let p_fraction = json(&frac_out.join("reconstruction/report.json"))["psnr_db"].as_f64().unwrap();
-    eprintln!("view PSNR with fractional visibility {p_fraction:.2} dB");
-    assert!(p_fraction > p_session, "fraction {p_fraction} dB vs binary {p_session} dB");
+    let bv = npy::read(&frac_out.join("calibration/visibility.npy")).unwrap();
+    assert!(bv.data.iter().all(|v| *v == 0.0 || *v == 1.0));
+    let p_binary = json(&frac_out.join("reconstruction/report.json"))["psnr_db"].as_f64().unwrap();
+    eprintln!("view PSNR with binary visibility {p_binary:.2} dB");
+    assert!(p_session > p_binary + 0.5, "fraction {p_session} dB vs binary {p_binary} dB");
 
     // A finished session folder is reused as it is: calibrate again has nothing to do.
     let before = std::fs::read(out.join("calibration/transfer.npy")).unwrap();
@@ -327,8 +341,9 @@ fn few_impulse_calibration_fits_the_occluders_pose() {
 
 /// Flat-field frames (tiny rig, Lambertian display, the photos with a 10 % albedo texture and
 /// 30 % vignetting): calibrate measures the wall's gain and writes it; applied (the manifest's
-/// `apply_flat_field`), the emitter fit no longer mistakes the vignetting for a directional
-/// display (measured on the small rig: cos^1.88 x cos^1.58 without, cos^-0.15 x cos^0.23 with).
+/// `apply_flat_field`, the default), the emitter fit no longer mistakes the vignetting for a
+/// directional display (measured on the small rig: cos^1.95 x cos^1.15 left out, cos^-0.02 x
+/// cos^-0.01 applied) and the reconstruction is better than with the gain left out.
 #[test]
 fn flat_field_frames_measure_the_walls_gain() {
     let dir = tmp("flat");
@@ -345,8 +360,13 @@ fn flat_field_frames_measure_the_walls_gain() {
         let p = &c["emitter"]["profile"];
         (p["exponent_x"].as_f64().unwrap(), p["exponent_y"].as_f64().unwrap(), c["flat_field"].clone())
     };
+    assert_eq!(manifest["apply_flat_field"].as_bool(), Some(true), "simulate-session asks for it");
+    let mut left_out = manifest.clone();
+    left_out["apply_flat_field"] = serde_json::Value::Bool(false);
+    std::fs::write(sess.join("session.json"), serde_json::to_string(&left_out).unwrap()).unwrap();
     let plain = dir.join("plain");
-    run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&plain));
+    run_ok(bin().args(["reconstruct", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--ground-truth").arg(sess.join("lightfield.npy")).args(["--components", "300", "--out"]).arg(&plain));
+    let plain = plain.join("calibration");
     let (px0, py0, ff) = exponents(&plain);
     assert_eq!(ff["applied"].as_bool(), Some(false));
     let gain = npy::read(&plain.join("wall-gain.npy")).unwrap();
@@ -355,14 +375,17 @@ fn flat_field_frames_measure_the_walls_gain() {
     // Vignetting of 30 %: the corners' gain is well below the centre's.
     let (corner, centre) = (gain.data[0], gain.data[(wall.ny / 2) * wall.nx + wall.nx / 2]);
     assert!(corner < 0.9 * centre, "corner {corner}, centre {centre}");
-    let mut applied = manifest.clone();
-    applied["apply_flat_field"] = serde_json::Value::Bool(true);
-    std::fs::write(sess.join("session.json"), serde_json::to_string(&applied).unwrap()).unwrap();
+    std::fs::write(sess.join("session.json"), serde_json::to_string(&manifest).unwrap()).unwrap();
     let with = dir.join("with");
-    run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&with));
+    run_ok(bin().args(["reconstruct", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--ground-truth").arg(sess.join("lightfield.npy")).args(["--components", "300", "--out"]).arg(&with));
+    let psnr = |d: &Path| json(&d.join("reconstruction/report.json"))["psnr_db"].as_f64().unwrap();
+    let (p0, p1) = (psnr(plain.parent().unwrap()), psnr(&with));
+    let with = with.join("calibration");
     let (px1, py1, ff) = exponents(&with);
     assert_eq!(ff["applied"].as_bool(), Some(true));
-    eprintln!("emitter without the flat field cos^{px0:.2} x cos^{py0:.2}, with cos^{px1:.2} x cos^{py1:.2}");
+    eprintln!("emitter without the flat field cos^{px0:.2} x cos^{py0:.2}, with cos^{px1:.2} x cos^{py1:.2}; view PSNR {p0:.2} -> {p1:.2} dB");
     assert!(px1.abs() + py1.abs() < 0.5 * (px0.abs() + py0.abs()), "the display is Lambertian: {px1}, {py1} against {px0}, {py0} without");
+    assert!(px1.abs() < 0.2 && py1.abs() < 0.2, "cos^{px1} x cos^{py1}");
+    assert!(p1 > p0, "the gain applied: {p1} dB against {p0} left out");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -1,6 +1,7 @@
 //! `penumbra calibrate`: the transfer weights of a rig measured with LCD impulses. For every scene
 //! cell the impulse frame is captured (or replayed), the mean dark frame subtracted, the photo
-//! rectified to the wall grid by area averaging and thresholded into a visibility row; then
+//! rectified to the wall grid by area averaging and turned into a visibility row (by default the
+//! visible fraction of each wall cell, or a binary threshold: `session::threshold`); then
 //! W = v * cos^2(theta)/r^2 * dA from geometry. Resumable (see `session::runner`).
 //!
 //! A session whose manifest says `"calibration": "fit"` holds only a few impulse frames (the
@@ -9,8 +10,8 @@
 //! `pose`) and the visibility is cast from it, for every scene cell.
 //!
 //! Products in the session folder: `transfer.npy` (float64, (Nv, Nu, My, Mx), the weights
-//! W(x, u); rows of wall cells without valid data are 0), `visibility.npy` (same shape, 0/1; the
-//! model's visible fractions in mode "fit"),
+//! W(x, u); rows of wall cells without valid data are 0), `visibility.npy` (same shape, the
+//! visible fractions, 0/1 with a binary threshold; the model's visible fractions in mode "fit"),
 //! `wall-mask.npy` ((Nv, Nu), 1 = valid data in every impulse frame), `masks.png` (one tile per
 //! scene cell, placed like the cells, y up; red = no data) and `calibration.json`.
 
@@ -234,7 +235,8 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
         photos.extend(photo);
     }
     // Thresholding against the rig's geometry, then against the emitter profile the frames show
-    // (measured twice: the first fit sees only the pairs the rig's geometry let through).
+    // (measured three times: the first fit sees only the pairs the rig's geometry let through;
+    // the later ones leave out the pairs that stray from the earlier fit, partly shadowed ones).
     let threshold_all = |geometry: &[f32], gains: Option<&[f64]>| -> Vec<(CellVisibility, Vec<bool>)> {
         responses
             .iter()
@@ -250,7 +252,7 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
     let mut rows = threshold_all(&geometric_weights(rig)?, None);
     let lambertian = geometric_weights(&without_emitter(rig))?;
     let mut emitter: Option<EmitterFit> = None;
-    for _ in 0..2 {
+    for _ in 0..EMITTER_PASSES {
         let sums: Vec<CellSums> = rows
             .iter()
             .zip(&responses)
@@ -258,7 +260,7 @@ pub fn calibrate(session: &Session, out: &Path, replay: Option<&Path>, force: bo
             .map(|(((vis, ok), (response, _)), &(cell, _))| {
                 let g: Vec<f64> = (0..wall.len()).map(|n| lambertian[n * m + cell] as f64).collect();
                 let interior = emitter_fit::interior(&wall, |n| ok[n] && vis.visible[n]);
-                CellSums::of(&wall, grid.center(cell % grid.nx, cell / grid.nx), rig.distance, response, &g, interior)
+                CellSums::of(&wall, grid.center(cell % grid.nx, cell / grid.nx), rig.distance, response, &g, interior, emitter.as_ref().map(|f| &f.profile))
             })
             .collect();
         let Some(fit) = emitter_fit::fit(&sums) else { break };
@@ -368,6 +370,12 @@ fn fitted_transport(rig: &Rig, pose: &ImpulsePoseFit, emitter: Option<&EmitterFi
 fn without_emitter(rig: &Rig) -> Rig {
     Rig { emitter: None, emitter_directivity: 0.0, ..rig.clone() }
 }
+
+/// Emitter fits of a calibration: the first on every visible pair, the later ones trimmed
+/// against the one before (`emitter_fit::CellSums::of`); measured on an ideal simulated wall
+/// (small rig, per-cell session): cos^-0.14 x cos^0.24 and gains 0.94 to 1.04 untrimmed, cos^-0.02
+/// x cos^0.01 and 0.999 to 1.001 trimmed.
+const EMITTER_PASSES: usize = 3;
 
 /// The rig with the measured emitter profile in place of its own.
 fn with_emitter(rig: &Rig, fit: &EmitterFit) -> Rig {

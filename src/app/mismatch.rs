@@ -23,6 +23,8 @@
 //!   mitigation: wall cells weighted by the variance fitted to the capture (`--noise-model`).
 //! - blur: the camera's blur (1.5 wall cells) and a sharp rig file; mitigation: the blur fitted
 //!   to the capture (`reconstruct --fit-blur`).
+//! - LCD cell area: the display lights each cell's whole area, the rig file casts shadows from
+//!   cell centres; mitigation: the sub-sampling chosen from the geometry.
 
 use std::path::{Path, PathBuf};
 
@@ -104,7 +106,7 @@ fn measured_emitter(truth: &Transport, model: &Rig, noise: f64, seed: u64) -> Re
             let response: Vec<f64> = (0..wall.len()).map(|n| truth.weights[n * m + cell] as f64 * (1.0 + gauss.sample(&mut rng))).collect();
             let g: Vec<f64> = (0..wall.len()).map(|n| lambert.weights[n * m + cell] as f64).collect();
             let interior = emitter_fit::interior(&wall, |n| truth.weights[n * m + cell] > 0.0);
-            CellSums::of(&wall, scene.center(cell % scene.nx, cell / scene.nx), model.distance, &response, &g, interior)
+            CellSums::of(&wall, scene.center(cell % scene.nx, cell / scene.nx), model.distance, &response, &g, interior, None)
         })
         .collect();
     Ok(emitter_fit::fit(&sums))
@@ -180,6 +182,8 @@ pub fn cases(progress: &dyn Fn(&str)) -> Result<Vec<MismatchRow>> {
     progress(&format!("photon noise: {}", brief(rows.last().expect("a row"))));
     rows.push(blur_row(&rig, &scene, &defaults)?);
     progress(&format!("blur: {}", brief(rows.last().expect("a row"))));
+    rows.push(cell_area_row(&rig, &scene, &defaults)?);
+    progress(&format!("LCD cell area: {}", brief(rows.last().expect("a row"))));
     Ok(rows)
 }
 
@@ -281,6 +285,26 @@ fn blur_row(rig: &Rig, scene: &crate::sim::Scene, opts: &ReconstructOptions) -> 
     let mitigated = psnr(&blurred(fit.camera_blur)?, &s.observation.noisy, &truth, opts)?;
     let what = format!("blur fitted to the capture (reconstruct --fit-blur): {:.2} wall cells", fit.camera_blur_cells);
     Ok(row("blur", "camera blur of 1.5 wall cells (Gaussian sigma), the rig file sharp", &what, matched, mismatched, Some(mitigated)))
+}
+
+/// Sub-samples per axis of the true LCD cells' area (finer than any automatic choice).
+const TRUE_CELL_SAMPLES: usize = 6;
+
+/// The LCD cells' area: the display lights each cell's whole area (rendered with 6 x 6 points
+/// per cell), the rig file casts shadows from cell centres (`visibility_supersample` 1, the
+/// paper's model); mitigation: the sub-sampling a rig without the field gets from its geometry
+/// (`Rig::resolved_supersample`).
+fn cell_area_row(rig: &Rig, scene: &crate::sim::Scene, opts: &ReconstructOptions) -> Result<MismatchRow> {
+    let area = Rig { visibility_supersample: TRUE_CELL_SAMPLES, ..rig.clone() };
+    let s = super::simulate::simulate_in_memory(&area, scene, OBS_PSNR_DB, 9, &|_| {})?;
+    let truth = ReferenceViews::montage_of(&s.truth);
+    let matched = psnr(&s.transport, &s.observation.noisy, &truth, opts)?;
+    let centres = Rig { visibility_supersample: 1, ..rig.clone() };
+    let mismatched = psnr(&transport::compute(&centres)?, &s.observation.noisy, &truth, opts)?;
+    let chosen = rig.resolved_supersample().map_err(|m| crate::error::Error::invalid("<demo rig>", "occluders", m))?;
+    let mitigated = psnr(&transport::compute(&Rig { visibility_supersample: chosen, ..rig.clone() })?, &s.observation.noisy, &truth, opts)?;
+    let what = format!("LCD cells sub-sampled {chosen} x {chosen}, chosen from the geometry (a rig without visibility_supersample)");
+    Ok(row("LCD cell area", "each LCD cell lights its whole area (6 x 6 points), the rig file casts shadows from cell centres", &what, matched, mismatched, Some(mitigated)))
 }
 
 /// Runs `check-mismatch` into `out`: prints the table, writes mismatch.json.

@@ -294,7 +294,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
         },
         fit_rotation: args.pose_error.is_some_and(|p| p.rotate_deg != [0.0; 3]),
         fit_corners: false,
-        apply_flat_field: false,
+        apply_flat_field: true,
         frames,
     };
     write_atomic(&out.file("session.json"), serde_json::to_string_pretty(&manifest).expect("manifests serialise").as_bytes())?;

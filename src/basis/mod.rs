@@ -407,7 +407,7 @@ pub(crate) mod tests {
         let ([w, h], [nx, ny]) = (wall_size, wall_cells);
         let text = format!(
             r#"{{"units":"inches","distance":10,"wall":{{"width":{w},"height":{h},"cells":[{nx},{ny}]}},
-            "scene":{{"width":4,"height":3,"center":[0.5,0],"cells":[7,5]}},"depth_range":{depths},
+            "scene":{{"width":4,"height":3,"center":[0.5,0],"cells":[7,5]}},"depth_range":{depths},"visibility_supersample":1,
             "occluders":[{{"type":"sphere","center":[0.2,0.1,5],"radius":1}}]}}"#
         );
         let rig = Rig::from_json(&text, Path::new("t.json")).unwrap();

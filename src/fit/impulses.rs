@@ -235,7 +235,7 @@ mod tests {
     use std::path::Path;
 
     const RIG: &str = r#"{"units":"inches","distance":45,"wall":{"width":36,"height":24,"cells":[60,40]},
-      "scene":{"width":14,"height":14,"cells":[14,14]},"depth_range":[0,0.5],
+      "scene":{"width":14,"height":14,"cells":[14,14]},"depth_range":[0,0.5],"visibility_supersample":1,
       "occluders":[{"type":"sphere","center":[0,0,22],"radius":3},{"type":"sphere","center":[5,3,18],"radius":1.5}]}"#;
 
     /// Five exact frames (corners and centre) of an occluder moved from the stated pose: the fit

@@ -174,7 +174,9 @@ pub struct Rig {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub occluder_pose: Option<pose::Pose>,
     /// Sub-samples per scene-cell axis for fractional (penumbra) visibility; 1 = cell centres.
-    #[serde(default = "one")]
+    /// Omitted from a rig file (or 0): chosen from the geometry when the rig is loaded
+    /// ([`Rig::resolved_supersample`]), so that an LCD cell's area is integrated over.
+    #[serde(default)]
     pub visibility_supersample: usize,
     /// The camera's blur on the wall: a Gaussian's standard deviation, rig units (measured from
     /// a knife-edge or a thin line in a rectified photo; 0: a sharp camera). The transport
@@ -186,9 +188,14 @@ pub struct Rig {
     pub base_dir: PathBuf,
 }
 
-fn one() -> usize {
-    1
-}
+/// Largest sub-sampling chosen automatically (16 shadows cast per scene cell): the score of a
+/// rendered session levels off there (small rig: 15.09, 19.50, 20.19, 20.37, 20.33 dB at 1, 2, 3,
+/// 4, 6 sub-samples per axis).
+pub const AUTO_SUPERSAMPLE_MAX: usize = 4;
+
+/// Wall cells a shadow edge may move between neighbouring sub-samples of a scene cell when the
+/// sub-sampling is chosen automatically.
+const AUTO_SHADOW_STEP_CELLS: f64 = 0.5;
 
 impl Rig {
     /// Reads and validates a rig file.
@@ -204,6 +211,9 @@ impl Rig {
             .map_err(|e| Error::Json { path: origin.into(), what: "rig", message: e.to_string() })?;
         rig.base_dir = origin.parent().map(Path::to_path_buf).unwrap_or_default();
         rig.validate(origin)?;
+        if rig.visibility_supersample == 0 {
+            rig.visibility_supersample = rig.resolved_supersample().map_err(|m| Error::invalid(origin, "occluders", m))?;
+        }
         Ok(rig)
     }
 
@@ -240,8 +250,8 @@ impl Rig {
         if !(self.camera_blur.is_finite() && self.camera_blur >= 0.0) {
             return bad("camera_blur", "must be a finite standard deviation >= 0 (rig units)".into());
         }
-        if self.visibility_supersample == 0 || self.visibility_supersample > 16 {
-            return bad("visibility_supersample", "must be between 1 and 16".into());
+        if self.visibility_supersample > 16 {
+            return bad("visibility_supersample", "must be between 1 and 16 (or 0 / omitted: chosen from the geometry)".into());
         }
         for (i, occ) in self.occluders.iter().enumerate() {
             occ.validate(self.distance, &self.base_dir)
@@ -280,6 +290,22 @@ impl Rig {
     pub fn with_extra_pose(&self, extra: &pose::Pose) -> Rig {
         let pose = extra.after(&self.occluder_pose.unwrap_or_default());
         Rig { occluder_pose: (!pose.is_identity()).then_some(pose), ..self.clone() }
+    }
+
+    /// The sub-sampling a rig without `visibility_supersample` gets: a real LCD cell lights
+    /// its whole area, and across one scene cell an occluder's shadow edge at height h moves
+    /// cell x h / (D - h) on the wall; sub-samples are added until the edge moves at most
+    /// `AUTO_SHADOW_STEP_CELLS` wall cells between neighbours (the highest occluder point, the
+    /// larger ratio of the two axes), at most `AUTO_SUPERSAMPLE_MAX`. An open rig takes 1.
+    pub fn resolved_supersample(&self) -> Result<usize, String> {
+        let top = self.occluder_shapes()?.iter().map(|s| s.z_span().1).fold(f64::NEG_INFINITY, f64::max);
+        if !(top.is_finite() && top > 0.0 && top < self.distance) {
+            return Ok(1);
+        }
+        let (wall, scene) = (self.wall_grid(), self.scene_grid());
+        let reach = top / (self.distance - top);
+        let moved = (scene.dx * reach / wall.dx).max(scene.dy * reach / wall.dy);
+        Ok(((moved / AUTO_SHADOW_STEP_CELLS).ceil() as usize).clamp(1, AUTO_SUPERSAMPLE_MAX))
     }
 
     /// The wall's sampling grid (u, v).
@@ -332,6 +358,32 @@ mod tests {
         }
         let err = Rig::from_json(&good.replace("inches", "furlongs"), Path::new("r.json")).unwrap_err().to_string();
         assert!(err.contains("unknown variant"), "{err}");
+    }
+
+    /// A rig without `visibility_supersample` gets enough sub-samples for a shadow edge to move
+    /// at most half a wall cell between them; a stated value is kept; an open rig takes 1.
+    #[test]
+    fn visibility_supersample_is_chosen_from_the_geometry_when_omitted() {
+        // Sphere top at z = 6 of D = 10: reach 6 / 4 = 1.5; scene cells 1 wide, wall cells 1:
+        // the edge moves 1.5 wall cells across a scene cell, 3 sub-samples of 0.5.
+        let rig = |extra: &str, occluders: &str| {
+            let text = format!(
+                r#"{{"units":"inches","distance":10,"wall":{{"width":4,"height":4,"cells":[4,4]}},
+                "scene":{{"width":2,"height":2,"cells":[2,2]}},"depth_range":[0,0.5]{extra},"occluders":[{occluders}]}}"#
+            );
+            Rig::from_json(&text, Path::new("r.json")).unwrap().visibility_supersample
+        };
+        let sphere = r#"{"type":"sphere","center":[0,0,5],"radius":1}"#;
+        assert_eq!(rig("", sphere), 3);
+        assert_eq!(rig(r#","visibility_supersample":0"#, sphere), 3);
+        assert_eq!(rig(r#","visibility_supersample":2"#, sphere), 2);
+        // Near the scene plane the edge sweeps the wall: capped.
+        assert_eq!(rig("", r#"{"type":"sphere","center":[0,0,8.5],"radius":1}"#), AUTO_SUPERSAMPLE_MAX);
+        // Near the wall it hardly moves: cell centres do.
+        assert_eq!(rig("", r#"{"type":"sphere","center":[0,0,1.05],"radius":1}"#), 1);
+        assert_eq!(rig("", ""), 1);
+        let shipped = Rig::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/small-rig.json"))).unwrap();
+        assert_eq!(shipped.visibility_supersample, 1, "the simulation rigs state the paper's cell-centre model");
     }
 }
 

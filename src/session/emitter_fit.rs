@@ -7,12 +7,15 @@
 //! solve a 2 x 2 system pooled over every cell; a handful of impulse frames is enough when they
 //! spread over the scene plane. Only pairs the thresholding found visible, with a positive
 //! response, enter, each weighted by its response squared (relative to the frame's peak): the
-//! noise of a log is the noise of the response over the response.
+//! noise of a log is the noise of the response over the response. Refits leave out the pairs
+//! that stray from the fit before (`robust::clean_majority`): partly shadowed ones, which the
+//! threshold lets through and which would read as a weaker emitter.
 
 use serde::{Deserialize, Serialize};
 
 use crate::rig::emitter::{EmitterProfile, MAX_EXPONENT, MIN_EXPONENT};
 use crate::rig::Grid;
+use crate::session::robust::clean_majority;
 
 /// The sums of one impulse frame's visible pairs that the fit needs.
 #[derive(Debug, Clone, Default)]
@@ -32,23 +35,31 @@ pub struct CellSums {
 
 impl CellSums {
     /// The sums of scene cell `centre`'s frame: `response` and the Lambertian `geometry` per wall
-    /// cell, `use_pair` marking the visible, valid ones.
-    pub fn of(wall: &Grid, centre: [f64; 2], distance: f64, response: &[f64], geometry: &[f64], use_pair: impl Fn(usize) -> bool) -> CellSums {
+    /// cell, `use_pair` marking the visible, valid ones. With `trim_against` (the exponents of an
+    /// earlier fit) the pairs whose log residual lies more than `robust::TRIM_SIGMAS` robust standard
+    /// deviations from the cell's clean level are left out (`trimmed`).
+    pub fn of(wall: &Grid, centre: [f64; 2], distance: f64, response: &[f64], geometry: &[f64], use_pair: impl Fn(usize) -> bool, trim_against: Option<&EmitterProfile>) -> CellSums {
         let d2 = distance * distance;
-        let mut s = CellSums::default();
         let peak = (0..wall.len()).filter(|&n| use_pair(n) && response[n].is_finite()).map(|n| response[n]).fold(0.0, f64::max);
-        for n in 0..wall.len() {
-            let (r, g) = (response[n], geometry[n]);
-            if !(use_pair(n) && r > 0.0 && g > 0.0 && r.is_finite()) {
-                continue;
-            }
-            let u = wall.center(n % wall.nx, n / wall.nx);
-            let (dx, dy) = (u[0] - centre[0], u[1] - centre[1]);
-            let a = 0.5 * (d2 / (d2 + dx * dx)).ln();
-            let b = 0.5 * (d2 / (d2 + dy * dy)).ln();
-            let t = (r / g).ln();
-            // Weighted by r^2 / peak^2: a log's noise is the response's noise over the response.
-            let w = (r / peak).powi(2);
+        // (ln cos theta_x, ln cos theta_y, ln(response / geometry), weight) of every usable pair.
+        let pairs: Vec<[f64; 4]> = (0..wall.len())
+            .filter_map(|n| {
+                let (r, g) = (response[n], geometry[n]);
+                if !(use_pair(n) && r > 0.0 && g > 0.0 && r.is_finite()) {
+                    return None;
+                }
+                let u = wall.center(n % wall.nx, n / wall.nx);
+                let (dx, dy) = (u[0] - centre[0], u[1] - centre[1]);
+                // Weighted by r^2 / peak^2: a log's noise is the response's noise over the response.
+                Some([0.5 * (d2 / (d2 + dx * dx)).ln(), 0.5 * (d2 / (d2 + dy * dy)).ln(), (r / g).ln(), (r / peak).powi(2)])
+            })
+            .collect();
+        let kept = match trim_against {
+            Some(p) => trimmed(&pairs, p),
+            None => pairs,
+        };
+        let mut s = CellSums::default();
+        for [a, b, t, w] in kept {
             s.pairs += 1;
             s.n += w;
             s.a += w * a;
@@ -63,6 +74,20 @@ impl CellSums {
         }
         s
     }
+}
+
+/// Smallest robust standard deviation of the log residuals the trimming assumes (0.2 %: the
+/// frames' rounding; exact simulated data would otherwise lose pairs to it).
+const MIN_LOG_SIGMA: f64 = 2e-3;
+
+/// The pairs of one cell whose log residual against the profile `p` (its gain the cell's
+/// level) belongs to the clean majority (`robust::clean_majority`). A wall cell the
+/// thresholding calls visible can still be partly shadowed: its response is low by up to the
+/// threshold's half, the tail that biased the untrimmed fit (an ideal simulated wall: cos^-0.14
+/// x cos^0.24 and gains 0.94 to 1.04 instead of Lambertian and 1).
+fn trimmed(pairs: &[[f64; 4]], p: &EmitterProfile) -> Vec<[f64; 4]> {
+    let residuals: Vec<f64> = pairs.iter().map(|q| q[2] - p.exponent_x * q[0] - p.exponent_y * q[1]).collect();
+    pairs.iter().zip(clean_majority(&residuals, MIN_LOG_SIGMA)).filter(|(_, k)| *k).map(|(q, _)| *q).collect()
 }
 
 /// The wall cells away from a shadow's edges: lit, and their four neighbours lit (a partly
@@ -168,7 +193,7 @@ mod tests {
                     })
                     .collect();
                 // A shadow: a third of the wall hidden from each cell.
-                CellSums::of(&wall, *c, d, &response, &geometry, |n| n % 3 != 0)
+                CellSums::of(&wall, *c, d, &response, &geometry, |n| n % 3 != 0, None)
             })
             .collect();
         let f = fit(&sums).unwrap();

@@ -7,6 +7,7 @@ pub mod devices;
 pub mod frames;
 pub mod homography;
 pub mod journal;
+pub mod robust;
 pub mod runner;
 pub mod emitter_fit;
 pub mod threshold;
@@ -132,12 +133,14 @@ impl ImpulseGrid {
     }
 }
 
-/// How impulse frames become binary visibility (docs/dataset.md, "Thresholding").
+/// How impulse frames become visibility (docs/dataset.md, "Thresholding"): by default the
+/// visible fraction of each wall cell (a shadow's penumbra kept), or a binary mask.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ThresholdSpec {
-    /// "relative" (a fraction of the cell's unoccluded level), "otsu", or "fraction" (no threshold).
-    #[serde(default = "relative")]
+    /// "fraction" (the default: no threshold), "relative" (a fraction of the cell's unoccluded
+    /// level; the paper's binary mask), or "otsu".
+    #[serde(default = "fraction")]
     pub method: ThresholdMethod,
     /// For "relative": visible when the geometry-normalised response exceeds this fraction of the
     /// unoccluded level.
@@ -150,7 +153,7 @@ pub struct ThresholdSpec {
 
 impl Default for ThresholdSpec {
     fn default() -> Self {
-        ThresholdSpec { method: ThresholdMethod::Relative, level: 0.5, despeckle: true }
+        ThresholdSpec { method: ThresholdMethod::Fraction, level: 0.5, despeckle: true }
     }
 }
 
@@ -167,8 +170,11 @@ pub enum ThresholdMethod {
     Fraction,
 }
 
-fn relative() -> ThresholdMethod {
-    ThresholdMethod::Relative
+/// Measured on simulated per-cell sessions (small rig, seeds 2-4, PNG and DNG frames): 19.8-19.9 dB
+/// against 16.3-16.8 dB for the binary "relative" mask, whose fully visible penumbra cells
+/// over-state the light the wall gets.
+fn fraction() -> ThresholdMethod {
+    ThresholdMethod::Fraction
 }
 fn half() -> f64 {
     0.5
@@ -272,9 +278,10 @@ pub struct Manifest {
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub fit_corners: bool,
     /// Divide the impulse frames by the wall's gain the flat-field frames show and put it into
-    /// the model for the captures (default false: the gain is measured and written, not
-    /// applied; on simulated per-cell sessions applying it cost 0.25-0.3 dB, docs/dataset.md).
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    /// the model for the captures (default true; false: the gain is measured and written, not
+    /// applied). Simulated per-cell sessions (10 % albedo, 30 % vignetting): 19.20-19.24 dB
+    /// applied against 18.30-18.40 left out, an ideal wall 19.91 (docs/dataset.md).
+    #[serde(default = "yes")]
     pub apply_flat_field: bool,
     /// Every frame.
     pub frames: Vec<FrameEntry>,
@@ -445,7 +452,7 @@ mod tests {
     use super::*;
 
     const RIG: &str = r#"{"units":"inches","distance":45,"wall":{"width":36,"height":24,"cells":[6,4]},
-      "scene":{"width":14,"height":14,"cells":[2,2]},"depth_range":[0,0.5],
+      "scene":{"width":14,"height":14,"cells":[2,2]},"depth_range":[0,0.5],"visibility_supersample":1,
       "occluders":[{"type":"sphere","center":[0,0,20],"radius":3}]}"#;
 
     fn manifest(impulse_grid: &str) -> Vec<u8> {

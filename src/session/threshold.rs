@@ -3,7 +3,8 @@
 //! The rectified response of scene cell m at wall cell n is divided by the geometric response
 //! g(n) = cos^2(theta)/r^2 (times the rig's emitter directivity), which leaves the LCD cell's
 //! brightness times the visibility. Otsu's method splits the ratios into an occluded and a lit
-//! class; the median of the lit class is the cell's unoccluded level L. Method "relative" marks
+//! class; the median of the lit class's clean majority (`robust::clean_level`: partly shadowed
+//! cells left out) is the cell's unoccluded level L. Method "relative" marks
 //! wall cells visible where the ratio exceeds `level` x L (default 0.5); method "otsu" uses Otsu's
 //! split itself. Method "fraction" keeps ratio / L clamped to [0, 1] (the visible fraction of the
 //! wall cell's area, not a binary decision; `visible` is then fraction > 1/2). Clean-up ("despeckle"): a wall cell whose valid 8-neighbours (at least 3) all
@@ -11,7 +12,11 @@
 //! hidden from the whole wall) are decided by the caller, see [`dark_cells`].
 
 use crate::rig::Grid;
+use crate::session::robust::clean_level;
 use crate::session::{ThresholdMethod, ThresholdSpec};
+
+/// Smallest spread of the lit ratios the clean level assumes, relative to their median.
+const LEVEL_MIN_SIGMA: f64 = 1e-3;
 
 /// The visibility row of one scene cell.
 #[derive(Debug, Clone, PartialEq)]
@@ -73,7 +78,11 @@ pub fn visibility_row(wall: &Grid, response: &[f64], valid: &[bool], geometry: &
     let ratio: Vec<f64> = response.iter().zip(geometry).map(|(r, g)| if *g > 0.0 { r / g } else { 0.0 }).collect();
     let used: Vec<f64> = (0..ratio.len()).filter(|&n| valid[n]).map(|n| ratio[n]).collect();
     let split = otsu(&used);
-    let level = median(used.iter().copied().filter(|&r| r >= split).collect());
+    // The lit class's clean level: partly shadowed cells above the split read low and would
+    // drag a plain median down (then "fraction" over-states every partial visibility).
+    let lit: Vec<f64> = used.iter().copied().filter(|&r| r >= split).collect();
+    let rough = median(lit.clone());
+    let level = clean_level(&lit, LEVEL_MIN_SIGMA * rough.abs()).unwrap_or(rough);
     let threshold = match spec.method {
         ThresholdMethod::Relative => spec.level * level,
         ThresholdMethod::Otsu => split,
@@ -139,7 +148,7 @@ mod tests {
         let mut response: Vec<f64> = (0..60).map(|n| if truth[n] { 3.0 * geometry[n] } else { 0.0 } + 0.05 * ((n * 7 % 5) as f64 - 2.0) * geometry[n]).collect();
         response[22] = 3.0 * geometry[22]; // a hot speck in the shadow
         let valid = vec![true; 60];
-        let spec = ThresholdSpec::default();
+        let spec = ThresholdSpec { method: ThresholdMethod::Relative, ..ThresholdSpec::default() };
         let row = visibility_row(&wall, &response, &valid, &geometry, &spec);
         assert!((row.level - 3.0).abs() < 0.2, "level {}", row.level);
         assert_eq!(row.visible, truth);

@@ -343,7 +343,7 @@ mod tests {
     fn rig(occluders: &str) -> Rig {
         let text = format!(
             r#"{{"units":"inches","distance":10,"wall":{{"width":8,"height":6,"cells":[16,12]}},
-            "scene":{{"width":4,"height":4,"cells":[4,4]}},"depth_range":[0,0.5],"occluders":[{occluders}]}}"#
+            "scene":{{"width":4,"height":4,"cells":[4,4]}},"depth_range":[0,0.5],"visibility_supersample":1,"occluders":[{occluders}]}}"#
         );
         Rig::from_json(&text, Path::new("t.json")).unwrap()
     }

@@ -33,7 +33,7 @@ pub fn run_ok(cmd: &mut Command) -> Output {
 /// A small rig: wall 30 x 20, scene 8 x 8, D = 45 in, 12 spheres.
 pub const TINY_RIG: &str = r#"{"name":"tiny","units":"inches","distance":45,
   "wall":{"width":36,"height":24,"cells":[30,20]},"scene":{"width":14,"height":14,"cells":[8,8]},
-  "depth_range":[0,0.5],
+  "depth_range":[0,0.5],"visibility_supersample":1,
   "occluders":[{"type":"sphere_cloud","count":12,"radius":1.2,"min":[-8,-6,15],"max":[8,6,30],"seed":2}]}"#;
 
 /// Asserts a failed run: non-zero exit, no panic, the last stderr line is one "error:" line
@@ -52,7 +52,7 @@ pub fn assert_clean_error(out: &Output, needles: &[&str]) {
 
 /// A 6 x 4 wall and a 2 x 2 scene behind one sphere: the rig of [`hand_session`].
 pub const SMALL_RIG: &str = r#"{"units":"inches","distance":45,"wall":{"width":36,"height":24,"cells":[6,4]},
-  "scene":{"width":14,"height":14,"cells":[2,2]},"depth_range":[0,0.5],
+  "scene":{"width":14,"height":14,"cells":[2,2]},"depth_range":[0,0.5],"visibility_supersample":1,
   "occluders":[{"type":"sphere","center":[0,0,20],"radius":3}]}"#;
 
 /// A hand-written session of .npy frames (40 x 30 pixels) for a 2 x 2 scene; `edit` changes the
