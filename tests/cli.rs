@@ -219,7 +219,7 @@ fn iterative_and_dense_solvers_agree_from_the_command_line() {
 fn bench_writes_records_and_a_plot() {
     let dir = tmp("bench");
     let out = dir.join("bench");
-    run_ok(bin().args(["bench", "--scale", "small", "--components", "300,2400", "--tolerances", "1e-3", "--repeats", "1", "--out"]).arg(&out));
+    run_ok(bin().args(["bench", "--scale", "small", "--components", "300,2400", "--tolerances", "1e-3", "--repeats", "1", "--pose-fit", "--out"]).arg(&out));
     let b: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
     let runs = b["runs"].as_array().unwrap();
     // Dense and CG at both K, and TV (dense + --prior tv) at K = 300 only (the small scale runs
@@ -242,6 +242,15 @@ fn bench_writes_records_and_a_plot() {
     assert!(cg["resolve"]["psnr_db"].as_f64().unwrap() > 15.0, "{}", cg["resolve"]);
     assert!(cg["resolve"]["sequence_fps"].as_f64().unwrap() > 0.0, "{}", cg["resolve"]);
     assert!(b["summary"].as_array().unwrap().iter().any(|s| s.as_str().unwrap().contains("tv takes")), "{}", b["summary"]);
+    // The timed pose fit: the occluder 1 cm (0.394 in) off along x. The capture's penumbrae are
+    // cast from 3 x 3 points per LCD cell, the rig's model from cell centres, and that model
+    // error moves the fit in depth (docs/pose.md: measured 83 mm); the lateral offset, which the
+    // shadows' positions pin, is found to within the 3 mm (measured 0.4 mm).
+    let fit = &b["pose_fit"];
+    let x_error_mm = (fit["trial"]["fitted_pose"]["translate"][0].as_f64().unwrap() - 0.3937).abs() * 25.4;
+    assert!(x_error_mm < 3.0, "{x_error_mm} mm: {fit}");
+    assert!(fit["seconds_per_evaluation"].as_f64().unwrap() > 0.0 && fit["trial"]["evaluations"].as_u64().unwrap() > 10, "{fit}");
+    assert!(b["summary"].as_array().unwrap().iter().any(|s| s.as_str().unwrap().starts_with("pose fit")), "{}", b["summary"]);
     assert!(!b["summary"].as_array().unwrap().is_empty());
     let png = image::open(out.join("error_vs_time.png")).unwrap();
     assert!(png.width() > 400 && png.height() > 300);

@@ -253,6 +253,8 @@ pub struct BenchArgs {
     pub repeats: Option<usize>,
     /// Also run the NumPy baseline at the largest densely solved K.
     pub baseline: bool,
+    /// Also time one occluder pose fit (`pose_fit_record`).
+    pub pose_fit: bool,
     /// Output folder.
     pub out: PathBuf,
     /// Replace an existing output folder.
@@ -270,7 +272,36 @@ struct BenchReport {
     /// Every run, in order.
     all_runs: Vec<RunRecord>,
     baseline: Option<super::baseline::BaselineRecord>,
+    /// The timed pose fit (`--pose-fit`).
+    pose_fit: Option<PoseFitRecord>,
     summary: Vec<String>,
+}
+
+/// What `bench --pose-fit` measures: one `fit-occluder` run (translation only, the MAP score)
+/// on a 30 dB capture of the scale's rig with its occluder moved 1 cm along x (the capture's
+/// penumbrae sampled 3 x 3, as `check-pose` does), and what the fitted pose reconstructs.
+#[derive(Debug, Clone, Serialize)]
+pub struct PoseFitRecord {
+    /// The trial: offsets, errors, view PSNRs with the fitted, true and stated poses, seconds.
+    pub trial: super::check_pose::PoseTrial,
+    /// Mean seconds of one pose evaluation (the whole fit over its evaluations).
+    pub seconds_per_evaluation: f64,
+}
+
+/// Offset of the timed pose fit, millimetres along x.
+const POSE_FIT_OFFSET_MM: f64 = 10.0;
+
+/// Runs the timed pose fit of `scale` (`PoseFitRecord`).
+fn pose_fit_record(scale: Scale, progress: &dyn Fn(&str)) -> Result<PoseFitRecord> {
+    let rig = scale.rig()?;
+    let per_mm = match rig.units {
+        crate::rig::Units::Inches => 1.0 / 25.4,
+        crate::rig::Units::Metres => 1e-3,
+    };
+    let offset = crate::rig::pose::Pose { translate: [POSE_FIT_OFFSET_MM * per_mm, 0.0, 0.0], rotate_deg: [0.0; 3] };
+    let components = if scale == Scale::Small { 600 } else { 2000 };
+    let trial = super::check_pose::trial(&rig, &offset, 30.0, false, super::check_pose::FitSource::Capture, 1, components, progress)?;
+    Ok(PoseFitRecord { seconds_per_evaluation: trial.fit_seconds / trial.evaluations.max(1) as f64, trial })
 }
 
 /// Runs one configuration in a child process and parses its record.
@@ -394,6 +425,18 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
     } else {
         None
     };
+    let pose_fit = if args.pose_fit {
+        p(&format!("pose fit: the occluder {POSE_FIT_OFFSET_MM} mm off along x, 30 dB"));
+        let r = pose_fit_record(args.scale, &|_| {})?;
+        let t = &r.trial;
+        summary.push(format!(
+            "pose fit (1 cm off, 30 dB): {:.1} s, {} poses, {:.3} s a pose; error {:.2} mm; view PSNR {:.2} dB fitted, {:.2} true pose, {:.2} stated",
+            t.fit_seconds, t.evaluations, r.seconds_per_evaluation, t.translation_error_mm, t.fitted_psnr_db, t.true_psnr_db, t.unfitted_psnr_db
+        ));
+        Some(r)
+    } else {
+        None
+    };
     for s in &summary {
         p(s);
     }
@@ -409,7 +452,7 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
         let title = format!("view PSNR against run time, {} scale (points: K = {})", args.scale.name(), ks.iter().map(|k| k.to_string()).collect::<Vec<_>>().join(", "));
         plot::save_line_plot(&out.file("error_vs_time.png"), &title, "seconds (end to end, log)", "view PSNR (dB)", &series)?;
     }
-    let report = BenchReport { machine: machine(), scale: args.scale, repeats, runs: medians, all_runs: all, baseline, summary };
+    let report = BenchReport { machine: machine(), scale: args.scale, repeats, runs: medians, all_runs: all, baseline, pose_fit, summary };
     write_atomic(&out.file("bench.json"), serde_json::to_string_pretty(&report).expect("report serialises").as_bytes())?;
     let dir = out.commit()?;
     p(&format!("wrote {}", dir.display()));

@@ -200,6 +200,10 @@ enum Command {
         /// Also run the NumPy baseline (benches/baseline_numpy.py) on the largest dense K.
         #[arg(long)]
         baseline: bool,
+        /// Also time one occluder pose fit (fit-occluder, translation only) to a capture with the
+        /// occluder 1 cm off (small: about 20 s; paper: several minutes).
+        #[arg(long = "pose-fit")]
+        pose_fit: bool,
         /// Output folder.
         #[arg(long, default_value = "penumbra-bench")]
         out: PathBuf,
@@ -543,7 +547,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             app::score::run(&app::score::ScoreArgs { scene, truth, truth_rows_up: truth_orientation == "rig" })?;
             Ok(PathBuf::new())
         }
-        Command::Bench { scale, components, tolerances, dense_max, repeats, baseline, out, force } => {
+        Command::Bench { scale, components, tolerances, dense_max, repeats, baseline, pose_fit, out, force } => {
             let scale = app::bench::Scale::parse(&scale).expect("clap checked the scale");
             if let Some(t) = tolerances.iter().flatten().find(|t| !(t.is_finite() && **t > 0.0 && **t < 1.0)) {
                 bail!("--tolerances: expected relative residuals between 0 and 1, got {t}");
@@ -551,7 +555,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             if components.iter().flatten().any(|&k| k == 0) {
                 bail!("--components: K must be at least 1");
             }
-            Ok(app::bench::run(&app::bench::BenchArgs { scale, components, tolerances, dense_max, repeats, baseline, out, force })?)
+            Ok(app::bench::run(&app::bench::BenchArgs { scale, components, tolerances, dense_max, repeats, baseline, pose_fit, out, force })?)
         }
         Command::BenchRun { config, export } => {
             let cfg: app::bench::RunConfig = serde_json::from_str(&config).map_err(|e| anyhow::anyhow!("bench-run: bad configuration: {e}"))?;
