@@ -294,12 +294,8 @@ const POSE_FIT_OFFSET_MM: f64 = 10.0;
 /// Runs the timed pose fit of `scale` (`PoseFitRecord`).
 fn pose_fit_record(scale: Scale, progress: &dyn Fn(&str)) -> Result<PoseFitRecord> {
     let rig = scale.rig()?;
-    let per_mm = match rig.units {
-        crate::rig::Units::Inches => 1.0 / 25.4,
-        crate::rig::Units::Metres => 1e-3,
-    };
-    let offset = crate::rig::pose::Pose { translate: [POSE_FIT_OFFSET_MM * per_mm, 0.0, 0.0], rotate_deg: [0.0; 3] };
-    let components = if scale == Scale::Small { 600 } else { 2000 };
+    let offset = crate::rig::pose::Pose { translate: [POSE_FIT_OFFSET_MM / super::check_pose::mm_per_unit(rig.units), 0.0, 0.0], rotate_deg: [0.0; 3] };
+    let components = super::check_pose::trial_components(scale == Scale::Small);
     let trial = super::check_pose::trial(&rig, &offset, 30.0, false, super::check_pose::FitSource::Capture, 1, components, progress)?;
     Ok(PoseFitRecord { seconds_per_evaluation: trial.fit_seconds / trial.evaluations.max(1) as f64, trial })
 }

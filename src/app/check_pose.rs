@@ -142,11 +142,16 @@ pub struct CheckPoseReport {
 }
 
 /// Millimetres per rig unit.
-fn mm_per_unit(units: Units) -> f64 {
+pub(crate) fn mm_per_unit(units: Units) -> f64 {
     match units {
         Units::Inches => 25.4,
         Units::Metres => 1000.0,
     }
+}
+
+/// Components K of a trial's reconstructions: 600 at the small scale, 2000 at the paper's.
+pub(crate) fn trial_components(small: bool) -> usize {
+    if small { 600 } else { 2000 }
 }
 
 /// The rig of a scale, with the occluder asked for.
@@ -235,7 +240,7 @@ pub fn run(args: &CheckPoseArgs) -> Result<PathBuf> {
         return Err(Error::invalid("<command line>", "--trials", "need at least one trial"));
     }
     let out = OutputDir::create(&args.out, args.force)?;
-    let components = if args.scale == "small" { 600 } else { 2000 };
+    let components = trial_components(args.scale == "small");
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     let mut trials = Vec::new();
     println!("{:>6} {:>28} {:>10} {:>9} {:>9} {:>9} {:>9} {:>7}", "obs dB", "true offset (mm)", "err mm", "err deg", "fitted", "true", "unfitted", "fit s");

@@ -10,7 +10,11 @@ pub const TRIM_SIGMAS: f64 = 3.0;
 /// more is left out (the first median is dragged down by the tail, so one round keeps some).
 const TRIM_ROUNDS: usize = 10;
 
-fn median(mut v: Vec<f64>) -> f64 {
+/// The median of `v` (the upper one of an even count); 0 for none.
+pub fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
     let k = v.len() / 2;
     *v.select_nth_unstable_by(k, f64::total_cmp).1
 }

@@ -12,7 +12,7 @@
 //! hidden from the whole wall) are decided by the caller, see [`dark_cells`].
 
 use crate::rig::Grid;
-use crate::session::robust::clean_level;
+use crate::session::robust::{clean_level, median};
 use crate::session::{ThresholdMethod, ThresholdSpec};
 
 /// Smallest spread of the lit ratios the clean level assumes, relative to their median.
@@ -62,14 +62,6 @@ pub fn otsu(values: &[f64]) -> f64 {
         }
     }
     lo + (best_t + 1) as f64 * width
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    let k = v.len() / 2;
-    *v.select_nth_unstable_by(k, f64::total_cmp).1
 }
 
 /// Thresholds one scene cell's rectified `response` (per wall cell, with `valid` flags) against
