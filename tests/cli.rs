@@ -242,13 +242,18 @@ fn bench_writes_records_and_a_plot() {
     assert!(cg["resolve"]["psnr_db"].as_f64().unwrap() > 15.0, "{}", cg["resolve"]);
     assert!(cg["resolve"]["sequence_fps"].as_f64().unwrap() > 0.0, "{}", cg["resolve"]);
     assert!(b["summary"].as_array().unwrap().iter().any(|s| s.as_str().unwrap().contains("tv takes")), "{}", b["summary"]);
-    // The timed pose fit: the occluder 1 cm (0.394 in) off along x. The capture's penumbrae are
-    // cast from 3 x 3 points per LCD cell, the rig's model from cell centres, and that model
-    // error moves the fit in depth (docs/pose.md: measured 83 mm); the lateral offset, which the
-    // shadows' positions pin, is found to within the 3 mm (measured 0.4 mm).
+    // The timed pose fit: the occluder 1 cm (0.394 in) off along x. The rig's model samples
+    // every LCD cell 4 x 4 (as its geometry asks), the capture's penumbrae are cast from 8 x 8
+    // points; that model error moved a simplex refinement's depth by up to 10 mm, the
+    // quadratic trust-region rounds find the pose to 3.8 mm (2.4 mm along x) and the views
+    // within 0.2 dB of the true pose's (docs/pose.md; the cell-centre model of session 14 was
+    // 83 mm off in depth). The bounds allow 1.6x the measured error.
     let fit = &b["pose_fit"];
-    let x_error_mm = (fit["trial"]["fitted_pose"]["translate"][0].as_f64().unwrap() - 0.3937).abs() * 25.4;
-    assert!(x_error_mm < 3.0, "{x_error_mm} mm: {fit}");
+    let t = &fit["trial"];
+    let x_error_mm = (t["fitted_pose"]["translate"][0].as_f64().unwrap() - 0.3937).abs() * 25.4;
+    assert!(x_error_mm < 4.0, "{x_error_mm} mm: {fit}");
+    assert!(t["translation_error_mm"].as_f64().unwrap() < 6.0, "{fit}");
+    assert!(t["fitted_psnr_db"].as_f64().unwrap() > t["true_psnr_db"].as_f64().unwrap() - 0.5, "{fit}");
     assert!(fit["seconds_per_evaluation"].as_f64().unwrap() > 0.0 && fit["trial"]["evaluations"].as_u64().unwrap() > 10, "{fit}");
     assert!(b["summary"].as_array().unwrap().iter().any(|s| s.as_str().unwrap().starts_with("pose fit")), "{}", b["summary"]);
     assert!(!b["summary"].as_array().unwrap().is_empty());

@@ -1,8 +1,10 @@
 //! `penumbra check-pose`: how well `fit-occluder` finds a displaced occluder, measured with the
 //! simulator. Every trial moves the rig's occluders by a random offset (1 to 2 cm in a random
 //! direction, and with `--rotate` up to 5 degrees about each axis), simulates a capture of the
-//! demo scene through the moved rig, fits the pose starting from the rig file, and reconstructs
-//! with the fitted and with the true pose. With `--from impulses` the pose is fitted instead to
+//! demo scene through the moved rig (penumbrae cast from twice as many points per LCD-cell axis
+//! as the model's, at least 6), fits the pose starting from the rig file with its LCD cells
+//! sub-sampled as their geometry asks (`Rig::resolved_supersample`), and reconstructs with the
+//! fitted and with the true pose. With `--from impulses` the pose is fitted instead to
 //! five simulated impulse frames (corner cells and centre; few-impulse calibration), sampled
 //! 6 x 6 per LCD cell and per wall cell, at the same PSNR below each frame's peak. Printed as a table and written as `check-pose.json`
 //! with the error distribution (median, 90th percentile, largest).
@@ -180,11 +182,19 @@ fn psnr(rig: &Rig, observation: &[Vec<f64>], truth: &ReferenceViews, components:
     Ok(v.iter().sum::<f64>() / v.len() as f64)
 }
 
+/// Fewest sub-samples per LCD-cell axis a trial's capture casts its penumbrae from.
+const CAPTURE_MIN_SUPERSAMPLE: usize = 6;
+
 /// Runs one trial with the offset `truth_pose`.
 pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, from: FitSource, seed: u64, components: usize, progress: &dyn Fn(&str)) -> Result<PoseTrial> {
     let scene = super::demo::demo_scene()?;
-    // The capture: the moved occluder, penumbrae sampled finer than the model's.
-    let moved = Rig { visibility_supersample: rig.visibility_supersample.max(3), ..rig.with_extra_pose(truth_pose) };
+    // The model: the rig with its LCD cells sub-sampled as their geometry asks (what a rig file
+    // that leaves visibility_supersample out gets); the capture: the moved occluder, its
+    // penumbrae cast from twice as many points per axis (at least 6), as a real display's
+    // whole cells cast them.
+    let resolved = rig.resolved_supersample().map_err(|m| Error::invalid("<check-pose rig>", "occluders", m))?;
+    let rig = &Rig { visibility_supersample: rig.visibility_supersample.max(resolved), ..rig.clone() };
+    let moved = Rig { visibility_supersample: (2 * rig.visibility_supersample).max(CAPTURE_MIN_SUPERSAMPLE), ..rig.with_extra_pose(truth_pose) };
     let s = super::simulate::simulate_in_memory(&moved, &scene, obs_psnr_db, seed, &|_| {})?;
     let truth = ReferenceViews::montage_of(&s.truth);
     let y = &s.observation.noisy;

@@ -201,7 +201,7 @@ enum Command {
         #[arg(long)]
         baseline: bool,
         /// Also time one occluder pose fit (fit-occluder, translation only) to a capture with the
-        /// occluder 1 cm off (small: about 20 s; paper: several minutes).
+        /// occluder 1 cm off (small: about a minute; paper: several minutes).
         #[arg(long = "pose-fit")]
         pose_fit: bool,
         /// Output folder.

@@ -12,15 +12,24 @@
 //! curvature gives each parameter's standard deviation, sqrt(2 / S''): conditional on the other
 //! parameters, and optimistic where neighbouring wall cells share the misfit.
 //!
-//! The search (`search`): coordinate sweeps over a coarse grid, then Nelder-Mead (argmin) from
-//! the best grid point, then a sweep along every axis for the curvature and the plot.
+//! The search (`search`): coordinate sweeps over a coarse grid with a coarse model (K =
+//! COARSE_COMPONENTS, shadows cast from the LCD cells' centres), then the rig's own model at the
+//! coarse search's best points, trust-region rounds of a quadratic fitted to a design of poses
+//! about the estimate (`search::quadratic_rounds`), then a sweep along every axis for the
+//! curvature and the plot.
 //!
-//! The fit scores poses with the rig's own visibility model (`visibility_supersample`): measured
-//! on the small rig, a capture formed with the same sampling as the model is fitted to 0.04 mm
-//! (1 cm lateral offset, 30 dB), while one formed with finer penumbrae (3 x 3 sub-samples against
-//! the model's 1 or 2) biased the fit by 3 to 17 mm, mostly in depth: the discretised
-//! visibility's own error moves with the pose. Sample penumbrae in the rig as finely as the
-//! data show them.
+//! The refinement scores poses with the rig's own visibility model (`visibility_supersample`):
+//! measured on the small rig, a capture formed with the same sampling as the model is fitted to
+//! 0.04 mm (1 cm lateral offset, 30 dB), while one formed with finer penumbrae (3 x 3 sub-samples
+//! against the model's 1 or 2) biased the fit by 3 to 17 mm, mostly in depth, and the cell-centre
+//! model 83 mm against 3 x 3 penumbrae: the penumbrae's width moves with the depth. Sample
+//! penumbrae in the rig as finely as the data show them (a rig file that leaves
+//! `visibility_supersample` out gets it from its geometry). The coarse search's cell-centre
+//! shadows cost 1/s^2 of the rig's; its depth is biased by them, so the refinement starts its
+//! depth at the stated pose. The sampled model's score is rough at the scale of its sampling,
+//! which the quadratic rounds average over (docs/pose.md: a 4 x 4 model against 8 x 8 penumbrae,
+//! three offsets: 2.9 to 4.1 mm off in 44 to 59 s a fit; a simplex refinement after a coarse
+//! search with the 4 x 4 model throughout, 2.9 to 10.1 mm in 130 s).
 //!
 //! Cost: an evaluation is one transport (shadow casting) and one pass over the wall forming the
 //! folds' normal equations at K_fit components, plus FOLDS + 1 factorisations of K_fit. K_fit is
@@ -314,7 +323,11 @@ pub fn pose_params(pose: &Pose, dims: usize) -> Vec<f64> {
 /// gets a line per stage.
 pub fn fit_pose(rig: &Rig, observation: &[Vec<f64>], opts: &PoseFitOptions, progress: &dyn Fn(&str)) -> Result<PoseFit> {
     let t0 = Instant::now();
-    let coarse = PoseScorer::new(rig, observation, opts, COARSE_COMPONENTS, opts.score)?;
+    // The coarse search casts shadows from the LCD cells' centres only (1 / s^2 of the shadow
+    // casting of the rig's s x s model): it finds the basin; its depth is biased where the
+    // rig's model is finer (the penumbrae's width moves with the depth), which the fine stage's
+    // sweeps correct (`search::run`).
+    let coarse = PoseScorer::new(&Rig { visibility_supersample: 1, ..rig.clone() }, observation, opts, COARSE_COMPONENTS, opts.score)?;
     let fine = PoseScorer::new(rig, observation, opts, FIT_COMPONENTS, opts.score)?;
     let w = fine.wall();
     progress(&format!(
@@ -347,5 +360,3 @@ mod tests {
         }
     }
 }
-
-

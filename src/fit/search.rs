@@ -1,5 +1,7 @@
-//! The pose search: coordinate sweeps over a coarse grid, Nelder-Mead (argmin) from the best
-//! grid point, then a sweep along every axis through the optimum for the curvature and the plot.
+//! The pose search: coordinate sweeps over a coarse grid, trust-region rounds of a fitted
+//! quadratic from the best grid point (`quadratic_rounds`), then a sweep along every axis
+//! through the optimum for the curvature and the plot. Nelder-Mead (argmin) refines the
+//! impulse frames' smooth misfit (`fit::impulses`, `session::corner_fit`).
 
 use std::cell::RefCell;
 
@@ -16,6 +18,14 @@ use crate::rig::pose::Pose;
 /// at a 6th or a 9th apart the sweeps missed it in one of two cases), the second pass seeing
 /// every axis with the others already moved; then a narrower sweep.
 pub const SWEEPS: [(f64, usize); 3] = [(1.0, 37), (1.0, 37), (0.3, 7)];
+/// The refinement's first design half-width h (`quadratic_rounds`) as a fraction of the range
+/// ([lateral x and y, depth z, angles]): the depth's basin is wider than the lateral axes' (the
+/// shadows' magnification changes slowly with it; the lateral basin is about 0.3 of the range
+/// on the plant rig, see SWEEPS).
+const REFINE_START: [f64; 3] = [0.3, 1.0, 0.6];
+/// Halvings of the design at most, and rounds at most.
+const REFINE_SHRINKS: u32 = 2;
+const REFINE_MAX_ROUNDS: usize = 6;
 /// Best points of the coarse search the finer model scores before refining.
 const CANDIDATES: usize = 8;
 /// Nelder-Mead iterations at most.
@@ -117,16 +127,22 @@ impl Best {
 /// each axis in turn through the current best; `progress` after each sweep.
 pub fn coordinate_sweeps(score: &ScoreFn, range: &[f64], sweeps: &[(f64, usize)], best: &mut Best, progress: &dyn Fn(f64, &Best)) -> Result<()> {
     for &(frac, points) in sweeps {
-        for i in 0..range.len() {
-            let half = range[i] * frac;
+        for (i, r) in range.iter().enumerate() {
             let centre = best.params[i];
-            for k in 0..points {
-                let mut p = best.params.clone();
-                p[i] = centre + half * (2.0 * k as f64 / (points - 1) as f64 - 1.0);
-                best.try_pose(score, p)?;
-            }
+            sweep_axis(score, i, centre, r * frac, points, best)?;
         }
         progress(frac, best);
+    }
+    Ok(())
+}
+
+/// Scores `points` (odd) poses along parameter `axis` from `centre - half` to `centre + half`,
+/// the other parameters at the current best.
+pub fn sweep_axis(score: &ScoreFn, axis: usize, centre: f64, half: f64, points: usize, best: &mut Best) -> Result<()> {
+    for k in 0..points {
+        let mut p = best.params.clone();
+        p[axis] = centre + half * (2.0 * k as f64 / (points - 1) as f64 - 1.0);
+        best.try_pose(score, p)?;
     }
     Ok(())
 }
@@ -195,8 +211,8 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     })?;
 
     // The level and background again at the coarse optimum; the finer model's score at the
-    // coarse search's best few points (its basins can differ a little), then Nelder-Mead from
-    // the best of them.
+    // coarse search's best few points (its basins can differ a little), then the parabola
+    // rounds from the best of them.
     scorer.choose_at(&Pose::from_params(&best.params))?;
     let fine_score = |p: &[f64]| scorer.score(p);
     let leaders = best.leaders(CANDIDATES);
@@ -206,21 +222,29 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     }
     let (cand, lam) = scorer.chosen();
     progress(&format!("pose fit: refining at level {lam:.3e} with background {}", cand.map_or("none".into(), |o| format!("of degree {o}"))));
-    let (last_frac, last_points) = SWEEPS[SWEEPS.len() - 1];
-    let step: Vec<f64> = range.iter().map(|r| r * last_frac * 2.0 / (last_points - 1) as f64).collect();
-    nelder_mead(&fine_score, &step, &mut fine)?;
-    progress(&format!("pose fit: refined: {} (score {:.2}, {} poses scored)", show(&fine.params), fine.score, scorer.evaluations()));
+    // Where the coarse search cast shadows from cell centres and the rig samples its cells
+    // finer, the coarse depth is biased (module notes of `fit`), by more than the range where
+    // the penumbrae are wide: the refinement's first depth sweep is about the stated pose.
+    let biased_depth = coarse.rig().visibility_supersample != scorer.rig().visibility_supersample;
+    let mut start = fine.params.clone();
+    if biased_depth {
+        start[2] = 0.0;
+    }
+    let optimum = quadratic_rounds(&fine_score, &range, start, &mut fine, &|round, p| {
+        progress(&format!("pose fit: refinement round {round}: {} ({} poses scored)", show(p), scorer.evaluations()))
+    })?;
+    let optimum_score = fine_score(&optimum)?;
 
     // A sweep along every axis through the optimum: the curvature and the plot (and a better
     // point, should the sweep find one).
-    let (curves, sigma) = axis_curves(&fine_score, &fine.params, &curve_steps(&range))?;
+    let (curves, sigma) = axis_curves(&fine_score, &optimum, &curve_steps(&range))?;
     let start_score = scorer.score(&vec![0.0; dims])?;
-    let pose = Pose::from_params(&fine.params);
+    let pose = Pose::from_params(&optimum);
     Ok(PoseFit {
         translate: pose.translate,
         rotate_deg: pose.rotate_deg,
         units: scorer.rig().units.name().into(),
-        score: fine.score,
+        score: optimum_score,
         start_score,
         sigma,
         curves,
@@ -238,15 +262,125 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     })
 }
 
-/// sqrt(2 / S'') from a least-squares parabola through the central five points of a sweep
-/// (offsets evenly spaced about 0); None where the parabola is not convex.
-pub fn curvature_sigma(offsets: &[f64], scores: &[f64]) -> Option<f64> {
-    let mid = offsets.len() / 2;
-    let pts: Vec<(f64, f64)> = (mid.saturating_sub(2)..(mid + 3).min(offsets.len())).map(|k| (offsets[k], scores[k])).filter(|(_, s)| s.is_finite()).collect();
+/// The refinement: trust-region rounds about the estimate. Each round scores a design of
+/// poses within +-h of it (h starts at `REFINE_START` of each parameter's range): the centre,
+/// +-h and +-h/2 along every axis and (+-h, +-h) in every pair of axes (25 poses for 3
+/// parameters, 85 for 6); fits a full quadratic to their scores by least squares; and proposes
+/// its vertex (clipped to the design's box) where it is convex, the design's best pose where it
+/// is not. The proposal replaces the estimate where it scores better; the design halves where it
+/// does not or where the vertex lay in the design's inner half, at most `REFINE_SHRINKS` times.
+/// Why: the score of a sampled visibility model is rough at the scale of its sampling (the
+/// shadows' edges jump from one wall cell centre to the next as the occluder moves). Measured on
+/// the small rig with a 4 x 4 model against a capture cast from 8 x 8 points per cell, the
+/// depth profile's best pose lay 6 mm from the truth and a simplex search from the coarse
+/// search's (cell-centre) optimum stalled 20 mm off, while a parabola through the profile found
+/// it to 1 mm: the fitted trend, not the roughness, is followed, and the cross terms follow the
+/// lateral and depth offsets' coupling (the shadows' magnification). Where model and capture
+/// agree the score's minimum is sharp, and the trust region keeps the coarse optimum when no
+/// proposal beats it. Returns the estimate; every pose scored lands in `best`.
+pub fn quadratic_rounds(score: &ScoreFn, range: &[f64], start: Vec<f64>, best: &mut Best, progress: &dyn Fn(usize, &[f64])) -> Result<Vec<f64>> {
+    let n = range.len();
+    let mut at = start;
+    let mut at_score = best.try_pose(score, at.clone())?;
+    let first: Vec<f64> = (0..n).map(|i| range[i] * REFINE_START[if i < 2 { 0 } else if i == 2 { 1 } else { 2 }]).collect();
+    let mut h = first.clone();
+    let design = quadratic_design(n);
+    let mut shrinks = 0;
+    for r in 0..REFINE_MAX_ROUNDS {
+        let mut scores = Vec::with_capacity(design.len());
+        for u in &design {
+            let p: Vec<f64> = (0..n).map(|i| at[i] + u[i] * h[i]).collect();
+            scores.push(best.try_pose(score, p)?);
+        }
+        let lowest = design.iter().zip(&scores).min_by(|a, b| a.1.total_cmp(b.1)).map(|(u, _)| u.clone()).unwrap_or_else(|| vec![0.0; n]);
+        let step = quadratic_vertex(&design, &scores).unwrap_or(lowest);
+        let proposal: Vec<f64> = (0..n).map(|i| at[i] + step[i] * h[i]).collect();
+        let proposal_score = best.try_pose(score, proposal.clone())?;
+        // A trust region: the proposal is taken where it scores better than the estimate; the
+        // design shrinks where it does not or where the vertex lay in the design's inner half.
+        let taken = proposal_score < at_score;
+        if taken {
+            (at, at_score) = (proposal, proposal_score);
+        }
+        progress(r + 1, &at);
+        if !taken || step.iter().all(|s| s.abs() <= 0.5) {
+            if shrinks == REFINE_SHRINKS {
+                break;
+            }
+            shrinks += 1;
+            h.iter_mut().for_each(|v| *v *= 0.5);
+        }
+    }
+    Ok(at)
+}
+
+/// The refinement's design in units of h (see `quadratic_rounds`).
+fn quadratic_design(n: usize) -> Vec<Vec<f64>> {
+    let mut d = vec![vec![0.0; n]];
+    for i in 0..n {
+        for v in [-1.0, -0.5, 0.5, 1.0] {
+            let mut u = vec![0.0; n];
+            u[i] = v;
+            d.push(u);
+        }
+        for j in i + 1..n {
+            for (a, b) in [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)] {
+                let mut u = vec![0.0; n];
+                (u[i], u[j]) = (a, b);
+                d.push(u);
+            }
+        }
+    }
+    d
+}
+
+/// The vertex of the least-squares quadratic through `scores` at `design` (units of h),
+/// scaled back into the box [-1, 1]^n; None where the fit is singular or not convex.
+fn quadratic_vertex(design: &[Vec<f64>], scores: &[f64]) -> Option<Vec<f64>> {
+    let n = design.first()?.len();
+    let rows: Vec<(&Vec<f64>, f64)> = design.iter().zip(scores).filter(|(_, s)| s.is_finite()).map(|(u, &s)| (u, s)).collect();
+    let terms = 1 + n + n * (n + 1) / 2;
+    if rows.len() < terms {
+        return None;
+    }
+    // Columns: 1, u_i, then u_i u_j (i <= j).
+    let pairs: Vec<(usize, usize)> = (0..n).flat_map(|i| (i..n).map(move |j| (i, j))).collect();
+    let x = faer::Mat::<f64>::from_fn(rows.len(), terms, |r, c| {
+        let u = rows[r].0;
+        if c == 0 { 1.0 } else if c <= n { u[c - 1] } else { let (i, j) = pairs[c - 1 - n]; u[i] * u[j] }
+    });
+    let y = faer::Mat::<f64>::from_fn(rows.len(), 1, |r, _| rows[r].1);
+    let coef = faer::linalg::solvers::SolveLstsq::solve_lstsq(&x.qr(), &y);
+    // s = a + g.u + u^T H u / 2: H_ii = 2 c_ii, H_ij = c_ij.
+    let g = faer::Mat::<f64>::from_fn(n, 1, |i, _| -coef[(1 + i, 0)]);
+    let mut hess = faer::Mat::<f64>::zeros(n, n);
+    for (k, &(i, j)) in pairs.iter().enumerate() {
+        let c = coef[(1 + n + k, 0)];
+        if i == j {
+            hess[(i, i)] = 2.0 * c;
+        } else {
+            hess[(i, j)] = c;
+            hess[(j, i)] = c;
+        }
+    }
+    let llt = hess.llt(faer::Side::Lower).ok()?;
+    let v = faer::linalg::solvers::Solve::solve(&llt, &g);
+    let v: Vec<f64> = (0..n).map(|i| v[(i, 0)]).collect();
+    let reach = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    if !reach.is_finite() {
+        return None;
+    }
+    Some(v.iter().map(|x| if reach > 1.0 { x / reach } else { *x }).collect())
+}
+
+/// The least-squares parabola s = a + b x + c x^2 through the finite points; None with fewer
+/// than three or a singular fit.
+pub fn fit_parabola(offsets: &[f64], scores: &[f64]) -> Option<[f64; 3]> {
+    let pts: Vec<(f64, f64)> = offsets.iter().zip(scores).filter(|(_, s)| s.is_finite()).map(|(&x, &s)| (x, s)).collect();
     if pts.len() < 3 {
         return None;
     }
-    // Fit s = a + b x + c x^2 by the normal equations (3 x 3).
+    // The normal equations (3 x 3), solved by Gauss-Jordan with partial pivoting.
     let mut m = [[0.0f64; 4]; 3];
     for &(x, s) in &pts {
         let v = [1.0, x, x * x];
@@ -272,7 +406,16 @@ pub fn curvature_sigma(offsets: &[f64], scores: &[f64]) -> Option<f64> {
             }
         }
     }
-    let c = m[2][3] / m[2][2];
+    let coef = [m[0][3] / m[0][0], m[1][3] / m[1][1], m[2][3] / m[2][2]];
+    coef.iter().all(|v| v.is_finite()).then_some(coef)
+}
+
+/// sqrt(2 / S'') from a least-squares parabola through the central five points of a sweep
+/// (offsets evenly spaced about 0); None where the parabola is not convex.
+pub fn curvature_sigma(offsets: &[f64], scores: &[f64]) -> Option<f64> {
+    let mid = offsets.len() / 2;
+    let central = mid.saturating_sub(2)..(mid + 3).min(offsets.len());
+    let [_, _, c] = fit_parabola(&offsets[central.clone()], &scores[central])?;
     (c > 0.0 && c.is_finite()).then(|| (1.0 / c).sqrt()) // S'' = 2c, sigma = sqrt(2 / 2c)
 }
 
@@ -285,6 +428,40 @@ pub fn show(p: &[f64]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_quadratic_fit_finds_a_coupled_vertex_and_the_rounds_follow_a_rough_trend() {
+        // An exact quadratic with cross terms: the vertex of the fit is the function's.
+        let centre = [0.2, -0.3, 0.1];
+        let f = |u: &[f64]| {
+            let d: Vec<f64> = u.iter().zip(&centre).map(|(a, b)| a - b).collect();
+            3.0 + 2.0 * d[0] * d[0] + d[1] * d[1] + 0.5 * d[2] * d[2] + 0.8 * d[0] * d[2] - 0.3 * d[1] * d[2]
+        };
+        let design = quadratic_design(3);
+        assert_eq!(design.len(), 25);
+        let scores: Vec<f64> = design.iter().map(|u| f(u)).collect();
+        let v = quadratic_vertex(&design, &scores).unwrap();
+        for i in 0..3 {
+            assert!((v[i] - centre[i]).abs() < 1e-9, "{v:?}");
+        }
+        assert!(quadratic_vertex(&design, &scores.iter().map(|s| -s).collect::<Vec<_>>()).is_none(), "a concave fit has no vertex");
+        // A bowl 1 wide with roughness 0.05 wide on top: the rounds end near the bowl's centre,
+        // where the roughest sample would not.
+        let truth = [0.3, -0.2, 0.5];
+        let rough = |p: &[f64]| -> Result<f64> {
+            Ok(p.iter().zip(&truth).map(|(a, b)| 100.0 * (a - b).powi(2) + 4.0 * (a * 125.0).sin()).sum())
+        };
+        let mut best = Best::start(&rough, vec![0.0; 3]).unwrap();
+        let got = quadratic_rounds(&rough, &[1.0; 3], vec![0.0; 3], &mut best, &|_, _| {}).unwrap();
+        for i in 0..3 {
+            assert!((got[i] - truth[i]).abs() < 0.06, "{got:?} against {truth:?}");
+        }
+        // A sharp minimum at the start (model and capture agree): the estimate stays.
+        let sharp = |p: &[f64]| -> Result<f64> { Ok(p.iter().zip(&truth).map(|(a, b)| 50.0 * (a - b).abs()).sum()) };
+        let mut best = Best::start(&sharp, truth.to_vec()).unwrap();
+        let got = quadratic_rounds(&sharp, &[1.0; 3], truth.to_vec(), &mut best, &|_, _| {}).unwrap();
+        assert_eq!(got, truth.to_vec());
+    }
 
     #[test]
     fn curvature_of_a_parabola_gives_its_sigma() {
