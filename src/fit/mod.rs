@@ -24,12 +24,12 @@
 //! against the model's 1 or 2) biased the fit by 3 to 17 mm, mostly in depth, and the cell-centre
 //! model 83 mm against 3 x 3 penumbrae: the penumbrae's width moves with the depth. Sample
 //! penumbrae in the rig as finely as the data show them (a rig file that leaves
-//! `visibility_supersample` out gets it from its geometry). The coarse search's cell-centre
-//! shadows cost 1/s^2 of the rig's; its depth is biased by them, so the refinement starts its
-//! depth at the stated pose. The sampled model's score is rough at the scale of its sampling,
+//! `visibility_supersample` out gets it from its geometry). The coarse search samples the cells
+//! half as finely per axis (1/4 of the rig's shadow casting); its depth is biased by that, so the
+//! refinement starts its depth at the stated pose. The sampled model's score is rough at the scale of its sampling,
 //! which the quadratic rounds average over (docs/pose.md: a 4 x 4 model against 8 x 8 penumbrae,
-//! three offsets: 2.9 to 4.1 mm off in 44 to 59 s a fit; a simplex refinement after a coarse
-//! search with the 4 x 4 model throughout, 2.9 to 10.1 mm in 130 s).
+//! three offsets: 2.2 to 3.1 mm off, views within 0.07 dB of the true pose's; a simplex
+//! refinement after a coarse search with the 4 x 4 model throughout, 2.9 to 10.1 mm).
 //!
 //! Cost: an evaluation is one transport (shadow casting) and one pass over the wall forming the
 //! folds' normal equations at K_fit components, plus FOLDS + 1 factorisations of K_fit. K_fit is
@@ -323,11 +323,16 @@ pub fn pose_params(pose: &Pose, dims: usize) -> Vec<f64> {
 /// gets a line per stage.
 pub fn fit_pose(rig: &Rig, observation: &[Vec<f64>], opts: &PoseFitOptions, progress: &dyn Fn(&str)) -> Result<PoseFit> {
     let t0 = Instant::now();
-    // The coarse search casts shadows from the LCD cells' centres only (1 / s^2 of the shadow
-    // casting of the rig's s x s model): it finds the basin; its depth is biased where the
-    // rig's model is finer (the penumbrae's width moves with the depth), which the fine stage's
-    // sweeps correct (`search::run`).
-    let coarse = PoseScorer::new(&Rig { visibility_supersample: 1, ..rig.clone() }, observation, opts, COARSE_COMPONENTS, opts.score)?;
+    // The coarse search samples the LCD cells half as finely per axis as the rig (a quarter of
+    // the shadow casting): it finds the basin; its depth is biased where the rig's model is
+    // finer (the penumbrae's width moves with the depth), which the refinement corrects
+    // (`search::run`). Not coarser: a model of s x s points per cell is periodic in the
+    // occluder's position with a period of cell / s x h / D (moved by that, every sub-sample's
+    // shadow lands where its neighbour's was), and from cell centres alone the real case's score
+    // alternated by 15 000 units with a period of 1 cm, against a trend of about 2 000 over 8 cm;
+    // at 2 x 2 no alternation showed at 5 mm steps.
+    let coarse_samples = rig.visibility_supersample.div_ceil(2).max(1);
+    let coarse = PoseScorer::new(&Rig { visibility_supersample: coarse_samples, ..rig.clone() }, observation, opts, COARSE_COMPONENTS, opts.score)?;
     let fine = PoseScorer::new(rig, observation, opts, FIT_COMPONENTS, opts.score)?;
     let w = fine.wall();
     progress(&format!(

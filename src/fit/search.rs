@@ -222,9 +222,9 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     }
     let (cand, lam) = scorer.chosen();
     progress(&format!("pose fit: refining at level {lam:.3e} with background {}", cand.map_or("none".into(), |o| format!("of degree {o}"))));
-    // Where the coarse search cast shadows from cell centres and the rig samples its cells
-    // finer, the coarse depth is biased (module notes of `fit`), by more than the range where
-    // the penumbrae are wide: the refinement's first depth sweep is about the stated pose.
+    // Where the coarse search sampled the cells more coarsely than the rig, its depth is biased
+    // (module notes of `fit`), by more than the range where the penumbrae are wide: the
+    // refinement's first design is centred on the stated depth.
     let biased_depth = coarse.rig().visibility_supersample != scorer.rig().visibility_supersample;
     let mut start = fine.params.clone();
     if biased_depth {
