@@ -138,7 +138,7 @@ pub fn coordinate_sweeps(score: &ScoreFn, range: &[f64], sweeps: &[(f64, usize)]
 
 /// Scores `points` (odd) poses along parameter `axis` from `centre - half` to `centre + half`,
 /// the other parameters at the current best.
-pub fn sweep_axis(score: &ScoreFn, axis: usize, centre: f64, half: f64, points: usize, best: &mut Best) -> Result<()> {
+fn sweep_axis(score: &ScoreFn, axis: usize, centre: f64, half: f64, points: usize, best: &mut Best) -> Result<()> {
     for k in 0..points {
         let mut p = best.params.clone();
         p[axis] = centre + half * (2.0 * k as f64 / (points - 1) as f64 - 1.0);
@@ -211,7 +211,7 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     })?;
 
     // The level and background again at the coarse optimum; the finer model's score at the
-    // coarse search's best few points (its basins can differ a little), then the parabola
+    // coarse search's best few points (its basins can differ a little), then the quadratic
     // rounds from the best of them.
     scorer.choose_at(&Pose::from_params(&best.params))?;
     let fine_score = |p: &[f64]| scorer.score(p);
@@ -235,8 +235,7 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     })?;
     let optimum_score = fine_score(&optimum)?;
 
-    // A sweep along every axis through the optimum: the curvature and the plot (and a better
-    // point, should the sweep find one).
+    // A sweep along every axis through the estimate: the curvature and the plot.
     let (curves, sigma) = axis_curves(&fine_score, &optimum, &curve_steps(&range))?;
     let start_score = scorer.score(&vec![0.0; dims])?;
     let pose = Pose::from_params(&optimum);
@@ -283,7 +282,7 @@ pub fn quadratic_rounds(score: &ScoreFn, range: &[f64], start: Vec<f64>, best: &
     let mut at = start;
     let mut at_score = best.try_pose(score, at.clone())?;
     let first: Vec<f64> = (0..n).map(|i| range[i] * REFINE_START[if i < 2 { 0 } else if i == 2 { 1 } else { 2 }]).collect();
-    let mut h = first.clone();
+    let mut h = first;
     let design = quadratic_design(n);
     let mut shrinks = 0;
     for r in 0..REFINE_MAX_ROUNDS {
