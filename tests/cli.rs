@@ -246,11 +246,12 @@ fn bench_writes_records_and_a_plot() {
     // every LCD cell 4 x 4 (as its geometry asks), the capture's penumbrae are cast from 8 x 8
     // points; that model error biases the depth by a few mm. Measured: 5.6 mm off (x 1.9 mm,
     // depth 5.3 mm), the views 0.1 dB below the true pose's (docs/pose.md; the cell-centre
-    // model of session 14 was 83 mm off in depth). The bounds allow about 1.6x the error.
+    // model of session 14 was 83 mm off in depth). The bounds allow about 1.6x the error
+    // (x: the 3 mm).
     let fit = &b["pose_fit"];
     let t = &fit["trial"];
     let x_error_mm = (t["fitted_pose"]["translate"][0].as_f64().unwrap() - 0.3937).abs() * 25.4;
-    assert!(x_error_mm < 4.0, "{x_error_mm} mm: {fit}");
+    assert!(x_error_mm < 3.0, "{x_error_mm} mm: {fit}");
     assert!(t["translation_error_mm"].as_f64().unwrap() < 9.0, "{fit}");
     assert!(t["fitted_psnr_db"].as_f64().unwrap() > t["true_psnr_db"].as_f64().unwrap() - 0.5, "{fit}");
     assert!(fit["seconds_per_evaluation"].as_f64().unwrap() > 0.0 && fit["trial"]["evaluations"].as_u64().unwrap() > 10, "{fit}");

@@ -13,7 +13,7 @@
 //! parameters, and optimistic where neighbouring wall cells share the misfit.
 //!
 //! The search (`search`): coordinate sweeps over a coarse grid with a coarse model (K =
-//! COARSE_COMPONENTS, shadows cast from the LCD cells' centres), then the rig's own model at the
+//! COARSE_COMPONENTS, the LCD cells sampled half as finely per axis), then the rig's own model at the
 //! coarse search's best points, trust-region rounds of a quadratic fitted to a design of poses
 //! about the estimate (`search::quadratic_rounds`), then a sweep along every axis for the
 //! curvature and the plot.
@@ -26,8 +26,8 @@
 //! penumbrae in the rig as finely as the data show them (a rig file that leaves
 //! `visibility_supersample` out gets it from its geometry). The coarse search samples the cells
 //! half as finely per axis (1/4 of the rig's shadow casting); its depth is biased by that, so the
-//! refinement starts its depth at the stated pose. The sampled model's score is rough at the scale of its sampling,
-//! which the quadratic rounds average over (docs/pose.md: a 4 x 4 model against 8 x 8 penumbrae,
+//! refinement starts its depth at the stated pose. The sampled model's score is rough at the
+//! scale of its sampling, which the quadratic rounds average over (docs/pose.md: a 4 x 4 model against 8 x 8 penumbrae,
 //! three offsets: 2.2 to 3.1 mm off, views within 0.07 dB of the true pose's; a simplex
 //! refinement after a coarse search with the 4 x 4 model throughout, 2.9 to 10.1 mm).
 //!

@@ -127,22 +127,16 @@ impl Best {
 /// each axis in turn through the current best; `progress` after each sweep.
 pub fn coordinate_sweeps(score: &ScoreFn, range: &[f64], sweeps: &[(f64, usize)], best: &mut Best, progress: &dyn Fn(f64, &Best)) -> Result<()> {
     for &(frac, points) in sweeps {
-        for (i, r) in range.iter().enumerate() {
+        for i in 0..range.len() {
+            let half = range[i] * frac;
             let centre = best.params[i];
-            sweep_axis(score, i, centre, r * frac, points, best)?;
+            for k in 0..points {
+                let mut p = best.params.clone();
+                p[i] = centre + half * (2.0 * k as f64 / (points - 1) as f64 - 1.0);
+                best.try_pose(score, p)?;
+            }
         }
         progress(frac, best);
-    }
-    Ok(())
-}
-
-/// Scores `points` (odd) poses along parameter `axis` from `centre - half` to `centre + half`,
-/// the other parameters at the current best.
-fn sweep_axis(score: &ScoreFn, axis: usize, centre: f64, half: f64, points: usize, best: &mut Best) -> Result<()> {
-    for k in 0..points {
-        let mut p = best.params.clone();
-        p[axis] = centre + half * (2.0 * k as f64 / (points - 1) as f64 - 1.0);
-        best.try_pose(score, p)?;
     }
     Ok(())
 }
@@ -281,8 +275,7 @@ pub fn quadratic_rounds(score: &ScoreFn, range: &[f64], start: Vec<f64>, best: &
     let n = range.len();
     let mut at = start;
     let mut at_score = best.try_pose(score, at.clone())?;
-    let first: Vec<f64> = (0..n).map(|i| range[i] * REFINE_START[if i < 2 { 0 } else if i == 2 { 1 } else { 2 }]).collect();
-    let mut h = first;
+    let mut h: Vec<f64> = (0..n).map(|i| range[i] * REFINE_START[if i < 2 { 0 } else if i == 2 { 1 } else { 2 }]).collect();
     let design = quadratic_design(n);
     let mut shrinks = 0;
     for r in 0..REFINE_MAX_ROUNDS {
@@ -372,14 +365,15 @@ fn quadratic_vertex(design: &[Vec<f64>], scores: &[f64]) -> Option<Vec<f64>> {
     Some(v.iter().map(|x| if reach > 1.0 { x / reach } else { *x }).collect())
 }
 
-/// The least-squares parabola s = a + b x + c x^2 through the finite points; None with fewer
-/// than three or a singular fit.
-pub fn fit_parabola(offsets: &[f64], scores: &[f64]) -> Option<[f64; 3]> {
-    let pts: Vec<(f64, f64)> = offsets.iter().zip(scores).filter(|(_, s)| s.is_finite()).map(|(&x, &s)| (x, s)).collect();
+/// sqrt(2 / S'') from a least-squares parabola through the central five points of a sweep
+/// (offsets evenly spaced about 0); None where the parabola is not convex.
+pub fn curvature_sigma(offsets: &[f64], scores: &[f64]) -> Option<f64> {
+    let mid = offsets.len() / 2;
+    let pts: Vec<(f64, f64)> = (mid.saturating_sub(2)..(mid + 3).min(offsets.len())).map(|k| (offsets[k], scores[k])).filter(|(_, s)| s.is_finite()).collect();
     if pts.len() < 3 {
         return None;
     }
-    // The normal equations (3 x 3), solved by Gauss-Jordan with partial pivoting.
+    // Fit s = a + b x + c x^2 by the normal equations (3 x 3).
     let mut m = [[0.0f64; 4]; 3];
     for &(x, s) in &pts {
         let v = [1.0, x, x * x];
@@ -405,16 +399,7 @@ pub fn fit_parabola(offsets: &[f64], scores: &[f64]) -> Option<[f64; 3]> {
             }
         }
     }
-    let coef = [m[0][3] / m[0][0], m[1][3] / m[1][1], m[2][3] / m[2][2]];
-    coef.iter().all(|v| v.is_finite()).then_some(coef)
-}
-
-/// sqrt(2 / S'') from a least-squares parabola through the central five points of a sweep
-/// (offsets evenly spaced about 0); None where the parabola is not convex.
-pub fn curvature_sigma(offsets: &[f64], scores: &[f64]) -> Option<f64> {
-    let mid = offsets.len() / 2;
-    let central = mid.saturating_sub(2)..(mid + 3).min(offsets.len());
-    let [_, _, c] = fit_parabola(&offsets[central.clone()], &scores[central])?;
+    let c = m[2][3] / m[2][2];
     (c > 0.0 && c.is_finite()).then(|| (1.0 / c).sqrt()) // S'' = 2c, sigma = sqrt(2 / 2c)
 }
 
