@@ -73,7 +73,7 @@ pub fn prepare(op: &Operator<'_>, basis: &Basis, observation: &[Vec<f64>], opts:
             let lead_op = Operator::new(transport, &lead_basis);
             let variances = lead_basis.column_variances();
             let lead_opts = ReconstructOptions { noise: NoiseSpec::CrossValidation, ..opts.clone() };
-            let (system, how) = dense_system(&lead_op, observation, &variances, &lead_opts, row_scale, warnings)?;
+            let (system, how, _) = dense_system(&lead_op, observation, &variances, &lead_opts, row_scale, false, warnings)?;
             progress(&format!("solve: choosing the noise level{how} on the leading {} of {} components", lead_basis.n_real, basis.n_real));
             let sol = solve::solve_system(system, &variances, NoiseSpec::CrossValidation)?;
             let order = sol.background_order;

@@ -391,14 +391,14 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     let variances = basis.column_variances();
     let (mut solution, t_basis, mut t_solve) = match path {
         SolverPath::Dense => {
-            let (system, how) = systems::dense_system(&op, observation, &variances, opts, row_scale.as_deref(), &mut warnings)?;
+            let (system, how, alternatives) = systems::dense_system(&op, observation, &variances, opts, row_scale.as_deref(), true, &mut warnings)?;
             let t_basis = t0.elapsed().as_secs_f64();
             progress(&format!("solve: choosing the noise level{how} and factorising ({t_basis:.2} s so far)"));
             let t1 = Instant::now();
             // The orientation check runs where cross-validation does (its cost is of that order).
-            let kept = system.wall_folds.is_some().then(|| (system.normal.clone(), system.reduction.clone()));
+            let kept = alternatives.map(|a| (system.normal.clone(), system.reduction.clone(), a));
             let solution = solve::solve_system(system, &variances, opts.noise)?;
-            if let Some(w) = kept.and_then(|(normal, span)| orientation_check::warning(&op, &normal, span.as_deref(), &transport.wall, observation, &variances, &solution)) {
+            if let Some(w) = kept.and_then(|(normal, span, a)| orientation_check::warning(&normal, span.as_deref(), &variances, &solution, &a)) {
                 warnings.push(w);
             }
             (solution, t_basis, t1.elapsed().as_secs_f64())

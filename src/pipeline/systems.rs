@@ -6,12 +6,13 @@ use std::sync::Arc;
 
 use faer::Mat;
 
+use super::orientation_check::{self, Alternatives};
 use super::{cv_affordable, BackgroundChoice, ReconstructOptions};
 use crate::basis::reduction::SceneSpan;
 use crate::basis::Operator;
 use crate::error::Result;
 use crate::rig::Grid;
-use crate::solve::{self, background, NoiseSpec, WallFolds};
+use crate::solve::{self, background, NoiseSpec, Normal, WallFolds};
 
 /// The warning where `--background D` meets an open rig.
 pub const NO_BACKGROUND_WITHOUT_OCCLUDER: &str = "the rig has no occluder: a wall background cannot be told from the scene's mean; estimating none";
@@ -34,9 +35,10 @@ pub fn scaled_background(wall: &Grid, order: usize, row_scale: Option<&[f64]>) -
 /// candidate's columns and the folds where the level is cross-validated (`--noise auto` within
 /// the budget, or `--noise cv`), the candidates cut to none where nothing can tell a background
 /// from the scene (no folds under `--background auto`, or an open rig, with a warning where the
-/// user asked for one). Returns the system and how the level will be chosen
-/// (for the progress line).
-pub fn dense_system(op: &Operator<'_>, observation: &[Vec<f64>], variances: &[f64], opts: &ReconstructOptions, row_scale: Option<&[f64]>, warnings: &mut Vec<String>) -> Result<(solve::System, String)> {
+/// user asked for one). Returns the system, how the level will be chosen (for the progress
+/// line) and, `with_orientations` and cross-validated, the observation's rearrangements for
+/// the orientation check (`orientation_check::warning`).
+pub fn dense_system(op: &Operator<'_>, observation: &[Vec<f64>], variances: &[f64], opts: &ReconstructOptions, row_scale: Option<&[f64]>, with_orientations: bool, warnings: &mut Vec<String>) -> Result<(solve::System, String, Option<Alternatives>)> {
     let wall = &op.transport.wall;
     let cv_wanted = matches!(opts.noise, NoiseSpec::Auto | NoiseSpec::CrossValidation);
     let mut candidates = opts.background.candidates();
@@ -56,11 +58,30 @@ pub fn dense_system(op: &Operator<'_>, observation: &[Vec<f64>], variances: &[f6
         candidates = vec![None];
     }
     let nuisance = candidates.iter().flatten().copied().max().map(|o| scaled_background(wall, o, row_scale));
-    let (normal, fold_normals) = solve::normal_equations_with(op, observation, nuisance.as_ref(), folds.as_ref(), span.as_deref())?;
+    // Where the level is cross-validated the orientation check runs too: the rearranged
+    // observations ride along as extra channels of the same pass over the rows of B.
+    let rearranged = (with_orientations && folds.is_some()).then(|| orientation_check::rearranged(wall, observation));
+    let channels: Vec<Vec<f64>> = match &rearranged {
+        Some((_, moved)) => observation.iter().chain(moved).cloned().collect(),
+        None => observation.to_vec(),
+    };
+    let (mut normal, mut fold_normals) = solve::normal_equations_with(op, &channels, nuisance.as_ref(), folds.as_ref(), span.as_deref())?;
+    let alternatives = rearranged.map(|(orientations, _)| {
+        fold_normals.iter_mut().for_each(|f| drop(split_channels(f, observation.len())));
+        let (bty, yty) = split_channels(&mut normal, observation.len());
+        Alternatives::new(orientations, bty, yty)
+    });
     let how = match (&folds, &span) {
         (Some(_), Some(sp)) => format!(" by block cross-validation in the scene's span ({} of {} unknowns)", sp.rank(), sp.components()),
         (Some(_), None) => " by block cross-validation".to_string(),
         _ => String::new(),
     };
-    Ok((solve::System { normal, folds: fold_normals, wall_folds: folds, candidates, reduction: span }, how))
+    Ok((solve::System { normal, folds: fold_normals, wall_folds: folds, candidates, reduction: span }, how, alternatives))
+}
+
+/// Takes the channels from `c` on out of `normal` (B^T y's columns and y^T y), returning them.
+fn split_channels(normal: &mut Normal, c: usize) -> (Mat<f64>, Vec<f64>) {
+    let extra = normal.bty.subcols(c, normal.bty.ncols() - c).to_owned();
+    normal.bty = normal.bty.subcols(0, c).to_owned();
+    (extra, normal.yty.split_off(c))
 }

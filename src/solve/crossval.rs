@@ -145,54 +145,64 @@ pub(crate) fn held_out_error(s: &Standardised, folds: &[StdFold], lambda: f64) -
 /// fold, of the largest, serves them all, since the leading block of a Cholesky factor is the
 /// factor of the leading block; where it fails (not positive definite), each candidate's own
 /// block is factorised. None for a candidate whose training system is not positive definite.
+///
+/// The folds are independent: they are factorised side by side, one sequential factorisation
+/// per thread, each in its own buffer (a 771 x 771 factor took 2.7 ms so against 3.6-4.8 ms
+/// with both cores on one factorisation).
 pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda: f64, sizes: &[usize]) -> Vec<Option<Vec<Vec<f64>>>> {
+    use rayon::prelude::*;
     let k = sizes.iter().copied().max().unwrap_or(0).min(s.sd.len());
-    let mut errors: Vec<Option<Vec<Vec<f64>>>> = sizes.iter().map(|_| Some(Vec::with_capacity(folds.len()))).collect();
-    let mut a = s.work.borrow_mut();
+    let (m, rhs, pen, ridge) = (&s.m, &s.rhs, s.pen, NUISANCE_RIDGE * s.tau);
     let training = |a: &mut Mat<f64>, f: &StdFold, k: usize| {
         for j in 0..k {
             for i in j..k {
-                a[(i, j)] = s.m[(i, j)] - f.m[(i, j)];
+                a[(i, j)] = m[(i, j)] - f.m[(i, j)];
             }
-            a[(j, j)] += if j < s.pen { lambda } else { NUISANCE_RIDGE * s.tau };
+            a[(j, j)] += if j < pen { lambda } else { ridge };
         }
     };
-    for f in folds {
-        training(&mut a, f, k);
-        let shared = super::cholesky_factor_in_place(a.as_mut().submatrix_mut(0, 0, k, k));
-        for (slot, &kc) in errors.iter_mut().zip(sizes) {
-            let Some(fold_errors) = slot.as_mut() else { continue };
-            let kc = kc.min(k);
-            if !shared {
-                // Factorise this candidate's own block (the shared factor is then overwritten,
-                // so the next candidate does the same).
-                training(&mut a, f, kc);
-                if !super::cholesky_factor_in_place(a.as_mut().submatrix_mut(0, 0, kc, kc)) {
-                    *slot = None;
-                    continue;
-                }
-            }
-            match fold_error(a.as_ref().submatrix(0, 0, kc, kc), s, f) {
-                Some(e) => fold_errors.push(e),
-                None => *slot = None,
-            }
-        }
-    }
-    errors
+    // Per fold, every candidate's error (None where its training system failed).
+    let per_fold: Vec<Vec<Option<Vec<f64>>>> = folds
+        .par_iter()
+        .map_init(
+            || Mat::<f64>::zeros(k, k),
+            |a, f| {
+                training(a, f, k);
+                let shared = super::cholesky_factor_in_place_with(a.as_mut(), Par::Seq);
+                sizes
+                    .iter()
+                    .map(|&kc| {
+                        let kc = kc.min(k);
+                        if !shared {
+                            // This candidate's own block (the shared factor is then overwritten,
+                            // so the next candidate does the same).
+                            training(a, f, kc);
+                            if !super::cholesky_factor_in_place_with(a.as_mut().submatrix_mut(0, 0, kc, kc), Par::Seq) {
+                                return None;
+                            }
+                        }
+                        fold_error(a.as_ref().submatrix(0, 0, kc, kc), rhs, f)
+                    })
+                    .collect()
+            },
+        )
+        .collect();
+    (0..sizes.len()).map(|c| per_fold.iter().map(|fold| fold[c].clone()).collect()).collect()
 }
 
 /// One fold's held-out error per channel from the Cholesky factor `l` (kc x kc) of its training
 /// system's leading block: g = (M - M_f + lambda I)^-1 (rhs - rhs_f), then
-/// y_f^T y_f - 2 g^T rhs_f + g^T M_f g. None when g is not finite.
-fn fold_error(l: faer::MatRef<'_, f64>, s: &Standardised, f: &StdFold) -> Option<Vec<f64>> {
-    let (kc, channels) = (l.nrows(), s.rhs.ncols());
-    let mut g = Mat::from_fn(kc, channels, |i, c| s.rhs[(i, c)] - f.rhs[(i, c)]);
-    super::posterior::cholesky_solve_in_place(l, g.as_mut());
+/// y_f^T y_f - 2 g^T rhs_f + g^T M_f g. None when g is not finite. Sequential: the folds run
+/// side by side.
+fn fold_error(l: faer::MatRef<'_, f64>, rhs: &Mat<f64>, f: &StdFold) -> Option<Vec<f64>> {
+    let (kc, channels) = (l.nrows(), rhs.ncols());
+    let mut g = Mat::from_fn(kc, channels, |i, c| rhs[(i, c)] - f.rhs[(i, c)]);
+    super::posterior::cholesky_solve_in_place_with(l, g.as_mut(), Par::Seq);
     if !(0..kc).all(|i| (0..channels).all(|c| g[(i, c)].is_finite())) {
         return None;
     }
     let mut mg = Mat::<f64>::zeros(kc, channels);
-    faer::linalg::matmul::matmul(mg.as_mut(), Accum::Replace, f.m.as_ref().submatrix(0, 0, kc, kc), g.as_ref(), 1.0, Par::rayon(0));
+    faer::linalg::matmul::matmul(mg.as_mut(), Accum::Replace, f.m.as_ref().submatrix(0, 0, kc, kc), g.as_ref(), 1.0, Par::Seq);
     Some(
         (0..channels)
             .map(|c| {

@@ -360,11 +360,16 @@ fn standardise_over(normal: Normal, variances: &[f64], tau_columns: usize) -> St
 
 /// Cholesky-factorises `a` in place (its lower triangle); false when it is not positive definite
 /// or the factor is not finite.
-pub(crate) fn cholesky_factor_in_place(mut a: faer::MatMut<'_, f64>) -> bool {
+pub(crate) fn cholesky_factor_in_place(a: faer::MatMut<'_, f64>) -> bool {
+    cholesky_factor_in_place_with(a, Par::rayon(0))
+}
+
+/// `cholesky_factor_in_place` with the given parallelism (`Par::Seq` where the caller already
+/// runs one factorisation per thread).
+pub(crate) fn cholesky_factor_in_place_with(mut a: faer::MatMut<'_, f64>, par: Par) -> bool {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::cholesky::llt;
     let k = a.nrows();
-    let par = Par::rayon(0);
     let mut buf = MemBuffer::new(llt::factor::cholesky_in_place_scratch::<f64>(k, par, Default::default()));
     llt::factor::cholesky_in_place(a.as_mut(), Default::default(), par, MemStack::new(&mut buf), Default::default()).is_ok() && (0..k).all(|i| a[(i, i)].is_finite() && a[(i, i)] > 0.0)
 }

@@ -99,10 +99,14 @@ pub fn cholesky_factor(a: &Mat<f64>) -> Option<Mat<f64>> {
 
 /// Solves (L L^T) x = b in place for every column of b (`l` may be the leading block of a
 /// larger factor: it is the factor of the leading block).
-pub fn cholesky_solve_in_place(l: faer::MatRef<'_, f64>, mut b: faer::MatMut<'_, f64>) {
+pub fn cholesky_solve_in_place(l: faer::MatRef<'_, f64>, b: faer::MatMut<'_, f64>) {
+    cholesky_solve_in_place_with(l, b, Par::rayon(0))
+}
+
+/// `cholesky_solve_in_place` with the given parallelism (`Par::Seq` inside a parallel loop).
+pub fn cholesky_solve_in_place_with(l: faer::MatRef<'_, f64>, mut b: faer::MatMut<'_, f64>, par: Par) {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::cholesky::llt;
-    let par = Par::rayon(0);
     let mut buf = MemBuffer::new(llt::solve::solve_in_place_scratch::<f64>(l.nrows(), b.ncols(), par));
     llt::solve::solve_in_place_with_conj(l, faer::Conj::No, b.as_mut(), par, MemStack::new(&mut buf));
 }
