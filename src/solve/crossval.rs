@@ -16,7 +16,8 @@
 use faer::{Accum, Mat, Par};
 use serde::Serialize;
 
-use super::{Normal, Standardised, NUISANCE_RIDGE};
+use super::{background, search_log_lambda, standardise_over, truncated, Normal, Standardised, System, NUISANCE_RIDGE};
+use crate::error::Result;
 use crate::rig::Grid;
 
 /// Blocks per wall axis.
@@ -253,6 +254,91 @@ pub(crate) fn parsimonious(tried: &[CvCandidate]) -> usize {
 pub(crate) fn score_of(err: &[f64], n_obs: usize) -> f64 {
     let n = n_obs as f64;
     err.iter().map(|e| n * (e.max(f64::MIN_POSITIVE) / n).ln()).sum()
+}
+
+/// The level block cross-validation chooses for one candidate model (background `cand`, None
+/// for none) of a system that carries folds, with the factorisations it took; None when the
+/// transfer is zero (nothing to cross-validate).
+pub fn cross_validate(sys: &System, variances: &[f64], cand: Option<usize>) -> Result<Option<(CvCandidate, usize)>> {
+    let Some((s, folds)) = standardised_with_folds(sys, variances, cand) else { return Ok(None) };
+    let (mut tried, tries) = search_candidates(&s, &folds, &[cand])?;
+    Ok(tried.pop().map(|c| (c, tries)))
+}
+
+/// Each nested candidate's best level by `search_log_lambda` over its held-out score, on the
+/// system `s` standardised with the largest candidate's columns; every level evaluated serves
+/// all candidates from one factorisation per fold (`held_out_errors_nested`), and a
+/// candidate's search looks up the levels another's has visited. Also the factorisations taken.
+fn search_candidates(s: &Standardised, folds: &[StdFold], candidates: &[Option<usize>]) -> Result<(Vec<CvCandidate>, usize)> {
+    let sizes: Vec<usize> = candidates.iter().map(|c| s.pen + c.map_or(0, background::count)).collect();
+    let mut evaluated: Vec<(f64, Vec<Option<Vec<Vec<f64>>>>)> = Vec::new();
+    let mut tries = 0;
+    let mut tried = Vec::with_capacity(candidates.len());
+    for (ci, &cand) in candidates.iter().enumerate() {
+        let mut best: Option<(f64, f64, Vec<Vec<f64>>)> = None;
+        let mut score = |x: f64| {
+            let at = match evaluated.iter().position(|(seen, _)| (seen - x).abs() < 1e-12) {
+                Some(i) => i,
+                None => {
+                    tries += folds.len();
+                    evaluated.push((x, held_out_errors_nested(s, folds, 10f64.powf(x) * s.tau, &sizes)));
+                    evaluated.len() - 1
+                }
+            };
+            match &evaluated[at].1[ci] {
+                Some(errors) => {
+                    let sc = score_of(&total_error(errors), s.n_obs);
+                    if best.as_ref().is_none_or(|b| sc < b.0) {
+                        best = Some((sc, x, errors.clone()));
+                    }
+                    sc
+                }
+                None => f64::INFINITY,
+            }
+        };
+        search_log_lambda(&mut score, BRACKET_DECADES)?;
+        let (score, x, fold_errors) = best.expect("a finite score was seen");
+        let n = s.n_obs as f64;
+        let rms_error = total_error(&fold_errors).iter().map(|e| (e / n).sqrt()).collect();
+        tried.push(CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error, fold_errors });
+    }
+    Ok((tried, tries))
+}
+
+/// The whole system and its folds restricted to candidate `cand`'s columns and standardised
+/// with the whole system's scales; None when the transfer is zero.
+fn standardised_with_folds(sys: &System, variances: &[f64], cand: Option<usize>) -> Option<(Standardised, Vec<StdFold>)> {
+    let (variances, tau_columns) = sys.unknowns(variances);
+    let cols = variances.len() + cand.map_or(0, background::count);
+    let s = standardise_over(truncated(&sys.normal, cols), &variances, tau_columns);
+    if !(s.tau > 0.0 && s.tau.is_finite()) {
+        return None;
+    }
+    let folds = standardise_folds(sys.folds.iter().map(|f| truncated(f, cols)).collect(), &s.sd);
+    Some((s, folds))
+}
+
+/// The held-out score (sum over channels of N ln(error_c / N), lower is better) of one
+/// candidate model at one level (relative to trace(M)/K): what a model-selection search over
+/// something besides the level (the occluder's pose) compares. None when a training system is
+/// not positive definite or the transfer is zero.
+pub fn held_out_score(sys: &System, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
+    let (s, folds) = standardised_with_folds(sys, variances, cand)?;
+    let errors = held_out_error(&s, &folds, lambda_relative * s.tau)?;
+    Some(score_of(&total_error(&errors), s.n_obs))
+}
+
+/// Every candidate model of a system cross-validated at its best level, the index of the one
+/// the one-standard-error rule chooses, and the factorisations it took; None when the transfer
+/// is zero. The candidates are nested (none, then backgrounds of rising degree, whose columns
+/// extend each other), so they share their factorisations (`search_candidates`).
+pub fn choose_by_cross_validation(sys: &System, variances: &[f64]) -> Result<Option<(Vec<CvCandidate>, usize, usize)>> {
+    // No candidate listed: the system as it is, without a background.
+    let candidates: &[Option<usize>] = if sys.candidates.is_empty() { &[None] } else { &sys.candidates };
+    let Some((s, folds)) = standardised_with_folds(sys, variances, candidates.iter().flatten().copied().max()) else { return Ok(None) };
+    let (tried, tries) = search_candidates(&s, &folds, candidates)?;
+    let chosen = parsimonious(&tried);
+    Ok(Some((tried, chosen, tries)))
 }
 
 #[cfg(test)]

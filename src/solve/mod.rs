@@ -16,13 +16,17 @@ pub mod background;
 pub mod cg;
 pub mod crossval;
 pub mod iterative;
+mod level;
+mod normal;
 pub mod posterior;
 pub mod spectral;
 pub mod tv;
 
 use crate::basis::reduction::SceneSpan;
-use crate::basis::Operator;
-pub use crossval::{CvReport, WallFolds};
+pub use crossval::{choose_by_cross_validation, cross_validate, held_out_score, CvReport, WallFolds};
+use level::choose_lambda;
+pub(crate) use level::search_log_lambda;
+pub use normal::{adjoint_with, normal_equations, normal_equations_with, squared_norms, Normal};
 pub use iterative::{grown_leading, leading_for, Prepared, Recycled, LEADING_COMPONENTS};
 use spectral::Spectral;
 use crate::error::{Error, Result};
@@ -43,138 +47,6 @@ pub enum NoiseSpec {
     Lambda(f64),
 }
 
-/// The normal equations of one problem: B^T B, B^T y per channel, y^T y per channel.
-#[derive(Clone)]
-pub struct Normal {
-    /// B^T B (K x K); only the lower triangle is read (normal_equations forms only that).
-    pub btb: Mat<f64>,
-    /// B^T y (K x C), one column per colour channel.
-    pub bty: Mat<f64>,
-    /// y_c^T y_c per channel.
-    pub yty: Vec<f64>,
-    /// Number of observations N (wall cells).
-    pub n_obs: usize,
-}
-
-impl Normal {
-    /// The normal equations of an explicit dense B (N x K) and observations `channels[c][n]`.
-    pub fn from_dense(b: faer::MatRef<'_, f64>, channels: &[Vec<f64>]) -> Normal {
-        let y = Mat::from_fn(b.nrows(), channels.len(), |n, c| channels[c][n]);
-        Normal {
-            btb: b.transpose() * b,
-            bty: b.transpose() * &y,
-            yty: squared_norms(channels),
-            n_obs: b.nrows(),
-        }
-    }
-}
-
-/// y_c^T y_c of every channel.
-pub fn squared_norms(channels: &[Vec<f64>]) -> Vec<f64> {
-    channels.iter().map(|y| y.iter().map(|v| v * v).sum()).collect()
-}
-
-/// Rows of B built at a time while forming B^T B.
-const ROW_BLOCK: usize = 512;
-
-/// Forms B^T B and B^T y block by block (B itself is never held whole).
-/// `channels[c][n]` is the observation of colour channel c at wall cell n.
-pub fn normal_equations(op: &Operator<'_>, channels: &[Vec<f64>]) -> Result<Normal> {
-    normal_equations_with(op, channels, None, None, None).map(|(normal, _)| normal)
-}
-
-/// Walks `rows` of B (extended by the `nuisance` columns) in blocks of ROW_BLOCK: `f` gets each
-/// block of B and the matching block of the observations (one column per channel). With a
-/// 2-D `span` the blocks are of B_z = B Q, formed from the transport's rows (no FFT).
-fn for_each_block(op: &Operator<'_>, span: Option<&SceneSpan>, rows: &[usize], channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>, mut f: impl FnMut(faer::MatRef<'_, f64>, faer::MatRef<'_, f64>)) {
-    let unknowns = span.map_or(op.cols(), SceneSpan::rank);
-    let k = unknowns + nuisance.map_or(0, |p| p.ncols());
-    let mut block = Mat::<f64>::zeros(ROW_BLOCK.min(rows.len()), k);
-    let mut yb = Mat::<f64>::zeros(ROW_BLOCK.min(rows.len()), channels.len());
-    for chunk in rows.chunks(ROW_BLOCK) {
-        let r = chunk.len();
-        let mut bb = block.as_mut().subrows_mut(0, r);
-        match span {
-            Some(sp) => sp.fill_rows_at(op, chunk, bb.as_mut().subcols_mut(0, unknowns)),
-            None => op.fill_rows_at(chunk, bb.as_mut().subcols_mut(0, unknowns)),
-        }
-        if let Some(p) = nuisance {
-            for (i, &row) in chunk.iter().enumerate() {
-                for e in 0..p.ncols() {
-                    bb[(i, unknowns + e)] = p[(row, e)];
-                }
-            }
-        }
-        let mut yy = yb.as_mut().subrows_mut(0, r);
-        for (ch, y) in channels.iter().enumerate() {
-            for (i, &row) in chunk.iter().enumerate() {
-                yy[(i, ch)] = y[row];
-            }
-        }
-        f(bb.as_ref(), yy.as_ref());
-    }
-}
-
-/// `normal_equations` of B extended by unpenalised nuisance columns (N x E, after B's K), and,
-/// given folds, each fold's normal equations too (their sum is the whole system's).
-///
-/// Given the `span` of a 2-D basis, the rows of B are formed in its reduced unknowns
-/// (B_z = B Q, then the nuisance columns): what `System::reduction` solves in.
-pub fn normal_equations_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>, folds: Option<&WallFolds>, span: Option<&SceneSpan>) -> Result<(Normal, Vec<Normal>)> {
-    let n = op.rows();
-    let k = span.map_or(op.cols(), SceneSpan::rank) + nuisance.map_or(0, |p| p.ncols());
-    let c = channels.len();
-    let groups: Vec<Vec<usize>> = match folds {
-        Some(f) => f.rows(),
-        None => vec![(0..n).collect()],
-    };
-    let mut parts = Vec::with_capacity(groups.len());
-    for rows in &groups {
-        let mut btb = Mat::<f64>::zeros(k, k);
-        let mut bty = Mat::<f64>::zeros(k, c);
-        for_each_block(op, span, rows, channels, nuisance, |bb, yy| {
-            // B^T B is symmetric: only its lower triangle is formed (half the work).
-            faer::linalg::matmul::triangular::matmul(btb.as_mut(), BlockStructure::TriangularLower, Accum::Add, bb.transpose(), BlockStructure::Rectangular, bb, BlockStructure::Rectangular, 1.0, Par::rayon(0));
-            faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.transpose(), yy, 1.0, Par::rayon(0));
-        });
-        let yty = channels.iter().map(|y| rows.iter().map(|&r| y[r] * y[r]).sum()).collect();
-        parts.push(Normal { btb, bty, yty, n_obs: rows.len() });
-    }
-    let mut whole = if parts.len() == 1 { parts.pop().expect("one part") } else {
-        let mut w = Normal { btb: Mat::zeros(k, k), bty: Mat::zeros(k, c), yty: vec![0.0; c], n_obs: 0 };
-        for p in &parts {
-            for j in 0..k {
-                for i in j..k {
-                    w.btb[(i, j)] += p.btb[(i, j)];
-                }
-                for ch in 0..c {
-                    w.bty[(j, ch)] += p.bty[(j, ch)];
-                }
-            }
-            w.yty.iter_mut().zip(&p.yty).for_each(|(a, b)| *a += b);
-            w.n_obs += p.n_obs;
-        }
-        w
-    };
-    whole.yty = squared_norms(channels);
-    if !(0..k).all(|i| (0..k).all(|j| whole.btb[(i, j)].is_finite())) {
-        return Err(Error::numerical("basis", "B^T B has non-finite entries (check the observation and the rig)"));
-    }
-    Ok((whole, parts))
-}
-
-/// B^T y (B extended by the `nuisance` columns) of every channel: (K + E) x C; B_z^T y
-/// ((r + E) x C) given a 2-D `span`.
-pub fn adjoint_with(op: &Operator<'_>, channels: &[Vec<f64>], nuisance: Option<&Mat<f64>>, span: Option<&SceneSpan>) -> Mat<f64> {
-    let k = span.map_or(op.cols(), SceneSpan::rank) + nuisance.map_or(0, |p| p.ncols());
-    let mut bty = Mat::<f64>::zeros(k, channels.len());
-    let rows: Vec<usize> = (0..op.rows()).collect();
-    for_each_block(op, span, &rows, channels, nuisance, |bb, yy| {
-        faer::linalg::matmul::matmul(bty.as_mut(), Accum::Add, bb.transpose(), yy, 1.0, Par::rayon(0));
-    });
-    bty
-}
-
 /// The MAP objective at its minimum, |y - B g|^2 + lambda |g|^2 (standardised g), of
 /// observations given only by B^T y and y^T y, each solved at the relative level
 /// `lambda_relative` on the normal equations' first `cols` columns (`variances` covering the
@@ -185,6 +57,15 @@ pub fn misfits_at(normal: &Normal, cols: usize, variances: &[f64], tau_columns: 
     let rhs = Mat::from_fn(cols, bty.ncols(), |i, c| s.sd[i] * bty[(i, c)]);
     let s = Standardised { rhs, yty: yty.to_vec(), ..s };
     factor_and_solve(&s, lambda_relative * s.tau).map(|e| e.q)
+}
+
+/// The MAP objective at its minimum, |y - B g|^2 + lambda |g|^2, of one candidate model at one
+/// level (relative to trace(M)/K), as sum over channels of N ln(q_c / N): a score of the whole
+/// fit (lower is better). None when the system is not positive definite.
+pub fn map_score(normal: &Normal, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
+    let cols = variances.len() + cand.map_or(0, background::count);
+    let q = misfits_at(normal, cols, variances, variances.len(), lambda_relative, &normal.bty, &normal.yty)?;
+    Some(crossval::score_of(&q, normal.n_obs))
 }
 
 /// A system to solve: the normal equations of B (K penalised columns, then `nuisance`
@@ -418,102 +299,6 @@ fn factor_and_solve(s: &Standardised, lambda: f64) -> Option<Eval> {
     Some(Eval { g, logdet, q, cond: (dmax / dmin).powi(2) })
 }
 
-/// Chooses lambda (relative to trace(M)/K) by the marginal likelihood: with s profiled out per
-/// channel (`Auto`) or with s fixed (`Sigma`). Returns log10 of it with the factorisation made
-/// there, so that the caller need not factorise again.
-fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usize) -> Result<(f64, Eval)> {
-    let (n, cf, kf) = (s.n_obs as f64, s.rhs.ncols() as f64, s.pen as f64);
-    let objective = |e: &Eval, lam_rel: f64| -> f64 {
-        let ld = cf * (e.logdet - kf * (lam_rel * s.tau).ln());
-        match noise {
-            NoiseSpec::Sigma(sig) => e.q.iter().map(|q| q / (sig * sig)).sum::<f64>() + ld,
-            _ => e.q.iter().map(|q| n * (q / n).ln()).sum::<f64>() + ld,
-        }
-    };
-    // The lowest score seen, at which log10 lambda, with its factorisation.
-    let mut best: Option<(f64, f64, Eval)> = None;
-    let mut score = |log_l: f64| {
-        *tries += 1;
-        let lam = 10f64.powf(log_l);
-        let Some(e) = factor_and_solve(s, lam * s.tau) else { return f64::INFINITY };
-        let f = objective(&e, lam);
-        if best.as_ref().is_none_or(|b| f < b.0) {
-            best = Some((f, log_l, e));
-        }
-        f
-    };
-    search_log_lambda(&mut score, 0.04)?;
-    let (_, x, e) = best.expect("a finite score was seen");
-    Ok((x, e))
-}
-
-/// The search for the best log10 lambda (relative to trace(M)/K) of a score that is smooth and
-/// unimodal in practice: a walk downhill by decades from 1e-2 within [1e-12, 1e4], then
-/// safeguarded parabolic refinement until the bracket is narrower than `min_bracket` decades.
-/// `score` keeps what it needs of its best evaluation; an infinite score marks a failure.
-pub(crate) fn search_log_lambda(score: &mut dyn FnMut(f64) -> f64, min_bracket: f64) -> Result<()> {
-    // Walk downhill by decades from lambda = 1e-2 trace/K (the evidence is unimodal in
-    // log lambda in practice), within [1e-12, 1e4].
-    let mut seen: Vec<(f64, f64)> = [-2.0, -3.0, -1.0].iter().map(|&x| (x, score(x))).collect();
-    let step = if seen[1].1 < seen[0].1 { -1.0 } else if seen[2].1 < seen[0].1 || !seen[0].1.is_finite() { 1.0 } else { 0.0 };
-    if step != 0.0 {
-        let mut x = if step < 0.0 { -3.0 } else { -1.0 };
-        let mut last = if step < 0.0 { seen[1].1 } else { seen[2].1 };
-        while (-12.0..=4.0).contains(&(x + step)) {
-            let f = score(x + step);
-            seen.push((x + step, f));
-            // Stop once it gets worse (or the system stops being positive definite).
-            if last.is_finite() && !(f < last) {
-                break;
-            }
-            x += step;
-            last = f;
-        }
-    }
-    let (best_x, best_f) = seen.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((-2.0, f64::INFINITY));
-    if !best_f.is_finite() {
-        return Err(Error::numerical("solve", "no regularisation level gave a positive definite system"));
-    }
-    // Refinement inside the neighbouring decades by successive parabolic interpolation in
-    // log lambda (safeguarded: a golden-section step when the parabola is flat, points kept
-    // inside the bracket and apart from its best). The score is smooth there: the search
-    // takes 8 factorisations in all where golden section took 12 or 13, and lands within
-    // 0.005 decade of the evidence's minimum (test below; docs/performance.md).
-    let known = |x: f64| seen.iter().find(|p| (p.0 - x).abs() < 1e-9).map(|p| p.1);
-    let mut at = |x: f64| known(x).unwrap_or_else(|| score(x));
-    let (mut a, mut b, mut c) = ((best_x - 1.0, at(best_x - 1.0)), (best_x, best_f), (best_x + 1.0, at(best_x + 1.0)));
-    for _ in 0..8 {
-        if c.0 - a.0 < min_bracket {
-            break;
-        }
-        let (d1, d3) = (b.0 - a.0, b.0 - c.0);
-        let (num, den) = (d1 * d1 * (b.1 - c.1) - d3 * d3 * (b.1 - a.1), d1 * (b.1 - c.1) - d3 * (b.1 - a.1));
-        let parabola = b.0 - 0.5 * num / den;
-        let golden = if b.0 - a.0 > c.0 - b.0 { b.0 - 0.382 * (b.0 - a.0) } else { b.0 + 0.382 * (c.0 - b.0) };
-        let mut x = if parabola.is_finite() && parabola > a.0 && parabola < c.0 { parabola } else { golden };
-        const APART: f64 = 0.01;
-        x = x.clamp(a.0 + APART, c.0 - APART);
-        if (x - b.0).abs() < APART {
-            // The parabola says the best is where it is: one step either side settles it.
-            x = if b.0 - a.0 > c.0 - b.0 { b.0 - APART } else { b.0 + APART };
-        }
-        let fx = at(x);
-        let converged = (x - b.0).abs() <= APART * 1.5;
-        if fx < b.1 {
-            if x < b.0 { c = b } else { a = b }
-            b = (x, fx);
-        } else if x < b.0 {
-            a = (x, fx);
-        } else {
-            c = (x, fx);
-        }
-        if converged {
-            break;
-        }
-    }
-    Ok(())
-}
-
 /// The dense path's name in reports.
 pub const DENSE: &str = "dense Cholesky (faer), one factorisation for all channels";
 /// The iterative path's name in reports.
@@ -646,100 +431,6 @@ fn truncated(n: &Normal, cols: usize) -> Normal {
     Normal { btb: n.btb.subrows(0, cols).subcols(0, cols).to_owned(), bty: n.bty.subrows(0, cols).to_owned(), yty: n.yty.clone(), n_obs: n.n_obs }
 }
 
-/// The level block cross-validation chooses for one candidate model (background `cand`, None
-/// for none) of a system that carries folds, with the factorisations it took; None when the
-/// transfer is zero (nothing to cross-validate).
-pub fn cross_validate(sys: &System, variances: &[f64], cand: Option<usize>) -> Result<Option<(crossval::CvCandidate, usize)>> {
-    let Some((s, folds)) = standardised_with_folds(sys, variances, cand) else { return Ok(None) };
-    let (mut tried, tries) = search_candidates(&s, &folds, &[cand])?;
-    Ok(tried.pop().map(|c| (c, tries)))
-}
-
-/// Each nested candidate's best level by `search_log_lambda` over its held-out score, on the
-/// system `s` standardised with the largest candidate's columns; every level evaluated serves
-/// all candidates from one factorisation per fold (`crossval::held_out_errors_nested`), and a
-/// candidate's search looks up the levels another's has visited. Also the factorisations taken.
-fn search_candidates(s: &Standardised, folds: &[crossval::StdFold], candidates: &[Option<usize>]) -> Result<(Vec<crossval::CvCandidate>, usize)> {
-    let sizes: Vec<usize> = candidates.iter().map(|c| s.pen + c.map_or(0, background::count)).collect();
-    let mut evaluated: Vec<(f64, Vec<Option<Vec<Vec<f64>>>>)> = Vec::new();
-    let mut tries = 0;
-    let mut tried = Vec::with_capacity(candidates.len());
-    for (ci, &cand) in candidates.iter().enumerate() {
-        let mut best: Option<(f64, f64, Vec<Vec<f64>>)> = None;
-        let mut score = |x: f64| {
-            let at = match evaluated.iter().position(|(seen, _)| (seen - x).abs() < 1e-12) {
-                Some(i) => i,
-                None => {
-                    tries += folds.len();
-                    evaluated.push((x, crossval::held_out_errors_nested(s, folds, 10f64.powf(x) * s.tau, &sizes)));
-                    evaluated.len() - 1
-                }
-            };
-            match &evaluated[at].1[ci] {
-                Some(errors) => {
-                    let sc = crossval::score_of(&crossval::total_error(errors), s.n_obs);
-                    if best.as_ref().is_none_or(|b| sc < b.0) {
-                        best = Some((sc, x, errors.clone()));
-                    }
-                    sc
-                }
-                None => f64::INFINITY,
-            }
-        };
-        search_log_lambda(&mut score, crossval::BRACKET_DECADES)?;
-        let (score, x, fold_errors) = best.expect("a finite score was seen");
-        let n = s.n_obs as f64;
-        let rms_error = crossval::total_error(&fold_errors).iter().map(|e| (e / n).sqrt()).collect();
-        tried.push(crossval::CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error, fold_errors });
-    }
-    Ok((tried, tries))
-}
-
-/// The whole system and its folds restricted to candidate `cand`'s columns and standardised
-/// with the whole system's scales; None when the transfer is zero.
-fn standardised_with_folds(sys: &System, variances: &[f64], cand: Option<usize>) -> Option<(Standardised, Vec<crossval::StdFold>)> {
-    let (variances, tau_columns) = sys.unknowns(variances);
-    let cols = variances.len() + cand.map_or(0, background::count);
-    let s = standardise_over(truncated(&sys.normal, cols), &variances, tau_columns);
-    if !(s.tau > 0.0 && s.tau.is_finite()) {
-        return None;
-    }
-    let folds = crossval::standardise_folds(sys.folds.iter().map(|f| truncated(f, cols)).collect(), &s.sd);
-    Some((s, folds))
-}
-
-/// The held-out score (sum over channels of N ln(error_c / N), lower is better) of one
-/// candidate model at one level (relative to trace(M)/K): what a model-selection search over
-/// something besides the level (the occluder's pose) compares. None when a training system is
-/// not positive definite or the transfer is zero.
-pub fn held_out_score(sys: &System, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
-    let (s, folds) = standardised_with_folds(sys, variances, cand)?;
-    let errors = crossval::held_out_error(&s, &folds, lambda_relative * s.tau)?;
-    Some(crossval::score_of(&crossval::total_error(&errors), s.n_obs))
-}
-
-/// The MAP objective at its minimum, |y - B g|^2 + lambda |g|^2, of one candidate model at one
-/// level (relative to trace(M)/K), as sum over channels of N ln(q_c / N): a score of the whole
-/// fit (lower is better). None when the system is not positive definite.
-pub fn map_score(normal: &Normal, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
-    let cols = variances.len() + cand.map_or(0, background::count);
-    let q = misfits_at(normal, cols, variances, variances.len(), lambda_relative, &normal.bty, &normal.yty)?;
-    Some(crossval::score_of(&q, normal.n_obs))
-}
-
-/// Every candidate model of a system cross-validated at its best level, the index of the one
-/// the one-standard-error rule chooses, and the factorisations it took; None when the transfer
-/// is zero. The candidates are nested (none, then backgrounds of rising degree, whose columns
-/// extend each other), so they share their factorisations (`search_candidates`).
-pub fn choose_by_cross_validation(sys: &System, variances: &[f64]) -> Result<Option<(Vec<crossval::CvCandidate>, usize, usize)>> {
-    // No candidate listed: the system as it is, without a background.
-    let candidates: &[Option<usize>] = if sys.candidates.is_empty() { &[None] } else { &sys.candidates };
-    let Some((s, folds)) = standardised_with_folds(sys, variances, candidates.iter().flatten().copied().max()) else { return Ok(None) };
-    let (tried, tries) = search_candidates(&s, &folds, candidates)?;
-    let chosen = crossval::parsimonious(&tried);
-    Ok(Some((tried, chosen, tries)))
-}
-
 /// Solves a system, choosing the noise level (and, among the system's candidates, the
 /// background's order) by block cross-validation when the noise is `Auto` or
 /// `CrossValidation` and the system carries folds; as `solve` otherwise.
@@ -775,6 +466,7 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::basis::Operator;
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
     use rand_distr::{Distribution, StandardNormal};

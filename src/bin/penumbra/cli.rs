@@ -1,65 +1,62 @@
-//! The `penumbra` command line: a thin layer over `penumbra::app` that parses arguments, runs one
-//! command and turns any error into one line on standard error and a non-zero exit.
+//! The command line's definitions: every command and its flags, as clap derives them, with the
+//! checks of flag values that need more than clap's parsers.
 
 use std::path::PathBuf;
-use std::process::ExitCode;
 
 use anyhow::{bail, Result};
 use clap::{Parser, Subcommand};
 use penumbra::app;
-use penumbra::io::orientation::Orientation;
-use penumbra::pipeline::{BackgroundChoice, SolverChoice};
+use penumbra::pipeline::BackgroundChoice;
 use penumbra::solve::cg::CgOptions;
-use penumbra::solve::NoiseSpec;
 
 #[derive(Parser)]
 #[command(name = "penumbra", version, about = "Recover the light field of a hidden scene from the shadows a known occluder casts on a wall")]
-struct Cli {
+pub(crate) struct Cli {
     #[command(subcommand)]
-    command: Command,
+    pub(crate) command: Command,
 }
 
 /// The arguments `calibrate` and `capture` share.
 #[derive(clap::Args)]
-struct SessionRun {
+pub(crate) struct SessionRun {
     /// Session manifest (session.json or its folder).
     #[arg(long)]
-    session: PathBuf,
+    pub(crate) session: PathBuf,
     /// Working folder: frames, journal and products.
     #[arg(long)]
-    out: PathBuf,
+    pub(crate) out: PathBuf,
     /// Replay this recorded session folder instead of driving the devices.
     #[arg(long)]
-    replay: Option<PathBuf>,
+    pub(crate) replay: Option<PathBuf>,
     /// Discard an existing working folder and start over.
     #[arg(long)]
-    force: bool,
+    pub(crate) force: bool,
 }
 
 impl SessionRun {
-    fn args(self) -> app::SessionRunArgs {
+    pub(crate) fn args(self) -> app::SessionRunArgs {
         app::SessionRunArgs { session: self.session, out: self.out, replay: self.replay, force: self.force }
     }
 }
 
 /// What a pose fit searches (`fit-occluder`, `reconstruct --fit-occluder`).
 #[derive(clap::Args)]
-struct FitFlags {
+pub(crate) struct FitFlags {
     /// Half-widths X,Y,Z (or one for all) of the coarse search grid, rig units (default: 5 % of
     /// the wall-to-scene distance).
     #[arg(long, value_delimiter = ',')]
-    search: Option<Vec<f64>>,
+    pub(crate) search: Option<Vec<f64>>,
     /// Fit a rotation about each axis too (+-5 degrees coarse grid).
     #[arg(long)]
-    rotate: bool,
+    pub(crate) rotate: bool,
     /// What a pose is scored by: "map" (the MAP objective at the cross-validated level) or
     /// "cv" (the block cross-validated held-out error).
     #[arg(long = "pose-score", default_value = "map", value_parser = ["map", "cv"])]
-    pose_score: String,
+    pub(crate) pose_score: String,
 }
 
 impl FitFlags {
-    fn choice(&self, depth_range: Option<[f64; 2]>, background: BackgroundChoice) -> Result<app::fit_occluder::FitChoice> {
+    pub(crate) fn choice(&self, depth_range: Option<[f64; 2]>, background: BackgroundChoice) -> Result<app::fit_occluder::FitChoice> {
         let search = match &self.search {
             Some(v) => Some(app::fit_occluder::parse_search(v, std::path::Path::new("<command line>"))?),
             None => None,
@@ -70,7 +67,7 @@ impl FitFlags {
 }
 
 #[derive(Subcommand)]
-enum Command {
+pub(crate) enum Command {
     /// Simulate and reconstruct the paper's two-squares scene behind a plant occluder (built in).
     Demo {
         /// Output folder.
@@ -426,62 +423,33 @@ enum Command {
     Capture(SessionRun),
 }
 
-fn parse_size(s: &str) -> Result<[usize; 2]> {
-    match s.split_once(['x', 'X']).map(|(a, b)| (a.parse::<usize>(), b.parse::<usize>())) {
-        Some((Ok(w), Ok(h))) => Ok([w, h]),
-        _ => bail!("--camera: expected WIDTHxHEIGHT in pixels, e.g. 320x240, got {s:?}"),
-    }
-}
-
-fn parse_noise(s: &str) -> Result<NoiseSpec> {
-    match s {
-        "auto" => return Ok(NoiseSpec::Auto),
-        "cv" => return Ok(NoiseSpec::CrossValidation),
-        "evidence" => return Ok(NoiseSpec::Evidence),
-        _ => {}
-    }
-    match s.parse::<f64>() {
-        Ok(v) if v.is_finite() && v >= 0.0 => Ok(NoiseSpec::Sigma(v)),
-        _ => bail!("--noise: expected \"auto\", \"cv\", \"evidence\" or a standard deviation >= 0, got {s:?}"),
-    }
-}
-
-/// The `--pose-error` values: X,Y,Z or X,Y,Z,RX,RY,RZ.
-fn parse_pose_error(v: Option<&[f64]>) -> Result<Option<penumbra::rig::pose::Pose>> {
-    match v {
-        None => Ok(None),
-        Some(v) if (v.len() == 3 || v.len() == 6) && v.iter().all(|x| x.is_finite()) => Ok(Some(penumbra::rig::pose::Pose::from_params(v))),
-        Some(v) => bail!("--pose-error: expected X,Y,Z or X,Y,Z,RX,RY,RZ (finite numbers), got {v:?}"),
-    }
-}
-
 /// What `simulate`'s photographed wall adds to the ideal one.
 #[derive(clap::Args, Debug, Clone)]
-struct CameraFlags {
+pub(crate) struct CameraFlags {
     /// Ambient light: a constant of this fraction of the mean observation plus a left-to-right
     /// gradient of half of it, per channel.
     #[arg(long, default_value = "0")]
-    ambient: f64,
+    pub(crate) ambient: f64,
     /// Wall albedo texture: relative RMS of a smooth random texture (e.g. 0.1); also writes
     /// flat-field.npy.
     #[arg(long, default_value = "0")]
-    albedo: f64,
+    pub(crate) albedo: f64,
     /// Vignetting: the image darkened by this fraction at the wall's corners (e.g. 0.3); also
     /// writes flat-field.npy.
     #[arg(long, default_value = "0")]
-    vignetting: f64,
+    pub(crate) vignetting: f64,
     /// Camera blur: Gaussian standard deviation in wall cells.
     #[arg(long, default_value = "0")]
-    blur: f64,
+    pub(crate) blur: f64,
     /// Poisson-Gaussian noise: photons counted where the observation peaks (the read noise is
     /// --obs-psnr's white noise).
     #[arg(long = "peak-photons")]
-    peak_photons: Option<f64>,
+    pub(crate) peak_photons: Option<f64>,
 }
 
 impl CameraFlags {
     /// The camera, with each value checked.
-    fn camera(&self) -> Result<penumbra::sim::camera::WallCamera> {
+    pub(crate) fn camera(&self) -> Result<penumbra::sim::camera::WallCamera> {
         for (name, v, max) in [("--ambient", self.ambient, 10.0), ("--albedo", self.albedo, 0.5), ("--vignetting", self.vignetting, 0.9), ("--blur", self.blur, 20.0)] {
             if !(v.is_finite() && (0.0..=max).contains(&v)) {
                 bail!("{name}: expected a number from 0 to {max}, got {v}");
@@ -493,177 +461,5 @@ impl CameraFlags {
             }
         }
         Ok(penumbra::sim::camera::WallCamera { ambient: self.ambient, albedo: self.albedo, vignetting: self.vignetting, blur_cells: self.blur, peak_photons: self.peak_photons })
-    }
-}
-
-/// The `--noise-model` value (clap has checked it is one of the three).
-fn parse_noise_model(s: &str) -> penumbra::pipeline::wall_model::NoiseModel {
-    use penumbra::pipeline::wall_model::NoiseModel;
-    match s {
-        "white" => NoiseModel::White,
-        "poisson-gaussian" => NoiseModel::PoissonGaussian,
-        _ => NoiseModel::Auto,
-    }
-}
-
-fn parse_background(s: &str) -> Result<BackgroundChoice> {
-    match s {
-        "auto" => Ok(BackgroundChoice::Auto),
-        "none" => Ok(BackgroundChoice::None),
-        _ => match s.parse::<usize>() {
-            Ok(d) if d <= penumbra::solve::background::MAX_ORDER => Ok(BackgroundChoice::Degree(d)),
-            _ => bail!("--background: expected \"auto\", \"none\" or a polynomial degree 0 to {}, got {s:?}", penumbra::solve::background::MAX_ORDER),
-        },
-    }
-}
-
-fn parse_components(s: &str) -> Result<usize> {
-    match s {
-        "all" => Ok(usize::MAX),
-        _ => match s.parse::<usize>() {
-            Ok(k) if k >= 1 => Ok(k),
-            _ => bail!("--components: expected a number of components K >= 1 or \"all\", got {s:?}"),
-        },
-    }
-}
-
-/// `--views`: all, none or wall cells U,V;U,V...
-fn parse_views(text: &str) -> Result<penumbra::pipeline::ViewSelection> {
-    penumbra::pipeline::ViewSelection::parse(text).map_err(|m| anyhow::anyhow!("--views: {m} (give all, none or wall cells U,V;U,V...)"))
-}
-
-fn parse_solver(s: &str) -> SolverChoice {
-    match s {
-        "dense" => SolverChoice::Dense,
-        "cg" => SolverChoice::Iterative,
-        _ => SolverChoice::Auto,
-    }
-}
-
-fn run(cli: Cli) -> Result<PathBuf> {
-    match cli.command {
-        Command::Demo { out, force } => Ok(app::demo::run(&out, force)?),
-        Command::Score { scene, truth, truth_orientation } => {
-            app::score::run(&app::score::ScoreArgs { scene, truth, truth_rows_up: truth_orientation == "rig" })?;
-            Ok(PathBuf::new())
-        }
-        Command::Bench { scale, components, tolerances, dense_max, repeats, baseline, pose_fit, out, force } => {
-            let scale = app::bench::Scale::parse(&scale).expect("clap checked the scale");
-            if let Some(t) = tolerances.iter().flatten().find(|t| !(t.is_finite() && **t > 0.0 && **t < 1.0)) {
-                bail!("--tolerances: expected relative residuals between 0 and 1, got {t}");
-            }
-            if components.iter().flatten().any(|&k| k == 0) {
-                bail!("--components: K must be at least 1");
-            }
-            Ok(app::bench::run(&app::bench::BenchArgs { scale, components, tolerances, dense_max, repeats, baseline, pose_fit, out, force })?)
-        }
-        Command::BenchRun { config, export } => {
-            let cfg: app::bench::RunConfig = serde_json::from_str(&config).map_err(|e| anyhow::anyhow!("bench-run: bad configuration: {e}"))?;
-            let record = app::bench::run_one(&cfg, export.as_deref())?;
-            println!("{}", serde_json::to_string(&record)?);
-            Ok(PathBuf::new())
-        }
-        Command::Reproduce { scale, textures, out, force } => {
-            let scale = app::reproduce::Scale::parse(&scale).expect("clap checked the scale");
-            Ok(app::reproduce::run(&app::reproduce::ReproduceArgs { scale, textures, out, force })?)
-        }
-        Command::CheckMismatch { out, force } => Ok(app::mismatch::run(&out, force)?),
-        Command::CheckPose { scale, occluder, trials, obs_psnr, rotate, seed, from, out, force } => {
-            let from = if from == "impulses" { app::check_pose::FitSource::Impulses } else { app::check_pose::FitSource::Capture };
-            if let Some(v) = obs_psnr.iter().find(|v| !(v.is_finite() || **v == f64::INFINITY)) {
-                bail!("--obs-psnr: expected numbers of dB, got {v}");
-            }
-            Ok(app::check_pose::run(&app::check_pose::CheckPoseArgs { scale, occluder, trials, obs_psnr_db: obs_psnr, rotate, seed, from, out, force })?)
-        }
-        Command::FitOccluder { rig, observation, variable, orientation, fit, depth_range, background, out, force } => {
-            let orientation: Orientation = orientation.parse().map_err(|m: String| anyhow::anyhow!("--orientation: {m}"))?;
-            let depth_range = match depth_range.as_deref() {
-                None => None,
-                Some([a0, a1]) => Some(app::reconstruct::check_depth_range([*a0, *a1])?),
-                Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
-            };
-            let fit = fit.choice(depth_range, parse_background(&background)?)?;
-            Ok(app::fit_occluder::run(&app::fit_occluder::FitOccluderArgs { rig, observation, variable, orientation, fit, out, force })?)
-        }
-        Command::CheckStability { out, force } => {
-            penumbra::stability::run(&out, force)?;
-            Ok(out)
-        }
-        Command::Simulate { rig, scene, obs_psnr, seed, camera, emitter, pose_error, views, out, force } => {
-            if obs_psnr.is_nan() || obs_psnr == f64::NEG_INFINITY {
-                bail!("--obs-psnr: expected a number of dB, or inf for no noise");
-            }
-            let emitter = match emitter.as_deref() {
-                None => None,
-                Some([x, y]) if x.is_finite() && y.is_finite() && *x >= 0.0 && *y >= 0.0 => Some([*x, *y]),
-                Some(v) => bail!("--emitter: expected two exponents X,Y >= 0 (e.g. 1,18), got {v:?}"),
-            };
-            let pose_error = parse_pose_error(pose_error.as_deref())?;
-            let camera = camera.camera()?;
-            Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, camera, emitter, pose_error, views: parse_views(&views)?, out, force })?)
-        }
-        Command::Reconstruct { rig, observation, sequence, batch, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, variable, orientation, fit_occluder, prior, no_error_bars, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, views, force } => {
-            if !(cg_tolerance.is_finite() && cg_tolerance > 0.0 && cg_tolerance < 1.0) {
-                bail!("--cg-tolerance: expected a relative residual between 0 and 1 (e.g. 1e-4), got {cg_tolerance}");
-            }
-            if cg_max_iterations == 0 {
-                bail!("--cg-max-iterations: expected at least 1");
-            }
-            let cg = CgOptions { tolerance: cg_tolerance, max_iterations: cg_max_iterations, leading: cg_leading };
-            let solver = parse_solver(&solver);
-            let noise = parse_noise(&noise)?;
-            let background = parse_background(&background)?;
-            let components = parse_components(&components)?;
-            let orientation: Orientation = orientation.parse().map_err(|m: String| anyhow::anyhow!("--orientation: {m}"))?;
-            if !(gamma.is_finite() && (0.0..=8.0).contains(&gamma)) {
-                bail!("--gamma: expected an exponent between 0 and 8 (natural images: about 2)");
-            }
-            let depth_range = match depth_range.as_deref() {
-                None => None,
-                Some([a0, a1]) => Some([*a0, *a1]),
-                Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
-            };
-            let noise_model = parse_noise_model(&noise_model);
-            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, background, gamma, ground_truth, solver, cg, noise_model, error_bars: !no_error_bars, views: parse_views(&views)?, prior: if prior == "tv" { penumbra::pipeline::edge_prior::PriorChoice::Tv } else { penumbra::pipeline::edge_prior::PriorChoice::Gaussian } };
-            if let Some(session) = session {
-                let args = app::session_reconstruct::SessionReconstructArgs { session, replay, out, solve, force };
-                return Ok(app::session_reconstruct::run(&args)?);
-            }
-            if let (Some(rig), Some(frames)) = (&rig, sequence) {
-                if batch == 0 {
-                    bail!("--batch: expected at least 1 frame");
-                }
-                let args = app::sequence::SequenceArgs { rig: rig.clone(), frames, variable, orientation, out, solve, batch, force };
-                return Ok(app::sequence::run(&args)?);
-            }
-            let (Some(rig), Some(observation)) = (rig, observation) else { bail!("give --rig and --observation, or --session") };
-            if !fit_occluder && (fit.search.is_some() || fit.rotate) {
-                bail!("--search and --rotate choose what --fit-occluder searches; add --fit-occluder");
-            }
-            let fit_occluder = if fit_occluder { Some(fit.choice(depth_range, background)?) } else { None };
-            let args = app::reconstruct::ReconstructArgs { rig, observation, variable, orientation, out, solve, flat_field, fit_blur, fit_occluder, force };
-            Ok(app::reconstruct::run(&args)?)
-        }
-        Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, impulses, pose_error, albedo, vignetting, force } => {
-            let gain = CameraFlags { ambient: 0.0, albedo, vignetting, blur: 0.0, peak_photons: None }.camera()?;
-            let impulses = if impulses == "corners" { app::simulate_session::ImpulseSet::Corners } else { app::simulate_session::ImpulseSet::All };
-            let pose_error = parse_pose_error(pose_error.as_deref())?;
-            let format = if raw == "png" { app::simulate_session::FrameFormat::Png } else { app::simulate_session::FrameFormat::Dng };
-            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, impulses, pose_error, wall_gain: [gain.albedo, gain.vignetting], force };
-            Ok(app::simulate_session::run(&args)?)
-        }
-        Command::Calibrate(a) => Ok(app::calibrate::run(&a.args())?),
-        Command::Capture(a) => Ok(app::capture::run(&a.args())?),
-    }
-}
-
-fn main() -> ExitCode {
-    let cli = Cli::parse();
-    match run(cli) {
-        Ok(_) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
-        }
     }
 }
