@@ -42,8 +42,7 @@ impl SceneSpan {
     pub fn of(op: &Operator<'_>, variances: &[f64]) -> Option<SceneSpan> {
         let basis = op.basis;
         let k = variances.len();
-        let at_scene_plane = basis.freqs.iter().all(|f| f.fu == 0.0 && f.fv == 0.0);
-        if !basis.single_depth || !at_scene_plane || k != op.cols() || k < 8 {
+        if !basis.on_scene_plane() || k != op.cols() || k < 8 {
             return None;
         }
         let sd: Vec<f64> = variances.iter().map(|v| v.max(0.0).sqrt()).collect();

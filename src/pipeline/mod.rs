@@ -98,19 +98,34 @@ pub enum SolverPath {
 /// Multiply-adds below which the dense path is chosen automatically (about 3 s on 2 cores).
 const DENSE_WORK_LIMIT: f64 = 1.0e11;
 
+/// The unknowns a dense solve's normal equations and level search take: for a scene on the
+/// scene plane (2-D) at most its M scene cells (the span of `basis::reduction`, r <= min(K, M)),
+/// all K otherwise.
+pub fn searched_unknowns(basis: &Basis, scene_cells: usize) -> usize {
+    if basis.on_scene_plane() { basis.n_real.min(scene_cells) } else { basis.n_real }
+}
+
 impl SolverChoice {
     /// The path for N observations and K unknowns: `Auto` takes the dense path while forming
     /// B^T B (N K^2 / 2) and 13 factorisations (13 K^3 / 3; the noise-level search takes 5 to
     /// 8, the budget keeps the rule where it was) stay under DENSE_WORK_LIMIT and its memory
-    /// fits, the iterative path otherwise.
-    pub fn path(self, wall: &Grid, basis: &Basis, fixed: u128) -> SolverPath {
+    /// fits, the iterative path otherwise. A 2-D scene (`searched_unknowns` r < K) forms its
+    /// rows and searches its level in its span (N M r + N r^2 / 2 + 13 r^3 / 3), then lifts the
+    /// system and solves it once in the K coefficients (K^2 r + K^3 / 3).
+    pub fn path(self, wall: &Grid, scene_cells: usize, basis: &Basis, fixed: u128) -> SolverPath {
         match self {
             SolverChoice::Dense => SolverPath::Dense,
             SolverChoice::Iterative => SolverPath::Iterative,
             SolverChoice::Auto => {
                 let (nf, kf) = (wall.len() as f64, basis.n_real as f64);
-                let work = nf * kf * kf / 2.0 + 13.0 * kf * kf * kf / 3.0;
-                let fits = fixed + solver_bytes(SolverPath::Dense, wall, basis) <= memory_budget_bytes() as u128;
+                let r = searched_unknowns(basis, scene_cells);
+                let work = if r < basis.n_real {
+                    let (mf, rf) = (scene_cells as f64, r as f64);
+                    nf * mf * rf + nf * rf * rf / 2.0 + 13.0 * rf * rf * rf / 3.0 + kf * kf * rf + kf * kf * kf / 3.0
+                } else {
+                    nf * kf * kf / 2.0 + 13.0 * kf * kf * kf / 3.0
+                };
+                let fits = fixed + solver_bytes(SolverPath::Dense, wall, scene_cells, basis) <= memory_budget_bytes() as u128;
                 if work <= DENSE_WORK_LIMIT && fits { SolverPath::Dense } else { SolverPath::Iterative }
             }
         }
@@ -122,12 +137,14 @@ impl SolverChoice {
 /// candidate's standardised system with its work buffer (FOLDS + 4 more, K + 10 columns); or
 /// the factored B plus the leading blocks' matrices (iterative; the grown block a stiff system
 /// may take), or the cross-validated search on its leading components before it if that is more.
-pub fn solver_bytes(path: SolverPath, wall: &Grid, basis: &Basis) -> u128 {
+pub fn solver_bytes(path: SolverPath, wall: &Grid, scene_cells: usize, basis: &Basis) -> u128 {
     let k = basis.n_real as u128;
     match path {
         SolverPath::Dense => {
-            let kb = k + background::count(background::MAX_ORDER) as u128;
-            let cv = if cv_affordable(basis.n_real, background::AUTO_BACKGROUNDS.len()) { (crate::solve::crossval::FOLDS as u128 + 4) * 8 * kb * kb } else { 0 };
+            // A 2-D scene's folds are formed in its span (`searched_unknowns`).
+            let searched = searched_unknowns(basis, scene_cells);
+            let kb = searched as u128 + background::count(background::MAX_ORDER) as u128;
+            let cv = if cv_affordable(searched, background::AUTO_BACKGROUNDS.len()) { (crate::solve::crossval::FOLDS as u128 + 4) * 8 * kb * kb } else { 0 };
             16 * k * k + cv
         }
         SolverPath::Iterative => {
@@ -259,10 +276,10 @@ pub fn check_memory_streaming(rig: &crate::rig::Rig, components: usize, solver: 
 
 /// The memory check; `advice` replaces the solver's own (for commands without solver options).
 fn check_memory_with(rig: &crate::rig::Rig, components: usize, solver: SolverChoice, fixed: u128, advice: Option<&str>) -> Result<SolverPath> {
-    let wall = rig.wall_grid();
+    let (wall, scene_cells) = (rig.wall_grid(), rig.scene_grid().len());
     let basis = expected_basis(rig, components);
-    let path = solver.path(&wall, &basis, fixed);
-    let need = fixed + solver_bytes(path, &wall, &basis);
+    let path = solver.path(&wall, scene_cells, &basis, fixed);
+    let need = fixed + solver_bytes(path, &wall, scene_cells, &basis);
     let have = memory_budget_bytes() as u128;
     if need > have {
         if let Some(advice) = advice {
@@ -375,7 +392,7 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     let noise_fit = noise.map(|(f, _)| f);
     let basis = choose_basis(transport, opts, &mut warnings);
     // The same choice as `check_memory` made for the rig (the same fixed bytes).
-    let path = opts.solver.path(&transport.wall, &basis, fixed);
+    let path = opts.solver.path(&transport.wall, transport.n_scene(), &basis, fixed);
     progress(&format!(
         "basis: {} real components ({} with free angular frequency{}), {} over {} wall cells",
         basis.n_real,
@@ -425,4 +442,27 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     warnings.extend(solution.warnings.iter().cloned());
     let timings = Timings { basis: t_basis, solve: t_solve, ..Timings::default() };
     Ok(Solved { basis, solution, timings, warnings, noise_fit })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::PlaneSpec;
+
+    #[test]
+    fn a_two_d_scene_takes_the_dense_path_at_a_k_the_fourier_system_could_not_afford() {
+        // The real case's grids (wall 128 x 128, scene 32 x 32) at every component the padded
+        // grid allows (K = 3969): in 2-D the search runs on at most the 1024 scene cells' span.
+        let wall = Grid::from_spec(&PlaneSpec { width: 0.94, height: 0.94, center: [1.28, -0.52], cells: [128, 128] });
+        let scene = Grid::from_spec(&PlaneSpec { width: 0.708, height: 0.406, center: [0.354, -0.233], cells: [32, 32] });
+        let flat = prior::select(&scene, &wall, &PriorParams::for_depths([0.0, 0.0]), 3969);
+        assert!(flat.on_scene_plane() && flat.n_real > 3000, "K = {}", flat.n_real);
+        assert_eq!(searched_unknowns(&flat, scene.len()), 1024);
+        assert_eq!(SolverChoice::Auto.path(&wall, scene.len(), &flat, 0), SolverPath::Dense);
+        // The same K over a depth range keeps every Fourier unknown: N K^2 / 2 = 1.3e11 multiply-adds.
+        let deep = prior::select(&scene, &wall, &PriorParams::for_depths([0.1, 0.3]), 3969);
+        assert!(!deep.on_scene_plane());
+        assert_eq!(searched_unknowns(&deep, scene.len()), deep.n_real);
+        assert_eq!(SolverChoice::Auto.path(&wall, scene.len(), &deep, 0), SolverPath::Iterative);
+    }
 }

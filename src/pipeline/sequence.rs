@@ -120,7 +120,7 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
     let basis = choose_basis(transport, &opts, &mut warnings);
     // Nothing of a light field's size is held: only the views the sink keeps.
     let fixed = super::fixed_bytes_streaming(n_wall, transport.n_scene());
-    let path = opts.solver.path(&transport.wall, &basis, fixed);
+    let path = opts.solver.path(&transport.wall, transport.n_scene(), &basis, fixed);
     let t0 = Instant::now();
     let mut figures = Vec::with_capacity(count);
     let later = count - 1;
@@ -130,7 +130,7 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
             let op = Operator::new(transport, &solved.basis);
             let sol = &solved.solution;
             // The factored B where it fits beside the dense system; the operator's rows otherwise.
-            let need = super::solver_bytes(SolverPath::Dense, &transport.wall, &solved.basis) + FactoredB::bytes_for(&transport.wall, &solved.basis) + fixed;
+            let need = super::solver_bytes(SolverPath::Dense, &transport.wall, transport.n_scene(), &solved.basis) + FactoredB::bytes_for(&transport.wall, &solved.basis) + fixed;
             let b = (need < super::memory_budget_bytes() as u128).then(|| FactoredB::build(&op));
             let resolver = FactorResolver::of_dense(b.as_ref(), &op, sol)?;
             // The first frame's residual as every other frame's is measured (not the noise

@@ -76,6 +76,13 @@ pub struct Basis {
 }
 
 impl Basis {
+    /// Whether the basis describes a scene at one depth on the scene plane (every wall frequency
+    /// zero): the light field does not depend on the wall position and the data see the
+    /// coefficients only through the scene cells' values (`basis::reduction`).
+    pub fn on_scene_plane(&self) -> bool {
+        self.single_depth && self.freqs.iter().all(|f| f.fu == 0.0 && f.fv == 0.0)
+    }
+
     /// Column offset of each frequency's cosine column (its sine column follows it).
     pub fn column_offsets(&self) -> Vec<usize> {
         let mut off = Vec::with_capacity(self.freqs.len());
