@@ -29,6 +29,11 @@ fn fit_occluder_finds_a_moved_plant_and_its_rig_reconstructs() {
         let s = s.as_f64().expect("a convex score along every axis");
         assert!(s > 0.0 && s * 25.4 < 3.0, "sigma {s}");
     }
+    // Model and capture agree here, so the residual is nearly white noise and the curvature's
+    // error bars are barely widened (measured: lag-one correlations 0.03 and 0.02, variance
+    // inflation 1.11; each correlation's standard error on this wall is about 0.02).
+    let inflation = pose["residual_correlation"]["variance_inflation"].as_f64().expect("the residual at the optimum");
+    assert!((1.0..1.5).contains(&inflation), "variance inflation {inflation}");
     assert_eq!(pose["curves"].as_array().unwrap().len(), 3);
     assert!(dir.join("fit/score-curves.png").exists());
     // The fitted rig is a rig: it loads (its mesh-free plant needs no path) and reconstructs.

@@ -90,8 +90,9 @@ pub fn fit(rig: &Rig, observation: &[Vec<f64>], choice: &FitChoice, progress: &d
     let mut fitted = fit::fit_pose(rig, observation, &choice.options(rig), progress)?;
     let s = |i: usize| fitted.sigma.get(i).copied().flatten().map_or("-".to_string(), |v| format!("{v:.4}"));
     progress(&format!(
-        "pose: translate [{:+.4}, {:+.4}, {:+.4}] {} (sigma {}, {}, {}), rotate [{:+.2}, {:+.2}, {:+.2}] deg; score {:.2} (stated pose {:.2}); {} poses in {:.1} s ({:.3} s each)",
+        "pose: translate [{:+.4}, {:+.4}, {:+.4}] {} (sigma {}, {}, {}{}), rotate [{:+.2}, {:+.2}, {:+.2}] deg; score {:.2} (stated pose {:.2}); {} poses in {:.1} s ({:.3} s each)",
         fitted.translate[0], fitted.translate[1], fitted.translate[2], fitted.units, s(0), s(1), s(2),
+        fitted.residual_correlation.map_or(String::new(), |c| format!("; x{:.1} for the residual's correlation {:.2}, {:.2}", c.variance_inflation.sqrt(), c.lag_one[0], c.lag_one[1])),
         fitted.rotate_deg[0], fitted.rotate_deg[1], fitted.rotate_deg[2], fitted.score, fitted.start_score,
         fitted.evaluations, fitted.seconds, fitted.seconds_per_evaluation
     ));

@@ -38,6 +38,7 @@
 
 pub mod blur;
 pub mod impulses;
+pub mod residual;
 pub mod search;
 
 use std::cell::{Cell, RefCell};
@@ -121,8 +122,12 @@ pub struct PoseFit {
     /// The same score at the input rig's pose, at the optimum's level and background.
     pub start_score: f64,
     /// Standard deviation per parameter from the score's curvature (x, y, z in rig units, then
-    /// the angles in degrees when fitted); None where the curve is not convex there.
+    /// the angles in degrees when fitted), scaled by sqrt(`residual_correlation`'s inflation);
+    /// None where the curve is not convex there.
     pub sigma: Vec<Option<f64>>,
+    /// The residual's correlation at the optimum and the variance inflation it gave the
+    /// curvature's error bars (`residual`); None where the residual could not be formed.
+    pub residual_correlation: Option<residual::ResidualCorrelation>,
     /// The score along every parameter's axis through the optimum.
     pub curves: Vec<AxisCurve>,
     /// Level (relative to trace(M)/K) and background degree the scores were taken at.
@@ -269,15 +274,51 @@ impl PoseScorer {
     /// `with_folds`: also each fold's normal equations (cross-validation needs them; the MAP
     /// objective does not).
     fn system(&self, pose: &Pose, with_folds: bool) -> Result<Option<System>> {
+        let Some(t) = self.transport_at(pose)? else { return Ok(None) };
+        let op = Operator::new(&t, &self.basis);
+        let (normal, folds) = solve::normal_equations_with(&op, &self.observation, self.nuisance.as_ref(), with_folds.then_some(&self.folds), None)?;
+        Ok(Some(System { normal, folds, wall_folds: None, candidates: self.candidates.clone(), reduction: None }))
+    }
+
+    /// The transport of the rig moved by `pose`; None when the pose puts an occluder outside
+    /// the space between the planes (or its shadows cannot be cast).
+    fn transport_at(&self, pose: &Pose) -> Result<Option<transport::Transport>> {
         let rig = self.rig.with_extra_pose(pose);
         let Ok(shapes) = rig.occluder_shapes() else { return Ok(None) };
         if shapes.iter().any(|s| { let (lo, hi) = s.z_span(); !(lo > 0.0 && hi < rig.distance) }) {
             return Ok(None);
         }
-        let t = transport::compute(&rig)?;
+        Ok(Some(transport::compute(&rig)?))
+    }
+
+    /// The residual y - B f - background of every channel over the scorer's wall cells at the
+    /// pose with parameters `params`, solved at the chosen level and background; None where
+    /// the pose is not admissible.
+    pub fn residual(&self, params: &[f64]) -> Result<Option<Vec<Vec<f64>>>> {
+        let Some(t) = self.transport_at(&Pose::from_params(params))? else { return Ok(None) };
         let op = Operator::new(&t, &self.basis);
-        let (normal, folds) = solve::normal_equations_with(&op, &self.observation, self.nuisance.as_ref(), with_folds.then_some(&self.folds), None)?;
-        Ok(Some(System { normal, folds, wall_folds: None, candidates: self.candidates.clone(), reduction: None }))
+        let (cand, lambda) = self.chosen.get();
+        let nuisance = cand.map(|o| background::columns(&self.rig.wall_grid(), o));
+        let (normal, _) = solve::normal_equations_with(&op, &self.observation, nuisance.as_ref(), None, None)?;
+        let sol = solve::solve(normal, &self.variances, solve::NoiseSpec::Lambda(lambda))?;
+        let rows: Vec<usize> = (0..op.rows()).collect();
+        let mut b = Mat::<f64>::zeros(op.rows(), op.cols());
+        op.fill_rows_at(&rows, b.as_mut());
+        Ok(Some(
+            self.observation
+                .iter()
+                .enumerate()
+                .map(|(c, y)| {
+                    (0..y.len())
+                        .map(|n| {
+                            let scene: f64 = (0..op.cols()).map(|k| b[(n, k)] * sol.coef[c][k]).sum();
+                            let ambient: f64 = nuisance.as_ref().map_or(0.0, |p| (0..p.ncols()).map(|e| p[(n, e)] * sol.background[c][e]).sum());
+                            y[n] - scene - ambient
+                        })
+                        .collect()
+                })
+                .collect(),
+        ))
     }
 
     /// Chooses the background model and level by cross-validation at `pose` (what later scores

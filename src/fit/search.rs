@@ -231,6 +231,11 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
 
     // A sweep along every axis through the estimate: the curvature and the plot.
     let (curves, sigma) = axis_curves(&fine_score, &optimum, &curve_steps(&range))?;
+    // The curvature counts every wall cell as independent: scaled by the residual's correlation.
+    let wall = scorer.wall();
+    let residual_correlation = scorer.residual(&optimum)?.map(|r| super::residual::of(&r, wall.nx, wall.ny));
+    let inflation = residual_correlation.map_or(1.0, |c| c.variance_inflation);
+    let sigma: Vec<Option<f64>> = sigma.into_iter().map(|s| s.map(|v| v * inflation.sqrt())).collect();
     let start_score = scorer.score(&vec![0.0; dims])?;
     let pose = Pose::from_params(&optimum);
     Ok(PoseFit {
@@ -240,6 +245,7 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
         score: optimum_score,
         start_score,
         sigma,
+        residual_correlation,
         curves,
         lambda_relative: scorer.chosen().1,
         background_order: scorer.chosen().0,
