@@ -101,6 +101,10 @@ pub struct PoseTrial {
     pub true_psnr_db: f64,
     /// View PSNR with the rig file's pose, dB.
     pub unfitted_psnr_db: f64,
+    /// The fit's own standard deviation of the translation, millimetres: the root sum of squares
+    /// of its three `sigma`s (None where an axis's curve was not convex), to set beside the
+    /// error.
+    pub sigma_mm: Option<f64>,
     /// Seconds of the fit, and poses it scored.
     pub fit_seconds: f64,
     /// Poses scored.
@@ -199,18 +203,19 @@ pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, from:
     let truth = ReferenceViews::montage_of(&s.truth);
     let y = &s.observation.noisy;
     let opts = PoseFitOptions::for_rig(rig, rotate);
-    let (f, fit_seconds, evaluations) = match from {
+    let (f, fit_seconds, evaluations, sigma) = match from {
         FitSource::Capture => {
             let fitted = fit::fit_pose(rig, y, &opts, progress)?;
-            (fitted.pose(), fitted.seconds, fitted.evaluations)
+            (fitted.pose(), fitted.seconds, fitted.evaluations, fitted.sigma)
         }
         FitSource::Impulses => {
             let frames = simulated_impulses(rig, truth_pose, obs_psnr_db, seed ^ 0x5EED)?;
             let fitted = fit_pose_to_impulses(rig, &frames, &opts, progress)?;
-            (fitted.pose(), fitted.seconds, fitted.evaluations)
+            (fitted.pose(), fitted.seconds, fitted.evaluations, fitted.sigma)
         }
     };
     let mm = mm_per_unit(rig.units);
+    let sigma_mm = sigma.iter().take(3).try_fold(0.0, |acc, s| s.map(|v| acc + v * v)).map(|v: f64| v.sqrt() * mm);
     let translation_error_mm = (0..3).map(|i| (f.translate[i] - truth_pose.translate[i]).powi(2)).sum::<f64>().sqrt() * mm;
     let rotation_error_deg = (0..3).map(|i| (f.rotate_deg[i] - truth_pose.rotate_deg[i]).abs()).fold(0.0, f64::max);
     Ok(PoseTrial {
@@ -222,6 +227,7 @@ pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, from:
         fitted_psnr_db: psnr(&rig.with_extra_pose(&f), y, &truth, components)?,
         true_psnr_db: psnr(&rig.with_extra_pose(truth_pose), y, &truth, components)?,
         unfitted_psnr_db: psnr(rig, y, &truth, components)?,
+        sigma_mm,
         fit_seconds,
         evaluations,
     })
@@ -253,16 +259,16 @@ pub fn run(args: &CheckPoseArgs) -> Result<PathBuf> {
     let components = trial_components(args.scale == "small");
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     let mut trials = Vec::new();
-    println!("{:>6} {:>28} {:>10} {:>9} {:>9} {:>9} {:>9} {:>7}", "obs dB", "true offset (mm)", "err mm", "err deg", "fitted", "true", "unfitted", "fit s");
+    println!("{:>6} {:>28} {:>10} {:>9} {:>9} {:>9} {:>9} {:>9} {:>7}", "obs dB", "true offset (mm)", "err mm", "sigma mm", "err deg", "fitted", "true", "unfitted", "fit s");
     for k in 0..args.trials {
         for &db in &args.obs_psnr_db {
             let pose = random_offset(&mut rng, rig.units, args.rotate);
             let t = trial(&rig, &pose, db, args.rotate, args.from, args.seed * 1000 + k as u64, components, &p)?;
             let mm = mm_per_unit(rig.units);
             println!(
-                "{:>6.0} {:>28} {:>10.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>7.1}",
+                "{:>6.0} {:>28} {:>10.2} {:>9} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>7.1}",
                 db, format!("[{:+.1}, {:+.1}, {:+.1}]", pose.translate[0] * mm, pose.translate[1] * mm, pose.translate[2] * mm),
-                t.translation_error_mm, t.rotation_error_deg, t.fitted_psnr_db, t.true_psnr_db, t.unfitted_psnr_db, t.fit_seconds
+                t.translation_error_mm, t.sigma_mm.map_or("-".to_string(), |v| format!("{v:.2}")), t.rotation_error_deg, t.fitted_psnr_db, t.true_psnr_db, t.unfitted_psnr_db, t.fit_seconds
             );
             trials.push(t);
         }
