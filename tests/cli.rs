@@ -255,6 +255,11 @@ fn bench_writes_records_and_a_plot() {
     assert!(t["translation_error_mm"].as_f64().unwrap() < 9.0, "{fit}");
     assert!(t["fitted_psnr_db"].as_f64().unwrap() > t["true_psnr_db"].as_f64().unwrap() - 0.5, "{fit}");
     assert!(fit["seconds_per_evaluation"].as_f64().unwrap() > 0.0 && fit["trial"]["evaluations"].as_u64().unwrap() > 10, "{fit}");
+    // The fit's own translation sigma (curvature, widened for the residual's correlation):
+    // measured 2.45 mm against the 5.6 mm error (most of it the depth's bias, which no
+    // curvature sees); the bounds allow a factor 4 either way.
+    let sigma_mm = t["sigma_mm"].as_f64().expect("a convex score along every axis");
+    assert!(sigma_mm > 0.6 && sigma_mm < 10.0, "{sigma_mm} mm: {fit}");
     assert!(b["summary"].as_array().unwrap().iter().any(|s| s.as_str().unwrap().starts_with("pose fit")), "{}", b["summary"]);
     assert!(!b["summary"].as_array().unwrap().is_empty());
     let png = image::open(out.join("error_vs_time.png")).unwrap();
