@@ -3,7 +3,7 @@
 //! of 0.85), but its shadows fit the transfer worse: the MAP objective at the chosen level,
 //! |y - B g|^2 + lambda |g|^2, is compared with that of the observation flipped top to bottom,
 //! left to right, both, and (on a square wall) transposed. Their B^T y comes from the pass over
-//! the rows of B that forms the normal equations; the comparison costs two factorisations.
+//! the rows of B that forms the normal equations; the comparison costs one factorisation.
 
 use faer::Mat;
 
