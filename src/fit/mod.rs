@@ -298,24 +298,17 @@ impl PoseScorer {
         let Some(t) = self.transport_at(&Pose::from_params(params))? else { return Ok(None) };
         let op = Operator::new(&t, &self.basis);
         let (cand, lambda) = self.chosen.get();
-        let nuisance = cand.map(|o| background::columns(&self.rig.wall_grid(), o));
+        let wall = self.rig.wall_grid();
+        let nuisance = cand.map(|o| background::columns(&wall, o));
         let (normal, _) = solve::normal_equations_with(&op, &self.observation, nuisance.as_ref(), None, None)?;
         let sol = solve::solve(normal, &self.variances, solve::NoiseSpec::Lambda(lambda))?;
-        let rows: Vec<usize> = (0..op.rows()).collect();
-        let mut b = Mat::<f64>::zeros(op.rows(), op.cols());
-        op.fill_rows_at(&rows, b.as_mut());
         Ok(Some(
             self.observation
                 .iter()
-                .enumerate()
-                .map(|(c, y)| {
-                    (0..y.len())
-                        .map(|n| {
-                            let scene: f64 = (0..op.cols()).map(|k| b[(n, k)] * sol.coef[c][k]).sum();
-                            let ambient: f64 = nuisance.as_ref().map_or(0.0, |p| (0..p.ncols()).map(|e| p[(n, e)] * sol.background[c][e]).sum());
-                            y[n] - scene - ambient
-                        })
-                        .collect()
+                .zip(sol.coef.iter().zip(&sol.background))
+                .map(|(y, (coef, ambient))| {
+                    let (scene, ambient) = (op.apply(coef), background::image(&wall, ambient));
+                    y.iter().zip(scene).zip(ambient).map(|((y, s), a)| y - s - a).collect()
                 })
                 .collect(),
         ))

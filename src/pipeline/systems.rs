@@ -61,9 +61,9 @@ pub fn dense_system(op: &Operator<'_>, observation: &[Vec<f64>], variances: &[f6
     // Where the level is cross-validated the orientation check runs too: the rearranged
     // observations ride along as extra channels of the same pass over the rows of B.
     let rearranged = (with_orientations && folds.is_some()).then(|| orientation_check::rearranged(wall, observation));
-    let channels: Vec<Vec<f64>> = match &rearranged {
-        Some((_, moved)) => observation.iter().chain(moved).cloned().collect(),
-        None => observation.to_vec(),
+    let channels: std::borrow::Cow<[Vec<f64>]> = match &rearranged {
+        Some((_, moved)) => observation.iter().chain(moved).cloned().collect::<Vec<_>>().into(),
+        None => observation.into(),
     };
     let (mut normal, mut fold_normals) = solve::normal_equations_with(op, &channels, nuisance.as_ref(), folds.as_ref(), span.as_deref())?;
     let alternatives = rearranged.map(|(orientations, _)| {
