@@ -52,11 +52,23 @@ impl Lines {
     /// lanes). At 4x the paper's grids (K = 10^5): rows 29,824 pairs x 300 x 464, columns
     /// 24,009 x 450 x 304 (21 % less).
     pub fn cheaper(wall: &crate::rig::Grid, basis: &crate::prior::Basis) -> Lines {
+        let [rows, columns] = Lines::work(wall, basis);
+        if columns < rows { Lines::Columns } else { Lines::Rows }
+    }
+
+    /// Complex multiply-adds of one pass over the wall for one column, along the rows and
+    /// along the columns: (pairs) x (lines) x (cells per line, padded to the lanes).
+    fn work(wall: &crate::rig::Grid, basis: &crate::prior::Basis) -> [u128; 2] {
         let pairs = |along: &dyn Fn(&crate::prior::Frequency) -> u64| basis.freqs.iter().map(|f| (f.kx, f.ky, along(f))).collect::<std::collections::HashSet<_>>().len() as u128;
         let pad = |n: usize| n.div_ceil(LANES) as u128 * LANES as u128;
-        let rows = pairs(&|f| f.fu.to_bits()) * wall.ny as u128 * pad(wall.nx);
-        let columns = pairs(&|f| f.fv.to_bits()) * wall.nx as u128 * pad(wall.ny);
-        if columns < rows { Lines::Columns } else { Lines::Rows }
+        [pairs(&|f| f.fu.to_bits()) * wall.ny as u128 * pad(wall.nx), pairs(&|f| f.fv.to_bits()) * wall.nx as u128 * pad(wall.ny)]
+    }
+
+    /// Complex multiply-adds of one pass (B x or B^T y) for one column, the cheaper way: what a
+    /// product of the factored B costs, for the solver's cost model.
+    pub fn pass_work(wall: &crate::rig::Grid, basis: &crate::prior::Basis) -> f64 {
+        let [rows, columns] = Lines::work(wall, basis);
+        rows.min(columns) as f64
     }
 
     /// (cells per line, lines) of the wall.
@@ -351,7 +363,11 @@ impl FactoredB {
     }
 
     /// Runs a pass over the channels of t, three at a time; returns w per channel and frequency.
+    /// Many columns at once go through `pass_wide` (one matrix product per chunk of pairs).
     fn pass_all(&self, x: Option<MatRef<'_, f32>>, t: &mut [f32], c: usize, which: Pass) -> Vec<Vec<[f64; 2]>> {
+        if c >= wide::WIDE {
+            return self.pass_wide(x, t, c, which);
+        }
         let mut w = vec![Vec::new(); c];
         let mut c0 = 0;
         while c0 < c {
@@ -517,4 +533,6 @@ mod tests;
 
 #[path = "factored_kernels.rs"]
 mod kernels;
+#[path = "factored_wide.rs"]
+mod wide;
 use kernels::{RowScratch, RowTables};

@@ -94,10 +94,64 @@ impl FactoredB {
         }
     }
 
+    /// `row_avx512` in 8-lane AVX2 vectors (the compiler's own vectorisation of `row_loops`
+    /// kept the adjoint's accumulators in memory: measured 0.085 s against 0.028 s for the
+    /// forward pass at the paper's scale, three channels).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     unsafe fn row_avx2<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
-        self.row_loops::<CH>(tab, ws, which)
+        use std::arch::x86_64::*;
+        const V: usize = 8;
+        let nlp = self.nlp;
+        assert!(ws.row.len() >= CH * nlp && (which != Pass::Forward || ws.z.len() >= self.pair_bin.len() * CH) && ws.s.len() >= self.pair_bin.len() * CH);
+        if which == Pass::Forward {
+            ws.row.fill(0.0);
+        }
+        let row = ws.row.as_mut_ptr();
+        for (p, (&b, &a)) in self.pair_bin.iter().zip(&self.pair_fa).enumerate() {
+            let (g, u) = (b as usize * nlp, a as usize * nlp);
+            let (gr, gi, pr, pi) = (&tab.gr[g..g + nlp], &tab.gi[g..g + nlp], &tab.pr[u..u + nlp], &tab.pi[u..u + nlp]);
+            // SAFETY: every slice above holds nlp values, a multiple of LANES and so of V, and
+            // ws.row CH * nlp (asserted), so each 8-lane load and store at o is in bounds; the
+            // processor has AVX2 and FMA (the caller checked).
+            unsafe {
+                let m_at = |o: usize| {
+                    let (vgr, vgi) = (_mm256_loadu_ps(gr.as_ptr().add(o)), _mm256_loadu_ps(gi.as_ptr().add(o)));
+                    let (vpr, vpi) = (_mm256_loadu_ps(pr.as_ptr().add(o)), _mm256_loadu_ps(pi.as_ptr().add(o)));
+                    (_mm256_fmsub_ps(vgr, vpr, _mm256_mul_ps(vgi, vpi)), _mm256_fmadd_ps(vgr, vpi, _mm256_mul_ps(vgi, vpr)))
+                };
+                if which == Pass::Forward {
+                    let zr: [__m256; CH] = std::array::from_fn(|ch| _mm256_set1_ps(ws.z[p * CH + ch][0]));
+                    let zi: [__m256; CH] = std::array::from_fn(|ch| _mm256_set1_ps(ws.z[p * CH + ch][1]));
+                    for o in (0..nlp).step_by(V) {
+                        let (mr, mi) = m_at(o);
+                        for ch in 0..CH {
+                            let out = row.add(ch * nlp + o);
+                            _mm256_storeu_ps(out, _mm256_fnmadd_ps(mi, zi[ch], _mm256_fmadd_ps(mr, zr[ch], _mm256_loadu_ps(out))));
+                        }
+                    }
+                } else {
+                    let mut ar = [_mm256_setzero_ps(); CH];
+                    let mut ai = [_mm256_setzero_ps(); CH];
+                    for o in (0..nlp).step_by(V) {
+                        let (mr, mi) = m_at(o);
+                        for ch in 0..CH {
+                            let r = _mm256_loadu_ps(row.add(ch * nlp + o));
+                            ar[ch] = _mm256_fmadd_ps(r, mr, ar[ch]);
+                            ai[ch] = _mm256_fmadd_ps(r, mi, ai[ch]);
+                        }
+                    }
+                    let sum = |v: __m256| {
+                        let mut lanes = [0f32; V];
+                        _mm256_storeu_ps(lanes.as_mut_ptr(), v);
+                        lanes.iter().sum::<f32>()
+                    };
+                    for ch in 0..CH {
+                        ws.s[p * CH + ch] = [sum(ar[ch]), sum(ai[ch])];
+                    }
+                }
+            }
+        }
     }
 
     /// Forward: row(ch, i) = Re sum_p M_p(i) Z_p(ch), M_p(i) = G(b_p, i) e^{2 pi i f_p t_i} (f_p the pair's frequency along the line).

@@ -11,7 +11,7 @@ fn max_rel(a: MatRef<'_, f32>, b: &Mat<f64>) -> f64 {
 
 /// The factored products agree with the dense f64 B (made row by row through the scene FFT)
 /// to f32 accuracy: odd wall sizes (a row's last cell alone in its FFT, lane padding), 1 to
-/// 5 channels, the column norms, the leading Gram matrix and B^T y.
+/// 5 channels and 9 (the matrix-product pass), the column norms, the leading Gram matrix and B^T y.
 #[test]
 fn products_match_the_dense_matrix() {
     let (t, basis) = crate::basis::tests::sphere_rig([8.0, 6.0], [37, 11], "[0, 0.5]", 301);
@@ -25,7 +25,7 @@ fn products_match_the_dense_matrix() {
 /// One factored B (lines either way) against the dense B.
 fn check_against_dense(f: &FactoredB, dense: &Mat<f64>, lines: Lines) {
     assert_eq!((f.rows(), f.cols()), (dense.nrows(), dense.ncols()));
-    for c in [1, 3, 5] {
+    for c in [1, 3, 5, 9] {
         let x = Mat::<f32>::from_fn(f.cols(), c, |i, ch| ((i * 7 + ch * 13) % 11) as f32 / 11.0 - 0.4);
         let y = Mat::<f32>::from_fn(f.rows(), c, |n, ch| ((n * 5 + ch * 3) % 17) as f32 / 17.0 - 0.5);
         let xd = Mat::<f64>::from_fn(f.cols(), c, |i, ch| x[(i, ch)] as f64);

@@ -117,19 +117,28 @@ impl SolverChoice {
             SolverChoice::Dense => SolverPath::Dense,
             SolverChoice::Iterative => SolverPath::Iterative,
             SolverChoice::Auto => {
-                let (nf, kf) = (wall.len() as f64, basis.n_real as f64);
-                let r = searched_unknowns(basis, scene_cells);
-                let work = if r < basis.n_real {
-                    let (mf, rf) = (scene_cells as f64, r as f64);
-                    nf * mf * rf + nf * rf * rf / 2.0 + 13.0 * rf * rf * rf / 3.0 + kf * kf * rf + kf * kf * kf / 3.0
-                } else {
-                    nf * kf * kf / 2.0 + 13.0 * kf * kf * kf / 3.0
-                };
-                let fits = fixed + solver_bytes(SolverPath::Dense, wall, scene_cells, basis) <= memory_budget_bytes() as u128;
-                if work <= DENSE_WORK_LIMIT && fits { SolverPath::Dense } else { SolverPath::Iterative }
+                if dense_work(wall, scene_cells, basis) <= DENSE_WORK_LIMIT && dense_fits(wall, scene_cells, basis, fixed) { SolverPath::Dense } else { SolverPath::Iterative }
             }
         }
     }
+}
+
+/// Multiply-adds of a dense solve (`SolverChoice::path`'s model): B^T B and 13 factorisations,
+/// or for a 2-D scene its rows and level search in its span and one lifted solve.
+pub(crate) fn dense_work(wall: &Grid, scene_cells: usize, basis: &Basis) -> f64 {
+    let (nf, kf) = (wall.len() as f64, basis.n_real as f64);
+    let r = searched_unknowns(basis, scene_cells);
+    if r < basis.n_real {
+        let (mf, rf) = (scene_cells as f64, r as f64);
+        nf * mf * rf + nf * rf * rf / 2.0 + 13.0 * rf * rf * rf / 3.0 + kf * kf * rf + kf * kf * kf / 3.0
+    } else {
+        nf * kf * kf / 2.0 + 13.0 * kf * kf * kf / 3.0
+    }
+}
+
+/// Whether the dense path's matrices fit in memory beside `fixed` bytes.
+pub(crate) fn dense_fits(wall: &Grid, scene_cells: usize, basis: &Basis, fixed: u128) -> bool {
+    fixed + solver_bytes(SolverPath::Dense, wall, scene_cells, basis) <= memory_budget_bytes() as u128
 }
 
 /// Bytes the solver itself holds: two K x K f64 matrices (dense), and where `--noise auto`

@@ -11,9 +11,8 @@ use std::time::Instant;
 use faer::Mat;
 use serde::Serialize;
 
-use super::{choose_basis, solve_observation, wall_model::NoiseModel, ReconstructOptions, SolverPath};
+use super::{choose_basis, solve_observation, wall_model::NoiseModel, ReconstructOptions, SolverChoice, SolverPath};
 use crate::basis::factored::FactoredB;
-use crate::basis::Products;
 use crate::basis::Operator;
 use crate::error::{Error, Result};
 use crate::prior::Basis;
@@ -22,6 +21,34 @@ use crate::transport::Transport;
 
 /// Frames re-solved together by default.
 pub const DEFAULT_BATCH: usize = 8;
+
+/// Conjugate-gradient iterations of a re-solve after the Galerkin start (7 at the paper's
+/// scale, 2 to 7 on smaller rigs) and of a first solve (30 to 40), for `sequence_path`'s model.
+const CG_RESOLVE_ITERATIONS: f64 = 7.0;
+const CG_FIRST_ITERATIONS: f64 = 40.0;
+
+/// The path for a sequence of `frames` captures of `channels` channels. `Auto` takes
+/// `SolverChoice::path`'s, except where that is the iterative path and the dense one fits in
+/// memory: then the dense path when its one factorisation, shared by every frame, costs less
+/// in all than conjugate gradients on each frame. In multiply-adds: the dense solve
+/// (`dense_work`) and per frame and channel B^T y (4 W, W the factored B's complex
+/// multiply-adds a pass) and two triangular solves (K^2), against 40 iterations on the first
+/// frame and 7 on each later one, 8 W an iteration. At the paper's scale (K = 10^4, 3
+/// channels) the dense path from about 420 frames on (measured: first frame 94-121 s against
+/// 6.4 s, then 18-22 against 3.6-3.9 frames per second).
+pub fn sequence_path(choice: SolverChoice, transport: &Transport, basis: &Basis, fixed: u128, frames: usize, channels: usize) -> SolverPath {
+    let (wall, cells) = (&transport.wall, transport.n_scene());
+    let path = choice.path(wall, cells, basis, fixed);
+    if choice != SolverChoice::Auto || path == SolverPath::Dense || !super::dense_fits(wall, cells, basis, fixed) {
+        return path;
+    }
+    let w = crate::basis::factored::Lines::pass_work(wall, basis);
+    let k = basis.n_real as f64;
+    let (later, columns) = (frames.saturating_sub(1) as f64, channels as f64);
+    let dense = super::dense_work(wall, cells, basis) + columns * (1.0 + later) * (4.0 * w + k * k);
+    let iterative = columns * (CG_FIRST_ITERATIONS + later * CG_RESOLVE_ITERATIONS) * 8.0 * w;
+    if dense < iterative { SolverPath::Dense } else { SolverPath::Iterative }
+}
 
 /// What one frame's solve cost and found.
 #[derive(Debug, Clone, Serialize)]
@@ -120,7 +147,9 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
     let basis = choose_basis(transport, &opts, &mut warnings);
     // Nothing of a light field's size is held: only the views the sink keeps.
     let fixed = super::fixed_bytes_streaming(n_wall, transport.n_scene());
-    let path = opts.solver.path(&transport.wall, transport.n_scene(), &basis, fixed);
+    let path = sequence_path(opts.solver, transport, &basis, fixed, count, channels);
+    // The frames' solve takes the sequence's path (a long sequence may make the dense one pay).
+    let opts = ReconstructOptions { solver: if path == SolverPath::Dense { SolverChoice::Dense } else { SolverChoice::Iterative }, ..opts };
     let t0 = Instant::now();
     let mut figures = Vec::with_capacity(count);
     let later = count - 1;
@@ -212,13 +241,15 @@ fn resolve_batches(source: &mut dyn FrameSource, batches: &[std::ops::Range<usiz
 /// H = D^1/2 B^T B D^1/2 + lambda I: B^T Y through the factored f32 B (`basis::factored`: no
 /// FFT per wall row; the operator's rows where it does not fit in memory), the background
 /// columns' part in f64, two triangular solves for every column at once, and the residual from
-/// B f.
+/// the normal equations (from B f on the operator's rows).
 struct FactorResolver<'b, 'o> {
     b: Option<&'b FactoredB>,
     op: &'b Operator<'o>,
     /// Column scales: the prior standard deviations, then the nuisance columns'.
     sd: Vec<f64>,
     factor: Mat<f64>,
+    /// The diagonal H adds to M (lambda, and the nuisance columns' ridge).
+    ridge: Vec<f64>,
     nuisance: Option<Mat<f64>>,
     k: usize,
 }
@@ -235,7 +266,7 @@ impl<'b, 'o> FactorResolver<'b, 'o> {
         if k + nuisance.as_ref().map_or(0, |p| p.ncols()) != system.sd.len() {
             return Err(Error::numerical("solve", "the background's columns do not match the first frame's system"));
         }
-        Ok(FactorResolver { b, op, sd: system.sd.clone(), factor, nuisance, k })
+        Ok(FactorResolver { b, op, sd: system.sd.clone(), factor, ridge: system.ridge.clone(), nuisance, k })
     }
 
     /// The coefficients (per frame, per channel) and the residual standard deviations of a
@@ -257,35 +288,42 @@ impl<'b, 'o> FactorResolver<'b, 'o> {
                 Mat::from_fn(sd.len(), columns.len(), |i, c| sd[i] * bty[(i, c)])
             }
         };
+        let rhs = g.clone();
         posterior::cholesky_solve_in_place(self.factor.as_ref(), g.as_mut());
         // The Fourier coefficients f = sd g of every column.
         let flat: Vec<Vec<f64>> = (0..columns.len()).map(|c| (0..self.k).map(|i| sd[i] * g[(i, c)]).collect()).collect();
-        let predicted: Mat<f64> = match self.b {
-            Some(b) => {
-                let f = Mat::<f32>::from_fn(self.k, columns.len(), |i, c| flat[c][i] as f32);
-                let mut p = Mat::<f32>::zeros(n_wall, columns.len());
-                b.apply(f.as_ref(), p.as_mut());
-                Mat::from_fn(n_wall, columns.len(), |n, c| p[(n, c)] as f64)
-            }
+        let sigma: Vec<f64> = match self.b {
+            // |y - B f|^2 = y^T y - 2 g^T b + g^T M g with H g = b, H = M + diag(ridge), so
+            // y^T y - g^T b - sum_i ridge_i g_i^2: no product with B (it was a third of a
+            // frame's time at the paper's scale).
+            Some(_) => columns
+                .iter()
+                .enumerate()
+                .map(|(c, y)| {
+                    let yty: f64 = y.iter().map(|v| v * v).sum();
+                    let gb: f64 = (0..sd.len()).map(|i| g[(i, c)] * rhs[(i, c)]).sum();
+                    let ridge: f64 = (0..sd.len()).map(|i| self.ridge[i] * g[(i, c)] * g[(i, c)]).sum();
+                    ((yty - gb - ridge).max(0.0) / n_wall as f64).sqrt()
+                })
+                .collect(),
             None => {
                 let cols: Vec<Vec<f64>> = flat.iter().map(|f| self.op.apply(f)).collect();
-                Mat::from_fn(n_wall, columns.len(), |n, c| cols[c][n])
+                columns
+                    .iter()
+                    .enumerate()
+                    .map(|(c, y)| {
+                        let q: f64 = (0..n_wall)
+                            .map(|n| {
+                                let bg = self.nuisance.as_ref().map_or(0.0, |p| (0..p.ncols()).map(|j| p[(n, j)] * sd[self.k + j] * g[(self.k + j, c)]).sum::<f64>());
+                                let r = y[n] - cols[c][n] - bg;
+                                r * r
+                            })
+                            .sum();
+                        (q / n_wall as f64).sqrt()
+                    })
+                    .collect()
             }
         };
-        let sigma: Vec<f64> = columns
-            .iter()
-            .enumerate()
-            .map(|(c, y)| {
-                let q: f64 = (0..n_wall)
-                    .map(|n| {
-                        let bg = self.nuisance.as_ref().map_or(0.0, |p| (0..p.ncols()).map(|j| p[(n, j)] * sd[self.k + j] * g[(self.k + j, c)]).sum::<f64>());
-                        let r = y[n] - predicted[(n, c)] - bg;
-                        r * r
-                    })
-                    .sum();
-                (q / n_wall as f64).sqrt()
-            })
-            .collect();
         let coefs = flat.chunks(channels).map(<[Vec<f64>]>::to_vec).collect();
         let sigmas = sigma.chunks(channels).map(<[f64]>::to_vec).collect();
         Ok((coefs, sigmas))
@@ -299,7 +337,6 @@ fn not_definite() -> Error {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::pipeline::SolverChoice;
     use crate::solve::NoiseSpec;
 
     /// The re-solve through the factored f32 B and through the operator's f64 rows (the
@@ -325,5 +362,24 @@ mod tests {
             assert!(err(&cf[0][c]) < 1e-4, "factored: {:.2e}", err(&cf[0][c]));
             assert!((sf[0][c] / sr[0][c] - 1.0).abs() < 1e-4, "residual {} vs {}", sf[0][c], sr[0][c]);
         }
+    }
+
+    /// At the paper's scale (K = 10^4, 3 channels) a short sequence stays on conjugate
+    /// gradients and a long one takes one dense factorisation (break-even about 420 frames);
+    /// a choice the user made is kept, and a rig dense already stays dense.
+    #[test]
+    fn a_long_sequence_makes_the_dense_factorisation_pay() {
+        let rig = crate::rig::Rig::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/paper-rig.json")).unwrap();
+        let t = crate::transport::compute(&rig).unwrap();
+        let opts = ReconstructOptions::new(10000, [0.0, 0.5], NoiseSpec::Evidence, 2.0);
+        let basis = crate::pipeline::choose_basis(&t, &opts, &mut Vec::new());
+        let fixed = crate::pipeline::fixed_bytes_streaming(t.n_wall(), t.n_scene());
+        let path = |choice, frames| sequence_path(choice, &t, &basis, fixed, frames, 3);
+        assert_eq!(path(SolverChoice::Auto, 24), SolverPath::Iterative);
+        assert_eq!(path(SolverChoice::Auto, 300), SolverPath::Iterative);
+        assert_eq!(path(SolverChoice::Auto, 600), SolverPath::Dense);
+        assert_eq!(path(SolverChoice::Iterative, 5000), SolverPath::Iterative);
+        let small = crate::pipeline::choose_basis(&t, &ReconstructOptions::new(500, [0.0, 0.5], NoiseSpec::Evidence, 2.0), &mut Vec::new());
+        assert_eq!(sequence_path(SolverChoice::Auto, &t, &small, fixed, 24, 3), SolverPath::Dense);
     }
 }
