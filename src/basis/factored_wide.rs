@@ -13,8 +13,9 @@ use super::{FactoredB, Pass};
 /// Pairs per chunk of M (2 x 128 rows of a line's cells: a few hundred kB, in cache).
 const CHUNK: usize = 128;
 
-/// Columns from which the products take the matrix-product pass (below it the vector kernels
-/// are faster: measured at the paper's scale, 24 columns 1.0 s against 0.11 s per adjoint).
+/// Columns from which the products take the matrix-product pass (measured at the paper's
+/// scale, AVX2: 24 columns 0.105 s an adjoint against 0.20 s for the vector kernels three
+/// columns at a time; at 3 columns the vector kernels' 0.020 s beat its 0.040 s).
 pub(super) const WIDE: usize = 6;
 
 /// One line's scratch: the folded coefficients of every pair (complex, per column), their f32

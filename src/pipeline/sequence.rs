@@ -148,6 +148,9 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
     // Nothing of a light field's size is held: only the views the sink keeps.
     let fixed = super::fixed_bytes_streaming(n_wall, transport.n_scene());
     let path = sequence_path(opts.solver, transport, &basis, fixed, count, channels);
+    let path_note = (path == SolverPath::Dense && opts.solver.path(&transport.wall, transport.n_scene(), &basis, fixed) == SolverPath::Iterative).then(|| {
+        format!("{count} frames at K = {}: one dense factorisation for them all costs less than conjugate gradients on each (a slower first frame, faster later ones); --solver cg keeps conjugate gradients", basis.n_real)
+    });
     // The frames' solve takes the sequence's path (a long sequence may make the dense one pay).
     let opts = ReconstructOptions { solver: if path == SolverPath::Dense { SolverChoice::Dense } else { SolverChoice::Iterative }, ..opts };
     let t0 = Instant::now();
@@ -198,6 +201,7 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
         }
     };
     let (solver, lambda_relative, noise_mode, background_order, first_frame_seconds) = summary_head;
+    warnings.extend(path_note);
     let summary = SequenceSummary {
         solver,
         components: basis.n_real,
