@@ -33,8 +33,8 @@ impl FactoredB {
                 // SAFETY: the processor has AVX-512F (checked just above).
                 return unsafe { self.row_avx512::<CH>(tab, ws, which) };
             }
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-                // SAFETY: the processor has AVX2 and FMA (checked just above).
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the processor has AVX2 (checked just above).
                 return unsafe { self.row_avx2::<CH>(tab, ws, which) };
             }
         }
@@ -94,11 +94,12 @@ impl FactoredB {
         }
     }
 
-    /// `row_avx512` in 8-lane AVX2 vectors (the compiler's own vectorisation of `row_loops`
-    /// kept the adjoint's accumulators in memory: measured 0.085 s against 0.028 s for the
-    /// forward pass at the paper's scale, three channels).
+    /// `row_loops` in AVX2 intrinsics, operation for operation (no fused multiply-adds, the
+    /// same 16 partial sums per channel in the same order), so its results are bit-identical to
+    /// the loops': the compiler's own vectorisation of them kept the adjoint's accumulators in
+    /// memory (measured at the paper's scale, 3 columns: 0.085 against 0.020 s an adjoint).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
+    #[target_feature(enable = "avx2")]
     unsafe fn row_avx2<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
         use std::arch::x86_64::*;
         const V: usize = 8;
@@ -111,14 +112,14 @@ impl FactoredB {
         for (p, (&b, &a)) in self.pair_bin.iter().zip(&self.pair_fa).enumerate() {
             let (g, u) = (b as usize * nlp, a as usize * nlp);
             let (gr, gi, pr, pi) = (&tab.gr[g..g + nlp], &tab.gi[g..g + nlp], &tab.pr[u..u + nlp], &tab.pi[u..u + nlp]);
-            // SAFETY: every slice above holds nlp values, a multiple of LANES and so of V, and
-            // ws.row CH * nlp (asserted), so each 8-lane load and store at o is in bounds; the
-            // processor has AVX2 and FMA (the caller checked).
+            // SAFETY: every slice above holds nlp values, a multiple of LANES = 2 V, and ws.row
+            // CH * nlp (asserted), so each 8-lane load and store at o + V h is in bounds; the
+            // processor has AVX2 (the caller checked).
             unsafe {
                 let m_at = |o: usize| {
                     let (vgr, vgi) = (_mm256_loadu_ps(gr.as_ptr().add(o)), _mm256_loadu_ps(gi.as_ptr().add(o)));
                     let (vpr, vpi) = (_mm256_loadu_ps(pr.as_ptr().add(o)), _mm256_loadu_ps(pi.as_ptr().add(o)));
-                    (_mm256_fmsub_ps(vgr, vpr, _mm256_mul_ps(vgi, vpi)), _mm256_fmadd_ps(vgr, vpi, _mm256_mul_ps(vgi, vpr)))
+                    (_mm256_sub_ps(_mm256_mul_ps(vgr, vpr), _mm256_mul_ps(vgi, vpi)), _mm256_add_ps(_mm256_mul_ps(vgr, vpi), _mm256_mul_ps(vgi, vpr)))
                 };
                 if which == Pass::Forward {
                     let zr: [__m256; CH] = std::array::from_fn(|ch| _mm256_set1_ps(ws.z[p * CH + ch][0]));
@@ -127,23 +128,27 @@ impl FactoredB {
                         let (mr, mi) = m_at(o);
                         for ch in 0..CH {
                             let out = row.add(ch * nlp + o);
-                            _mm256_storeu_ps(out, _mm256_fnmadd_ps(mi, zi[ch], _mm256_fmadd_ps(mr, zr[ch], _mm256_loadu_ps(out))));
+                            _mm256_storeu_ps(out, _mm256_add_ps(_mm256_loadu_ps(out), _mm256_sub_ps(_mm256_mul_ps(mr, zr[ch]), _mm256_mul_ps(mi, zi[ch]))));
                         }
                     }
                 } else {
-                    let mut ar = [_mm256_setzero_ps(); CH];
-                    let mut ai = [_mm256_setzero_ps(); CH];
-                    for o in (0..nlp).step_by(V) {
-                        let (mr, mi) = m_at(o);
-                        for ch in 0..CH {
-                            let r = _mm256_loadu_ps(row.add(ch * nlp + o));
-                            ar[ch] = _mm256_fmadd_ps(r, mr, ar[ch]);
-                            ai[ch] = _mm256_fmadd_ps(r, mi, ai[ch]);
+                    // Lanes 0..8 and 8..16 of the loops' 16 partial sums.
+                    let mut ar = [[_mm256_setzero_ps(); 2]; CH];
+                    let mut ai = [[_mm256_setzero_ps(); 2]; CH];
+                    for o in (0..nlp).step_by(2 * V) {
+                        for h in 0..2 {
+                            let (mr, mi) = m_at(o + h * V);
+                            for ch in 0..CH {
+                                let r = _mm256_loadu_ps(row.add(ch * nlp + o + h * V));
+                                ar[ch][h] = _mm256_add_ps(ar[ch][h], _mm256_mul_ps(r, mr));
+                                ai[ch][h] = _mm256_add_ps(ai[ch][h], _mm256_mul_ps(r, mi));
+                            }
                         }
                     }
-                    let sum = |v: __m256| {
-                        let mut lanes = [0f32; V];
-                        _mm256_storeu_ps(lanes.as_mut_ptr(), v);
+                    let sum = |v: [__m256; 2]| {
+                        let mut lanes = [0f32; 2 * V];
+                        _mm256_storeu_ps(lanes.as_mut_ptr(), v[0]);
+                        _mm256_storeu_ps(lanes.as_mut_ptr().add(V), v[1]);
                         lanes.iter().sum::<f32>()
                     };
                     for ch in 0..CH {
