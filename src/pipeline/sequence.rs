@@ -19,8 +19,10 @@ use crate::prior::Basis;
 use crate::solve::{self, background, posterior, Solution};
 use crate::transport::Transport;
 
-/// Frames re-solved together by default.
-pub const DEFAULT_BATCH: usize = 8;
+/// Frames re-solved together by default. On the dense path a batch's triangular solves read the
+/// K x K factor once, and at K = 10^4 that read, not the arithmetic, bounds them: measured per
+/// column 7.5 ms with 24 columns (8 frames of 3 channels), 5.4-6 ms with 48, 4.1 ms with 96.
+pub const DEFAULT_BATCH: usize = 32;
 
 /// Conjugate-gradient iterations of a re-solve after the Galerkin start (7 at the paper's
 /// scale, 2 to 7 on smaller rigs) and of a first solve (30 to 40), for `sequence_path`'s model.
