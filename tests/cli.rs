@@ -241,6 +241,15 @@ fn bench_writes_records_and_a_plot() {
     assert!(cg["iterations"].as_u64().unwrap() >= 1);
     assert!(cg["resolve"]["psnr_db"].as_f64().unwrap() > 15.0, "{}", cg["resolve"]);
     assert!(cg["resolve"]["sequence_fps"].as_f64().unwrap() > 0.0, "{}", cg["resolve"]);
+    // The largest dense K's re-solve by the first capture's factor: the second capture's views
+    // within 0.3 dB of its own full dense solve's (its own noise level; measured 0.02 dB at
+    // K = 1000), and the batch of 8 timed; the smaller dense K has none.
+    let dense = |k: u64| runs.iter().find(|r| r["config"]["solver"] == "dense" && r["config"]["components"] == k).unwrap();
+    let d = &dense(2400)["resolve"];
+    assert_eq!(d["iterations"], 0, "{d}");
+    assert!((d["psnr_db"].as_f64().unwrap() - d["full_psnr_db"].as_f64().unwrap()).abs() < 0.3, "{d}");
+    assert!(d["sequence_fps"].as_f64().unwrap() > 0.0, "{d}");
+    assert!(dense(300)["resolve"].is_null(), "{}", dense(300)["resolve"]);
     assert!(b["summary"].as_array().unwrap().iter().any(|s| s.as_str().unwrap().contains("tv takes")), "{}", b["summary"]);
     // The timed pose fit: the occluder 1 cm (0.394 in) off along x. The rig's model samples
     // every LCD cell 4 x 4 (as its geometry asks), the capture's penumbrae are cast from 8 x 8

@@ -152,7 +152,7 @@ impl RunRecord {
 pub struct ResolveRecord {
     /// Seconds of the re-solve (right-hand side, warm start, iterations).
     pub seconds: f64,
-    /// CG iterations after the warm start.
+    /// CG iterations after the warm start (0 on the dense path: two triangular solves).
     pub iterations: usize,
     /// View PSNR of the re-solved capture, dB.
     pub psnr_db: f64,
@@ -207,10 +207,25 @@ pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
     }
     let resolve = match (&second, solver) {
         (Some(y2), SolverChoice::Iterative) => Some(time_resolve(&transport, &solved.basis, &observation, y2, &sequence, &refs, &opts)?),
+        (Some(y2), SolverChoice::Dense) if prior == PriorChoice::Gaussian => Some(time_dense_resolve(&transport, &solved, y2, &sequence, &refs, &opts)?),
         _ => None,
     };
     let iterating_seconds = s.iterative.as_ref().map_or(0.0, |o| o.seconds);
     Ok(RunRecord { config: cfg.clone(), iterations, iterating_seconds, seconds: timings, peak_rss_bytes: peak, psnr_db: psnr, lambda_relative: s.lambda_relative, resolve, refused: None })
+}
+
+/// The dense path's re-solve: the second capture by the first's factor (timed), its views
+/// against a full dense solve of it, and the `sequence`'s captures (channels one after the
+/// other) re-solved in one batch, as `reconstruct --sequence` does on the dense path.
+fn time_dense_resolve(transport: &crate::transport::Transport, solved: &pipeline::Solved, y2: &[Vec<f64>], sequence: &[Vec<f64>], refs: &ReferenceViews, opts: &ReconstructOptions) -> Result<ResolveRecord> {
+    let op = crate::basis::Operator::new(transport, &solved.basis);
+    let (coefs, seconds) = pipeline::sequence::resolve_by_factor(transport, solved, &[y2.to_vec()])?;
+    let psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &coefs[0], &refs.cells)?));
+    let frames: Vec<Vec<Vec<f64>>> = sequence.chunks(y2.len().max(1)).map(<[Vec<f64>]>::to_vec).collect();
+    let (_, batch_seconds) = pipeline::sequence::resolve_by_factor(transport, solved, &frames)?;
+    let full = pipeline::solve_observation(transport, y2, opts, 0, &|_| {})?;
+    let full_psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &full.solution.coef, &refs.cells)?));
+    Ok(ResolveRecord { seconds, iterations: 0, psnr_db: psnr, full_psnr_db: full_psnr, sequence_fps: frames.len() as f64 / batch_seconds })
 }
 
 fn mean(v: &[f64]) -> f64 {
@@ -362,7 +377,9 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
     let mut configs = Vec::new();
     for &k in &ks {
         if k <= dense_max {
-            configs.push(RunConfig { scale: args.scale, components: k, solver: "dense".into(), tolerance: None, seed: 1, resolve: false });
+            // The dense re-solve is timed at the largest K solved densely.
+            let resolve = Some(&k) == ks.iter().filter(|&&k| k <= dense_max).max();
+            configs.push(RunConfig { scale: args.scale, components: k, solver: "dense".into(), tolerance: None, seed: 1, resolve });
         }
         if k <= dense_max.min(args.scale.tv_max()) {
             configs.push(RunConfig { scale: args.scale, components: k, solver: "tv".into(), tolerance: None, seed: 1, resolve: false });

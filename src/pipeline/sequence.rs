@@ -220,6 +220,19 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
     Ok((basis, summary))
 }
 
+/// Re-solves `captures` (per capture, per channel) in one batch with a dense solve's kept
+/// factor, as a sequence's later frames are (B^T Y through the factored B, two triangular
+/// solves); returns each capture's coefficients (per channel) and the seconds of the re-solve,
+/// the factored B's build apart. For `bench`'s dense sequence figure.
+pub fn resolve_by_factor(transport: &Transport, solved: &super::Solved, captures: &[Vec<Vec<f64>>]) -> Result<(Vec<Vec<Vec<f64>>>, f64)> {
+    let op = Operator::new(transport, &solved.basis);
+    let b = FactoredB::build(&op);
+    let resolver = FactorResolver::of_dense(Some(&b), &op, &solved.solution)?;
+    let t = Instant::now();
+    let (coefs, _) = resolver.solve(captures)?;
+    Ok((coefs, t.elapsed().as_secs_f64()))
+}
+
 /// A batch's re-solve: per frame its coefficients (per channel) and residuals, and the batch's
 /// CG iterations (0 for a direct solve).
 type Resolved = (Vec<Vec<Vec<f64>>>, Vec<Vec<f64>>, usize);
