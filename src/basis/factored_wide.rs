@@ -49,9 +49,13 @@ impl FactoredB {
         let want_w = which != Pass::Forward;
         let zeros = || if want_w { vec![[0.0f64; 2]; nf * c] } else { Vec::new() };
         let scratch = || WideScratch { zp: vec![[0.0; 2]; np * c], rhs: Mat::zeros(2 * CHUNK, c), m: vec![0.0; 2 * CHUNK * self.nlp], prod: Mat::zeros(2 * CHUNK, c), s: vec![[0.0; 2]; np * c] };
+        // Each job of the fold holds its own w (nf x c complex): a few jobs per thread bound
+        // that memory (77 MB a job at 4x with 32 frames of 3 channels).
+        let lines_per_job = (t.len() / (nx * c).max(1)).div_ceil(4 * rayon::current_num_threads()).max(1);
         let w = t
             .par_chunks_mut(nx * c)
             .enumerate()
+            .with_min_len(lines_per_job)
             .fold(
                 || (scratch(), zeros()),
                 |(mut ws, mut w), (j, t_row)| {
