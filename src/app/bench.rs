@@ -219,13 +219,14 @@ pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
 /// other) re-solved in one batch, as `reconstruct --sequence` does on the dense path.
 fn time_dense_resolve(transport: &crate::transport::Transport, solved: &pipeline::Solved, y2: &[Vec<f64>], sequence: &[Vec<f64>], refs: &ReferenceViews, opts: &ReconstructOptions) -> Result<ResolveRecord> {
     let op = crate::basis::Operator::new(transport, &solved.basis);
-    let (coefs, seconds) = pipeline::sequence::resolve_by_factor(transport, solved, &[y2.to_vec()])?;
-    let psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &coefs[0], &refs.cells)?));
     let frames: Vec<Vec<Vec<f64>>> = sequence.chunks(y2.len().max(1)).map(<[Vec<f64>]>::to_vec).collect();
-    let (_, batch_seconds) = pipeline::sequence::resolve_by_factor(transport, solved, &frames)?;
+    let second = [y2.to_vec()];
+    let resolved = pipeline::sequence::resolve_by_factor(transport, solved, &[&second, &frames])?;
+    let ((coefs, seconds), batch_seconds) = (&resolved[0], resolved[1].1);
+    let psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &coefs[0], &refs.cells)?));
     let full = pipeline::solve_observation(transport, y2, opts, 0, &|_| {})?;
     let full_psnr = mean(&refs.psnr_of_views(&views::synthesize_streaming(&op, &full.solution.coef, &refs.cells)?));
-    Ok(ResolveRecord { seconds, iterations: 0, psnr_db: psnr, full_psnr_db: full_psnr, sequence_fps: frames.len() as f64 / batch_seconds })
+    Ok(ResolveRecord { seconds: *seconds, iterations: 0, psnr_db: psnr, full_psnr_db: full_psnr, sequence_fps: frames.len() as f64 / batch_seconds })
 }
 
 fn mean(v: &[f64]) -> f64 {

@@ -14,6 +14,24 @@ pub(super) struct RowTables<'t> {
     pub(super) pi: &'t [f32],
 }
 
+impl RowTables<'_> {
+    /// [Re G, Im G] of scene bin `b` and [Re, Im] of the phases of frequency `a` along the
+    /// line, over its `nlp` (padded) cells: what M of the pair (b, a) is formed from.
+    pub(super) fn pair(&self, b: u32, a: u32, nlp: usize) -> [&[f32]; 4] {
+        let (g, u) = (b as usize * nlp, a as usize * nlp);
+        [&self.gr[g..g + nlp], &self.gi[g..g + nlp], &self.pr[u..u + nlp], &self.pi[u..u + nlp]]
+    }
+}
+
+/// M = G times the phases along the line (`RowTables::pair`'s four slices), its real part into
+/// `mr` and its imaginary part into `mi`: the vector loops' and the matrix-product pass's.
+pub(super) fn form_m([gr, gi, pr, pi]: [&[f32]; 4], mr: &mut [f32], mi: &mut [f32]) {
+    for ((((mr, mi), gr), gi), (pr, pi)) in mr.iter_mut().zip(mi.iter_mut()).zip(gr).zip(gi).zip(pr.iter().zip(pi)) {
+        *mr = gr * pr - gi * pi;
+        *mi = gr * pi + gi * pr;
+    }
+}
+
 /// Per-line scratch of a pass: the folded coefficients and the accumulators of each pair, and
 /// the line's values (`row`) per channel.
 pub(super) struct RowScratch {
@@ -54,8 +72,7 @@ impl FactoredB {
         }
         let row = ws.row.as_mut_ptr();
         for (p, (&b, &a)) in self.pair_bin.iter().zip(&self.pair_fa).enumerate() {
-            let (g, u) = (b as usize * nlp, a as usize * nlp);
-            let (gr, gi, pr, pi) = (&tab.gr[g..g + nlp], &tab.gi[g..g + nlp], &tab.pr[u..u + nlp], &tab.pi[u..u + nlp]);
+            let [gr, gi, pr, pi] = tab.pair(b, a, nlp);
             // SAFETY: every slice above holds nlp = (nlp / LANES) * LANES values and ws.row
             // CH * nlp (asserted), so each 16-lane load and store at o * LANES is in bounds; the
             // processor has AVX-512F (the caller checked).
@@ -110,8 +127,7 @@ impl FactoredB {
         }
         let row = ws.row.as_mut_ptr();
         for (p, (&b, &a)) in self.pair_bin.iter().zip(&self.pair_fa).enumerate() {
-            let (g, u) = (b as usize * nlp, a as usize * nlp);
-            let (gr, gi, pr, pi) = (&tab.gr[g..g + nlp], &tab.gi[g..g + nlp], &tab.pr[u..u + nlp], &tab.pi[u..u + nlp]);
+            let [gr, gi, pr, pi] = tab.pair(b, a, nlp);
             // SAFETY: every slice above holds nlp values, a multiple of LANES = 2 V, and ws.row
             // CH * nlp (asserted), so each 8-lane load and store at o + V h is in bounds; the
             // processor has AVX2 (the caller checked).
@@ -169,12 +185,8 @@ impl FactoredB {
         }
         let (mr, mi) = ws.m.split_at_mut(nlp);
         for (p, (&b, &a)) in self.pair_bin.iter().zip(&self.pair_fa).enumerate() {
-            let (g, u) = (b as usize * nlp, a as usize * nlp);
-            let (gr, gi, pr, pi) = (&tab.gr[g..g + nlp], &tab.gi[g..g + nlp], &tab.pr[u..u + nlp], &tab.pi[u..u + nlp]);
-            for ((((mr, mi), gr), gi), (pr, pi)) in mr.iter_mut().zip(mi.iter_mut()).zip(gr).zip(gi).zip(pr.iter().zip(pi)) {
-                *mr = gr * pr - gi * pi;
-                *mi = gr * pi + gi * pr;
-            }
+            let [gr, gi, pr, pi] = tab.pair(b, a, nlp);
+            form_m([gr, gi, pr, pi], mr, mi);
             for (ch, row) in ws.row.chunks_exact_mut(nlp).enumerate() {
                 if which == Pass::Forward {
                     let [zr, zi] = ws.z[p * CH + ch];

@@ -87,12 +87,7 @@ impl FactoredB {
         let tab = self.tables(j);
         let (re, im) = m[..2 * len * nlp].split_at_mut(len * nlp);
         for (r, (mr, mi)) in re.chunks_exact_mut(nlp).zip(im.chunks_exact_mut(nlp)).enumerate() {
-            let (g, u) = (self.pair_bin[p0 + r] as usize * nlp, self.pair_fa[p0 + r] as usize * nlp);
-            let (gr, gi, pr, pi) = (&tab.gr[g..g + nlp], &tab.gi[g..g + nlp], &tab.pr[u..u + nlp], &tab.pi[u..u + nlp]);
-            for i in 0..nlp {
-                mr[i] = gr[i] * pr[i] - gi[i] * pi[i];
-                mi[i] = gr[i] * pi[i] + gi[i] * pr[i];
-            }
+            super::kernels::form_m(tab.pair(self.pair_bin[p0 + r], self.pair_fa[p0 + r], nlp), mr, mi);
         }
         MatRef::from_row_major_slice(&m[..2 * len * nlp], 2 * len, nlp).subcols(0, self.nl)
     }

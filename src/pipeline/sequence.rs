@@ -36,8 +36,8 @@ const CG_FIRST_ITERATIONS: f64 = 40.0;
 /// (`dense_work`) and per frame and channel B^T y (4 W, W the factored B's complex
 /// multiply-adds a pass) and two triangular solves (K^2), against 40 iterations on the first
 /// frame and 7 on each later one, 8 W an iteration. At the paper's scale (K = 10^4, 3
-/// channels) the dense path from about 420 frames on (measured: first frame 94-121 s against
-/// 6.4 s, then 18-22 against 3.6-3.9 frames per second).
+/// channels) the dense path from about 420 frames on (measured: first frame 89-121 s against
+/// 6.4-6.9 s, then about 25 against 3.4-3.9 frames per second; docs/performance.md).
 pub fn sequence_path(choice: SolverChoice, transport: &Transport, basis: &Basis, fixed: u128, frames: usize, channels: usize) -> SolverPath {
     let (wall, cells) = (&transport.wall, transport.n_scene());
     let path = choice.path(wall, cells, basis, fixed);
@@ -220,17 +220,25 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
     Ok((basis, summary))
 }
 
-/// Re-solves `captures` (per capture, per channel) in one batch with a dense solve's kept
-/// factor, as a sequence's later frames are (B^T Y through the factored B, two triangular
-/// solves); returns each capture's coefficients (per channel) and the seconds of the re-solve,
-/// the factored B's build apart. For `bench`'s dense sequence figure.
-pub fn resolve_by_factor(transport: &Transport, solved: &super::Solved, captures: &[Vec<Vec<f64>>]) -> Result<(Vec<Vec<Vec<f64>>>, f64)> {
+/// A batch's coefficients (per capture, per channel) and the seconds its re-solve took.
+pub type TimedBatch = (Vec<Vec<Vec<f64>>>, f64);
+
+/// Re-solves each batch of `batches` (per capture, per channel) with a dense solve's kept
+/// factor, as a sequence's later frames are (B^T Y through the factored B, built once, and two
+/// triangular solves); returns per batch each capture's coefficients (per channel) and the
+/// seconds of its re-solve, the factored B's build apart. For `bench`'s dense figures.
+pub fn resolve_by_factor(transport: &Transport, solved: &super::Solved, batches: &[&[Vec<Vec<f64>>]]) -> Result<Vec<TimedBatch>> {
     let op = Operator::new(transport, &solved.basis);
     let b = FactoredB::build(&op);
     let resolver = FactorResolver::of_dense(Some(&b), &op, &solved.solution)?;
-    let t = Instant::now();
-    let (coefs, _) = resolver.solve(captures)?;
-    Ok((coefs, t.elapsed().as_secs_f64()))
+    batches
+        .iter()
+        .map(|captures| {
+            let t = Instant::now();
+            let (coefs, _) = resolver.solve(captures)?;
+            Ok((coefs, t.elapsed().as_secs_f64()))
+        })
+        .collect()
 }
 
 /// A batch's re-solve: per frame its coefficients (per channel) and residuals, and the batch's
