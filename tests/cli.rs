@@ -90,6 +90,56 @@ fn demo_runs_and_recovers_the_two_squares() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A camera's RGGB mosaic at 4 x 4 sensor cells per wall cell (2 x 2 quads of it per cell),
+/// binned by `--cfa rggb --bin 2`, gives the reconstruction of the observation itself; without
+/// the flags the refusal says how much finer it is.
+#[test]
+fn a_colour_mosaic_binned_to_the_wall_gives_the_same_reconstruction() {
+    let dir = tmp("mosaic");
+    let (rig, scene) = tiny_inputs(&dir);
+    let sim = dir.join("sim");
+    run_ok(bin().args(["simulate", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--obs-psnr", "30", "--seed", "2", "--out"]).arg(&sim));
+    let obs = penumbra::io::npy::read(&sim.join("observation.npy")).unwrap();
+    let (ny, nx) = (obs.shape[0], obs.shape[1]);
+    // Sensor cell (r, c): wall cell (r / 4, c / 4), quad position (r % 2, c % 2); the two greens
+    // of a quad and the quads of a block differ by offsets that average out.
+    let (h, w) = (4 * ny, 4 * nx);
+    let mosaic: Vec<f64> = (0..h * w)
+        .map(|k| {
+            let (r, c) = (k / w, k % w);
+            let v = |ch: usize| obs.data[((r / 4) * nx + c / 4) * 3 + ch];
+            let quad_offset = if (r / 2 + c / 2) % 2 == 0 { 0.01 } else { -0.01 };
+            match (r % 2, c % 2) {
+                (0, 0) => v(0) + quad_offset,
+                (1, 1) => v(2) - quad_offset,
+                (0, 1) => v(1) + 0.02,
+                _ => v(1) - 0.02,
+            }
+        })
+        .collect();
+    let raw = dir.join("mosaic.npy");
+    penumbra::io::npy::write_f64(&raw, &[h, w], &mosaic).unwrap();
+    let args = ["--components", "200", "--depth-range", "0,0", "--no-error-bars", "--out"];
+    let direct = dir.join("direct");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).args(args).arg(&direct));
+    let binned = dir.join("binned");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&raw).args(["--cfa", "rggb", "--bin", "2"]).args(args).arg(&binned));
+    let (a, b) = (penumbra::io::npy::read(&direct.join("scene.npy")).unwrap(), penumbra::io::npy::read(&binned.join("scene.npy")).unwrap());
+    assert_eq!(a.shape, b.shape);
+    let peak = a.data.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let diff = a.data.iter().zip(&b.data).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    // The binned means equal the observation to rounding (1e-15 relative); the solve amplifies
+    // that by its conditioning at most.
+    assert!(diff <= 1e-6 * peak, "binned mosaic's scene differs by {diff:.2e} of {peak:.2e}");
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&raw).arg("--out").arg(dir.join("no-flags")));
+    assert_clean_error(&o, &["mosaic.npy", "4x finer", "--bin 4", "--cfa PATTERN --bin 2"]);
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&raw).args(["--cfa", "rggb", "--bin", "3", "--out"]).arg(dir.join("bad-bin")));
+    assert_clean_error(&o, &["mosaic.npy", "--bin 3 does not divide"]);
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&raw).args(["--cfa", "rgb", "--out"]).arg(dir.join("bad-cfa")));
+    assert_clean_error(&o, &["--cfa", "rggb"]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn bad_inputs_end_in_one_clear_error() {
     let dir = tmp("bad");

@@ -46,6 +46,23 @@ fn real_snlls_measurement_with_the_defaults() {
     // The posterior's error bars come with it: the scene's standard deviation and a prediction.
     assert!(rec.join("stddev.npy").is_file() && rec.join("stddev.png").is_file());
     assert!(report["predicted_psnr_db"].as_f64().is_some_and(f64::is_finite), "{}", report["uncertainty"]);
+    // The same photo saved as MATLAB v7.3 (HDF5, chunked and deflated as `save -v7.3` writes it)
+    // gives the same scene, bit for bit.
+    let m = penumbra::io::mat::read(&d.join("real.mat"), None).unwrap();
+    let mut options = hdf5_pure::mat::Options::default();
+    options.compression = hdf5_pure::mat::Compression::Deflate { level: 3, shuffle: true };
+    options.libver = hdf5_pure::LibVer::V110;
+    let mut builder = hdf5_pure::mat::MatBuilder::new(options);
+    // Back to MATLAB's column-major order of its size (1 x 128 x 128 x 3).
+    let (s0, s1, s2, s3) = (m.shape[0], m.shape[1], m.shape[2], m.shape[3]);
+    let column_major: Vec<f32> = (0..s3).flat_map(|l| (0..s2).flat_map(move |k| (0..s1).flat_map(move |j| (0..s0).map(move |i| ((i, j), (k, l))))))
+        .map(|((i, j), (k, l))| m.data[((i * s1 + j) * s2 + k) * s3 + l] as f32).collect();
+    builder.write_f32("measurement", &m.shape, &column_major).unwrap();
+    let v73 = dir.join("real-v73.mat");
+    std::fs::write(&v73, builder.finish().unwrap()).unwrap();
+    let rec73 = dir.join("rec73");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&v73).args(["--orientation", "image", "--out"]).arg(&rec73));
+    assert_eq!(std::fs::read(rec73.join("scene.npy")).unwrap(), std::fs::read(rec.join("scene.npy")).unwrap(), "v7.3 and v5 files give the same scene");
     // Total variation with non-negativity on the same physics: measured 0.858 / 14.76 dB
     // against the Gaussian's 0.851 / 14.51 (at 2 x 2 sub-samples: 0.863 / 14.89 against 0.846 /
     // 14.37). The runs are deterministic; the margins are under half the measured gains.

@@ -5,6 +5,7 @@ use std::path::Path;
 
 use crate::error::{Error, Result};
 use crate::io::{mat, npy};
+use crate::io::mosaic::Binning;
 use crate::io::orientation::Orientation;
 use crate::rig::Grid;
 use crate::sim::LightField;
@@ -47,7 +48,13 @@ pub fn read_observation(path: &Path, wall: &Grid) -> Result<Vec<Vec<f64>>> {
 
 /// [`read_observation`] of the .mat variable `variable` (`None`: the only numeric one).
 pub fn read_observation_var(path: &Path, variable: Option<&str>, wall: &Grid) -> Result<Vec<Vec<f64>>> {
-    let a = read_array_as_stored(path, variable)?;
+    read_observation_binned(path, variable, Binning::default(), wall)
+}
+
+/// [`read_observation_var`] of an array binned by `binning` first (a mosaic into RGB, blocks
+/// averaged): the binned array must fit the wall.
+fn read_observation_binned(path: &Path, variable: Option<&str>, binning: Binning, wall: &Grid) -> Result<Vec<Vec<f64>>> {
+    let a = binning.apply(read_array_as_stored(path, variable)?, path)?;
     let channel_count = |s: &[usize]| match s {
         [v, u] if *v == wall.ny && *u == wall.nx => Some(1),
         [v, u, c] if *v == wall.ny && *u == wall.nx && (*c == 1 || *c == 3) => Some(*c),
@@ -58,8 +65,16 @@ pub fn read_observation_var(path: &Path, variable: Option<&str>, wall: &Grid) ->
         Some(c) => c,
         None => {
             let s = &a.shape;
+            let (f, binned) = (binning.factor(), if binning.is_identity() { "" } else { " after binning" });
+            let hint = if f == 1 && s.len() >= 2 && s[0] > wall.ny && s[1] > wall.nx && s[0].is_multiple_of(wall.ny) && s[0] / wall.ny == s[1] / wall.nx && s[1].is_multiple_of(wall.nx) {
+                let k = s[0] / wall.ny;
+                let mosaic = if s.len() == 2 && k.is_multiple_of(2) { format!(", or --cfa PATTERN{} for a colour mosaic", if k > 2 { format!(" --bin {}", k / 2) } else { String::new() }) } else { String::new() };
+                format!(" (it is {k}x finer: --bin {k} averages it down{mosaic})")
+            } else {
+                String::new()
+            };
             return Err(Error::bad_array(path, format!(
-                "observation has shape {s:?} but the rig's wall is {} rows x {} columns: expected ({}, {}) or ({}, {}, 3)",
+                "observation has shape {s:?}{binned} but the rig's wall is {} rows x {} columns: expected ({}, {}) or ({}, {}, 3){hint}",
                 wall.ny, wall.nx, wall.ny, wall.nx, wall.ny, wall.nx
             )))
         }
@@ -71,11 +86,26 @@ pub fn read_observation_var(path: &Path, variable: Option<&str>, wall: &Grid) ->
     Ok(deinterleave(&a.data, channels))
 }
 
-/// [`read_observation_var`] of an array stored in `orientation`, returned on the rig's wall grid.
-pub fn read_observation_oriented(path: &Path, variable: Option<&str>, orientation: Orientation, wall: &Grid) -> Result<Vec<Vec<f64>>> {
-    let stored = orientation.stored_grid(wall);
-    let channels = read_observation_var(path, variable, &stored)?;
-    Ok(channels.iter().map(|c| orientation.to_rig(wall, c)).collect())
+/// How an observation file's array becomes the rig's wall cells: the .mat variable, the
+/// binning of a finer or mosaicked array (`--cfa`, `--bin`), the orientation of its rows and
+/// columns. The default: a file's only numeric array, as stored, in the rig's orientation.
+#[derive(Debug, Clone, Default)]
+pub struct ObservationFormat {
+    /// The .mat variable holding it (None: the only numeric one).
+    pub variable: Option<String>,
+    /// Colour filter mosaic and block binning, applied to the array as stored.
+    pub binning: Binning,
+    /// How its rows and columns lie on the wall.
+    pub orientation: Orientation,
+}
+
+impl ObservationFormat {
+    /// The observation in `path`, per channel on the rig's wall grid `wall`.
+    pub fn read(&self, path: &Path, wall: &Grid) -> Result<Vec<Vec<f64>>> {
+        let stored = self.orientation.stored_grid(wall);
+        let channels = read_observation_binned(path, self.variable.as_deref(), self.binning, &stored)?;
+        Ok(channels.iter().map(|c| self.orientation.to_rig(wall, c)).collect())
+    }
 }
 
 /// Splits channel-last interleaved values into one row per channel.

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
 use crate::fit::{self, PoseFit, PoseFitOptions};
-use crate::io::orientation::Orientation;
+use super::arrays::ObservationFormat;
 use crate::io::output::{write_atomic, OutputDir};
 use crate::io::plot::{save_line_plot_linear, Series};
 use crate::pipeline::BackgroundChoice;
@@ -23,10 +23,8 @@ pub struct FitOccluderArgs {
     pub rig: PathBuf,
     /// Observation (.npy or .mat).
     pub observation: PathBuf,
-    /// The .mat variable holding it.
-    pub variable: Option<String>,
-    /// How its rows and columns lie on the wall.
-    pub orientation: Orientation,
+    /// How its array becomes wall cells (variable, binning, orientation).
+    pub format: ObservationFormat,
     /// What the fit searches and scores with.
     pub fit: FitChoice,
     /// Output folder.
@@ -143,7 +141,7 @@ pub fn write_fit(out: &OutputDir, fitted: &PoseFit, moved: &Rig) -> Result<()> {
 pub fn run(args: &FitOccluderArgs) -> Result<PathBuf> {
     let p = super::progress("fit-occluder");
     let rig = Rig::load(&args.rig)?;
-    let observation = super::arrays::read_observation_oriented(&args.observation, args.variable.as_deref(), args.orientation, &rig.wall_grid())?;
+    let observation = args.format.read(&args.observation, &rig.wall_grid())?;
     let out = OutputDir::create(&args.out, args.force)?;
     let (fitted, moved) = fit(&rig, &observation, &args.fit, &p)?;
     write_fit(&out, &fitted, &moved)?;

@@ -7,7 +7,7 @@ use std::time::Instant;
 use crate::error::{Error, Result};
 use crate::io::output::OutputDir;
 use crate::pipeline::report::{peak_rss_bytes, Report};
-use crate::io::orientation::Orientation;
+use super::arrays::ObservationFormat;
 use crate::pipeline::wall_model::{self, NoiseModel};
 use crate::pipeline::{self, BackgroundChoice, LightFieldWriter, ReconstructOptions, Reconstruction, SolverChoice, ViewSelection, MONTAGE_VIEWS};
 use crate::solve::cg::CgOptions;
@@ -65,10 +65,8 @@ pub struct ReconstructArgs {
     pub rig: PathBuf,
     /// Observation (.npy or .mat).
     pub observation: PathBuf,
-    /// The .mat variable holding it (None: the only numeric one).
-    pub variable: Option<String>,
-    /// How its rows and columns lie on the wall.
-    pub orientation: Orientation,
+    /// How its array becomes wall cells (variable, binning, orientation).
+    pub format: ObservationFormat,
     /// Output folder.
     pub out: PathBuf,
     /// The solve's choices.
@@ -176,7 +174,7 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
     let p = super::progress("reconstruct");
     let rig = Rig::load(&args.rig)?;
     let opts = args.solve.options(&rig)?;
-    let observation = super::arrays::read_observation_oriented(&args.observation, args.variable.as_deref(), args.orientation, &rig.wall_grid())?;
+    let observation = args.format.read(&args.observation, &rig.wall_grid())?;
     let truth = match &args.solve.ground_truth {
         Some(g) => {
             // Only the montage views are read: the whole truth need not be held while solving.
@@ -194,7 +192,7 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
     // The flat-field frame with its file's name (for errors).
     let flat = match &args.flat_field {
         Some(f) => {
-            let frame = super::arrays::read_observation_oriented(f, args.variable.as_deref(), args.orientation, &rig.wall_grid())?;
+            let frame = args.format.read(f, &rig.wall_grid())?;
             if frame.len() != observation.len() {
                 return Err(Error::bad_array(f, format!("the flat-field frame has {} channels, the observation {} has {}; give matching files", frame.len(), args.observation.display(), observation.len())));
             }

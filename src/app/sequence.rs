@@ -10,7 +10,7 @@ use serde::Serialize;
 use super::reconstruct::SolveArgs;
 use crate::error::{Error, Result};
 use crate::io::npy;
-use crate::io::orientation::Orientation;
+use super::arrays::ObservationFormat;
 use crate::io::output::{write_atomic, OutputDir};
 use crate::io::picture::{self, Picture};
 use crate::pipeline::edge_prior::PriorChoice;
@@ -26,10 +26,8 @@ pub struct SequenceArgs {
     pub rig: PathBuf,
     /// Folder of captures (.npy or .mat, one observation each, in file-name order).
     pub frames: PathBuf,
-    /// The .mat variable holding each capture (None: the only numeric one).
-    pub variable: Option<String>,
-    /// How the captures' rows and columns lie on the wall.
-    pub orientation: Orientation,
+    /// How each capture's array becomes wall cells (variable, binning, orientation).
+    pub format: ObservationFormat,
     /// Output folder.
     pub out: PathBuf,
     /// The solve's choices (the first frame's; the others are solved at its level).
@@ -76,8 +74,7 @@ pub fn frame_files(dir: &Path) -> Result<Vec<PathBuf>> {
 /// The captures of a folder, read as the solve asks for them (one batch at a time).
 struct FileFrames<'a> {
     files: &'a [PathBuf],
-    variable: Option<&'a str>,
-    orientation: Orientation,
+    format: &'a ObservationFormat,
     wall: crate::rig::Grid,
 }
 
@@ -87,7 +84,7 @@ impl sequence::FrameSource for FileFrames<'_> {
     }
 
     fn load(&mut self, f: usize) -> Result<Vec<Vec<f64>>> {
-        super::arrays::read_observation_oriented(&self.files[f], self.variable, self.orientation, &self.wall)
+        self.format.read(&self.files[f], &self.wall)
     }
 }
 
@@ -107,7 +104,7 @@ pub fn run(args: &SequenceArgs) -> Result<PathBuf> {
     // Every capture is read and checked (its shape, channels and finite values) before anything
     // is solved, so a bad one is named up front; then read again a batch at a time: a long
     // recording is never held whole.
-    let mut source = FileFrames { files: &files, variable: args.variable.as_deref(), orientation: args.orientation, wall };
+    let mut source = FileFrames { files: &files, format: &args.format, wall };
     let mut channels = 0;
     for (i, f) in files.iter().enumerate() {
         let frame = sequence::FrameSource::load(&mut source, i)?;

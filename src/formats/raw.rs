@@ -25,18 +25,14 @@
 //! is caught and returned as [`RawError::Panic`], and the panic message is not
 //! printed to stderr.
 
-use std::cell::{Cell, RefCell};
-use std::fmt::Write as _;
-use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
-use std::sync::Once;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 use rawler::decoders::RawDecodeParams;
 use rawler::rawsource::RawSource;
 use rawler::{RawImage, RawImageData};
 
 use super::raw_guard;
+use crate::io::quiet::run_quietly;
 
 /// Errors from reading or writing RAW/DNG files. Every message is one line,
 /// starts with the file path, says what is wrong and what to do.
@@ -236,67 +232,6 @@ pub fn bayer_from_rgb(p: [[u8; 2]; 2]) -> Option<[[u8; 2]; 2]> {
     Some(out)
 }
 
-// ---------------------------------------------------------------------------
-// Quiet panic catching.
-
-static QUIET_DEPTH: AtomicUsize = AtomicUsize::new(0);
-static HOOK: Once = Once::new();
-
-thread_local! {
-    static QUIET_HERE: Cell<bool> = const { Cell::new(false) };
-    static LAST_PANIC: RefCell<Option<String>> = const { RefCell::new(None) };
-}
-
-/// Installs (once) a panic hook that stays silent for panics on a thread
-/// that is inside [`run_quietly`] (and on rayon worker threads while any such
-/// call is running, since rawler decodes some formats in parallel); the
-/// message is remembered instead. Other panics go to the previous hook.
-fn install_quiet_hook() {
-    HOOK.call_once(|| {
-        let previous = std::panic::take_hook();
-        std::panic::set_hook(Box::new(move |info| {
-            let here = QUIET_HERE.with(|q| q.get());
-            let worker = QUIET_DEPTH.load(Ordering::SeqCst) > 0 && rayon::current_thread_index().is_some();
-            if here || worker {
-                let mut msg = payload_message(info.payload());
-                if let Some(loc) = info.location() {
-                    let _ = write!(msg, " at {}:{}", loc.file(), loc.line());
-                }
-                LAST_PANIC.with(|l| *l.borrow_mut() = Some(msg));
-            } else {
-                previous(info);
-            }
-        }));
-    });
-}
-
-fn payload_message(payload: &(dyn std::any::Any + Send)) -> String {
-    if let Some(s) = payload.downcast_ref::<&str>() {
-        (*s).to_string()
-    } else if let Some(s) = payload.downcast_ref::<String>() {
-        s.clone()
-    } else {
-        "unknown panic payload".to_string()
-    }
-}
-
-/// Runs `f`, catching any panic without printing it. On panic returns the
-/// panic message.
-fn run_quietly<T>(f: impl FnOnce() -> T) -> Result<T, String> {
-    install_quiet_hook();
-    let was = QUIET_HERE.with(|q| q.replace(true));
-    QUIET_DEPTH.fetch_add(1, Ordering::SeqCst);
-    LAST_PANIC.with(|l| l.borrow_mut().take());
-    let result = catch_unwind(AssertUnwindSafe(f));
-    QUIET_DEPTH.fetch_sub(1, Ordering::SeqCst);
-    QUIET_HERE.with(|q| q.set(was));
-    result.map_err(|payload| {
-        LAST_PANIC
-            .with(|l| l.borrow_mut().take())
-            .unwrap_or_else(|| payload_message(&*payload))
-    })
-}
-
 /// Flattens a multi-line message to one line.
 fn one_line(s: &str) -> String {
     s.split('\n')
@@ -355,7 +290,7 @@ pub fn decode_raw_bytes(bytes: Vec<u8>, path: &Path) -> Result<CfaFrame, RawErro
             // rawler catches its own panics and replaces the message; the
             // quiet hook kept the original one.
             if reason.contains("Caught a panic") {
-                let message = LAST_PANIC.with(|l| l.borrow_mut().take()).unwrap_or(reason);
+                let message = crate::io::quiet::take_last_panic().unwrap_or(reason);
                 return Err(RawError::Panic {
                     path: path.to_owned(),
                     message: one_line(&message),

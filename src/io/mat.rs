@@ -8,7 +8,7 @@
 //! that hold it before anything is decoded. A compressed variable (`save -v7`'s default) is
 //! inflated whole in memory by matfile (deflate bounds it at about 1000 times its stored
 //! size); its name and class are known only once it is decoded. MATLAB v7.3 files (HDF5) are
-//! refused with the way to re-save them.
+//! read by [`super::mat73`].
 
 use std::path::Path;
 
@@ -23,7 +23,8 @@ const MI_COMPRESSED: u32 = 15;
 /// variable) as f64 in C (row-major) order of its MATLAB size: element (i, j, k) of a
 /// MATLAB array is `data[(i * d1 + j) * d2 + k]`. Numeric classes (double, single, the
 /// integer types, logical) are read; complex, char, cell, struct, sparse and object variables
-/// are refused, as are v7.3 (HDF5) files, naming the file and the variable.
+/// are refused, naming the file and the variable. v7.3 (HDF5) files are read the same way
+/// (`mat73`).
 pub fn read(path: &Path, variable: Option<&str>) -> Result<Array> {
     let bytes = super::input::read(path).map_err(|e| Error::io(path, "reading", e))?;
     from_bytes(&bytes, path, variable)
@@ -46,8 +47,8 @@ struct Entry<'a> {
 pub fn from_bytes(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<Array> {
     let bad = |m: String| Error::bad_array(path, m);
     let header_text = bytes.get(..116).map(|t| String::from_utf8_lossy(t).into_owned()).unwrap_or_default();
-    if header_text.contains("MATLAB 7.3") || bytes.get(512..520) == Some(b"\x89HDF\r\n\x1a\n") {
-        return Err(bad("is a MATLAB v7.3 (HDF5) .mat file, which penumbra does not read; re-save it with `save(file, name, '-v7')` in MATLAB or with scipy.io.savemat".into()));
+    if header_text.contains("MATLAB 7.3") || bytes.get(512..520) == Some(b"\x89HDF\r\n\x1a\n") || bytes.get(..8) == Some(b"\x89HDF\r\n\x1a\n") {
+        return super::mat73::from_bytes(bytes, path, variable);
     }
     if bytes.len() < 128 {
         return Err(bad(format!("not a MATLAB .mat file: {} bytes, shorter than the 128-byte header", bytes.len())));
@@ -116,6 +117,22 @@ pub fn from_bytes(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<A
         };
         vars.push((e.name.clone(), state));
     }
+    let (name, state) = choose(vars, variable, path)?;
+    match state {
+        State::Numeric(Some(a)) => Ok(a),
+        State::Refused(why) => Err(bad(format!("variable `{name}` is a {why} array; {WHAT}"))),
+        State::Numeric(None) | State::Hidden => Err(bad(format!("variable `{name}` could not be decoded"))),
+    }
+}
+
+/// What penumbra reads of a .mat file, for messages.
+pub(super) const WHAT: &str = "penumbra reads real numeric arrays (double, single, integer)";
+
+/// The variable to read among a file's top-level `vars` (name, what became of it): the one
+/// named `variable`, or with `None` the only numeric one; an error naming `path` that lists
+/// the variables when there is no such one or several.
+pub(super) fn choose(mut vars: Vec<(Option<String>, State)>, variable: Option<&str>, path: &Path) -> Result<(String, State)> {
+    let bad = |m: String| Error::bad_array(path, m);
     let hidden = vars.iter().filter(|(_, s)| matches!(s, State::Hidden)).count();
     let listing = || {
         let mut parts: Vec<String> = vars
@@ -131,7 +148,6 @@ pub fn from_bytes(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<A
         }
         if parts.is_empty() { "none".to_string() } else { parts.join(", ") }
     };
-    const WHAT: &str = "penumbra reads real numeric arrays (double, single, integer)";
     let numeric = |v: &(Option<String>, State)| matches!(v.1, State::Numeric(_));
     let found = match variable {
         Some(v) => match vars.iter().position(|(n, _)| n.as_deref() == Some(v)) {
@@ -148,16 +164,11 @@ pub fn from_bytes(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<A
         },
     };
     let (name, state) = vars.swap_remove(found);
-    let name = name.unwrap_or_default();
-    match state {
-        State::Numeric(Some(a)) => Ok(a),
-        State::Refused(why) => Err(bad(format!("variable `{name}` is a {why} array; {WHAT}"))),
-        State::Numeric(None) | State::Hidden => Err(bad(format!("variable `{name}` could not be decoded"))),
-    }
+    Ok((name.unwrap_or_default(), state))
 }
 
 /// What became of one variable.
-enum State {
+pub(super) enum State {
     /// Numeric; decoded when it was a candidate.
     Numeric(Option<Array>),
     /// Not readable: its class ("char", "complex", ...).
@@ -427,15 +438,16 @@ pub(crate) mod tests {
         }
     }
 
-    /// v7.3 (HDF5) files are refused with the way out; truncated, corrupt and oversized files
-    /// are errors naming the file, never panics or huge allocations.
+    /// v7.3 (HDF5) files go to `mat73` (a header with no HDF5 file behind it is an error naming
+    /// the file); truncated, corrupt and oversized files are errors naming the file, never
+    /// panics or huge allocations.
     #[test]
     fn hdf5_corrupt_and_oversized_files_are_refused() {
         let mut h5 = format!("{:<116}", "MATLAB 7.3 MAT-file, Platform: GLNXA64, Created on: today HDF5 schema 1.00 .").into_bytes();
         h5.resize(512, 0);
         h5.extend(b"\x89HDF\r\n\x1a\n");
         let e = from_bytes(&h5, Path::new("new.mat"), None).unwrap_err().to_string();
-        assert!(e.starts_with("new.mat: is a MATLAB v7.3 (HDF5) .mat file") && e.contains("-v7") && e.contains("scipy.io.savemat"), "{e}");
+        assert!(e.starts_with("new.mat: is a MATLAB v7.3 (HDF5) .mat file that cannot be read") && e.ends_with("the file is truncated or corrupt"), "{e}");
         h5[..116].fill(b' ');
         assert!(from_bytes(&h5, Path::new("new.mat"), None).unwrap_err().to_string().contains("v7.3"));
         assert!(from_bytes(b"not a mat file", Path::new("x.mat"), None).unwrap_err().to_string().starts_with("x.mat: not a MATLAB .mat file"));

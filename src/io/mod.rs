@@ -4,9 +4,12 @@
 pub mod figure;
 pub mod input;
 pub mod mat;
+pub mod mat73;
+pub mod mosaic;
 pub mod npy;
 pub mod orientation;
 pub mod output;
 pub mod picture;
+pub mod quiet;
 pub mod plot;
 pub mod text;

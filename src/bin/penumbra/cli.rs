@@ -155,12 +155,8 @@ pub(crate) enum Command {
         /// Observation (.npy or .mat).
         #[arg(long)]
         observation: PathBuf,
-        /// Variable of a MATLAB .mat observation.
-        #[arg(long)]
-        variable: Option<String>,
-        /// How the observation's rows and columns lie on the wall (as for reconstruct).
-        #[arg(long, default_value = "rig")]
-        orientation: String,
+        #[command(flatten)]
+        format: ObservationFlags,
         #[command(flatten)]
         fit: FitFlags,
         /// Depth range a0,a1 of the prior (default: the rig's).
@@ -313,15 +309,8 @@ pub(crate) enum Command {
         /// blurred transport) and reconstruct with it; report.json `camera_blur_fit`.
         #[arg(long = "fit-blur", conflicts_with = "session")]
         fit_blur: bool,
-        /// Variable of a MATLAB .mat observation (needed when it holds several arrays).
-        #[arg(long)]
-        variable: Option<String>,
-        /// How the observation's rows and columns lie on the wall: "rig" (row 0 at the wall's
-        /// smallest y, column 0 at its smallest x: the rig's own grid), "image" (row 0 at the
-        /// top, as cameras and image files store it), or either followed by "-transposed"
-        /// (rows and columns swapped first), "-mirrored" (columns reversed).
-        #[arg(long, default_value = "rig")]
-        orientation: String,
+        #[command(flatten)]
+        format: ObservationFlags,
         /// Fit the occluders' pose to the observation first (as fit-occluder; fitted-rig.json
         /// and pose.json are written beside the reconstruction).
         #[arg(long = "fit-occluder", conflicts_with = "session")]
@@ -421,6 +410,40 @@ pub(crate) enum Command {
     Calibrate(SessionRun),
     /// Average the capture frames into the observation .npy that reconstruct takes; resumable.
     Capture(SessionRun),
+}
+
+/// How an observation file's array becomes the rig's wall cells (`reconstruct`, `fit-occluder`).
+#[derive(clap::Args, Debug, Clone)]
+pub(crate) struct ObservationFlags {
+    /// Variable of a MATLAB .mat observation (needed when it holds several arrays).
+    #[arg(long)]
+    pub(crate) variable: Option<String>,
+    /// How the observation's rows and columns lie on the wall: "rig" (row 0 at the wall's
+    /// smallest y, column 0 at its smallest x: the rig's own grid), "image" (row 0 at the
+    /// top, as cameras and image files store it), or either followed by "-transposed"
+    /// (rows and columns swapped first), "-mirrored" (columns reversed).
+    #[arg(long, default_value = "rig")]
+    pub(crate) orientation: String,
+    /// The observation is a camera's colour filter mosaic (H, W) of this 2 x 2 pattern, read
+    /// from its first row (rggb, bggr, grbg, gbrg): each quad becomes one RGB wall cell (red,
+    /// the mean of the greens, blue), as a RAW frame's 2 x 2 binning does.
+    #[arg(long)]
+    pub(crate) cfa: Option<String>,
+    /// Average blocks of N x N cells of the observation (after --cfa) down to the wall grid.
+    #[arg(long, default_value = "1")]
+    pub(crate) bin: usize,
+}
+
+impl ObservationFlags {
+    /// The format, each value checked.
+    pub(crate) fn format(&self) -> Result<app::arrays::ObservationFormat> {
+        let orientation = self.orientation.parse().map_err(|m: String| anyhow::anyhow!("--orientation: {m}"))?;
+        let cfa = self.cfa.as_deref().map(str::parse).transpose().map_err(|m: String| anyhow::anyhow!("--cfa: {m}"))?;
+        if self.bin == 0 || self.bin > 1024 {
+            bail!("--bin: expected a block size of 1 to 1024 cells, got {}", self.bin);
+        }
+        Ok(app::arrays::ObservationFormat { variable: self.variable.clone(), binning: penumbra::io::mosaic::Binning { cfa, bin: self.bin }, orientation })
+    }
 }
 
 /// What `simulate`'s photographed wall adds to the ideal one.

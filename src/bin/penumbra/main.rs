@@ -7,7 +7,6 @@ use std::process::ExitCode;
 use anyhow::{bail, Result};
 use clap::Parser;
 use penumbra::app;
-use penumbra::io::orientation::Orientation;
 use penumbra::pipeline::{BackgroundChoice, SolverChoice};
 use penumbra::solve::cg::CgOptions;
 use penumbra::solve::NoiseSpec;
@@ -125,15 +124,15 @@ fn run(cli: Cli) -> Result<PathBuf> {
             }
             Ok(app::check_pose::run(&app::check_pose::CheckPoseArgs { scale, occluder, trials, obs_psnr_db: obs_psnr, rotate, seed, from, out, force })?)
         }
-        Command::FitOccluder { rig, observation, variable, orientation, fit, depth_range, background, out, force } => {
-            let orientation: Orientation = orientation.parse().map_err(|m: String| anyhow::anyhow!("--orientation: {m}"))?;
+        Command::FitOccluder { rig, observation, format, fit, depth_range, background, out, force } => {
+            let format = format.format()?;
             let depth_range = match depth_range.as_deref() {
                 None => None,
                 Some([a0, a1]) => Some(app::reconstruct::check_depth_range([*a0, *a1])?),
                 Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
             };
             let fit = fit.choice(depth_range, parse_background(&background)?)?;
-            Ok(app::fit_occluder::run(&app::fit_occluder::FitOccluderArgs { rig, observation, variable, orientation, fit, out, force })?)
+            Ok(app::fit_occluder::run(&app::fit_occluder::FitOccluderArgs { rig, observation, format, fit, out, force })?)
         }
         Command::CheckStability { out, force } => {
             penumbra::stability::run(&out, force)?;
@@ -152,7 +151,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let camera = camera.camera()?;
             Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, camera, emitter, pose_error, views: parse_views(&views)?, out, force })?)
         }
-        Command::Reconstruct { rig, observation, sequence, batch, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, variable, orientation, fit_occluder, prior, no_error_bars, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, views, force } => {
+        Command::Reconstruct { rig, observation, sequence, batch, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, format, fit_occluder, prior, no_error_bars, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, views, force } => {
             if !(cg_tolerance.is_finite() && cg_tolerance > 0.0 && cg_tolerance < 1.0) {
                 bail!("--cg-tolerance: expected a relative residual between 0 and 1 (e.g. 1e-4), got {cg_tolerance}");
             }
@@ -164,7 +163,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let noise = parse_noise(&noise)?;
             let background = parse_background(&background)?;
             let components = parse_components(&components)?;
-            let orientation: Orientation = orientation.parse().map_err(|m: String| anyhow::anyhow!("--orientation: {m}"))?;
+            let format = format.format()?;
             if !(gamma.is_finite() && (0.0..=8.0).contains(&gamma)) {
                 bail!("--gamma: expected an exponent between 0 and 8 (natural images: about 2)");
             }
@@ -183,7 +182,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 if batch == 0 {
                     bail!("--batch: expected at least 1 frame");
                 }
-                let args = app::sequence::SequenceArgs { rig: rig.clone(), frames, variable, orientation, out, solve, batch, force };
+                let args = app::sequence::SequenceArgs { rig: rig.clone(), frames, format, out, solve, batch, force };
                 return Ok(app::sequence::run(&args)?);
             }
             let (Some(rig), Some(observation)) = (rig, observation) else { bail!("give --rig and --observation, or --session") };
@@ -191,7 +190,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 bail!("--search and --rotate choose what --fit-occluder searches; add --fit-occluder");
             }
             let fit_occluder = if fit_occluder { Some(fit.choice(depth_range, background)?) } else { None };
-            let args = app::reconstruct::ReconstructArgs { rig, observation, variable, orientation, out, solve, flat_field, fit_blur, fit_occluder, force };
+            let args = app::reconstruct::ReconstructArgs { rig, observation, format, out, solve, flat_field, fit_blur, fit_occluder, force };
             Ok(app::reconstruct::run(&args)?)
         }
         Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, impulses, pose_error, albedo, vignetting, force } => {
