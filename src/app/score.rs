@@ -15,8 +15,11 @@ use crate::io::npy;
 pub struct ScoreArgs {
     /// The reconstruction: a scene.npy of shape (My, Mx, C), row 0 at the smallest y.
     pub scene: PathBuf,
-    /// The displayed picture (PNG, JPEG, ...), resized to the scene grid.
+    /// The displayed picture (PNG, JPEG, ...), or an array of it (.npy or .mat, (H, W) or
+    /// (H, W, 3)), resized to the scene grid.
     pub truth: PathBuf,
+    /// The .mat variable holding the picture (None: the file's only numeric one).
+    pub truth_variable: Option<String>,
     /// True when the picture's row 0 lies at the scene's smallest y (the rig's orientation);
     /// false for the usual image storage, row 0 at the top.
     pub truth_rows_up: bool,
@@ -61,22 +64,51 @@ pub fn score(rec: &[f64], truth: &[f64], channels: usize) -> Score {
     Score { correlation, psnr_affine_db: psnr(affine), psnr_constant_db: psnr(constant) }
 }
 
-/// The picture as (My, Mx, 3) values in [0, 1] on the scene grid, row 0 at the smallest y.
-pub fn truth_on_grid(path: &Path, nx: usize, ny: usize, rows_up: bool) -> Result<Vec<f64>> {
-    // The format from the file's bytes, not its name (a PNG named .jpg is common).
-    let bad = |e: String| Error::bad_array(path, format!("cannot read the picture: {e}"));
-    crate::io::input::check_regular(path).map_err(|e| Error::io(path, "reading the picture", e))?;
-    let reader = image::ImageReader::open(path).map_err(|e| bad(e.to_string()))?.with_guessed_format().map_err(|e| bad(e.to_string()))?;
-    let img = reader.decode().map_err(|e| bad(e.to_string()))?;
-    let small = image::imageops::resize(&img.to_rgb8(), nx as u32, ny as u32, image::imageops::FilterType::Triangle);
+/// The picture as (My, Mx, 3) values in [0, 1] on the scene grid, row 0 at the smallest y: an
+/// image file, or an array file (.npy, .mat: its `variable`) read by [`truth_array`].
+pub fn truth_on_grid(path: &Path, variable: Option<&str>, nx: usize, ny: usize, rows_up: bool) -> Result<Vec<f64>> {
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    // The resized picture's values, row 0 at the top as stored.
+    let stored: Vec<f64> = if matches!(ext.as_deref(), Some("npy" | "mat")) {
+        let small = image::imageops::resize(&truth_array(path, variable)?, nx as u32, ny as u32, image::imageops::FilterType::Triangle);
+        small.pixels().flat_map(|p| p.0).map(f64::from).collect()
+    } else {
+        // The format from the file's bytes, not its name (a PNG named .jpg is common).
+        let bad = |e: String| Error::bad_array(path, format!("cannot read the picture: {e}"));
+        crate::io::input::check_regular(path).map_err(|e| Error::io(path, "reading the picture", e))?;
+        let reader = image::ImageReader::open(path).map_err(|e| bad(e.to_string()))?.with_guessed_format().map_err(|e| bad(e.to_string()))?;
+        let img = reader.decode().map_err(|e| bad(e.to_string()))?;
+        let small = image::imageops::resize(&img.to_rgb8(), nx as u32, ny as u32, image::imageops::FilterType::Triangle);
+        small.pixels().flat_map(|p| p.0).map(|v| v as f64 / 255.0).collect()
+    };
     let mut out = Vec::with_capacity(nx * ny * 3);
     for j in 0..ny {
         let row = if rows_up { j } else { ny - 1 - j };
-        for i in 0..nx {
-            out.extend(small.get_pixel(i as u32, row as u32).0.iter().map(|&v| v as f64 / 255.0));
-        }
+        out.extend_from_slice(&stored[row * nx * 3..(row + 1) * nx * 3]);
     }
     Ok(out)
+}
+
+/// A picture stored as an array, (H, W) (grey) or (H, W, 3), row 0 first as stored, scaled to
+/// [0, 1]: values within [0, 1] as they are, else as 8-bit (at most 255) or 16-bit (at most
+/// 65535) levels, else divided by their largest. Negative or non-finite values are refused.
+fn truth_array(path: &Path, variable: Option<&str>) -> Result<image::Rgb32FImage> {
+    let a = super::arrays::read_array(path, variable)?;
+    let (h, w, c) = match a.shape.as_slice() {
+        [h, w] => (*h, *w, 1),
+        [h, w, c] if *c == 1 || *c == 3 => (*h, *w, *c),
+        s => return Err(Error::bad_array(path, format!("the picture has shape {s:?}; expected (H, W) or (H, W, 3)"))),
+    };
+    if h == 0 || w == 0 || h > u32::MAX as usize || w > u32::MAX as usize {
+        return Err(Error::bad_array(path, format!("the picture is {h} x {w}")));
+    }
+    if a.data.iter().any(|v| !v.is_finite() || *v < 0.0) {
+        return Err(Error::bad_array(path, "the picture holds negative, NaN or Inf values"));
+    }
+    let top = a.data.iter().fold(0.0f64, |m, &v| m.max(v));
+    let scale = if top <= 1.0 { 1.0 } else if top <= 255.0 { 255.0 } else if top <= 65535.0 { 65535.0 } else { top };
+    let rgb: Vec<f32> = (0..h * w).flat_map(|p| (0..3).map(move |ch| p * c + ch.min(c - 1))).map(|k| (a.data[k] / scale) as f32).collect();
+    Ok(image::Rgb32FImage::from_raw(w as u32, h as u32, rgb).expect("h x w x 3 values"))
 }
 
 /// Runs `score`: reads both files, prints and returns the figures.
@@ -89,7 +121,7 @@ pub fn run(args: &ScoreArgs) -> Result<Score> {
     if rec.data.iter().any(|v| !v.is_finite()) {
         return Err(Error::bad_array(&args.scene, "holds NaN or Inf"));
     }
-    let truth = truth_on_grid(&args.truth, nx, ny, args.truth_rows_up)?;
+    let truth = truth_on_grid(&args.truth, args.truth_variable.as_deref(), nx, ny, args.truth_rows_up)?;
     let s = score(&rec.data, &truth, c);
     println!("{}", serde_json::to_string(&s).expect("score serialises"));
     Ok(s)
@@ -109,5 +141,30 @@ mod tests {
         let flat = score(&vec![1.0; 60], &truth, 3);
         assert_eq!(flat.correlation, 0.0);
         assert!((flat.psnr_affine_db - flat.psnr_constant_db).abs() < 1e-9);
+    }
+
+    /// A picture given as an array scores as the same picture in an image file: 8-bit levels
+    /// stored as doubles, a .mat variable by name, rows as stored (row 0 at the top).
+    #[test]
+    fn array_truth_reads_like_the_picture() {
+        let dir = std::env::temp_dir().join(format!("penumbra-score-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (w, h) = (6usize, 4usize);
+        let level = |x: usize, y: usize, c: usize| ((40 * x + 50 * y + 30 * c) % 256) as u8;
+        let png = dir.join("t.png");
+        image::RgbImage::from_fn(w as u32, h as u32, |x, y| image::Rgb([0, 1, 2].map(|c| level(x as usize, y as usize, c)))).save(&png).unwrap();
+        let npy = dir.join("t.npy");
+        let values: Vec<f64> = (0..h).flat_map(|y| (0..w).flat_map(move |x| (0..3).map(move |c| level(x, y, c) as f64))).collect();
+        crate::io::npy::write_f64(&npy, &[h, w, 3], &values).unwrap();
+        let from_png = truth_on_grid(&png, None, w, h, false).unwrap();
+        let from_npy = truth_on_grid(&npy, None, w, h, false).unwrap();
+        assert!(from_png.iter().zip(&from_npy).all(|(a, b)| (a - b).abs() < 1e-6), "{from_png:?} {from_npy:?}");
+        let column_major: Vec<f64> = (0..3).flat_map(|c| (0..w).flat_map(move |x| (0..h).map(move |y| level(x, y, c) as f64))).collect();
+        let mat = dir.join("t.mat");
+        std::fs::write(&mat, crate::io::mat::tests::one_double("ground_truth", &[h as i32, w as i32, 3], &column_major)).unwrap();
+        assert_eq!(truth_on_grid(&mat, Some("ground_truth"), w, h, false).unwrap(), from_npy);
+        crate::io::npy::write_f64(&npy, &[h, w], &vec![-1.0; h * w]).unwrap();
+        assert!(truth_on_grid(&npy, None, w, h, false).unwrap_err().to_string().contains("negative"));
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

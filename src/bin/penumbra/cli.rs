@@ -356,9 +356,13 @@ pub(crate) enum Command {
         /// The reconstruction's scene.npy, shape (My, Mx, 3).
         #[arg(long)]
         scene: PathBuf,
-        /// The picture that was displayed (PNG, JPEG, ...), resized to the scene grid.
+        /// The picture that was displayed (PNG, JPEG, ...), or an array of it (.npy or .mat, (H,
+        /// W) or (H, W, 3); levels above 1 taken as 8- or 16-bit), resized to the scene grid.
         #[arg(long)]
         truth: PathBuf,
+        /// Variable of a MATLAB .mat picture (needed when it holds several arrays).
+        #[arg(long = "truth-variable")]
+        truth_variable: Option<String>,
         /// How the picture's rows lie on the scene plane: "image" (row 0 at the top, largest y)
         /// or "rig" (row 0 at the smallest y).
         #[arg(long = "truth-orientation", default_value = "image", value_parser = ["image", "rig"])]

@@ -92,8 +92,8 @@ fn parse_solver(s: &str) -> SolverChoice {
 fn run(cli: Cli) -> Result<PathBuf> {
     match cli.command {
         Command::Demo { out, force } => Ok(app::demo::run(&out, force)?),
-        Command::Score { scene, truth, truth_orientation } => {
-            app::score::run(&app::score::ScoreArgs { scene, truth, truth_rows_up: truth_orientation == "rig" })?;
+        Command::Score { scene, truth, truth_variable, truth_orientation } => {
+            app::score::run(&app::score::ScoreArgs { scene, truth, truth_variable, truth_rows_up: truth_orientation == "rig" })?;
             Ok(PathBuf::new())
         }
         Command::Bench { scale, components, tolerances, dense_max, repeats, baseline, pose_fit, out, force } => {
