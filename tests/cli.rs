@@ -90,6 +90,28 @@ fn demo_runs_and_recovers_the_two_squares() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// `--fit-emitter` on a capture of a directional display through a rig file that calls it
+/// Lambertian: report.json carries the fitted exponents, and the run uses them.
+#[test]
+fn reconstruct_fits_the_display_profile_from_the_capture() {
+    let dir = tmp("emitter");
+    let (_, scene) = tiny_inputs(&dir);
+    let directed = dir.join("directed.json");
+    std::fs::write(&directed, TINY_RIG.replace("\"depth_range\":[0,0.5],", "\"depth_range\":[0,0],\"emitter\":{\"exponent_x\":0,\"exponent_y\":18},")).unwrap();
+    let flat = dir.join("flat.json");
+    std::fs::write(&flat, TINY_RIG.replace("\"depth_range\":[0,0.5],", "\"depth_range\":[0,0],")).unwrap();
+    let sim = dir.join("sim");
+    run_ok(bin().args(["simulate", "--rig"]).arg(&directed).arg("--scene").arg(&scene).args(["--obs-psnr", "40", "--seed", "5", "--views", "none", "--out"]).arg(&sim));
+    let rec = dir.join("rec");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&flat).arg("--observation").arg(sim.join("observation.npy")).args(["--components", "200", "--fit-emitter", "--no-error-bars", "--out"]).arg(&rec));
+    let r = report(&rec);
+    let fit = &r["emitter_fit"];
+    let (px, py) = (fit["exponent_x"].as_f64().unwrap(), fit["exponent_y"].as_f64().unwrap());
+    eprintln!("tiny rig, cos^18 display: fitted cos^{px:.2} x, cos^{py:.2} y, {} profiles", fit["curve"].as_array().unwrap().len());
+    assert!((py - 18.0).abs() <= 4.0 && px <= 4.0 && fit["kept_lambertian"] == false, "{fit}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// A camera's RGGB mosaic at 4 x 4 sensor cells per wall cell (2 x 2 quads of it per cell),
 /// binned by `--cfa rggb --bin 2`, gives the reconstruction of the observation itself; without
 /// the flags the refusal says how much finer it is.

@@ -1,5 +1,6 @@
 //! `penumbra check-mismatch` end to end: the table's numbers (measured: ambient 19.68 -> 20.28 dB
-//! against 20.29 matched, emitter 18.95 -> 20.03 against 20.03, pose 1 cm 20.26 -> 16.61 and
+//! against 20.29 matched, emitter 18.95 -> 20.03 against 20.03 (20.06 fitted to the capture
+//! alone, cos^1.12 x cos^16.87), pose 1 cm 20.26 -> 16.61 and
 //! 20.25 with the fitted pose, the
 //! noise level under model error 15.26 dB by the evidence, 15.62 by cross-validation, 15.69 at
 //! the best level in hindsight, wall gain 17.52 -> 19.74 against 20.13 by the flat field, photon noise 19.57 ->
@@ -18,7 +19,7 @@ fn mitigations_win_back_what_their_mismatches_cost() {
     let rows: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("mismatch.json")).unwrap()).unwrap();
     let get = |name: &str| rows.as_array().unwrap().iter().find(|r| r["name"] == name).unwrap_or_else(|| panic!("{name} missing")).clone();
     let f = |r: &serde_json::Value, k: &str| r[k].as_f64().unwrap();
-    for name in ["ambient", "emitter", "pose", "wall gain", "blur", "LCD cell area"] {
+    for name in ["ambient", "emitter", "emitter (capture)", "pose", "wall gain", "blur", "LCD cell area"] {
         let r = get(name);
         assert!(f(&r, "matched_db") - f(&r, "mismatched_db") > 0.3, "{name}: the mismatch costs something: {r}");
         assert!(f(&r, "recovered_fraction") >= 0.5, "{name}: at least half won back: {r}");

@@ -155,6 +155,14 @@ pub fn cases(progress: &dyn Fn(&str)) -> Result<Vec<MismatchRow>> {
     rows.push(row("emitter", "display cos^1 along x, cos^18 along y; rig file Lambertian", &what, matched, mismatched, mitigated));
     progress(&format!("emitter: matched {matched:.2} dB, unmitigated {mismatched:.2}, mitigated {:.2}", mitigated.unwrap_or(f64::NAN)));
 
+    // The same display fitted from the capture alone (no impulse frames).
+    let fit = crate::fit::emitter::fit_emitter(&rig, &s.observation.noisy, crate::fit::FIT_COMPONENTS, defaults.background, &|_| {})?;
+    let fitted = Rig { emitter: Some(fit.profile(&rig)), ..rig.clone() };
+    let from_capture = psnr(&transport::compute(&fitted)?, &s.observation.noisy, &truth, &defaults)?;
+    let what = format!("emitter profile fitted to the capture alone (reconstruct --fit-emitter): cos^{:.2} x, cos^{:.2} y", fit.exponent_x, fit.exponent_y);
+    rows.push(row("emitter (capture)", "display cos^1 along x, cos^18 along y; rig file Lambertian; no impulse frames", &what, matched, mismatched, Some(from_capture)));
+    progress(&format!("emitter (capture): mitigated {from_capture:.2} dB"));
+
     rows.push(regularisation_row(&rig, &directed, &scene, &plain)?);
     progress(&format!("regularisation: {}", brief(rows.last().expect("a row"))));
 
@@ -312,10 +320,10 @@ pub fn run(out_dir: &Path, force: bool) -> Result<PathBuf> {
     let p = super::progress("check-mismatch");
     let out = OutputDir::create(out_dir, force)?;
     let rows = cases(&p)?;
-    println!("{:<15} {:>9} {:>11} {:>10} {:>10}  mitigation", "mismatch", "matched", "mismatched", "mitigated", "won back");
+    println!("{:<18} {:>9} {:>11} {:>10} {:>10}  mitigation", "mismatch", "matched", "mismatched", "mitigated", "won back");
     for r in &rows {
         println!(
-            "{:<15} {:>9.2} {:>11.2} {:>10} {:>10}  {}",
+            "{:<18} {:>9.2} {:>11.2} {:>10} {:>10}  {}",
             r.name, r.matched_db, r.mismatched_db,
             r.mitigated_db.map_or("-".into(), |v| format!("{v:.2}")),
             r.recovered_fraction.map_or("-".into(), |v| format!("{:.0} %", 100.0 * v)),

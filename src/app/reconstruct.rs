@@ -74,8 +74,10 @@ pub struct ReconstructArgs {
     /// A flat-field frame (the wall under the whole display lit at one level, in the
     /// observation's format and orientation): the observation is divided by the wall's gain.
     pub flat_field: Option<PathBuf>,
-    /// Fit the camera's blur to the observation (after the pose, when that is fitted too).
+    /// Fit the camera's blur to the observation (after the pose and the emitter, when those are fitted too).
     pub fit_blur: bool,
+    /// Fit the display's emission exponents to the observation (after the pose).
+    pub fit_emitter: bool,
     /// Fit the occluders' pose to the observation first (`reconstruct --fit-occluder`).
     pub fit_occluder: Option<super::fit_occluder::FitChoice>,
     /// Replace an existing output folder.
@@ -222,6 +224,19 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
         }
         None => rig,
     };
+    let (rig, emitter_fit) = if args.fit_emitter {
+        p("fitting the display's emission profile (held-out error of the transport with it)");
+        let fit = crate::fit::emitter::fit_emitter(&rig, &divided(&gain), crate::fit::FIT_COMPONENTS.min(opts.components), opts.background, &p)?;
+        p(&format!("emitter: cos^{:.2} along x, cos^{:.2} along y", fit.exponent_x, fit.exponent_y));
+        let fitted = Rig { emitter: Some(fit.profile(&rig)), ..rig.clone() };
+        let t1 = Instant::now();
+        transport = transport::compute(&fitted)?;
+        t_transport += t1.elapsed().as_secs_f64();
+        gain = gain_of(&transport)?;
+        (fitted, Some(fit))
+    } else {
+        (rig, None)
+    };
     let blur_fit = if args.fit_blur {
         p("fitting the camera's blur (held-out error of the blurred transport)");
         let fit = crate::fit::blur::fit_camera_blur(&rig, &divided(&gain), crate::fit::FIT_COMPONENTS.min(opts.components), opts.background, &p)?;
@@ -243,6 +258,7 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
     let annotate = |r: &mut Report| {
         r.flat_field = flat.as_ref().map(|(_, name)| name.clone());
         r.camera_blur_fit = blur_fit;
+        r.emitter_fit = emitter_fit;
     };
     reconstruct_into(&out, "reconstruct", label, &transport, t_transport, &observed, &opts, &args.solve.views, truth.as_ref(), annotate, &p)?;
     let dir = out.commit()?;

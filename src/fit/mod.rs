@@ -37,6 +37,7 @@
 //! cell centre on both axes, so the kept cells see exactly the observation's values).
 
 pub mod blur;
+pub mod emitter;
 pub mod impulses;
 pub mod residual;
 pub mod search;

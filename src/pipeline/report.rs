@@ -74,6 +74,9 @@ pub struct Report {
     /// The camera's blur fitted to the capture (`reconstruct --fit-blur`), when fitted.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub camera_blur_fit: Option<crate::fit::blur::BlurFit>,
+    /// The display's emission profile fitted to the capture (`reconstruct --fit-emitter`), when fitted.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub emitter_fit: Option<crate::fit::emitter::EmitterFit>,
     /// The flat-field frame the observation was divided by (albedo and vignetting), when given.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub flat_field: Option<String>,

@@ -261,7 +261,7 @@ pub(crate) enum Command {
         /// first solved in full, the others at its noise level with its factor or search
         /// directions; writes sequence.npy (the centre view per frame), sequence.gif and
         /// sequence.json.
-        #[arg(long, conflicts_with_all = ["session", "flat_field", "fit_blur", "fit_occluder", "ground_truth"])]
+        #[arg(long, conflicts_with_all = ["session", "flat_field", "fit_blur", "fit_emitter", "fit_occluder", "ground_truth"])]
         sequence: Option<PathBuf>,
         /// With --sequence: frames re-solved together (their channels one matrix).
         #[arg(long, requires = "sequence", default_value_t = penumbra::pipeline::sequence::DEFAULT_BATCH)]
@@ -309,6 +309,11 @@ pub(crate) enum Command {
         /// blurred transport) and reconstruct with it; report.json `camera_blur_fit`.
         #[arg(long = "fit-blur", conflicts_with = "session")]
         fit_blur: bool,
+        /// Fit the display's angular emission (the exponents of cos^px along x, cos^py along y)
+        /// to the observation, by the held-out error of the transport with it, and reconstruct
+        /// with it; for captures without impulse frames; report.json `emitter_fit`.
+        #[arg(long = "fit-emitter", conflicts_with = "session")]
+        fit_emitter: bool,
         #[command(flatten)]
         format: ObservationFlags,
         /// Fit the occluders' pose to the observation first (as fit-occluder; fitted-rig.json

@@ -151,7 +151,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let camera = camera.camera()?;
             Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, camera, emitter, pose_error, views: parse_views(&views)?, out, force })?)
         }
-        Command::Reconstruct { rig, observation, sequence, batch, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, format, fit_occluder, prior, no_error_bars, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, views, force } => {
+        Command::Reconstruct { rig, observation, sequence, batch, session, replay, out, components, depth_range, noise, background, gamma, noise_model, flat_field, fit_blur, fit_emitter, format, fit_occluder, prior, no_error_bars, fit, ground_truth, solver, cg_tolerance, cg_max_iterations, cg_leading, views, force } => {
             if !(cg_tolerance.is_finite() && cg_tolerance > 0.0 && cg_tolerance < 1.0) {
                 bail!("--cg-tolerance: expected a relative residual between 0 and 1 (e.g. 1e-4), got {cg_tolerance}");
             }
@@ -190,7 +190,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 bail!("--search and --rotate choose what --fit-occluder searches; add --fit-occluder");
             }
             let fit_occluder = if fit_occluder { Some(fit.choice(depth_range, background)?) } else { None };
-            let args = app::reconstruct::ReconstructArgs { rig, observation, format, out, solve, flat_field, fit_blur, fit_occluder, force };
+            let args = app::reconstruct::ReconstructArgs { rig, observation, format, out, solve, flat_field, fit_blur, fit_emitter, fit_occluder, force };
             Ok(app::reconstruct::run(&args)?)
         }
         Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, impulses, pose_error, albedo, vignetting, force } => {
