@@ -10,13 +10,11 @@
 
 use serde::Serialize;
 
-use crate::basis::Operator;
-use crate::error::{Error, Result};
-use crate::solve::background::BackgroundChoice;
-use crate::prior::{self, PriorParams};
+use super::held_out::HeldOut;
+use crate::error::Result;
 use crate::rig::Rig;
-use crate::solve::{self, background, System, WallFolds};
-use crate::transport::{self, Transport};
+use crate::solve::background::BackgroundChoice;
+use crate::transport;
 
 /// Largest blur the fit considers, wall cells (standard deviation).
 pub const MAX_BLUR_CELLS: f64 = 3.0;
@@ -42,28 +40,18 @@ pub fn fit_camera_blur(rig: &Rig, observation: &[Vec<f64>], components: usize, b
     let sharp_rig = Rig { camera_blur: 0.0, ..rig.clone() };
     let sharp = transport::compute(&sharp_rig)?;
     let wall = sharp.wall;
-    let folds = WallFolds::new(&wall).ok_or_else(|| Error::Refused(format!("a wall of {} x {} cells is too small to cut into cross-validation blocks; the blur cannot be fitted", wall.nx, wall.ny)))?;
-    let basis = prior::select(&sharp.scene, &wall, &PriorParams::for_depths(rig.depth_range), components);
-    let variances = basis.column_variances();
-    let candidates = background.candidates();
-    let nuisance = candidates.iter().flatten().copied().max().map(|o| background::columns(&wall, o));
-    let system = |t: &Transport, candidates: Vec<Option<usize>>| -> Result<System> {
-        let op = Operator::new(t, &basis);
-        let (normal, fold_normals) = solve::normal_equations_with(&op, observation, nuisance.as_ref(), Some(&folds), None)?;
-        Ok(System { normal, folds: fold_normals, wall_folds: None, candidates, reduction: None })
-    };
+    let held_out = HeldOut::new(&sharp, rig, observation, components, background, "the blur")?;
     // The background model is chosen once, at the sharp model.
-    let (tried, chosen, _) = solve::choose_by_cross_validation(&system(&sharp, candidates)?, &variances)?
-        .ok_or_else(|| Error::Refused("the transfer is zero (a fully opaque occluder?): there is no blur to fit".into()))?;
-    let background_order = tried[chosen].background_order;
-    let mut curve: Vec<(f64, f64)> = vec![(0.0, tried[chosen].score)];
+    let at_sharp = held_out.choose_background(&sharp, "blur")?;
+    let background_order = at_sharp.background_order;
+    let mut curve: Vec<(f64, f64)> = vec![(0.0, at_sharp.score)];
     let mut score = |cells: f64| -> Result<f64> {
         if let Some(&(_, s)) = curve.iter().find(|(c, _)| (c - cells).abs() < 1e-9) {
             return Ok(s);
         }
         let mut t = sharp.clone();
         t.blur_by_camera(cells * wall.dx);
-        let s = solve::cross_validate(&system(&t, vec![background_order])?, &variances, background_order)?.map_or(f64::INFINITY, |(c, _)| c.score);
+        let s = held_out.score(&t, background_order)?.map_or(f64::INFINITY, |c| c.score);
         curve.push((cells, s));
         progress(&format!("blur {cells:.2} wall cells: held-out score {s:.1}"));
         Ok(s)
@@ -74,26 +62,11 @@ pub fn fit_camera_blur(rig: &Rig, observation: &[Vec<f64>], components: usize, b
         values.push(score(g)?);
     }
     let best = (0..grid.len()).min_by(|&a, &b| values[a].total_cmp(&values[b])).expect("a grid");
-    let (mut lo, mut hi) = (grid[best.saturating_sub(1)], grid[(best + 1).min(grid.len() - 1)]);
     // Golden section inside the best grid point's neighbours.
-    const G: f64 = 0.381_966_011_250_105;
-    let (mut x1, mut x2) = (lo + G * (hi - lo), hi - G * (hi - lo));
-    let (mut f1, mut f2) = (score(x1)?, score(x2)?);
-    for _ in 0..REFINE_STEPS {
-        if f1 <= f2 {
-            hi = x2;
-            (x2, f2) = (x1, f1);
-            x1 = lo + G * (hi - lo);
-            f1 = score(x1)?;
-        } else {
-            lo = x1;
-            (x1, f1) = (x2, f2);
-            x2 = hi - G * (hi - lo);
-            f2 = score(x2)?;
-        }
-    }
+    let (lo, hi) = (grid[best.saturating_sub(1)], grid[(best + 1).min(grid.len() - 1)]);
+    super::held_out::golden_section(lo, hi, REFINE_STEPS, &mut score)?;
     let (cells, _) = curve.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1)).expect("scores");
-    Ok(BlurFit { camera_blur: cells * wall.dx, camera_blur_cells: cells, curve, components: basis.n_real })
+    Ok(BlurFit { camera_blur: cells * wall.dx, camera_blur_cells: cells, curve, components: held_out.components() })
 }
 
 #[cfg(test)]

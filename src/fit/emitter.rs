@@ -18,13 +18,12 @@
 
 use serde::Serialize;
 
-use crate::basis::Operator;
-use crate::error::{Error, Result};
-use crate::prior::{self, PriorParams};
+use super::held_out::HeldOut;
+use crate::error::Result;
 use crate::rig::emitter::EmitterProfile;
 use crate::rig::{Grid, Rig};
 use crate::solve::background::BackgroundChoice;
-use crate::solve::{self, background, System, WallFolds};
+use crate::solve;
 use crate::transport::{self, Transport};
 
 /// The exponents the grid tries along each axis (cos^40 of 10 degrees is 0.54).
@@ -98,22 +97,11 @@ fn with_profile(base: &Transport, px: f64, py: f64, blur: f64) -> Transport {
 pub fn fit_emitter(rig: &Rig, observation: &[Vec<f64>], components: usize, background: BackgroundChoice, progress: &dyn Fn(&str)) -> Result<EmitterFit> {
     let flat = Rig { emitter: rig.emitter.as_ref().map(|e| EmitterProfile { exponent_x: 0.0, exponent_y: 0.0, table: e.table.clone() }), camera_blur: 0.0, ..rig.clone() };
     let base = transport::compute(&flat)?;
-    let wall = base.wall;
-    let folds = WallFolds::new(&wall).ok_or_else(|| Error::Refused(format!("a wall of {} x {} cells is too small to cut into cross-validation blocks; the emitter cannot be fitted", wall.nx, wall.ny)))?;
-    let basis = prior::select(&base.scene, &wall, &PriorParams::for_depths(rig.depth_range), components);
-    let variances = basis.column_variances();
-    let candidates = background.candidates();
-    let nuisance = candidates.iter().flatten().copied().max().map(|o| background::columns(&wall, o));
-    let system = |t: &Transport, candidates: Vec<Option<usize>>| -> Result<System> {
-        let op = Operator::new(t, &basis);
-        let (normal, fold_normals) = solve::normal_equations_with(&op, observation, nuisance.as_ref(), Some(&folds), None)?;
-        Ok(System { normal, folds: fold_normals, wall_folds: None, candidates, reduction: None })
-    };
+    let held_out = HeldOut::new(&base, rig, observation, components, background, "the emitter")?;
     let lambertian = with_profile(&base, 0.0, 0.0, rig.camera_blur);
     let choose_background = |t: &Transport| -> Result<(Option<usize>, solve::crossval::CvCandidate)> {
-        let (tried, chosen, _) = solve::choose_by_cross_validation(&system(t, candidates.clone())?, &variances)?
-            .ok_or_else(|| Error::Refused("the transfer is zero (a fully opaque occluder?): there is no emitter profile to fit".into()))?;
-        Ok((tried[chosen].background_order, tried[chosen].clone()))
+        let c = held_out.choose_background(t, "emitter profile")?;
+        Ok((c.background_order, c))
     };
     let mut seen: Vec<Evaluation> = Vec::new();
     let (mut background_order, at_lambertian) = choose_background(&lambertian)?;
@@ -138,8 +126,7 @@ pub fn fit_emitter(rig: &Rig, observation: &[Vec<f64>], components: usize, backg
                 return Ok(e.2);
             }
             let t = with_profile(&base, p[0], p[1], rig.camera_blur);
-            let cv = solve::cross_validate(&system(&t, vec![background_order])?, &variances, background_order)?;
-            let (s, folds) = cv.map_or((f64::INFINITY, Vec::new()), |(c, _)| (c.score, c.fold_errors));
+            let (s, folds) = held_out.score(&t, background_order)?.map_or((f64::INFINITY, Vec::new()), |c| (c.score, c.fold_errors));
             seen.push((p, background_order, s, folds));
             progress(&format!("emitter cos^{:.2} x, cos^{:.2} y: held-out score {s:.1}", p[0], p[1]));
             Ok(s)
@@ -152,14 +139,14 @@ pub fn fit_emitter(rig: &Rig, observation: &[Vec<f64>], components: usize, backg
     let folds_at = |p: [f64; 2]| seen.iter().find(|e| e.0 == p && e.1 == background_order).map(|e| e.3.clone());
     let lambertian_folds = match folds_at([0.0, 0.0]) {
         Some(f) => f,
-        None => solve::cross_validate(&system(&lambertian, vec![background_order])?, &variances, background_order)?.map_or(Vec::new(), |(c, _)| c.fold_errors),
+        None => held_out.score(&lambertian, background_order)?.map_or(Vec::new(), |c| c.fold_errors),
     };
     let kept_lambertian = best == [0.0, 0.0] || folds_at(best).is_none_or(|f| !clearly_better(&f, &lambertian_folds));
     if kept_lambertian {
         best = [0.0, 0.0];
     }
     let curve = seen.iter().map(|e| (e.0, e.2)).collect();
-    Ok(EmitterFit { exponent_x: best[0], exponent_y: best[1], curve, lambertian_score, kept_lambertian, components: basis.n_real })
+    Ok(EmitterFit { exponent_x: best[0], exponent_y: best[1], curve, lambertian_score, kept_lambertian, components: held_out.components() })
 }
 
 /// The grid along y, then along x at the best y, then golden-section steps on each axis about
@@ -176,36 +163,19 @@ fn coordinate_search(score: &mut dyn FnMut([f64; 2]) -> Result<f64>) -> Result<[
         let b = (0..GRID.len()).min_by(|&a, &c| values[a].total_cmp(&values[c])).expect("a grid");
         best[axis] = GRID[b];
     }
-    const G: f64 = 0.381_966_011_250_105;
     for axis in [1, 0] {
         let at = GRID.iter().position(|&g| g == best[axis]).unwrap_or(0);
-        let (mut lo, mut hi) = (GRID[at.saturating_sub(1)], if at + 1 < GRID.len() { GRID[at + 1] } else { MAX_FIT_EXPONENT });
-        let mut top = (best[axis], score(best)?);
-        let mut eval = |v: f64| -> Result<f64> {
-            let mut p = best;
+        let (lo, hi) = (GRID[at.saturating_sub(1)], if at + 1 < GRID.len() { GRID[at + 1] } else { MAX_FIT_EXPONENT });
+        let here = score(best)?;
+        let along = best;
+        let (v, f) = super::held_out::golden_section(lo, hi, REFINE_STEPS, &mut |v| {
+            let mut p = along;
             p[axis] = v;
-            let f = score(p)?;
-            if f < top.1 {
-                top = (v, f);
-            }
-            Ok(f)
-        };
-        let (mut x1, mut x2) = (lo + G * (hi - lo), hi - G * (hi - lo));
-        let (mut f1, mut f2) = (eval(x1)?, eval(x2)?);
-        for _ in 0..REFINE_STEPS {
-            if f1 <= f2 {
-                hi = x2;
-                (x2, f2) = (x1, f1);
-                x1 = lo + G * (hi - lo);
-                f1 = eval(x1)?;
-            } else {
-                lo = x1;
-                (x1, f1) = (x2, f2);
-                x2 = hi - G * (hi - lo);
-                f2 = eval(x2)?;
-            }
+            score(p)
+        })?;
+        if f < here {
+            best[axis] = v;
         }
-        best[axis] = top.0;
     }
     Ok(best)
 }

@@ -38,6 +38,7 @@
 
 pub mod blur;
 pub mod emitter;
+pub mod held_out;
 pub mod impulses;
 pub mod residual;
 pub mod search;
