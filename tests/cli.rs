@@ -90,6 +90,37 @@ fn demo_runs_and_recovers_the_two_squares() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// A scene at a single-depth rig's one depth is simulated as one picture (scene.npy, no 4-D
+/// light field of identical views), which `reconstruct --ground-truth` takes for its view PSNR;
+/// a rig with a depth range refuses it, saying what it needs.
+#[test]
+fn a_scene_at_the_rigs_one_depth_is_simulated_as_one_picture() {
+    let dir = tmp("one-depth");
+    let flat = dir.join("flat.json");
+    std::fs::write(&flat, TINY_RIG.replace("\"depth_range\":[0,0.5],", "\"depth_range\":[0,0],")).unwrap();
+    let scene = dir.join("flat.scene.json");
+    std::fs::write(&scene, r#"{"name":"two squares at one depth","planes":[
+        {"depth":0.0,"center":[-2.0,1.5],"size":[6.0,6.0],"color":[0.1,0.9,0.1]},
+        {"depth":0.0,"center":[3.25,-1.95],"size":[5.0,5.0],"color":[0.9,0.1,0.1]}]}"#).unwrap();
+    let sim = dir.join("sim");
+    run_ok(bin().args(["simulate", "--rig"]).arg(&flat).arg("--scene").arg(&scene).args(["--obs-psnr", "30", "--seed", "3", "--out"]).arg(&sim));
+    assert!(!sim.join("lightfield.npy").exists() && sim.join("scene.png").exists());
+    let truth = penumbra::io::npy::read(&sim.join("scene.npy")).unwrap();
+    assert_eq!(truth.shape, vec![8, 8, 3]);
+    // The green square covers cells on the scene's upper left (row 0 at the smallest y).
+    let max_green = truth.data.chunks(3).map(|p| p[1]).fold(0.0, f64::max);
+    assert!((max_green - 0.9).abs() < 0.05, "green {max_green}");
+    let rec = dir.join("rec");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&flat).arg("--observation").arg(sim.join("observation.npy")).arg("--ground-truth").arg(sim.join("scene.npy")).args(["--components", "200", "--no-error-bars", "--out"]).arg(&rec));
+    let psnr = report(&rec)["psnr_db"].as_f64().unwrap();
+    eprintln!("one-depth tiny rig: view PSNR {psnr:.2} dB against scene.npy");
+    assert!(psnr > 14.0 && psnr < 60.0, "view PSNR {psnr}");
+    let (rig, _) = tiny_inputs(&dir);
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).arg("--ground-truth").arg(sim.join("scene.npy")).args(["--components", "200", "--out"]).arg(dir.join("refused")));
+    assert_clean_error(&o, &["scene.npy", "(20, 30, 8, 8, C)"]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// `--fit-emitter` on a capture of a directional display through a rig file that calls it
 /// Lambertian: report.json carries the fitted exponents, and the run uses them.
 #[test]
@@ -213,8 +244,10 @@ fn bad_inputs_end_in_one_clear_error() {
     assert_clean_error(&o, &["flat.npy", "(My, Mx, 3)"]);
     let scene_npy = dir.join("scene.npy");
     penumbra::io::npy::write_f64(&scene_npy, &[4, 4, 3], &vec![0.5; 48]).unwrap();
-    let o = run(bin().args(["score", "--scene"]).arg(&scene_npy).arg("--truth").arg(&obs));
-    assert_clean_error(&o, &["obs.npy", "picture"]);
+    let not_a_picture = dir.join("not-a-picture.png");
+    std::fs::write(&not_a_picture, b"this is text, not a PNG").unwrap();
+    let o = run(bin().args(["score", "--scene"]).arg(&scene_npy).arg("--truth").arg(&not_a_picture));
+    assert_clean_error(&o, &["not-a-picture.png", "picture"]);
     // Unwritable output path.
     penumbra::io::npy::write_f64(&obs, &[20, 30, 3], &vec![0.5; 1800]).unwrap();
     let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--out", "/proc/penumbra-cannot-write/out"]));

@@ -116,32 +116,40 @@ fn deinterleave(data: &[f64], channels: usize) -> Vec<Vec<f64>> {
 /// Reads a ground-truth light field .npy or .mat of shape (Nv, Nu, My, Mx, C) (leading
 /// singleton axes beyond those ignored; a .mat file's only numeric variable).
 pub fn read_lightfield(path: &Path, wall: &Grid, scene: &Grid) -> Result<LightField> {
-    let a = read_array_as_stored(path, None)?;
+    lightfield_of(path, read_array_as_stored(path, None)?, wall, scene, "")
+}
+
+/// `a` (read from `path`) as a light field of shape (Nv, Nu, My, Mx, C) on `wall` x `scene`;
+/// `or_else` ends the refusal of another shape with what else would have been taken.
+fn lightfield_of(path: &Path, a: npy::Array, wall: &Grid, scene: &Grid, or_else: &str) -> Result<LightField> {
     let channel_count = |s: &[usize]| match s {
         [v, u, y, x, c] if *v == wall.ny && *u == wall.nx && *y == scene.ny && *x == scene.nx && *c >= 1 => Some(*c),
         _ => None,
     };
-    let c = match channel_count(&fitted_shape(&a, 5, |s| channel_count(s).is_some())) {
-        Some(c) => c,
-        None => {
-            let s = &a.shape;
-            return Err(Error::bad_array(path, format!(
-                "light field has shape {s:?}; the rig needs ({}, {}, {}, {}, C) = (Nv, Nu, My, Mx, channels)",
-                wall.ny, wall.nx, scene.ny, scene.nx
-            )))
-        }
+    let Some(c) = channel_count(&fitted_shape(&a, 5, |s| channel_count(s).is_some())) else {
+        let s = &a.shape;
+        return Err(Error::bad_array(path, format!(
+            "light field has shape {s:?}; the rig needs ({}, {}, {}, {}, C) = (Nv, Nu, My, Mx, channels){or_else}",
+            wall.ny, wall.nx, scene.ny, scene.nx
+        )));
     };
-    if a.data.iter().any(|v| !v.is_finite()) {
-        return Err(Error::bad_array(path, "light field holds NaN or Inf"));
-    }
+    check_finite(path, &a.data)?;
     Ok(LightField { wall: *wall, scene: *scene, channels: deinterleave(&a.data, c) })
+}
+
+fn check_finite(path: &Path, values: &[f64]) -> Result<()> {
+    match values.iter().all(|v| v.is_finite()) {
+        true => Ok(()),
+        false => Err(Error::bad_array(path, "light field holds NaN or Inf")),
+    }
 }
 
 /// The views at wall cells `cells` of a ground-truth light field file (as
 /// [`read_lightfield`] reads it) and its channel count. A C-ordered float .npy is read view by
 /// view, seeking past the rest (a light field too large to hold); other files are read whole.
-/// The views read must be finite.
-pub fn read_lightfield_views(path: &Path, wall: &Grid, scene: &Grid, cells: &[usize]) -> Result<(usize, ReferenceViews)> {
+/// The views read must be finite. Where `one_depth` (the rig's scene at one known depth), the
+/// scene's own picture (My, Mx, C), as `simulate` writes it in `scene.npy`, is every view.
+pub fn read_lightfield_views(path: &Path, wall: &Grid, scene: &Grid, cells: &[usize], one_depth: bool) -> Result<(usize, ReferenceViews)> {
     let m = scene.len();
     let row_len = |shape: &[usize]| {
         let s = &shape[shape.iter().take_while(|&&d| d == 1).count().min(shape.len().saturating_sub(5))..];
@@ -153,13 +161,22 @@ pub fn read_lightfield_views(path: &Path, wall: &Grid, scene: &Grid, cells: &[us
     let is_npy = path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("npy"));
     let read = if is_npy { npy::read_rows(path, row_len, cells)? } else { None };
     let Some((shape, rows)) = read else {
-        let lf = read_lightfield(path, wall, scene)?;
+        let a = read_array_as_stored(path, None)?;
+        let scene_channels = |s: &[usize]| match s {
+            [y, x, c] if one_depth && *y == scene.ny && *x == scene.nx && *c >= 1 => Some(*c),
+            _ => None,
+        };
+        if let Some(c) = scene_channels(&fitted_shape(&a, 3, |s| scene_channels(s).is_some())) {
+            check_finite(path, &a.data)?;
+            let picture = deinterleave(&a.data, c).concat();
+            return Ok((c, ReferenceViews { cells: cells.to_vec(), views: vec![picture; cells.len()] }));
+        }
+        let or_scene = if one_depth { format!(", or the scene's ({}, {}, C) at the rig's one depth", scene.ny, scene.nx) } else { String::new() };
+        let lf = lightfield_of(path, a, wall, scene, &or_scene)?;
         return Ok((lf.channels.len(), ReferenceViews::of(&lf, cells)));
     };
     let c = shape.last().copied().unwrap_or(1);
-    if rows.iter().flatten().any(|v| !v.is_finite()) {
-        return Err(Error::bad_array(path, "light field holds NaN or Inf"));
-    }
+    rows.iter().try_for_each(|r| check_finite(path, r))?;
     let views = rows.iter().map(|r| deinterleave(r, c).concat()).collect();
     Ok((c, ReferenceViews { cells: cells.to_vec(), views }))
 }

@@ -143,7 +143,10 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
     let transport = transport::compute(&truth_rig)?;
     let t_transport = t0.elapsed().as_secs_f64();
     p(&format!("rendering the ground truth and writing it ({:.2} s so far)", t_transport));
-    let writer = LightFieldWriter::new(&out, "", transport.wall, transport.scene, 3, &args.views, &chosen, true, &[])?;
+    // A scene at a single-depth rig's one depth has one picture for every view: written as
+    // scene.npy, its 4-D light field (Nu x Nv copies) left out.
+    let one_picture = rig.single_depth() && scene.lies_at_depth(rig.depth_range[0]);
+    let writer = LightFieldWriter::new(&out, "", transport.wall, transport.scene, 3, &args.views, &chosen, !one_picture, &[])?;
     let (clean, kept) = crate::views::stream::render_into(&scene, &transport, TRUTH_SUPERSAMPLE, writer)?;
     let observation = photographed(&transport.wall, clean, &args.camera, args.obs_psnr_db, args.seed);
     write_observation(&out, &transport.wall, &observation)?;
@@ -152,7 +155,12 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
         npy::write_f64(&out.file("flat-field.npy"), &[wall.ny, wall.nx, 3], &interleave(&flat))?;
         p("wrote flat-field.npy: the wall under the whole display lit (reconstruct --flat-field)");
     }
-    write_lightfield_pictures(&out, "", &kept, white_of(&kept))?;
+    if one_picture {
+        crate::pipeline::write_scene_products(&out, &kept, white_of(&kept))?;
+        p("the scene lies at the rig's one depth: its truth is scene.npy (My, Mx, C), every view the same picture");
+    } else {
+        write_lightfield_pictures(&out, "", &kept, white_of(&kept))?;
+    }
     let report = Report {
         command: "simulate".into(),
         rig: format!("{} ({})", rig.name, args.rig.display()),

@@ -138,6 +138,12 @@ impl Scene {
         Ok(self)
     }
 
+    /// True when every plane lies at depth `a`: the light field's views on a scene plane at that
+    /// depth are one picture (no parallax), which a single-depth rig writes as `scene.npy`.
+    pub fn lies_at_depth(&self, a: f64) -> bool {
+        self.planes.iter().all(|p| (p.depth - a).abs() <= 1e-12 * a.abs().max(1.0))
+    }
+
     /// Radiance (linear RGB) of the ray from wall point u through scene-plane point x.
     pub fn radiance(&self, x: [f64; 2], u: [f64; 2]) -> [f64; 3] {
         for (p, tex) in &self.loaded {

@@ -236,8 +236,9 @@ pub(crate) enum Command {
         /// their centroid) from where the rig file states them.
         #[arg(long = "pose-error", value_delimiter = ',', allow_hyphen_values = true)]
         pose_error: Option<Vec<f64>>,
-        /// Which views of the ground truth are written as arrays: all (lightfield.npy), none
-        /// (pictures only), or wall cells U,V;U,V... (views.npy, shape (V, My, Mx, C)).
+        /// Which views of the ground truth are written as arrays: all (lightfield.npy; for a scene
+        /// at a single-depth rig's one depth, scene.npy (My, Mx, C) instead), none (pictures
+        /// only), or wall cells U,V;U,V... (views.npy, shape (V, My, Mx, C)).
         #[arg(long, default_value = "all")]
         views: String,
         /// Output folder.
@@ -330,7 +331,8 @@ pub(crate) enum Command {
         no_error_bars: bool,
         #[command(flatten)]
         fit: FitFlags,
-        /// Ground-truth light field (.npy, (Nv, Nu, My, Mx, C)) for the view PSNR.
+        /// Ground-truth light field (.npy, (Nv, Nu, My, Mx, C)) for the view PSNR; with a rig at one
+        /// depth, also the scene's picture (My, Mx, C), as simulate's scene.npy.
         #[arg(long = "ground-truth")]
         ground_truth: Option<PathBuf>,
         /// Solver: dense (Cholesky), cg (conjugate gradients), or auto (dense while cheap).
