@@ -72,7 +72,7 @@ fn chosen_views_are_the_whole_light_fields_views() {
     // Against the truth's own montage views read whole (the library's reader).
     let truth = penumbra::app::arrays::read_lightfield(&all.join("lightfield.npy"), &grid(30, 20, 36.0, 24.0), &grid(8, 8, 14.0, 14.0)).unwrap();
     let views = penumbra::views::ReferenceViews::montage_of(&truth);
-    let (_, streamed) = penumbra::app::arrays::read_lightfield_views(&all.join("lightfield.npy"), &grid(30, 20, 36.0, 24.0), &grid(8, 8, 14.0, 14.0), &views.cells).unwrap();
+    let (_, streamed) = penumbra::app::arrays::read_lightfield_views(&all.join("lightfield.npy"), &grid(30, 20, 36.0, 24.0), &grid(8, 8, 14.0, 14.0), &views.cells, false).unwrap();
     assert_eq!(streamed.views, views.views);
     assert_eq!(report(&r_none)["views_written"], "none");
 
