@@ -1,9 +1,9 @@
 //! `penumbra check-mismatch` end to end: the table's numbers (measured: ambient 19.68 -> 20.28 dB
 //! against 20.29 matched, emitter 18.95 -> 20.03 against 20.03 (20.06 fitted to the capture
 //! alone, cos^1.12 x cos^16.87), pose 1 cm 20.26 -> 16.61 and
-//! 20.25 with the fitted pose, the
+//! 19.84 with the fitted pose (1.8 mm off in depth), the
 //! noise level under model error 15.26 dB by the evidence, 15.62 by cross-validation, 15.69 at
-//! the best level in hindsight, wall gain 17.52 -> 19.74 against 20.13 by the flat field, photon noise 19.57 ->
+//! the best level in hindsight, wall gain 17.52 -> 19.78 against 20.18 by the flat field, photon noise 19.57 ->
 //! 19.65 against 19.69 by the fitted Poisson-Gaussian weights, blur of 1.5 cells 14.52 -> 18.50
 //! against 18.50 by the fitted blur of 1.45 cells, LCD cells' area 15.66 -> 19.50 with 4 x 4
 //! sub-samples chosen from the geometry against 19.55 with the true 6 x 6).
