@@ -81,3 +81,30 @@ fn total_variation_prior_keeps_the_scene_non_negative_within_the_discrepancy() {
     assert!(!dir.join("cg").exists(), "nothing left behind");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `--prior nonneg` in 4-D: the Gaussian MAP kept non-negative on the montage's views, with no
+/// weight to choose, beats the Gaussian MAP on the small rig's two squares at 20 dB (measured at
+/// K = 1200: 19.89 against 18.73 dB on the montage's views; at the default K = 2000 19.95 against
+/// 18.71, where `--prior tv`'s discrepancy weight gave 17.96, and over every third view of the
+/// whole light field +1.0 dB, the least +0.28).
+#[test]
+fn non_negativity_alone_lifts_the_light_field_above_the_gaussian_map() {
+    let dir = tmp("nonneg");
+    let rig = simulated(&dir);
+    let obs = dir.join("sim/observation.npy");
+    let truth = dir.join("sim/lightfield.npy");
+    let (g, n) = (dir.join("gauss"), dir.join("nonneg"));
+    let common = ["--components", "1200", "--no-error-bars", "--views", "none"];
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).arg("--ground-truth").arg(&truth).args(common).arg("--out").arg(&g));
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).arg("--ground-truth").arg(&truth).args(common).args(["--prior", "nonneg", "--out"]).arg(&n));
+    let (rg, rn) = (report(&g), report(&n));
+    let (pg, pn) = (rg["psnr_db"].as_f64().unwrap(), rn["psnr_db"].as_f64().unwrap());
+    let tv = &rn["tv"];
+    eprintln!("4-D, K = 1200: Gaussian {pg:.2} dB, non-negative {pn:.2} dB; {tv}");
+    assert!(tv["converged"].as_bool().unwrap() && tv["levels"] == 1, "{tv}");
+    assert!(tv["weight"].as_array().unwrap().iter().all(|w| w.as_f64() == Some(0.0)), "{tv}");
+    assert!(pn > pg + 0.5, "non-negative {pn} against Gaussian {pg}");
+    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--prior", "nonneg", "--solver", "cg", "--out"]).arg(dir.join("cg")));
+    assert_clean_error(&o, &["--prior nonneg", "--solver dense"]);
+    std::fs::remove_dir_all(&dir).ok();
+}

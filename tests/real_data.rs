@@ -73,5 +73,12 @@ fn real_snlls_measurement_with_the_defaults() {
     let (r_tv, psnr_tv) = (st["correlation"].as_f64().unwrap(), st["psnr_affine_db"].as_f64().unwrap());
     eprintln!("real case, --prior tv: r {r_tv:.3}, {psnr_tv:.2} dB");
     assert!(r_tv >= r + 0.003 && psnr_tv >= psnr + 0.1, "TV r {r_tv} / {psnr_tv} dB against {r} / {psnr} dB");
+    // Non-negativity alone (no weight to choose): measured 0.862 / 14.86 dB, above TV's.
+    let nonneg = dir.join("nonneg");
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(d.join("real.mat")).args(["--orientation", "image", "--prior", "nonneg", "--no-error-bars", "--out"]).arg(&nonneg));
+    let sn = score(&nonneg.join("scene.npy"), &d.join("smile.jpg"));
+    let (r_nn, psnr_nn) = (sn["correlation"].as_f64().unwrap(), sn["psnr_affine_db"].as_f64().unwrap());
+    eprintln!("real case, --prior nonneg: r {r_nn:.3}, {psnr_nn:.2} dB");
+    assert!(r_nn >= r + 0.005 && psnr_nn >= psnr + 0.15, "non-negative r {r_nn} / {psnr_nn} dB against {r} / {psnr} dB");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -13,7 +13,6 @@ use crate::io::npy;
 use super::arrays::ObservationFormat;
 use crate::io::output::{write_atomic, OutputDir};
 use crate::io::picture::{self, Picture};
-use crate::pipeline::edge_prior::PriorChoice;
 use crate::pipeline::sequence::{self, SequenceSummary};
 use crate::rig::Rig;
 use crate::transport;
@@ -91,8 +90,8 @@ impl sequence::FrameSource for FileFrames<'_> {
 /// Runs `reconstruct --sequence`.
 pub fn run(args: &SequenceArgs) -> Result<PathBuf> {
     let p = super::progress("reconstruct");
-    if args.solve.prior == PriorChoice::Tv {
-        return Err(Error::invalid(&args.frames, "--sequence", "re-solves every frame with one linear operator: --prior tv is not available here (reconstruct a frame alone with --observation)"));
+    if args.solve.prior.is_constrained() {
+        return Err(Error::invalid(&args.frames, "--sequence", format!("re-solves every frame with one linear operator: --prior {} is not available here (reconstruct a frame alone with --observation)", args.solve.prior.flag())));
     }
     if args.solve.ground_truth.is_some() {
         return Err(Error::invalid(&args.frames, "--sequence", "takes no --ground-truth (one light field cannot be every frame's truth)"));

@@ -1,5 +1,5 @@
-//! `--prior tv`: the Gaussian MAP refined by total variation of views with non-negativity
-//! (`solve::tv`), on the system the dense solve leaves.
+//! `--prior tv` and `--prior nonneg`: the Gaussian MAP refined by total variation of views with
+//! non-negativity, or by non-negativity alone (`solve::tv`), on the system the dense solve leaves.
 
 use serde::Serialize;
 
@@ -16,21 +16,46 @@ pub enum PriorChoice {
     Gaussian,
     /// The Gaussian prior plus total variation of views and non-negativity (dense path).
     Tv,
+    /// The Gaussian prior with the views kept non-negative (radiance is), no TV term: the
+    /// Gaussian MAP constrained to the physical cone, with no weight to choose (dense path).
+    NonNegative,
 }
 
-/// Replaces the Gaussian MAP of `solution` by the edge-preserving one: TV acts on the scene in
-/// 2-D (`single_depth`) and on the montage's views in 4-D. The coefficients and the background
-/// are replaced, `solution.tv` says how the weight was chosen; the posterior (error bars) stays
-/// the Gaussian one.
-pub fn apply_tv(op: &Operator<'_>, solution: &mut Solution, single_depth: bool) -> Result<()> {
+impl PriorChoice {
+    /// Whether the prior refines the Gaussian MAP by ADMM (and so needs the dense path's system).
+    pub fn is_constrained(self) -> bool {
+        self != PriorChoice::Gaussian
+    }
+
+    /// How the command line names it.
+    pub fn flag(self) -> &'static str {
+        match self {
+            PriorChoice::Gaussian => "gaussian",
+            PriorChoice::Tv => "tv",
+            PriorChoice::NonNegative => "nonneg",
+        }
+    }
+}
+
+/// Replaces the Gaussian MAP of `solution` by the constrained one of `prior` (`Tv` or
+/// `NonNegative`): TV and non-negativity act on the scene in 2-D (`single_depth`) and on the
+/// montage's views in 4-D. The coefficients and the background are replaced, `solution.tv` says
+/// how the weight was chosen (zero for `NonNegative`); the posterior (error bars) stays the
+/// Gaussian one.
+pub fn apply_tv(op: &Operator<'_>, solution: &mut Solution, single_depth: bool, prior: PriorChoice) -> Result<()> {
     let Some((post, (sys, g0))) = solution.posterior.as_deref().and_then(|p| p.system.as_ref().map(|s| (p, s))) else {
-        return Err(Error::Refused("--prior tv needs the dense solver's system (this run took conjugate gradients); use --solver dense or a smaller --components".into()));
+        return Err(Error::Refused(format!("--prior {} needs the dense solver's system (this run took conjugate gradients); use --solver dense or a smaller --components", prior.flag())));
+    };
+    // Non-negativity alone: the ADMM's first solve (weight zero), no weight search.
+    let opts = match prior {
+        PriorChoice::NonNegative => TvOptions { max_levels: 0, ..TvOptions::default() },
+        _ => TvOptions::default(),
     };
     let wall = op.transport.wall;
     let cells = if single_depth { views::view_cells(&wall, 1) } else { views::view_cells(&wall, super::MONTAGE_VIEWS) };
     let maps: Vec<_> = cells.iter().map(|&n| op.view_matrix(n)).collect();
     let scene = op.transport.scene;
-    let (g, report) = tv::solve_tv(sys, g0, &maps, cells, scene.nx, scene.ny, post.prior_sd(), &solution.noise_sigma, TvOptions::default())?;
+    let (g, report) = tv::solve_tv(sys, g0, &maps, cells, scene.nx, scene.ny, post.prior_sd(), &solution.noise_sigma, opts)?;
     let k = post.prior_sd().len();
     for (c, coef) in solution.coef.iter_mut().enumerate() {
         for (i, v) in coef.iter_mut().enumerate() {
@@ -43,7 +68,7 @@ pub fn apply_tv(op: &Operator<'_>, solution: &mut Solution, single_depth: bool) 
         }
     }
     if !report.converged {
-        solution.warnings.push(format!("--prior tv: ADMM stopped after its iteration cap at relative residuals {:.1e} / {:.1e} (tolerance {:.0e})", report.final_residuals[0], report.final_residuals[1], TvOptions::default().tolerance));
+        solution.warnings.push(format!("--prior {}: ADMM stopped after its iteration cap at relative residuals {:.1e} / {:.1e} (tolerance {:.0e})", prior.flag(), report.final_residuals[0], report.final_residuals[1], opts.tolerance));
     }
     solution.tv = Some(report);
     Ok(())

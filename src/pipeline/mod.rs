@@ -410,8 +410,8 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
         if path == SolverPath::Dense { "forming B^T B" } else { "building the factored B (f32 scene spectra) for conjugate gradients" },
         transport.n_wall()
     ));
-    if opts.prior == edge_prior::PriorChoice::Tv && path == SolverPath::Iterative {
-        return Err(Error::Refused(format!("--prior tv needs the dense solver, and K = {} on {} wall cells takes conjugate gradients; use --solver dense or a smaller --components", basis.n_real, transport.n_wall())));
+    if opts.prior.is_constrained() && path == SolverPath::Iterative {
+        return Err(Error::Refused(format!("--prior {} needs the dense solver, and K = {} on {} wall cells takes conjugate gradients; use --solver dense or a smaller --components", opts.prior.flag(), basis.n_real, transport.n_wall())));
     }
     let op = Operator::new(transport, &basis);
     let variances = basis.column_variances();
@@ -439,10 +439,10 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }
     };
-    if opts.prior == edge_prior::PriorChoice::Tv {
-        progress("solve: total variation with non-negativity (ADMM), weight by the discrepancy principle");
+    if opts.prior.is_constrained() {
+        progress(if opts.prior == edge_prior::PriorChoice::Tv { "solve: total variation with non-negativity (ADMM), weight by the discrepancy principle" } else { "solve: the Gaussian MAP kept non-negative (ADMM)" });
         let t1 = Instant::now();
-        edge_prior::apply_tv(&op, &mut solution, basis.single_depth)?;
+        edge_prior::apply_tv(&op, &mut solution, basis.single_depth, opts.prior)?;
         t_solve += t1.elapsed().as_secs_f64();
     }
     for c in &solution.coef {

@@ -28,7 +28,7 @@ pub struct TvOptions {
     pub tolerance: f64,
     /// Iterations after which it stops whatever the residuals.
     pub max_iterations: usize,
-    /// ADMM solves the weight search may spend.
+    /// ADMM solves the weight search may spend (0: none, the non-negative solve alone).
     pub max_levels: usize,
 }
 
@@ -235,9 +235,12 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], vie
     // rho is balanced on it (residual balancing, Boyd et al. 2011, 3.4.1: refactorised at most 3 times).
     let (mut iterations, mut levels) = (0, 1);
     let mut refactorised = 0;
+    // The last ADMM solve's figures (with no weight searched, the non-negative solve's).
+    let (mut converged, mut final_residuals): (bool, [f64; 2]);
     loop {
         let (its, ok, res) = admm(&maps, &l, &hg0, rho, &vec![0.0; ch], &mut st, opts);
         iterations += its;
+        (converged, final_residuals) = (ok, res);
         let ratio = res[0] / res[1].max(1e-300);
         if ok || refactorised == 3 || (0.1..=10.0).contains(&ratio) {
             break;
@@ -257,7 +260,6 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], vie
     let target: Vec<f64> = (0..ch).map(|c| baseline[c] + (sys.n_obs as f64 * noise_sigma[c].powi(2) - gaussian_residual[c]).max(0.0)).collect();
     // A first weight where the TV term is of the size of the quadratic's at the truth (s^2 K / 2).
     let mut mu: Vec<f64> = (0..ch).map(|c| noise_sigma[c].powi(2) * k / (2.0 * tv0[c].max(1e-300))).collect();
-    let (mut converged, mut final_residuals) = (false, [0.0; 2]);
     // Per channel: the largest weight seen under the target and the smallest above it (log mu).
     let mut below: Vec<Option<(f64, Vec<f64>)>> = vec![None; ch];
     let mut above: Vec<Option<f64>> = vec![None; ch];

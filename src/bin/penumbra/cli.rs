@@ -321,9 +321,10 @@ pub(crate) enum Command {
         /// and pose.json are written beside the reconstruction).
         #[arg(long = "fit-occluder", conflicts_with = "session")]
         fit_occluder: bool,
-        /// Prior: "gaussian" (the paper's: linear, fast) or "tv" (plus total variation of the views
-        /// and non-negativity, weight by the discrepancy principle; dense solver).
-        #[arg(long, default_value = "gaussian", value_parser = ["gaussian", "tv"])]
+        /// Prior: "gaussian" (the paper's: linear, fast), "nonneg" (the same with the views kept
+        /// non-negative, as radiance is; nothing to tune; dense solver) or "tv" (plus total
+        /// variation of the views, weight by the discrepancy principle; dense solver).
+        #[arg(long, default_value = "gaussian", value_parser = ["gaussian", "nonneg", "tv"])]
         prior: String,
         /// Leave out the posterior's error bars (stddev.npy, its picture and report.json's
         /// predicted_psnr_db).
