@@ -425,4 +425,28 @@ mod tests {
         assert!(rep.residual[0] <= rep.target[0] * 1.0001 && rep.residual[0] > 0.7 * rep.target[0], "{rep:?}");
         assert!(rep.converged, "{rep:?}");
     }
+
+    /// With no weight searched (`--prior nonneg`) the solve is the Gaussian MAP projected onto
+    /// non-negative views in the posterior's metric; with B = I and a flat prior H is a multiple of
+    /// I, so that is max(g0, 0) exactly: ADMM reaches it to its tolerance, weight zero, one level.
+    #[test]
+    fn non_negativity_alone_is_the_map_clamped_where_the_metric_is_diagonal() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let (nx, ny) = (10, 6);
+        let m = nx * ny;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let y: Vec<f64> = (0..m).map(|p| { let e: f64 = StandardNormal.sample(&mut rng); 0.3 * (p % nx) as f64 / nx as f64 + 0.3 * e }).collect();
+        let lam = 0.01;
+        let sys = StandardisedSystem { m: Mat::<f64>::identity(m, m), rhs: Mat::from_fn(m, 1, |i, _| y[i]), yty: vec![y.iter().map(|v| v * v).sum()], n_obs: m, ridge: vec![lam; m], sd: vec![1.0; m] };
+        let g0 = Mat::from_fn(m, 1, |i, _| y[i] / (1.0 + lam));
+        let negatives = (0..m).filter(|&i| g0[(i, 0)] < 0.0).count();
+        assert!(negatives > m / 10, "the test needs negative values to clamp: {negatives}");
+        let opts = TvOptions { max_levels: 0, ..TvOptions::default() };
+        let (g, rep) = solve_tv(&sys, &g0, &[Mat::<f64>::identity(m, m)], vec![0], nx, ny, &vec![1.0; m], &[0.3], opts).unwrap();
+        let worst = (0..m).map(|i| (g[(i, 0)] - g0[(i, 0)].max(0.0)).abs()).fold(0.0, f64::max);
+        assert!(worst < 1e-2, "largest difference from max(g0, 0): {worst}");
+        assert!(rep.weight == vec![0.0] && rep.levels == 1 && rep.converged, "{rep:?}");
+        assert!(rep.residual[0] >= rep.gaussian_residual[0], "the constraint costs misfit: {rep:?}");
+    }
 }
