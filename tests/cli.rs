@@ -327,12 +327,14 @@ fn bench_writes_records_and_a_plot() {
     run_ok(bin().args(["bench", "--scale", "small", "--components", "300,2400", "--tolerances", "1e-3", "--repeats", "1", "--pose-fit", "--out"]).arg(&out));
     let b: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("bench.json")).unwrap()).unwrap();
     let runs = b["runs"].as_array().unwrap();
-    // Dense and CG at both K, and TV (dense + --prior tv) at K = 300 only (the small scale runs
-    // it up to K = 1000).
-    assert_eq!(runs.len(), 5, "dense and cg at two K, tv at one");
-    let tv: Vec<_> = runs.iter().filter(|r| r["config"]["solver"] == "tv").collect();
-    assert_eq!(tv.len(), 1);
-    assert_eq!(tv[0]["config"]["components"], 300);
+    // Dense and CG at both K, and non-negativity and TV (dense + --prior nonneg / tv) at K = 300
+    // only (the small scale runs them up to K = 1000).
+    assert_eq!(runs.len(), 6, "dense and cg at two K, nonneg and tv at one");
+    for prior in ["nonneg", "tv"] {
+        let at: Vec<_> = runs.iter().filter(|r| r["config"]["solver"] == prior).collect();
+        assert_eq!(at.len(), 1, "{prior}");
+        assert_eq!(at[0]["config"]["components"], 300, "{prior}");
+    }
     for r in runs {
         let psnr = r["psnr_db"].as_f64().unwrap();
         assert!(psnr > 15.0 && psnr < 30.0, "{r}");

@@ -86,8 +86,8 @@ impl Scale {
         }
     }
 
-    /// Largest K also solved with `--prior tv` (dense path, ADMM on the dense system: 7 s at
-    /// K = 1000 on the small rig, where the Gaussian solve takes 3.7 s).
+    /// Largest K also solved with `--prior nonneg` and `--prior tv` (dense path, ADMM on the
+    /// dense system: tv 7 s at K = 1000 on the small rig, where the Gaussian solve takes 3.7 s).
     fn tv_max(self) -> usize {
         match self {
             Scale::Small => 1000,
@@ -104,7 +104,7 @@ pub struct RunConfig {
     pub scale: Scale,
     /// Real unknowns K.
     pub components: usize,
-    /// "dense", "cg", or "tv" (dense with `--prior tv`).
+    /// "dense", "cg", "nonneg" or "tv" (dense with `--prior nonneg` or `--prior tv`).
     pub solver: String,
     /// CG tolerance (cg only).
     pub tolerance: Option<f64>,
@@ -174,7 +174,11 @@ pub const SEQUENCE_FRAMES: usize = 8;
 pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
     let rig = cfg.scale.rig()?;
     let solver = if cfg.solver == "cg" { SolverChoice::Iterative } else { SolverChoice::Dense };
-    let prior = if cfg.solver == "tv" { PriorChoice::Tv } else { PriorChoice::Gaussian };
+    let prior = match cfg.solver.as_str() {
+        "tv" => PriorChoice::Tv,
+        "nonneg" => PriorChoice::NonNegative,
+        _ => PriorChoice::Gaussian,
+    };
     if let Err(e) = pipeline::check_memory_streaming(&rig, cfg.components, solver) {
         return Ok(RunRecord::refused(cfg, e.to_string()));
     }
@@ -383,7 +387,9 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
             configs.push(RunConfig { scale: args.scale, components: k, solver: "dense".into(), tolerance: None, seed: 1, resolve });
         }
         if k <= dense_max.min(args.scale.tv_max()) {
-            configs.push(RunConfig { scale: args.scale, components: k, solver: "tv".into(), tolerance: None, seed: 1, resolve: false });
+            for prior in ["nonneg", "tv"] {
+                configs.push(RunConfig { scale: args.scale, components: k, solver: prior.into(), tolerance: None, seed: 1, resolve: false });
+            }
         }
         for &t in &tols {
             // The re-solve is timed once: at the largest K and the tightest tolerance.
@@ -411,8 +417,10 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
     let mut summary = Vec::new();
     for &k in &ks {
         let dense = medians.iter().find(|r| r.config.components == k && r.config.solver == "dense" && r.refused.is_none());
-        if let (Some(d), Some(tv)) = (dense, medians.iter().find(|r| r.config.components == k && r.config.solver == "tv" && r.refused.is_none())) {
-            summary.push(format!("K = {k}: tv takes {:.1}x dense's time ({:.2} s vs {:.2} s), PSNR {:+.2} dB ({:.2} vs {:.2})", tv.seconds.total / d.seconds.total, tv.seconds.total, d.seconds.total, tv.psnr_db - d.psnr_db, tv.psnr_db, d.psnr_db));
+        for prior in ["nonneg", "tv"] {
+            if let (Some(d), Some(c)) = (dense, medians.iter().find(|r| r.config.components == k && r.config.solver == prior && r.refused.is_none())) {
+                summary.push(format!("K = {k}: {prior} takes {:.1}x dense's time ({:.2} s vs {:.2} s), PSNR {:+.2} dB ({:.2} vs {:.2})", c.seconds.total / d.seconds.total, c.seconds.total, d.seconds.total, c.psnr_db - d.psnr_db, c.psnr_db, d.psnr_db));
+            }
         }
         for cg in medians.iter().filter(|r| r.config.components == k && r.config.solver == "cg" && r.refused.is_none()) {
             if let Some(d) = dense {
