@@ -24,7 +24,7 @@ fn read_array_as_stored(path: &Path, variable: Option<&str>) -> Result<npy::Arra
     match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
         Some("npy") => npy::read(path),
         Some("mat") => mat::read(path, variable),
-        _ => Err(Error::bad_array(path, "unsupported array file type; use a NumPy .npy or a MATLAB .mat (v5/v7) file")),
+        _ => Err(Error::bad_array(path, "unsupported array file type; use a NumPy .npy or a MATLAB .mat (v5, v7 or v7.3) file")),
     }
 }
 
@@ -54,7 +54,20 @@ pub fn read_observation_var(path: &Path, variable: Option<&str>, wall: &Grid) ->
 /// [`read_observation_var`] of an array binned by `binning` first (a mosaic into RGB, blocks
 /// averaged): the binned array must fit the wall.
 fn read_observation_binned(path: &Path, variable: Option<&str>, binning: Binning, wall: &Grid) -> Result<Vec<Vec<f64>>> {
-    let a = binning.apply(read_array_as_stored(path, variable)?, path)?;
+    let stored = read_array_as_stored(path, variable)?;
+    if !binning.is_identity() {
+        // Checked as stored, so that the place named is the file's (binning would also sum
+        // near-overflowing values into an infinity).
+        if let Some(i) = stored.data.iter().position(|v| !v.is_finite()) {
+            let mut at = vec![0; stored.shape.len()];
+            let mut rest = i;
+            for (k, &d) in stored.shape.iter().enumerate().rev() {
+                (at[k], rest) = (rest % d.max(1), rest / d.max(1));
+            }
+            return Err(Error::bad_array(path, format!("non-finite value (NaN or Inf) at index {at:?} of the array as stored; mask or repair the frame")));
+        }
+    }
+    let a = binning.apply(stored, path)?;
     let channel_count = |s: &[usize]| match s {
         [v, u] if *v == wall.ny && *u == wall.nx => Some(1),
         [v, u, c] if *v == wall.ny && *u == wall.nx && (*c == 1 || *c == 3) => Some(*c),
@@ -140,16 +153,17 @@ fn lightfield_of(path: &Path, a: npy::Array, wall: &Grid, scene: &Grid, or_else:
 fn check_finite(path: &Path, values: &[f64]) -> Result<()> {
     match values.iter().all(|v| v.is_finite()) {
         true => Ok(()),
-        false => Err(Error::bad_array(path, "light field holds NaN or Inf")),
+        false => Err(Error::bad_array(path, "holds NaN or Inf")),
     }
 }
 
 /// The views at wall cells `cells` of a ground-truth light field file (as
 /// [`read_lightfield`] reads it) and its channel count. A C-ordered float .npy is read view by
 /// view, seeking past the rest (a light field too large to hold); other files are read whole.
-/// The views read must be finite. Where `one_depth` (the rig's scene at one known depth), the
-/// scene's own picture (My, Mx, C), as `simulate` writes it in `scene.npy`, is every view.
-pub fn read_lightfield_views(path: &Path, wall: &Grid, scene: &Grid, cells: &[usize], one_depth: bool) -> Result<(usize, ReferenceViews)> {
+/// The views read must be finite. Where `on_scene_plane` (the prior's one depth is the scene
+/// plane's, a = 0, where every view is the same picture), the scene's own picture (My, Mx, C),
+/// as `simulate` writes it in `scene.npy`, is every view.
+pub fn read_lightfield_views(path: &Path, wall: &Grid, scene: &Grid, cells: &[usize], on_scene_plane: bool) -> Result<(usize, ReferenceViews)> {
     let m = scene.len();
     let row_len = |shape: &[usize]| {
         let s = &shape[shape.iter().take_while(|&&d| d == 1).count().min(shape.len().saturating_sub(5))..];
@@ -163,7 +177,7 @@ pub fn read_lightfield_views(path: &Path, wall: &Grid, scene: &Grid, cells: &[us
     let Some((shape, rows)) = read else {
         let a = read_array_as_stored(path, None)?;
         let scene_channels = |s: &[usize]| match s {
-            [y, x, c] if one_depth && *y == scene.ny && *x == scene.nx && *c >= 1 => Some(*c),
+            [y, x, c] if on_scene_plane && *y == scene.ny && *x == scene.nx && *c >= 1 => Some(*c),
             _ => None,
         };
         if let Some(c) = scene_channels(&fitted_shape(&a, 3, |s| scene_channels(s).is_some())) {
@@ -171,7 +185,7 @@ pub fn read_lightfield_views(path: &Path, wall: &Grid, scene: &Grid, cells: &[us
             let picture = deinterleave(&a.data, c).concat();
             return Ok((c, ReferenceViews { cells: cells.to_vec(), views: vec![picture; cells.len()] }));
         }
-        let or_scene = if one_depth { format!(", or the scene's ({}, {}, C) at the rig's one depth", scene.ny, scene.nx) } else { String::new() };
+        let or_scene = if on_scene_plane { format!(", or the scene's picture ({}, {}, C) (a scene on the scene plane)", scene.ny, scene.nx) } else { String::new() };
         let lf = lightfield_of(path, a, wall, scene, &or_scene)?;
         return Ok((lf.channels.len(), ReferenceViews::of(&lf, cells)));
     };

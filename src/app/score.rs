@@ -90,8 +90,8 @@ pub fn truth_on_grid(path: &Path, variable: Option<&str>, nx: usize, ny: usize, 
 }
 
 /// A picture stored as an array, (H, W) (grey) or (H, W, 3), row 0 first as stored, scaled to
-/// [0, 1]: values within [0, 1] as they are, else as 8-bit (at most 255) or 16-bit (at most
-/// 65535) levels, else divided by their largest. Negative or non-finite values are refused.
+/// [0, 1]: uint8 and uint16 arrays as 8- and 16-bit levels; others within [0, 1] as they are,
+/// else as 8-bit (at most 255) or 16-bit (at most 65535) levels, else divided by their largest. Negative or non-finite values are refused.
 fn truth_array(path: &Path, variable: Option<&str>) -> Result<image::Rgb32FImage> {
     let a = super::arrays::read_array(path, variable)?;
     let (h, w, c) = match a.shape.as_slice() {
@@ -106,7 +106,16 @@ fn truth_array(path: &Path, variable: Option<&str>) -> Result<image::Rgb32FImage
         return Err(Error::bad_array(path, "the picture holds negative, NaN or Inf values"));
     }
     let top = a.data.iter().fold(0.0f64, |m, &v| m.max(v));
-    let scale = if top <= 1.0 { 1.0 } else if top <= 255.0 { 255.0 } else if top <= 65535.0 { 65535.0 } else { top };
+    // An 8- or 16-bit integer array's levels by its type (a dark 16-bit picture is still
+    // 16-bit); other types by their largest value.
+    let scale = match a.dtype.trim_matches(['\'', '"']).trim_start_matches(['<', '>', '|', '=']) {
+        "u1" | "uint8" => 255.0,
+        "u2" | "uint16" => 65535.0,
+        _ if top <= 1.0 => 1.0,
+        _ if top <= 255.0 => 255.0,
+        _ if top <= 65535.0 => 65535.0,
+        _ => top,
+    };
     let rgb: Vec<f32> = (0..h * w).flat_map(|p| (0..3).map(move |ch| p * c + ch.min(c - 1))).map(|k| (a.data[k] / scale) as f32).collect();
     Ok(image::Rgb32FImage::from_raw(w as u32, h as u32, rgb).expect("h x w x 3 values"))
 }
@@ -165,6 +174,19 @@ mod tests {
         assert_eq!(truth_on_grid(&mat, Some("ground_truth"), w, h, false).unwrap(), from_npy);
         crate::io::npy::write_f64(&npy, &[h, w], &vec![-1.0; h * w]).unwrap();
         assert!(truth_on_grid(&npy, None, w, h, false).unwrap_err().to_string().contains("negative"));
+        // A dark 16-bit picture (every level under 256) is scaled by its type, not as 8-bit.
+        let dark = dir.join("dark.npy");
+        let mut bytes = Vec::new();
+        {
+            use npyz::WriterBuilder;
+            let mut wr = npyz::WriteOptions::<u16>::new().default_dtype().shape(&[h as u64, w as u64]).writer(&mut bytes).begin_nd().unwrap();
+            wr.extend((0..h * w).map(|i| (i * 10) as u16)).unwrap();
+            wr.finish().unwrap();
+        }
+        std::fs::write(&dark, bytes).unwrap();
+        let t = truth_on_grid(&dark, None, w, h, false).unwrap();
+        let top = t.iter().fold(0.0f64, |m, &v| m.max(v));
+        assert!((top - 230.0 / 65535.0).abs() < 1e-6, "largest level {top}");
         std::fs::remove_dir_all(&dir).ok();
     }
 }

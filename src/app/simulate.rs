@@ -143,9 +143,10 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
     let transport = transport::compute(&truth_rig)?;
     let t_transport = t0.elapsed().as_secs_f64();
     p(&format!("rendering the ground truth and writing it ({:.2} s so far)", t_transport));
-    // A scene at a single-depth rig's one depth has one picture for every view: written as
-    // scene.npy, its 4-D light field (Nu x Nv copies) left out.
-    let one_picture = rig.single_depth() && scene.lies_at_depth(rig.depth_range[0]);
+    // A scene on the scene plane (a = 0) seen through a rig whose prior is that plane has one
+    // picture for every view: written as scene.npy, its 4-D light field (Nu x Nv copies) left
+    // out. (At another single depth the views are shifted copies: the 4-D truth is kept.)
+    let one_picture = rig.depth_range == [0.0, 0.0] && scene.lies_at_depth(0.0);
     let writer = LightFieldWriter::new(&out, "", transport.wall, transport.scene, 3, &args.views, &chosen, !one_picture, &[])?;
     let (clean, kept) = crate::views::stream::render_into(&scene, &transport, TRUTH_SUPERSAMPLE, writer)?;
     let observation = photographed(&transport.wall, clean, &args.camera, args.obs_psnr_db, args.seed);
@@ -157,7 +158,7 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
     }
     if one_picture {
         crate::pipeline::write_scene_products(&out, &kept, white_of(&kept))?;
-        p("the scene lies at the rig's one depth: its truth is scene.npy (My, Mx, C), every view the same picture");
+        p("the scene lies on the scene plane, the rig's one depth: its truth is scene.npy (My, Mx, C), every view the same picture");
     } else {
         write_lightfield_pictures(&out, "", &kept, white_of(&kept))?;
     }

@@ -8,7 +8,9 @@
 //! values are a compound {real, imag}; structs and sparse matrices are groups, cells datasets
 //! of references; `#refs#` and `#subsystem#` hold what those refer to. Numeric classes (double,
 //! single, the integer types, logical) are read; the rest are refused by name. A dataset's
-//! claimed size is checked against the file's bytes before it is decoded.
+//! claimed size is checked against the file's bytes before it is decoded. A numeric dataset
+//! without `MATLAB_class` (a plain HDF5 file, as h5py writes one) keeps its own shape and C order:
+//! only MATLAB's writer reverses the axes.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -107,7 +109,9 @@ fn numeric_dtype(d: &DType) -> bool {
 fn decode(file: &File, name: &str, file_bytes: u64) -> std::result::Result<Array, String> {
     let ds = file.dataset(name).map_err(|e| format!("cannot be opened ({e})"))?;
     let attrs = ds.attrs().map_err(|e| format!("its attributes cannot be read ({e})"))?;
-    let class = class_of(&attrs).unwrap_or_else(|| "double".into());
+    // A dataset without the attribute is plain HDF5 (h5py, say): its shape and C order as stored.
+    let matlab = class_of(&attrs);
+    let class = matlab.clone().unwrap_or_else(|| "double".into());
     let stored = ds.shape().map_err(|e| format!("its size cannot be read ({e})"))?;
     let count = stored.iter().try_fold(1u64, |a, &d| a.checked_mul(d)).unwrap_or(u64::MAX);
     let element = ds.element_size().map_err(|e| format!("its element type cannot be read ({e})"))?.max(1);
@@ -116,12 +120,18 @@ fn decode(file: &File, name: &str, file_bytes: u64) -> std::result::Result<Array
     }
     let values = ds.read_f64().map_err(|e| format!("cannot be decoded ({e}); the file is truncated or corrupt"))?;
     if attrs.contains_key("MATLAB_empty") {
-        // The dataset holds the empty array's MATLAB size.
+        // The dataset holds the empty array's MATLAB size, one axis of which is zero.
         let shape: Vec<usize> = values.iter().map(|&d| d as usize).collect();
+        if !shape.contains(&0) || values.iter().any(|&d| !(d >= 0.0 && d.fract() == 0.0)) {
+            return Err(format!("is marked empty but its size {values:?} is not an empty array's; the file is corrupt"));
+        }
         return Ok(Array { data: Vec::new(), shape, dtype: class });
     }
     if values.len() as u64 != count {
         return Err(format!("its size {stored:?} does not match its {} values; the file is corrupt", values.len()));
+    }
+    if matlab.is_none() {
+        return Ok(Array { data: values, shape: stored.iter().map(|&d| d as usize).collect(), dtype: class });
     }
     // MATLAB's size is the dataset's reversed; a vector or scalar stored in one dimension is a
     // MATLAB row (1 x n), as MATLAB sizes have at least two axes.
@@ -184,6 +194,24 @@ mod tests {
         }
         let e = from_bytes(&bytes, &p, Some("nope")).unwrap_err().to_string();
         assert_eq!(e, format!("{name}: has no variable `nope`; its variables: `cube`, `img`, `label` (char), `m`, `mask`, `none`, `s`, `z` (complex), `info` (struct)"));
+    }
+
+    /// A plain HDF5 file (no `MATLAB_class`, as h5py writes a NumPy array) keeps its own shape and
+    /// C order; an "empty" marker on a dataset whose size is not empty is refused as corrupt
+    /// (it would otherwise claim values it does not hold).
+    #[test]
+    fn plain_hdf5_keeps_its_order_and_a_false_empty_marker_is_refused() {
+        let mut b = hdf5_pure::FileBuilder::new();
+        let values: Vec<f64> = (0..6).map(|v| v as f64).collect();
+        b.create_dataset("obs").with_f64_data(&values).with_shape(&[2, 3]);
+        let bytes = b.finish().unwrap();
+        let p = Path::new("plain.h5.mat");
+        let a = from_bytes(&bytes, p, None).unwrap();
+        assert_eq!((a.shape, a.data), (vec![2, 3], values));
+        let mut b = hdf5_pure::FileBuilder::new();
+        b.create_dataset("obs").with_u64_data(&[20, 30]).with_shape(&[2]).set_attr("MATLAB_class", AttrValue::AsciiString("double".into())).set_attr("MATLAB_empty", AttrValue::U64(1));
+        let e = from_bytes(&b.finish().unwrap(), p, None).unwrap_err().to_string();
+        assert!(e.starts_with("plain.h5.mat: ") && e.contains("marked empty") && e.ends_with("the file is corrupt"), "{e}");
     }
 
     /// Truncations and corruptions of a valid file are errors naming it, never panics.

@@ -138,8 +138,8 @@ impl Scene {
         Ok(self)
     }
 
-    /// True when every plane lies at depth `a`: the light field's views on a scene plane at that
-    /// depth are one picture (no parallax), which a single-depth rig writes as `scene.npy`.
+    /// True when every plane lies at depth `a` (at a = 0, on the scene plane, every view of the
+    /// light field is the same picture, which `simulate` writes as `scene.npy`).
     pub fn lies_at_depth(&self, a: f64) -> bool {
         self.planes.iter().all(|p| (p.depth - a).abs() <= 1e-12 * a.abs().max(1.0))
     }

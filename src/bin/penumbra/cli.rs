@@ -237,8 +237,8 @@ pub(crate) enum Command {
         #[arg(long = "pose-error", value_delimiter = ',', allow_hyphen_values = true)]
         pose_error: Option<Vec<f64>>,
         /// Which views of the ground truth are written as arrays: all (lightfield.npy; for a scene
-        /// at a single-depth rig's one depth, scene.npy (My, Mx, C) instead), none (pictures
-        /// only), or wall cells U,V;U,V... (views.npy, shape (V, My, Mx, C)).
+        /// on the scene plane through a rig of depth range 0,0, scene.npy (My, Mx, C) instead),
+        /// none (pictures only), or wall cells U,V;U,V... (views.npy, shape (V, My, Mx, C)).
         #[arg(long, default_value = "all")]
         views: String,
         /// Output folder.
@@ -332,8 +332,8 @@ pub(crate) enum Command {
         no_error_bars: bool,
         #[command(flatten)]
         fit: FitFlags,
-        /// Ground-truth light field (.npy, (Nv, Nu, My, Mx, C)) for the view PSNR; with a rig at one
-        /// depth, also the scene's picture (My, Mx, C), as simulate's scene.npy.
+        /// Ground-truth light field (.npy, (Nv, Nu, My, Mx, C)) for the view PSNR; with the depth
+        /// range 0,0 (the scene plane), also the scene's picture (My, Mx, C), as simulate's scene.npy.
         #[arg(long = "ground-truth")]
         ground_truth: Option<PathBuf>,
         /// Solver: dense (Cholesky), cg (conjugate gradients), or auto (dense while cheap).
