@@ -38,7 +38,8 @@ pub fn from_bytes(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<A
 
 /// [`from_bytes`] without the guard against panics.
 fn read_checked(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<Array> {
-    let bad = |m: String| Error::bad_array(path, m);
+    // One line whatever the decoder says.
+    let bad = |m: String| Error::bad_array(path, m.replace('\n', "; "));
     let file = File::from_bytes(bytes.to_vec()).map_err(|e| bad(format!("is a MATLAB v7.3 (HDF5) .mat file that cannot be read ({e}); the file is truncated or corrupt")))?;
     let vars = list(&file).map_err(|m| bad(format!("is a MATLAB v7.3 (HDF5) .mat file whose variables cannot be listed ({m}); the file is truncated or corrupt")))?;
     let (name, state) = choose(vars, variable, path)?;
