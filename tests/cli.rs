@@ -105,6 +105,7 @@ fn a_scene_at_the_rigs_one_depth_is_simulated_as_one_picture() {
     let sim = dir.join("sim");
     run_ok(bin().args(["simulate", "--rig"]).arg(&flat).arg("--scene").arg(&scene).args(["--obs-psnr", "30", "--seed", "3", "--out"]).arg(&sim));
     assert!(!sim.join("lightfield.npy").exists() && sim.join("scene.png").exists());
+    assert!(report(&sim)["views_written"].as_str().unwrap().starts_with("scene"), "{}", report(&sim)["views_written"]);
     let truth = penumbra::io::npy::read(&sim.join("scene.npy")).unwrap();
     assert_eq!(truth.shape, vec![8, 8, 3]);
     // The green square covers cells on the scene's upper left (row 0 at the smallest y).

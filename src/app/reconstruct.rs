@@ -158,7 +158,7 @@ pub fn reconstruct_into(out: &OutputDir, command: &str, rig_label: String, trans
     rec.timings.transport = t_transport;
     rec.timings.total = t_transport + t0.elapsed().as_secs_f64();
     let mut report = report_of(command, rig_label, opts, &rec, truth);
-    report.views_written = Some(views.describe());
+    report.views_written = Some(views.describe_for(!rec.basis.single_depth));
     annotate(&mut report);
     super::write_report(out, &report)?;
     if let Some(p) = report.psnr_db {

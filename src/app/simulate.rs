@@ -173,7 +173,7 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
         timings_s: Timings { transport: t_transport, total: t0.elapsed().as_secs_f64(), ..Default::default() },
         peak_rss_bytes: peak_rss_bytes(),
         solver: "none".into(),
-        views_written: Some(args.views.describe()),
+        views_written: Some(args.views.describe_for(!one_picture)),
         ..Default::default()
     };
     super::write_report(&out, &report)?;

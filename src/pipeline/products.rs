@@ -62,6 +62,15 @@ impl ViewSelection {
         }
     }
 
+    /// How report.json names it for a run that writes the 4-D light field (`four_d`) or, where
+    /// every view is one picture, `scene.npy` instead of `all`'s lightfield.npy.
+    pub fn describe_for(&self, four_d: bool) -> String {
+        match (self, four_d) {
+            (ViewSelection::All, false) => "scene (scene.npy: every view is one picture)".into(),
+            _ => self.describe(),
+        }
+    }
+
     /// How report.json names it.
     pub fn describe(&self) -> String {
         match self {
