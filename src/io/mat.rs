@@ -27,7 +27,18 @@ const MI_COMPRESSED: u32 = 15;
 /// (`mat73`).
 pub fn read(path: &Path, variable: Option<&str>) -> Result<Array> {
     let bytes = super::input::read(path).map_err(|e| Error::io(path, "reading", e))?;
+    if is_v73(&bytes) {
+        // The HDF5 reader owns its buffer: handed over, not copied (v7.3 files can be large).
+        return super::mat73::from_vec(bytes, path, variable);
+    }
     from_bytes(&bytes, path, variable)
+}
+
+/// Whether `bytes` are a v7.3 file (HDF5 behind the MAT header, or bare HDF5).
+fn is_v73(bytes: &[u8]) -> bool {
+    const HDF: &[u8] = b"\x89HDF\r\n\x1a\n";
+    let header_text = bytes.get(..116).map(|t| String::from_utf8_lossy(t).into_owned()).unwrap_or_default();
+    header_text.contains("MATLAB 7.3") || bytes.get(512..520) == Some(HDF) || bytes.get(..8) == Some(HDF)
 }
 
 /// One top-level variable of the file, before decoding.
@@ -46,9 +57,8 @@ struct Entry<'a> {
 /// [`read`] on the bytes of a .mat file already in memory; `path` names it in error messages.
 pub fn from_bytes(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<Array> {
     let bad = |m: String| Error::bad_array(path, m);
-    let header_text = bytes.get(..116).map(|t| String::from_utf8_lossy(t).into_owned()).unwrap_or_default();
-    if header_text.contains("MATLAB 7.3") || bytes.get(512..520) == Some(b"\x89HDF\r\n\x1a\n") || bytes.get(..8) == Some(b"\x89HDF\r\n\x1a\n") {
-        return super::mat73::from_bytes(bytes, path, variable);
+    if is_v73(bytes) {
+        return super::mat73::from_vec(bytes.to_vec(), path, variable);
     }
     if bytes.len() < 128 {
         return Err(bad(format!("not a MATLAB .mat file: {} bytes, shorter than the 128-byte header", bytes.len())));

@@ -31,20 +31,26 @@ const NUMERIC: [&str; 11] = ["double", "single", "int8", "uint8", "int16", "uint
 /// Reads variable `variable` (or, with `None`, the only numeric one) of a v7.3 .mat file held in
 /// `bytes`; `path` names it in error messages.
 pub fn from_bytes(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<Array> {
+    from_vec(bytes.to_vec(), path, variable)
+}
+
+/// [`from_bytes`] of a buffer the reader may keep (no copy of a large file).
+pub fn from_vec(bytes: Vec<u8>, path: &Path, variable: Option<&str>) -> Result<Array> {
     // A panic inside hdf5-pure on a corrupt file is that file's error, not a crash.
-    super::quiet::run_quietly(|| read_checked(bytes, path, variable))
+    super::quiet::run_quietly(move || read_checked(bytes, path, variable))
         .unwrap_or_else(|why| Err(Error::bad_array(path, format!("is a MATLAB v7.3 (HDF5) .mat file that cannot be read (the decoder failed: {}); the file is corrupt", why.replace('\n', "; ")))))
 }
 
-/// [`from_bytes`] without the guard against panics.
-fn read_checked(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<Array> {
+/// [`from_vec`] without the guard against panics.
+fn read_checked(bytes: Vec<u8>, path: &Path, variable: Option<&str>) -> Result<Array> {
     // One line whatever the decoder says.
     let bad = |m: String| Error::bad_array(path, m.replace('\n', "; "));
-    let file = File::from_bytes(bytes.to_vec()).map_err(|e| bad(format!("is a MATLAB v7.3 (HDF5) .mat file that cannot be read ({e}); the file is truncated or corrupt")))?;
+    let file_bytes = bytes.len() as u64;
+    let file = File::from_bytes(bytes).map_err(|e| bad(format!("is a MATLAB v7.3 (HDF5) .mat file that cannot be read ({e}); the file is truncated or corrupt")))?;
     let vars = list(&file).map_err(|m| bad(format!("is a MATLAB v7.3 (HDF5) .mat file whose variables cannot be listed ({m}); the file is truncated or corrupt")))?;
     let (name, state) = choose(vars, variable, path)?;
     match state {
-        State::Numeric(_) => decode(&file, &name, bytes.len() as u64).map_err(|m| bad(format!("variable `{name}`: {m}"))),
+        State::Numeric(_) => decode(&file, &name, file_bytes).map_err(|m| bad(format!("variable `{name}`: {m}"))),
         State::Refused(why) => Err(bad(format!("variable `{name}` is a {why} array; {WHAT}"))),
         State::Hidden => Err(bad(format!("variable `{name}` could not be decoded"))),
     }
