@@ -174,11 +174,8 @@ pub const SEQUENCE_FRAMES: usize = 8;
 pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
     let rig = cfg.scale.rig()?;
     let solver = if cfg.solver == "cg" { SolverChoice::Iterative } else { SolverChoice::Dense };
-    let prior = match cfg.solver.as_str() {
-        "tv" => PriorChoice::Tv,
-        "nonneg" => PriorChoice::NonNegative,
-        _ => PriorChoice::Gaussian,
-    };
+    // "dense" and "cg" are the Gaussian prior's solvers; "nonneg" and "tv" name their priors.
+    let prior = PriorChoice::from_flag(&cfg.solver).unwrap_or(PriorChoice::Gaussian);
     if let Err(e) = pipeline::check_memory_streaming(&rig, cfg.components, solver) {
         return Ok(RunRecord::refused(cfg, e.to_string()));
     }

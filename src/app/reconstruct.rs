@@ -180,7 +180,7 @@ pub fn run(args: &ReconstructArgs) -> Result<PathBuf> {
     let truth = match &args.solve.ground_truth {
         Some(g) => {
             // Only the montage views are read: the whole truth need not be held while solving.
-            let (channels, t) = super::arrays::read_lightfield_views(g, &rig.wall_grid(), &rig.scene_grid(), &views::view_cells(&rig.wall_grid(), MONTAGE_VIEWS), opts.depth_range == [0.0, 0.0])?;
+            let (channels, t) = super::arrays::read_lightfield_views(g, &rig.wall_grid(), &rig.scene_grid(), &views::view_cells(&rig.wall_grid(), MONTAGE_VIEWS), crate::rig::is_scene_plane(opts.depth_range))?;
             if channels != observation.len() {
                 return Err(Error::bad_array(g, format!(
                     "ground truth has {channels} channels but the observation {} has {}; give matching files",

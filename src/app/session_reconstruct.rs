@@ -35,7 +35,7 @@ pub fn run(args: &SessionReconstructArgs) -> Result<PathBuf> {
     // Only the montage views are read: the whole truth need not be held while solving.
     let montage = crate::views::view_cells(&rig.wall_grid(), crate::pipeline::MONTAGE_VIEWS);
     let truth = match &args.solve.ground_truth {
-        Some(g) => Some(super::arrays::read_lightfield_views(g, &rig.wall_grid(), &rig.scene_grid(), &montage, opts.depth_range == [0.0, 0.0])?),
+        Some(g) => Some(super::arrays::read_lightfield_views(g, &rig.wall_grid(), &rig.scene_grid(), &montage, crate::rig::is_scene_plane(opts.depth_range))?),
         None => None,
     };
     let target = args.out.join("reconstruction");

@@ -146,7 +146,7 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
     // A scene on the scene plane (a = 0) seen through a rig whose prior is that plane has one
     // picture for every view: written as scene.npy, its 4-D light field (Nu x Nv copies) left
     // out. (At another single depth the views are shifted copies: the 4-D truth is kept.)
-    let one_picture = rig.depth_range == [0.0, 0.0] && scene.lies_at_depth(0.0);
+    let one_picture = crate::rig::is_scene_plane(rig.depth_range) && scene.lies_at_depth(0.0);
     let writer = LightFieldWriter::new(&out, "", transport.wall, transport.scene, 3, &args.views, &chosen, !one_picture, &[])?;
     let (clean, kept) = crate::views::stream::render_into(&scene, &transport, TRUTH_SUPERSAMPLE, writer)?;
     let observation = photographed(&transport.wall, clean, &args.camera, args.obs_psnr_db, args.seed);

@@ -23,7 +23,6 @@ use crate::error::Result;
 use crate::rig::emitter::EmitterProfile;
 use crate::rig::{Grid, Rig};
 use crate::solve::background::BackgroundChoice;
-use crate::solve;
 use crate::transport::{self, Transport};
 
 /// The exponents the grid tries along each axis (cos^40 of 10 degrees is 0.54).
@@ -63,10 +62,11 @@ impl EmitterFit {
 type Evaluation = ([f64; 2], Option<usize>, f64, Vec<Vec<f64>>);
 
 /// cos^p of the angle between each wall coordinate and each scene coordinate along one axis
-/// (`wall` and `scene` centres, `d` the distance): `[wall index][scene index]`.
+/// (`wall` and `scene` centres, `d` the distance): `[wall index][scene index]`, the rig's own
+/// profile factor with only that axis's exponent.
 fn axis_factors(wall: &[f64], scene: &[f64], d: f64, p: f64) -> Vec<f64> {
-    let d2 = d * d;
-    wall.iter().flat_map(|&w| scene.iter().map(move |&s| if p == 0.0 { 1.0 } else { (d2 / (d2 + (w - s) * (w - s))).powf(p / 2.0) })).collect()
+    let along = EmitterProfile { exponent_x: p, exponent_y: 0.0, table: None };
+    wall.iter().flat_map(|&w| scene.iter().map(move |&s| (w, s))).map(|(w, s)| along.factor(w - s, 0.0, d)).collect()
 }
 
 /// `base` (cast without the exponents and without blur) times cos^px x cos^py, then blurred
@@ -99,13 +99,9 @@ pub fn fit_emitter(rig: &Rig, observation: &[Vec<f64>], components: usize, backg
     let base = transport::compute(&flat)?;
     let held_out = HeldOut::new(&base, rig, observation, components, background, "the emitter")?;
     let lambertian = with_profile(&base, 0.0, 0.0, rig.camera_blur);
-    let choose_background = |t: &Transport| -> Result<(Option<usize>, solve::crossval::CvCandidate)> {
-        let c = held_out.choose_background(t, "emitter profile")?;
-        Ok((c.background_order, c))
-    };
     let mut seen: Vec<Evaluation> = Vec::new();
-    let (mut background_order, at_lambertian) = choose_background(&lambertian)?;
-    let lambertian_score = at_lambertian.score;
+    let at_lambertian = held_out.choose_background(&lambertian, "emitter profile")?;
+    let (mut background_order, lambertian_score) = (at_lambertian.background_order, at_lambertian.score);
     seen.push(([0.0, 0.0], background_order, at_lambertian.score, at_lambertian.fold_errors));
     let mut best = [0.0, 0.0];
     // The background is chosen at the Lambertian model, the profile searched with it, the
@@ -113,7 +109,8 @@ pub fn fit_emitter(rig: &Rig, observation: &[Vec<f64>], components: usize, backg
     // again with the new one (the smooth background and the fall-off trade against each other).
     for round in 0..2 {
         if round == 1 {
-            let (order, cand) = choose_background(&with_profile(&base, best[0], best[1], rig.camera_blur))?;
+            let cand = held_out.choose_background(&with_profile(&base, best[0], best[1], rig.camera_blur), "emitter profile")?;
+            let order = cand.background_order;
             if order == background_order {
                 break;
             }

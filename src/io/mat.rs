@@ -58,7 +58,7 @@ struct Entry<'a> {
 pub fn from_bytes(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<Array> {
     let bad = |m: String| Error::bad_array(path, m);
     if is_v73(bytes) {
-        return super::mat73::from_vec(bytes.to_vec(), path, variable);
+        return super::mat73::from_bytes(bytes, path, variable);
     }
     if bytes.len() < 128 {
         return Err(bad(format!("not a MATLAB .mat file: {} bytes, shorter than the 128-byte header", bytes.len())));
@@ -478,18 +478,25 @@ pub(crate) mod tests {
         for n in 0..good.len() {
             let _ = from_bytes(&good[..n], Path::new("g.mat"), None);
         }
-        let mut seed = 11u64;
-        for _ in 0..3000 {
-            let mut bad = good.clone();
-            for _ in 0..3 {
-                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                let at = 128 + (seed >> 33) as usize % (good.len() - 128);
-                bad[at] = (seed >> 20) as u8;
-            }
+        for bad in corruptions(&good, 128, 3000, 11) {
             if let Err(e) = from_bytes(&bad, Path::new("g.mat"), None) {
                 assert!(e.to_string().starts_with("g.mat: "), "{e}");
             }
         }
+    }
+
+    /// `count` copies of `good`, each with three bytes past its `header` overwritten at places
+    /// and with values drawn from a fixed LCG seeded by `seed` (the same copies every run).
+    pub(crate) fn corruptions(good: &[u8], header: usize, count: usize, mut seed: u64) -> impl Iterator<Item = Vec<u8>> + '_ {
+        (0..count).map(move |_| {
+            let mut bad = good.to_vec();
+            for _ in 0..3 {
+                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                let at = header + (seed >> 33) as usize % (good.len() - header);
+                bad[at] = (seed >> 20) as u8;
+            }
+            bad
+        })
     }
 
     /// The real dataset's `measurement` (float32, MATLAB size 1 x 128 x 128 x 3), when present.

@@ -36,15 +36,15 @@ pub fn from_bytes(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<A
 
 /// [`from_bytes`] of a buffer the reader may keep (no copy of a large file).
 pub fn from_vec(bytes: Vec<u8>, path: &Path, variable: Option<&str>) -> Result<Array> {
-    // A panic inside hdf5-pure on a corrupt file is that file's error, not a crash.
+    // A panic inside hdf5-pure on a corrupt file is that file's error, not a crash (the error
+    // type keeps whatever the decoder says on one line).
     super::quiet::run_quietly(move || read_checked(bytes, path, variable))
-        .unwrap_or_else(|why| Err(Error::bad_array(path, format!("is a MATLAB v7.3 (HDF5) .mat file that cannot be read (the decoder failed: {}); the file is corrupt", why.replace('\n', "; ")))))
+        .unwrap_or_else(|why| Err(Error::bad_array(path, format!("is a MATLAB v7.3 (HDF5) .mat file that cannot be read (the decoder failed: {why}); the file is corrupt"))))
 }
 
 /// [`from_vec`] without the guard against panics.
 fn read_checked(bytes: Vec<u8>, path: &Path, variable: Option<&str>) -> Result<Array> {
-    // One line whatever the decoder says.
-    let bad = |m: String| Error::bad_array(path, m.replace('\n', "; "));
+    let bad = |m: String| Error::bad_array(path, m);
     let file_bytes = bytes.len() as u64;
     let file = File::from_bytes(bytes).map_err(|e| bad(format!("is a MATLAB v7.3 (HDF5) .mat file that cannot be read ({e}); the file is truncated or corrupt")))?;
     let vars = list(&file).map_err(|m| bad(format!("is a MATLAB v7.3 (HDF5) .mat file whose variables cannot be listed ({m}); the file is truncated or corrupt")))?;
@@ -231,14 +231,7 @@ mod tests {
                 assert!(e.to_string().starts_with("c.mat: "), "{e}");
             }
         }
-        let mut seed = 3u64;
-        for _ in 0..1500 {
-            let mut bad = good.clone();
-            for _ in 0..3 {
-                seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-                let at = 512 + (seed >> 33) as usize % (good.len() - 512);
-                bad[at] = (seed >> 20) as u8;
-            }
+        for bad in super::super::mat::tests::corruptions(&good, 512, 1500, 3) {
             if let Err(e) = from_bytes(&bad, p, Some("obs")) {
                 assert!(e.to_string().starts_with("c.mat: "), "{e}");
             }

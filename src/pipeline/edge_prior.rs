@@ -27,6 +27,11 @@ impl PriorChoice {
         self != PriorChoice::Gaussian
     }
 
+    /// The prior the command line names `flag` (`--prior`), None for any other word.
+    pub fn from_flag(flag: &str) -> Option<PriorChoice> {
+        [PriorChoice::Gaussian, PriorChoice::NonNegative, PriorChoice::Tv].into_iter().find(|p| p.flag() == flag)
+    }
+
     /// How the command line names it.
     pub fn flag(self) -> &'static str {
         match self {

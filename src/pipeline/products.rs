@@ -62,11 +62,12 @@ impl ViewSelection {
         }
     }
 
-    /// How report.json names it for a run that writes the 4-D light field (`four_d`) or, where
-    /// every view is one picture, `scene.npy` instead of `all`'s lightfield.npy.
+    /// How report.json names it for a run that writes the 4-D light field (`four_d`) or
+    /// `scene.npy` in place of `all`'s lightfield.npy (a 2-D run; simulate's scene on the scene
+    /// plane).
     pub fn describe_for(&self, four_d: bool) -> String {
         match (self, four_d) {
-            (ViewSelection::All, false) => "scene (scene.npy: every view is one picture)".into(),
+            (ViewSelection::All, false) => "scene (scene.npy in place of the light field)".into(),
             _ => self.describe(),
         }
     }

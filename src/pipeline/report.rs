@@ -30,7 +30,7 @@ pub struct Report {
     /// Wall cells (n = row * Nu + col) of those views.
     pub view_cells: Vec<usize>,
     /// Which views were written as arrays (`--views`: all, none, or the wall cells U,V; "scene"
-    /// where every view is one picture and scene.npy stands for all of them).
+    /// where scene.npy stands in place of the light field).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub views_written: Option<String>,
     /// Real unknowns K kept.

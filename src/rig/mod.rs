@@ -324,6 +324,12 @@ impl Rig {
     }
 }
 
+/// True when a prior's depth range is the scene plane itself (a0 = a1 = 0): every view of the
+/// light field is then one picture (at another single depth the views are shifted copies).
+pub fn is_scene_plane(depth_range: [f64; 2]) -> bool {
+    depth_range == [0.0, 0.0]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -365,7 +365,8 @@ pub(crate) enum Command {
         #[arg(long)]
         scene: PathBuf,
         /// The picture that was displayed (PNG, JPEG, ...), or an array of it (.npy or .mat, (H,
-        /// W) or (H, W, 3); levels above 1 taken as 8- or 16-bit), resized to the scene grid.
+        /// W) or (H, W, 3); uint8 and uint16 as 8- and 16-bit levels, other types' levels above 1
+        /// as 8- or 16-bit), resized to the scene grid.
         #[arg(long)]
         truth: PathBuf,
         /// Variable of a MATLAB .mat picture (needed when it holds several arrays).

@@ -173,11 +173,8 @@ fn run(cli: Cli) -> Result<PathBuf> {
                 Some(v) => bail!("--depth-range: expected two numbers a0,a1, got {} values", v.len()),
             };
             let noise_model = parse_noise_model(&noise_model);
-            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, background, gamma, ground_truth, solver, cg, noise_model, error_bars: !no_error_bars, views: parse_views(&views)?, prior: match prior.as_str() {
-                "tv" => penumbra::pipeline::edge_prior::PriorChoice::Tv,
-                "nonneg" => penumbra::pipeline::edge_prior::PriorChoice::NonNegative,
-                _ => penumbra::pipeline::edge_prior::PriorChoice::Gaussian,
-            } };
+            let Some(prior) = penumbra::pipeline::edge_prior::PriorChoice::from_flag(&prior) else { bail!("--prior: expected gaussian, nonneg or tv, got {prior:?}") };
+            let solve = app::reconstruct::SolveArgs { components, depth_range, noise, background, gamma, ground_truth, solver, cg, noise_model, error_bars: !no_error_bars, views: parse_views(&views)?, prior };
             if let Some(session) = session {
                 let args = app::session_reconstruct::SessionReconstructArgs { session, replay, out, solve, force };
                 return Ok(app::session_reconstruct::run(&args)?);
