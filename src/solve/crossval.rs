@@ -16,7 +16,7 @@
 use faer::{Accum, Mat, Par};
 use serde::Serialize;
 
-use super::{background, search_log_lambda, standardise_over, truncated, Normal, Standardised, System, NUISANCE_RIDGE};
+use super::{background, refine_log_lambda, standardise_over, walk_log_lambda, truncated, Normal, Standardised, System, NUISANCE_RIDGE};
 use crate::error::Result;
 use crate::rig::Grid;
 
@@ -89,6 +89,9 @@ pub struct CvCandidate {
     pub score: f64,
     /// Root-mean-square held-out error per channel, observation units.
     pub rms_error: Vec<f64>,
+    /// Whether its level was refined within a decade; false for a candidate left at the
+    /// decade walk's best because it could not be chosen (`REFINE_WITHIN`).
+    pub refined: bool,
     /// Held-out squared error per fold and channel there (for the one-standard-error rule).
     #[serde(skip)]
     pub fold_errors: Vec<Vec<f64>>,
@@ -237,16 +240,19 @@ pub const PARSIMONY: f64 = 0.02;
 pub(crate) fn parsimonious(tried: &[CvCandidate]) -> usize {
     let best = (0..tried.len()).min_by(|&a, &b| tried[a].score.total_cmp(&tried[b].score)).unwrap_or(0);
     let b = &tried[best].fold_errors;
-    tried
-        .iter()
-        .position(|c| {
-            let d: Vec<f64> = c.fold_errors.iter().zip(b).map(|(f, g)| f.iter().zip(g).map(|(x, y)| (x.max(f64::MIN_POSITIVE) / y.max(f64::MIN_POSITIVE)).ln()).sum::<f64>() / f.len().max(1) as f64).collect();
-            let n = d.len() as f64;
-            let mean = d.iter().sum::<f64>() / n;
-            let se = if d.len() > 1 { (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt() } else { 0.0 };
-            mean <= se.max((1.0 + PARSIMONY).ln())
-        })
-        .unwrap_or(best)
+    tried.iter().position(|c| excess_over(&c.fold_errors, b) <= 0.0).unwrap_or(best)
+}
+
+/// How far held-out errors `errors` (`[fold][channel]`) exceed the one-standard-error rule's
+/// reach of the best candidate's `best`: the mean over folds of the mean over channels of
+/// ln(err / best err), less the larger of its standard error and ln(1 + PARSIMONY). Not
+/// positive: a candidate the rule would take over the best.
+fn excess_over(errors: &[Vec<f64>], best: &[Vec<f64>]) -> f64 {
+    let d: Vec<f64> = errors.iter().zip(best).map(|(f, g)| f.iter().zip(g).map(|(x, y)| (x.max(f64::MIN_POSITIVE) / y.max(f64::MIN_POSITIVE)).ln()).sum::<f64>() / f.len().max(1) as f64).collect();
+    let n = d.len() as f64;
+    let mean = d.iter().sum::<f64>() / n;
+    let se = if d.len() > 1 { (d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0) / n).sqrt() } else { 0.0 };
+    mean - se.max((1.0 + PARSIMONY).ln())
 }
 
 /// The score of held-out errors: sum over channels of N ln(error_c / N), which does not depend
@@ -261,53 +267,87 @@ pub(crate) fn score_of(err: &[f64], n_obs: usize) -> f64 {
 /// transfer is zero (nothing to cross-validate).
 pub fn cross_validate(sys: &System, variances: &[f64], cand: Option<usize>) -> Result<Option<(CvCandidate, usize)>> {
     let Some((s, folds)) = standardised_with_folds(sys, variances, cand) else { return Ok(None) };
-    let (mut tried, tries) = search_candidates(&s, &folds, &[cand])?;
+    let (mut tried, tries) = search_candidates(&s, &folds, &[cand], REFINE_WITHIN)?;
     Ok(tried.pop().map(|c| (c, tries)))
 }
 
-/// Each nested candidate's best level by `search_log_lambda` over its held-out score, on the
-/// system `s` standardised with the largest candidate's columns; every level evaluated serves
-/// all candidates from one factorisation per fold (`held_out_errors_nested`), and a
-/// candidate's search looks up the levels another's has visited. Also the factorisations taken.
-fn search_candidates(s: &Standardised, folds: &[StdFold], candidates: &[Option<usize>]) -> Result<(Vec<CvCandidate>, usize)> {
+/// Candidates whose best held-out error on the walk's decade grid is more than this fraction
+/// above the best candidate's (the geometric mean over channels), and more than this beyond
+/// the one-standard-error rule's reach of it (`parsimonious`), are not refined: refinement
+/// within a decade lowered a candidate's held-out error by at most 5.4 % where measured (the
+/// real photo's degree-1 background; at most 3 % on simulated rigs with ambient light and
+/// blur; docs/performance.md), so such a candidate could neither become the best nor be
+/// chosen over it. On the real photo this leaves 73 of 208 factorisations.
+pub const REFINE_WITHIN: f64 = 0.25;
+
+/// Each nested candidate's best level over its held-out score, on the system `s` standardised
+/// with the largest candidate's columns: every candidate's walk by decades
+/// (`walk_log_lambda`), then the parabolic refinement (`refine_log_lambda`) of those within
+/// REFINE_WITHIN of the best. Every level evaluated serves all candidates from one
+/// factorisation per fold (`held_out_errors_nested`), and a candidate's search looks up the
+/// levels another's has visited. Also the factorisations taken.
+pub(super) fn search_candidates(s: &Standardised, folds: &[StdFold], candidates: &[Option<usize>], refine_within: f64) -> Result<(Vec<CvCandidate>, usize)> {
     let sizes: Vec<usize> = candidates.iter().map(|c| s.pen + c.map_or(0, background::count)).collect();
     let mut evaluated: Vec<(f64, Vec<Option<Vec<Vec<f64>>>>)> = Vec::new();
     let mut tries = 0;
-    let mut tried = Vec::with_capacity(candidates.len());
-    for (ci, &cand) in candidates.iter().enumerate() {
-        let mut best: Option<(f64, f64, Vec<Vec<f64>>)> = None;
-        let mut score = |x: f64| {
-            let at = match evaluated.iter().position(|(seen, _)| (seen - x).abs() < 1e-12) {
-                Some(i) => i,
-                None => {
-                    tries += folds.len();
-                    evaluated.push((x, held_out_errors_nested(s, folds, 10f64.powf(x) * s.tau, &sizes)));
-                    evaluated.len() - 1
-                }
-            };
-            match &evaluated[at].1[ci] {
-                Some(errors) => {
-                    let sc = score_of(&total_error(errors), s.n_obs);
-                    if best.as_ref().is_none_or(|b| sc < b.0) {
-                        best = Some((sc, x, errors.clone()));
-                    }
-                    sc
-                }
-                None => f64::INFINITY,
+    // Per candidate, its lowest score so far: (score, log10 lambda, fold errors).
+    let mut best: Vec<Option<(f64, f64, Vec<Vec<f64>>)>> = vec![None; candidates.len()];
+    let mut score_at = |ci: usize, x: f64, best: &mut Option<(f64, f64, Vec<Vec<f64>>)>| {
+        let at = match evaluated.iter().position(|(seen, _)| (seen - x).abs() < 1e-12) {
+            Some(i) => i,
+            None => {
+                tries += folds.len();
+                evaluated.push((x, held_out_errors_nested(s, folds, 10f64.powf(x) * s.tau, &sizes)));
+                evaluated.len() - 1
             }
         };
-        search_log_lambda(&mut score, BRACKET_DECADES)?;
-        let (score, x, fold_errors) = best.expect("a finite score was seen");
-        let n = s.n_obs as f64;
-        let rms_error = total_error(&fold_errors).iter().map(|e| (e / n).sqrt()).collect();
-        tried.push(CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error, fold_errors });
+        match &evaluated[at].1[ci] {
+            Some(errors) => {
+                let sc = score_of(&total_error(errors), s.n_obs);
+                if best.as_ref().is_none_or(|b| sc < b.0) {
+                    *best = Some((sc, x, errors.clone()));
+                }
+                sc
+            }
+            None => f64::INFINITY,
+        }
+    };
+    let walks: Vec<Vec<(f64, f64)>> = (0..candidates.len()).map(|ci| walk_log_lambda(&mut |x| score_at(ci, x, &mut best[ci]))).collect();
+    // The walk's best candidate, and the margin in the mean log error per channel.
+    let leader = best.iter().flatten().min_by(|a, b| a.0.total_cmp(&b.0)).cloned();
+    let (per_log, margin) = ((s.n_obs * s.rhs.ncols().max(1)) as f64, (1.0 + refine_within).ln());
+    let mut refined = vec![false; candidates.len()];
+    for ci in 0..candidates.len() {
+        // Refined unless, by more than the margin, it is neither near the best nor within the
+        // parsimony rule's reach of it.
+        let refine = match (&best[ci], &leader) {
+            (Some(b), Some(l)) => (b.0 - l.0) / per_log <= margin || excess_over(&b.2, &l.2) <= margin,
+            _ => true,
+        };
+        if refine {
+            let mut own = best[ci].take();
+            refine_log_lambda(&mut |x| score_at(ci, x, &mut own), &walks[ci], BRACKET_DECADES)?;
+            best[ci] = own;
+            refined[ci] = true;
+        }
     }
+    let n = s.n_obs as f64;
+    let tried = candidates
+        .iter()
+        .zip(best)
+        .zip(refined)
+        .map(|((&cand, b), refined)| {
+            let (score, x, fold_errors) = b.expect("a finite score was seen");
+            let rms_error = total_error(&fold_errors).iter().map(|e| (e / n).sqrt()).collect();
+            CvCandidate { background_order: cand, lambda_relative: 10f64.powf(x), score, rms_error, refined, fold_errors }
+        })
+        .collect();
     Ok((tried, tries))
 }
 
 /// The whole system and its folds restricted to candidate `cand`'s columns and standardised
 /// with the whole system's scales; None when the transfer is zero.
-fn standardised_with_folds(sys: &System, variances: &[f64], cand: Option<usize>) -> Option<(Standardised, Vec<StdFold>)> {
+pub(super) fn standardised_with_folds(sys: &System, variances: &[f64], cand: Option<usize>) -> Option<(Standardised, Vec<StdFold>)> {
     let (variances, tau_columns) = sys.unknowns(variances);
     let cols = variances.len() + cand.map_or(0, background::count);
     let s = standardise_over(truncated(&sys.normal, cols), &variances, tau_columns);
@@ -336,7 +376,7 @@ pub fn choose_by_cross_validation(sys: &System, variances: &[f64]) -> Result<Opt
     // No candidate listed: the system as it is, without a background.
     let candidates: &[Option<usize>] = if sys.candidates.is_empty() { &[None] } else { &sys.candidates };
     let Some((s, folds)) = standardised_with_folds(sys, variances, candidates.iter().flatten().copied().max()) else { return Ok(None) };
-    let (tried, tries) = search_candidates(&s, &folds, candidates)?;
+    let (tried, tries) = search_candidates(&s, &folds, candidates, REFINE_WITHIN)?;
     let chosen = parsimonious(&tried);
     Ok(Some((tried, chosen, tries)))
 }

@@ -40,8 +40,14 @@ pub(super) fn choose_lambda(s: &Standardised, noise: NoiseSpec, tries: &mut usiz
 /// safeguarded parabolic refinement until the bracket is narrower than `min_bracket` decades.
 /// `score` keeps what it needs of its best evaluation; an infinite score marks a failure.
 pub(crate) fn search_log_lambda(score: &mut dyn FnMut(f64) -> f64, min_bracket: f64) -> Result<()> {
-    // Walk downhill by decades from lambda = 1e-2 trace/K (the evidence is unimodal in
-    // log lambda in practice), within [1e-12, 1e4].
+    let seen = walk_log_lambda(score);
+    refine_log_lambda(score, &seen, min_bracket)
+}
+
+/// The first phase of `search_log_lambda`: the levels (log10 lambda, score) of a walk downhill
+/// by decades from lambda = 1e-2 trace/K (the scores are unimodal in log lambda in practice),
+/// within [1e-12, 1e4], stopping once the score gets worse.
+pub(crate) fn walk_log_lambda(score: &mut dyn FnMut(f64) -> f64) -> Vec<(f64, f64)> {
     let mut seen: Vec<(f64, f64)> = [-2.0, -3.0, -1.0].iter().map(|&x| (x, score(x))).collect();
     let step = if seen[1].1 < seen[0].1 { -1.0 } else if seen[2].1 < seen[0].1 || !seen[0].1.is_finite() { 1.0 } else { 0.0 };
     if step != 0.0 {
@@ -58,6 +64,13 @@ pub(crate) fn search_log_lambda(score: &mut dyn FnMut(f64) -> f64, min_bracket: 
             last = f;
         }
     }
+    seen
+}
+
+/// The second phase of `search_log_lambda`: safeguarded parabolic refinement around the best of
+/// the levels `seen` (the walk's), inside its neighbouring decades, until the bracket is
+/// narrower than `min_bracket` decades. Fails when no level seen had a finite score.
+pub(crate) fn refine_log_lambda(score: &mut dyn FnMut(f64) -> f64, seen: &[(f64, f64)], min_bracket: f64) -> Result<()> {
     let (best_x, best_f) = seen.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((-2.0, f64::INFINITY));
     if !best_f.is_finite() {
         return Err(Error::numerical("solve", "no regularisation level gave a positive definite system"));

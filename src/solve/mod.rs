@@ -25,7 +25,7 @@ pub mod tv;
 use crate::basis::reduction::SceneSpan;
 pub use crossval::{choose_by_cross_validation, cross_validate, held_out_score, CvReport, WallFolds};
 use level::choose_lambda;
-pub(crate) use level::search_log_lambda;
+pub(crate) use level::{refine_log_lambda, walk_log_lambda};
 pub use normal::{adjoint_with, normal_equations, normal_equations_with, squared_norms, Normal};
 pub use iterative::{grown_leading, leading_for, Prepared, Recycled, LEADING_COMPONENTS};
 use spectral::Spectral;
@@ -585,6 +585,36 @@ mod tests {
         let plain = solve_system(offset_system([0.0; 3], vec![None, Some(0)]), &d, NoiseSpec::Auto).unwrap();
         assert_eq!(plain.background_order, None, "{:?}", plain.cross_validation);
         assert!(plain.noise_mode.contains("cross-validation"));
+    }
+
+    /// Refining only the candidates that could still be chosen (`crossval::REFINE_WITHIN`)
+    /// chooses what refining every candidate chooses, at the same level, with fewer
+    /// factorisations; a candidate the data rule out keeps its walk's level (a whole decade).
+    /// Where every candidate is close, all are refined and nothing changes.
+    #[test]
+    fn cross_validation_refines_only_the_candidates_that_could_be_chosen() {
+        let d: Vec<f64> = (0..60).map(|i| 1.0 / (1.0 + i as f64)).collect();
+        let candidates = [None, Some(0)];
+        for (offsets, pruned) in [([5.0, -3.0, 1.0], true), ([0.0; 3], false)] {
+            let sys = offset_system(offsets, candidates.to_vec());
+            let (s, folds) = crossval::standardised_with_folds(&sys, &d, Some(0)).unwrap();
+            let (every, every_tries) = crossval::search_candidates(&s, &folds, &candidates, f64::INFINITY).unwrap();
+            let (some, some_tries) = crossval::search_candidates(&s, &folds, &candidates, crossval::REFINE_WITHIN).unwrap();
+            let (a, b) = (crossval::parsimonious(&every), crossval::parsimonious(&some));
+            assert_eq!((a, b), if pruned { (1, 1) } else { (0, 0) }, "offsets {offsets:?}");
+            assert_eq!(every[a].lambda_relative, some[b].lambda_relative);
+            assert_eq!(every[a].score, some[b].score);
+            if pruned {
+                assert!(some_tries < every_tries, "{some_tries} against {every_tries}");
+                let x = some[0].lambda_relative.log10();
+                assert!((x - x.round()).abs() < 1e-9, "the pruned candidate's level 10^{x}");
+                assert!(!some[0].refined && some[1].refined && every.iter().all(|c| c.refined));
+                // Far worse than the chosen one: many times its held-out error.
+                assert!(some[0].rms_error[0] > 3.0 * some[1].rms_error[0], "{:?} {:?}", some[0].rms_error, some[1].rms_error);
+            } else {
+                assert_eq!(some_tries, every_tries);
+            }
+        }
     }
 
     #[test]
