@@ -50,7 +50,7 @@ fn read_checked(bytes: Vec<u8>, path: &Path, variable: Option<&str>) -> Result<A
     let vars = list(&file).map_err(|m| bad(format!("is a MATLAB v7.3 (HDF5) .mat file whose variables cannot be listed ({m}); the file is truncated or corrupt")))?;
     let (name, state) = choose(vars, variable, path)?;
     match state {
-        State::Numeric(_) => decode(&file, &name, file_bytes).map_err(|m| bad(format!("variable `{name}`: {m}"))),
+        State::Numeric(_) => decode(&file, &name, file_bytes, crate::memory::memory_budget_bytes()).map_err(|m| bad(format!("variable `{name}`: {m}"))),
         State::Refused(why) => Err(bad(format!("variable `{name}` is a {why} array; {WHAT}"))),
         State::Hidden => Err(bad(format!("variable `{name}` could not be decoded"))),
     }
@@ -112,8 +112,10 @@ fn numeric_dtype(d: &DType) -> bool {
     matches!(d, DType::F32 | DType::F64 | DType::I8 | DType::I16 | DType::I32 | DType::I64 | DType::U8 | DType::U16 | DType::U32 | DType::U64)
 }
 
-/// Decodes dataset `name` as an [`Array`] of its MATLAB size in C order, or why it cannot be.
-fn decode(file: &File, name: &str, file_bytes: u64) -> std::result::Result<Array, String> {
+/// Decodes dataset `name` as an [`Array`] of its MATLAB size in C order, or why it cannot be:
+/// refused before decoding when its stored and f64 values together would need more than
+/// `budget` bytes (a deflated dataset may claim about a thousand times the file's size).
+fn decode(file: &File, name: &str, file_bytes: u64, budget: u64) -> std::result::Result<Array, String> {
     let ds = file.dataset(name).map_err(|e| format!("cannot be opened ({e})"))?;
     let attrs = ds.attrs().map_err(|e| format!("its attributes cannot be read ({e})"))?;
     // A dataset without the attribute is plain HDF5 (h5py, say): its shape and C order as stored.
@@ -124,6 +126,10 @@ fn decode(file: &File, name: &str, file_bytes: u64) -> std::result::Result<Array
     let element = ds.element_size().map_err(|e| format!("its element type cannot be read ({e})"))?.max(1);
     if count.saturating_mul(element) > MAX_EXPANSION.saturating_mul(file_bytes) || count > usize::MAX as u64 / 8 {
         return Err(format!("its size {stored:?} needs {count} values but the file holds only {file_bytes} bytes; the file is truncated or corrupt"));
+    }
+    let need = count.saturating_mul(8 + element);
+    if need > budget {
+        return Err(format!("its size {stored:?} needs {:.1} GB to decode, more than the {:.1} GB this machine can give; crop or bin it before saving, or read it on a larger machine", need as f64 / 1e9, budget as f64 / 1e9));
     }
     let values = ds.read_f64().map_err(|e| format!("cannot be decoded ({e}); the file is truncated or corrupt"))?;
     if attrs.contains_key("MATLAB_empty") {
@@ -179,6 +185,20 @@ mod tests {
 
     /// Every class hdf5storage writes: numeric ones read (int32, uint8, logical, single), the
     /// empty one as its size; char, struct and complex refused by name; a missing name lists them.
+    /// A dataset whose stored and decoded values would not fit the memory is refused before
+    /// anything is decoded (a deflated file may claim a thousand times its size).
+    #[test]
+    fn a_dataset_too_large_for_the_memory_is_refused_before_decoding() {
+        let (bytes, _) = fixture("chunked.mat");
+        let n = bytes.len() as u64;
+        let file = File::from_bytes(bytes).unwrap();
+        // 20 x 30 x 3 doubles: 8 bytes stored and 8 decoded each.
+        let need = 20 * 30 * 3 * 16;
+        assert_eq!(decode(&file, "obs", n, need).unwrap().data.len(), 1800);
+        let e = decode(&file, "obs", n, need - 1).unwrap_err();
+        assert!(e.starts_with("its size [3, 30, 20] needs") && e.contains("more than the") && e.contains("crop or bin"), "{e}");
+    }
+
     #[test]
     fn classes_are_read_or_refused_by_name() {
         let (bytes, p) = fixture("classes.mat");

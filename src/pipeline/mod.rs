@@ -208,14 +208,7 @@ pub struct Reconstruction<V = LightField> {
     pub uncertainty: Option<uncertainty::Uncertainty>,
 }
 
-/// Memory this machine may give a run before it is refused up front, bytes.
-pub fn memory_budget_bytes() -> u64 {
-    std::fs::read_to_string("/proc/meminfo")
-        .ok()
-        .and_then(|s| s.lines().find(|l| l.starts_with("MemAvailable:")).and_then(|l| l.split_whitespace().nth(1)).and_then(|k| k.parse::<u64>().ok()))
-        .map(|kb| kb * 1024 * 9 / 10)
-        .unwrap_or(16 << 30)
-}
+pub use crate::memory::memory_budget_bytes;
 
 /// Bytes held whatever the solver: the transport (f32 W and, while it is computed, the f32
 /// visibility: 8 bytes a pair) and a light field of 3 channels (24 bytes a pair, twice when a
