@@ -11,6 +11,7 @@
 //! variance of C C^T decays fast, so r < M < K: every factorisation of a noise-level search
 //! (block cross-validation takes hundreds) costs (r / K)^3 of the Fourier one.
 
+use faer::linalg::matmul::triangular::BlockStructure;
 use faer::{Mat, Side};
 
 use super::Operator;
@@ -50,7 +51,9 @@ impl SceneSpan {
         for (j, s) in sd.iter().enumerate() {
             c.col_mut(j).iter_mut().for_each(|v| *v *= s);
         }
-        let sigma = &c * c.transpose();
+        // C C^T: only its lower triangle is formed (the eigensolver reads no more).
+        let mut sigma = Mat::<f64>::zeros(c.nrows(), c.nrows());
+        faer::linalg::matmul::triangular::matmul(sigma.as_mut(), BlockStructure::TriangularLower, faer::Accum::Replace, c.as_ref(), BlockStructure::Rectangular, c.transpose(), BlockStructure::Rectangular, 1.0, faer::Par::rayon(0));
         let evd = sigma.self_adjoint_eigen(Side::Lower).ok()?;
         let e = evd.S().column_vector();
         let m = e.nrows();
