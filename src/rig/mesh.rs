@@ -44,37 +44,55 @@ impl Triangle {
             return;
         }
         // A wall row's cells inside the triangle are one run: bound it from the three edges (each
-        // linear in u along the row, its bound linear in v), one cell of slack each side, then
-        // settle both ends with the exact test (what testing every cell of the bounding
-        // rectangle gives, at a few tests a row). The bounds need only be conservative: cell
-        // indices are rounded outwards by truncation, and the exact test trims them.
+        // linear in u along the row, its bound linear in v), widened by far more than the
+        // bound's rounding error, and settle both ends with the exact test (what testing every
+        // cell of the bounding rectangle gives, at one or two tests a row). The bounds need only
+        // be conservative: the exact test trims them.
         // Per edge, edge(p, q, (u, v)) = alpha(v) + beta u with alpha(v) = a0 + a1 v: a bound
-        // u >= -alpha / beta (beta > 0) or u <= (beta < 0), linear in v: c0 + c1 v. An edge
-        // along the row (beta = 0) keeps the row or not by the sign of alpha, computed as the
-        // exact test computes it: s (q_u - p_u) (v - p_v), held as (c0, c1) = (p_v, s (q_u - p_u)).
+        // u >= -alpha / beta (beta > 0) or u <= (beta < 0), linear in v: c0 + c1 v, with the size
+        // m of the terms its rounding scales with (|c0|, the products a0 cancels over |beta|;
+        // |c1 v| is added per row). An edge along the row (beta = 0) keeps the row or not by the
+        // sign of alpha, computed as the exact test computes it: s (q_u - p_u) (v - p_v), held as
+        // (c0, c1) = (p_v, s (q_u - p_u)).
         let lines = [(a, b), (b, c), (c, a)].map(|(p, q)| {
             let beta = -s * (q[1] - p[1]);
             let (a1, a0) = (s * (q[0] - p[0]), s * ((q[1] - p[1]) * p[0] - (q[0] - p[0]) * p[1]));
-            if beta == 0.0 { (beta, p[1], a1) } else { (beta, -a0 / beta, -a1 / beta) }
+            if beta == 0.0 {
+                (beta, p[1], a1, 0.0)
+            } else {
+                let size = ((q[1] - p[1]) * p[0]).abs() + ((q[0] - p[0]) * p[1]).abs();
+                (beta, -a0 / beta, -a1 / beta, (a0.abs() + size) / beta.abs())
+            }
         });
         let inv_dx = 1.0 / wall.dx;
+        // Relative widening of a bound: a million times the few ulps its rounding can reach.
+        const WIDEN: f64 = 1e-9;
+        let base = rect[0].abs().max(rect[1].abs()) + wall.x0.abs();
         for j in wall.rows_within(rect[2], rect[3]) {
             let v = wall.center(cols.start, j)[1];
             let (mut lo, mut hi) = (rect[0], rect[1]);
-            for &(beta, c0, c1) in &lines {
+            let mut size = base;
+            for &(beta, c0, c1, m) in &lines {
                 if beta > 0.0 {
                     lo = lo.max(c0 + c1 * v);
+                    size = size.max(m + (c1 * v).abs());
                 } else if beta < 0.0 {
                     hi = hi.min(c0 + c1 * v);
+                    size = size.max(m + (c1 * v).abs());
                 } else if c1 * (v - c0) < 0.0 {
                     lo = f64::INFINITY;
                 }
             }
-            // Truncation toward zero of a non-negative index is its floor: at or below the
-            // first centre >= lo - dx, and (plus one) past the last centre <= hi + dx.
-            let first = (lo - wall.dx - wall.x0) * inv_dx;
-            let last = (hi + wall.dx - wall.x0) * inv_dx;
-            let run = (if first > 0.0 { first as usize } else { 0 })..(if last >= 0.0 { (last as usize).saturating_add(1) } else { 0 });
+            let slack = WIDEN * size;
+            // The first centre at or above lo - slack (the ceiling of a non-negative index by
+            // truncation) and one past the last at or below hi + slack.
+            let first = (lo - slack - wall.x0) * inv_dx;
+            let last = (hi + slack - wall.x0) * inv_dx;
+            if !(first <= last) || last < 0.0 {
+                continue;
+            }
+            let start = if first > 0.0 { let t = first as usize; if (t as f64) < first { t.saturating_add(1) } else { t } } else { 0 };
+            let run = start..(last as usize).saturating_add(1);
             let (mut i0, mut i1) = (run.start.max(cols.start), run.end.min(cols.end));
             while i0 < i1 && !inside(wall.center(i0, j)) {
                 i0 += 1;
@@ -350,7 +368,18 @@ mod tests {
             if case % 7 == 0 {
                 tri.0[2] = [tri.0[0][0] + 1e-3 * next(), tri.0[0][1] + 2.0, tri.0[0][2]];
             }
+            if case % 5 == 0 {
+                // An edge all but along the wall's rows (beta near zero: the bound's terms are
+                // huge and cancel), at the height of its first vertex.
+                tri.0[1] = [tri.0[0][0] + 2.0 + next(), tri.0[0][1] + 1e-9 * (next() - 0.5), tri.0[0][2]];
+            }
+            if case % 11 == 0 {
+                // A vertex whose shadow from the origin falls on a row of cell centres.
+                tri.0[0][1] = w.center(0, 35)[1] * (10.0 - tri.0[0][2]) / 10.0;
+            }
             let x = [(next() - 0.5) * 4.0, (next() - 0.5) * 4.0];
+            // Seen from the origin, case 11's first vertex projects onto row 35's centres.
+            let x = if case % 11 == 0 { [0.0, 0.0] } else { x };
             let mut fast = vec![false; w.len()];
             tri.cast_shadow(x, 10.0, &w, &mut fast);
             let [a, b, c] = tri.0.map(|q| project_to_wall(x, 10.0, q));
