@@ -61,7 +61,8 @@ impl Triangle {
                 (beta, p[1], a1, 0.0)
             } else {
                 let size = ((q[1] - p[1]) * p[0]).abs() + ((q[0] - p[0]) * p[1]).abs();
-                (beta, -a0 / beta, -a1 / beta, (a0.abs() + size) / beta.abs())
+                let inv = 1.0 / beta;
+                (beta, -a0 * inv, -a1 * inv, (a0.abs() + size) * inv.abs())
             }
         });
         let inv_dx = 1.0 / wall.dx;
