@@ -271,6 +271,10 @@ pub fn cross_validate(sys: &System, variances: &[f64], cand: Option<usize>) -> R
     Ok(tried.pop().map(|c| (c, tries)))
 }
 
+/// Every level the search has scored (log10 lambda) with each candidate's held-out errors
+/// there (`[candidate][fold][channel]`, None where its training system failed).
+type Evaluated = Vec<(f64, Vec<Option<Vec<Vec<f64>>>>)>;
+
 /// Candidates whose best held-out error on the walk's decade grid is more than this fraction
 /// above the best candidate's (the geometric mean over channels), and more than this beyond
 /// the one-standard-error rule's reach of it (`parsimonious`), are not refined: refinement
@@ -288,15 +292,15 @@ pub const REFINE_WITHIN: f64 = 0.25;
 /// levels another's has visited. Also the factorisations taken.
 pub(super) fn search_candidates(s: &Standardised, folds: &[StdFold], candidates: &[Option<usize>], refine_within: f64) -> Result<(Vec<CvCandidate>, usize)> {
     let sizes: Vec<usize> = candidates.iter().map(|c| s.pen + c.map_or(0, background::count)).collect();
-    let mut evaluated: Vec<(f64, Vec<Option<Vec<Vec<f64>>>>)> = Vec::new();
+    let mut evaluated: Evaluated = Vec::new();
     let mut tries = 0;
     // Per candidate, its lowest score so far: (score, log10 lambda, fold errors).
     let mut best: Vec<Option<(f64, f64, Vec<Vec<f64>>)>> = vec![None; candidates.len()];
-    let mut score_at = |ci: usize, x: f64, best: &mut Option<(f64, f64, Vec<Vec<f64>>)>| {
+    let score_at = |ci: usize, x: f64, best: &mut Option<(f64, f64, Vec<Vec<f64>>)>, evaluated: &mut Evaluated, tries: &mut usize| {
         let at = match evaluated.iter().position(|(seen, _)| (seen - x).abs() < 1e-12) {
             Some(i) => i,
             None => {
-                tries += folds.len();
+                *tries += folds.len();
                 evaluated.push((x, held_out_errors_nested(s, folds, 10f64.powf(x) * s.tau, &sizes)));
                 evaluated.len() - 1
             }
@@ -312,7 +316,7 @@ pub(super) fn search_candidates(s: &Standardised, folds: &[StdFold], candidates:
             None => f64::INFINITY,
         }
     };
-    let walks: Vec<Vec<(f64, f64)>> = (0..candidates.len()).map(|ci| walk_log_lambda(&mut |x| score_at(ci, x, &mut best[ci]))).collect();
+    let walks: Vec<Vec<(f64, f64)>> = (0..candidates.len()).map(|ci| walk_log_lambda(&mut |x| score_at(ci, x, &mut best[ci], &mut evaluated, &mut tries))).collect();
     // The walk's best candidate, and the margin in the mean log error per channel.
     let leader = best.iter().flatten().min_by(|a, b| a.0.total_cmp(&b.0)).cloned();
     let (per_log, margin) = ((s.n_obs * s.rhs.ncols().max(1)) as f64, (1.0 + refine_within).ln());
@@ -326,7 +330,21 @@ pub(super) fn search_candidates(s: &Standardised, folds: &[StdFold], candidates:
         };
         if refine {
             let mut own = best[ci].take();
-            refine_log_lambda(&mut |x| score_at(ci, x, &mut own), &walks[ci], BRACKET_DECADES)?;
+            // Its walk and every level another candidate's refinement has scored (the nested
+            // factorisations scored it for this candidate too), the best of them kept.
+            let mut seen = walks[ci].clone();
+            for (x, errors) in &evaluated {
+                if let Some(e) = &errors[ci] {
+                    let sc = score_of(&total_error(e), s.n_obs);
+                    if !seen.iter().any(|p| (p.0 - x).abs() < 1e-12) {
+                        seen.push((*x, sc));
+                    }
+                    if own.as_ref().is_none_or(|b| sc < b.0) {
+                        own = Some((sc, *x, e.clone()));
+                    }
+                }
+            }
+            refine_log_lambda(&mut |x| score_at(ci, x, &mut own, &mut evaluated, &mut tries), &seen, BRACKET_DECADES)?;
             best[ci] = own;
             refined[ci] = true;
         }

@@ -68,8 +68,10 @@ pub(crate) fn walk_log_lambda(score: &mut dyn FnMut(f64) -> f64) -> Vec<(f64, f6
 }
 
 /// The second phase of `search_log_lambda`: safeguarded parabolic refinement around the best of
-/// the levels `seen` (the walk's), inside its neighbouring decades, until the bracket is
-/// narrower than `min_bracket` decades. Fails when no level seen had a finite score.
+/// the levels `seen` (the walk's, and any others already scored), inside the bracket of the
+/// seen levels nearest it on either side within a decade (a decade away where none was seen),
+/// until the bracket is narrower than `min_bracket` decades. Fails when no level seen had a
+/// finite score.
 pub(crate) fn refine_log_lambda(score: &mut dyn FnMut(f64) -> f64, seen: &[(f64, f64)], min_bracket: f64) -> Result<()> {
     let (best_x, best_f) = seen.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1)).unwrap_or((-2.0, f64::INFINITY));
     if !best_f.is_finite() {
@@ -82,7 +84,11 @@ pub(crate) fn refine_log_lambda(score: &mut dyn FnMut(f64) -> f64, seen: &[(f64,
     // 0.005 decade of the evidence's minimum (test below; docs/performance.md).
     let known = |x: f64| seen.iter().find(|p| (p.0 - x).abs() < 1e-9).map(|p| p.1);
     let mut at = |x: f64| known(x).unwrap_or_else(|| score(x));
-    let (mut a, mut b, mut c) = ((best_x - 1.0, at(best_x - 1.0)), (best_x, best_f), (best_x + 1.0, at(best_x + 1.0)));
+    let nearest = |side: f64| {
+        seen.iter().map(|p| p.0).filter(|&x| (x - best_x) * side > 1e-9 && (x - best_x).abs() <= 1.0 + 1e-9).min_by(|p, q| (p - best_x).abs().total_cmp(&(q - best_x).abs())).unwrap_or(best_x + side)
+    };
+    let (xa, xc) = (nearest(-1.0), nearest(1.0));
+    let (mut a, mut b, mut c) = ((xa, at(xa)), (best_x, best_f), (xc, at(xc)));
     for _ in 0..8 {
         if c.0 - a.0 < min_bracket {
             break;

@@ -588,8 +588,8 @@ mod tests {
     }
 
     /// Refining only the candidates that could still be chosen (`crossval::REFINE_WITHIN`)
-    /// chooses what refining every candidate chooses, at the same level, with fewer
-    /// factorisations; a candidate the data rule out keeps its walk's level (a whole decade).
+    /// chooses what refining every candidate chooses, at the same level to the search's
+    /// resolution, with fewer factorisations; a candidate the data rule out keeps its walk's level (a whole decade).
     /// Where every candidate is close, all are refined and nothing changes.
     #[test]
     fn cross_validation_refines_only_the_candidates_that_could_be_chosen() {
@@ -602,8 +602,10 @@ mod tests {
             let (some, some_tries) = crossval::search_candidates(&s, &folds, &candidates, crossval::REFINE_WITHIN).unwrap();
             let (a, b) = (crossval::parsimonious(&every), crossval::parsimonious(&some));
             assert_eq!((a, b), if pruned { (1, 1) } else { (0, 0) }, "offsets {offsets:?}");
-            assert_eq!(every[a].lambda_relative, some[b].lambda_relative);
-            assert_eq!(every[a].score, some[b].score);
+            // The same level to the search's resolution (the refinements see each other's
+            // levels, so their paths differ), and the same held-out error to 0.1 %.
+            assert!((every[a].lambda_relative / some[b].lambda_relative).log10().abs() < crossval::BRACKET_DECADES, "{} {}", every[a].lambda_relative, some[b].lambda_relative);
+            assert!((every[a].score - some[b].score).abs() / (900.0 * 3.0) < 1e-3, "{} {}", every[a].score, some[b].score);
             if pruned {
                 assert!(some_tries < every_tries, "{some_tries} against {every_tries}");
                 let x = some[0].lambda_relative.log10();
