@@ -152,7 +152,7 @@ pub(crate) fn held_out_error(s: &Standardised, folds: &[StdFold], lambda: f64) -
 ///
 /// The folds are independent: they are factorised side by side, one sequential factorisation
 /// per thread, each in its own buffer (a 771 x 771 factor took 2.7 ms so against 3.6-4.8 ms
-/// with both cores on one factorisation).
+/// with both cores on one factorisation, session 16's machine; 6-7 ms so on session 20's).
 pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda: f64, sizes: &[usize]) -> Vec<Option<Vec<Vec<f64>>>> {
     use rayon::prelude::*;
     let k = sizes.iter().copied().max().unwrap_or(0).min(s.sd.len());
