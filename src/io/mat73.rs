@@ -183,8 +183,6 @@ mod tests {
         assert!(e.ends_with("holds several numeric variables (`gain`, `obs`); pass the name of the one to read"), "{e}");
     }
 
-    /// Every class hdf5storage writes: numeric ones read (int32, uint8, logical, single), the
-    /// empty one as its size; char, struct and complex refused by name; a missing name lists them.
     /// A dataset whose stored and decoded values would not fit the memory is refused before
     /// anything is decoded (a deflated file may claim a thousand times its size).
     #[test]
@@ -199,6 +197,8 @@ mod tests {
         assert!(e.starts_with("its size [3, 30, 20] needs") && e.contains("more than the") && e.contains("crop or bin"), "{e}");
     }
 
+    /// Every class hdf5storage writes: numeric ones read (int32, uint8, logical, single), the
+    /// empty one as its size; char, struct and complex refused by name; a missing name lists them.
     #[test]
     fn classes_are_read_or_refused_by_name() {
         let (bytes, p) = fixture("classes.mat");

@@ -25,6 +25,7 @@ use crate::rig::Grid;
 use crate::transport::Transport;
 use crate::views::stream::{self, ViewSink};
 
+pub use crate::memory::memory_budget_bytes;
 pub use crate::solve::background::BackgroundChoice;
 pub use crate::views::MONTAGE_VIEWS;
 pub use products::{white_of, write_lightfield_pictures, write_lightfield_products, write_scene_products, write_stddev_products, LightFieldWriter, ViewSelection};
@@ -207,8 +208,6 @@ pub struct Reconstruction<V = LightField> {
     /// The posterior's error bars, when asked for.
     pub uncertainty: Option<uncertainty::Uncertainty>,
 }
-
-pub use crate::memory::memory_budget_bytes;
 
 /// Bytes held whatever the solver: the transport (f32 W and, while it is computed, the f32
 /// visibility: 8 bytes a pair) and a light field of 3 channels (24 bytes a pair, twice when a

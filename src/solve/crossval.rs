@@ -333,15 +333,12 @@ pub(super) fn search_candidates(s: &Standardised, folds: &[StdFold], candidates:
             // Its walk and every level another candidate's refinement has scored (the nested
             // factorisations scored it for this candidate too), the best of them kept.
             let mut seen = walks[ci].clone();
-            for (x, errors) in &evaluated {
-                if let Some(e) = &errors[ci] {
-                    let sc = score_of(&total_error(e), s.n_obs);
-                    if !seen.iter().any(|p| (p.0 - x).abs() < 1e-12) {
-                        seen.push((*x, sc));
-                    }
-                    if own.as_ref().is_none_or(|b| sc < b.0) {
-                        own = Some((sc, *x, e.clone()));
-                    }
+            let levels: Vec<f64> = evaluated.iter().map(|(x, _)| *x).collect();
+            for x in levels {
+                // Already evaluated: scored from its errors, no factorisation.
+                let sc = score_at(ci, x, &mut own, &mut evaluated, &mut tries);
+                if sc.is_finite() && !seen.iter().any(|p| (p.0 - x).abs() < 1e-12) {
+                    seen.push((x, sc));
                 }
             }
             refine_log_lambda(&mut |x| score_at(ci, x, &mut own, &mut evaluated, &mut tries), &seen, BRACKET_DECADES)?;
