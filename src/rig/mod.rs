@@ -127,10 +127,15 @@ fn span(origin: f64, pitch: f64, n: usize, lo: f64, hi: f64) -> std::ops::Range<
     if !(lo <= hi) {
         return 0..0;
     }
-    let a = ((lo - origin) / pitch).ceil().max(0.0);
-    let b = ((hi - origin) / pitch).floor() + 1.0;
-    let b = b.min(n as f64);
-    if b <= a { 0..0 } else { a as usize..b as usize }
+    // ceil(a) at least 0 and floor(b) + 1 at most n, by truncation of non-negative values (no
+    // library call: this runs per primitive and scene point in the shadow casting).
+    let (a, b) = ((lo - origin) / pitch, (hi - origin) / pitch);
+    if !(b >= 0.0) || a >= n as f64 {
+        return 0..0;
+    }
+    let start = if a > 0.0 { let t = a as usize; if (t as f64) < a { t + 1 } else { t } } else { 0 };
+    let end = if b >= n as f64 { n } else { b as usize + 1 };
+    if end <= start { 0..0 } else { start..end }
 }
 
 /// Checks a depth range [a0, a1]: 0 <= a0 <= a1, finite. Returns what is wrong otherwise.
@@ -333,6 +338,28 @@ pub fn is_scene_plane(depth_range: [f64; 2]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The spans by truncation are the ceiling and floor formulas they replaced, at cell
+    /// centres, between them, off both ends and at infinities.
+    #[test]
+    fn spans_by_truncation_are_the_ceiling_and_floor_ones() {
+        let reference = |origin: f64, pitch: f64, n: usize, lo: f64, hi: f64| -> std::ops::Range<usize> {
+            if !(lo <= hi) {
+                return 0..0;
+            }
+            let a = ((lo - origin) / pitch).ceil().max(0.0);
+            let b = (((hi - origin) / pitch).floor() + 1.0).min(n as f64);
+            if b <= a { 0..0 } else { a as usize..b as usize }
+        };
+        let (origin, pitch, n) = (-1.25, 0.5, 7);
+        let mut values: Vec<f64> = (-12..=12).map(|k| origin + 0.25 * k as f64).collect();
+        values.extend([f64::NEG_INFINITY, f64::INFINITY, -1e300, 1e300, origin + 1e-17, origin - 1e-17, 0.0]);
+        for &lo in &values {
+            for &hi in &values {
+                assert_eq!(span(origin, pitch, n, lo, hi), reference(origin, pitch, n, lo, hi), "[{lo}, {hi}]");
+            }
+        }
+    }
 
     #[test]
     fn grid_centres_and_spans() {
