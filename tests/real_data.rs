@@ -63,7 +63,7 @@ fn real_snlls_measurement_with_the_defaults() {
     let rec73 = dir.join("rec73");
     run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&v73).args(["--orientation", "image", "--out"]).arg(&rec73));
     assert_eq!(std::fs::read(rec73.join("scene.npy")).unwrap(), std::fs::read(rec.join("scene.npy")).unwrap(), "v7.3 and v5 files give the same scene");
-    // Total variation with non-negativity on the same physics: measured 0.858 / 14.76 dB
+    // Total variation with non-negativity on the same physics: measured 0.857 / 14.74 dB
     // against the Gaussian's 0.851 / 14.51 (at 2 x 2 sub-samples: 0.863 / 14.89 against 0.846 /
     // 14.37). The runs are deterministic; the margins are under half the measured gains.
     let tv = dir.join("tv");

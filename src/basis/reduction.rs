@@ -92,6 +92,18 @@ impl SceneSpan {
     pub fn components(&self) -> usize {
         self.q.nrows()
     }
+
+    /// The Fourier coefficients f = Q z of reduced unknowns `z` (its first r values).
+    pub fn lift(&self, z: &[f64]) -> Vec<f64> {
+        let (k, r) = (self.components(), self.rank());
+        let mut f = vec![0.0; k];
+        for (j, &zj) in z.iter().take(r).enumerate() {
+            if zj != 0.0 {
+                f.iter_mut().zip(self.q.col(j).iter()).for_each(|(v, q)| *v += q * zj);
+            }
+        }
+        f
+    }
 }
 
 #[cfg(test)]

@@ -278,7 +278,11 @@ struct FactorResolver<'b, 'o> {
     /// The diagonal H adds to M (lambda, and the nuisance columns' ridge).
     ridge: Vec<f64>,
     nuisance: Option<Mat<f64>>,
+    /// Penalised columns of the system (K, or a 2-D scene span's r).
     k: usize,
+    /// The span the system was solved in (2-D with cross-validation): B_z^T y = Q^T B^T y and
+    /// f = Q z.
+    span: Option<std::sync::Arc<crate::basis::reduction::SceneSpan>>,
 }
 
 impl<'b, 'o> FactorResolver<'b, 'o> {
@@ -293,7 +297,7 @@ impl<'b, 'o> FactorResolver<'b, 'o> {
         if k + nuisance.as_ref().map_or(0, |p| p.ncols()) != system.sd.len() {
             return Err(Error::numerical("solve", "the background's columns do not match the first frame's system"));
         }
-        Ok(FactorResolver { b, op, sd: system.sd.clone(), factor, ridge: system.ridge.clone(), nuisance, k })
+        Ok(FactorResolver { b, op, sd: system.sd.clone(), factor, ridge: system.ridge.clone(), nuisance, k, span: post.span().cloned() })
     }
 
     /// The coefficients (per frame, per channel) and the residual standard deviations of a
@@ -304,21 +308,37 @@ impl<'b, 'o> FactorResolver<'b, 'o> {
         let n_wall = self.op.rows();
         let sd = &self.sd;
         // B^T Y (then the background columns' N^T Y), scaled.
-        let mut g = match self.b {
+        // B^T y of the Fourier coefficients (K rows, then the nuisances' E).
+        let bty: Mat<f64> = match self.b {
             Some(b) => {
                 let bty = solve::cg::adjoint_of(b, &columns);
+                let kf = bty.nrows();
                 let nty = |j: usize, c: usize| self.nuisance.as_ref().map_or(0.0, |p| (0..n_wall).map(|n| p[(n, j)] * columns[c][n]).sum::<f64>());
-                Mat::from_fn(sd.len(), columns.len(), |i, c| sd[i] * if i < self.k { bty[(i, c)] as f64 } else { nty(i - self.k, c) })
+                let e = self.nuisance.as_ref().map_or(0, |p| p.ncols());
+                Mat::from_fn(kf + e, columns.len(), |i, c| if i < kf { bty[(i, c)] as f64 } else { nty(i - kf, c) })
             }
-            None => {
-                let bty = solve::adjoint_with(self.op, &columns, self.nuisance.as_ref(), None);
-                Mat::from_fn(sd.len(), columns.len(), |i, c| sd[i] * bty[(i, c)])
-            }
+            None => solve::adjoint_with(self.op, &columns, self.nuisance.as_ref(), None),
         };
+        // In a span, B_z^T y = Q^T (B^T y) on the penalised rows.
+        let reduced = self.span.as_ref().map(|sp| sp.q.transpose() * bty.as_ref().subrows(0, sp.components()));
+        let kf = self.span.as_ref().map_or(self.k, |sp| sp.components());
+        let mut g = Mat::from_fn(sd.len(), columns.len(), |i, c| sd[i] * match &reduced {
+            Some(z) if i < self.k => z[(i, c)],
+            Some(_) => bty[(kf + i - self.k, c)],
+            None => bty[(i, c)],
+        });
         let rhs = g.clone();
         posterior::cholesky_solve_in_place(self.factor.as_ref(), g.as_mut());
-        // The Fourier coefficients f = sd g of every column.
-        let flat: Vec<Vec<f64>> = (0..columns.len()).map(|c| (0..self.k).map(|i| sd[i] * g[(i, c)]).collect()).collect();
+        // The Fourier coefficients of every column: f = sd g, lifted by Q from a span.
+        let flat: Vec<Vec<f64>> = (0..columns.len())
+            .map(|c| {
+                let x: Vec<f64> = (0..self.k).map(|i| sd[i] * g[(i, c)]).collect();
+                match &self.span {
+                    Some(sp) => sp.lift(&x),
+                    None => x,
+                }
+            })
+            .collect();
         let sigma: Vec<f64> = match self.b {
             // |y - B f|^2 = y^T y - 2 g^T b + g^T M g with H g = b, H = M + diag(ridge), so
             // y^T y - g^T b - sum_i ridge_i g_i^2: no product with B (it was a third of a
@@ -369,25 +389,32 @@ mod tests {
     /// The re-solve through the factored f32 B and through the operator's f64 rows (the
     /// fallback where the factored B does not fit) give the same coefficients and residuals,
     /// and re-solving the first frame gives the first frame's solve.
+    /// The same for a 2-D scene solved by cross-validation in its span (the factor is the span's,
+    /// B_z^T y = Q^T B^T y, f = Q z).
     #[test]
     fn factored_and_row_re_solves_agree_with_the_solve() {
-        let (t, _) = crate::basis::tests::sphere_rig([8.0, 6.0], [13, 10], "[0, 0.5]", 60);
-        let y: Vec<Vec<f64>> = (0..2).map(|c| (0..t.n_wall()).map(|n| 1.0 + 0.3 * c as f64 + (0.21 * n as f64).cos() + 0.05 * (n % 5) as f64).collect()).collect();
-        let opts = ReconstructOptions { solver: SolverChoice::Dense, ..ReconstructOptions::new(60, [0.0, 0.5], NoiseSpec::Evidence, 2.0) };
-        let solved = solve_observation(&t, &y, &opts, 0, &|_| {}).unwrap();
-        let op = Operator::new(&t, &solved.basis);
-        let b = FactoredB::build(&op);
-        let fast = FactorResolver::of_dense(Some(&b), &op, &solved.solution).unwrap();
-        let rows = FactorResolver::of_dense(None, &op, &solved.solution).unwrap();
-        let (cf, sf) = fast.solve(std::slice::from_ref(&y)).unwrap();
-        let (cr, sr) = rows.solve(std::slice::from_ref(&y)).unwrap();
-        for c in 0..2 {
-            let want = &solved.solution.coef[c];
-            let scale = want.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            let err = |got: &[f64]| got.iter().zip(want).fold(0.0f64, |a, (g, w)| a.max((g - w).abs())) / scale;
-            assert!(err(&cr[0][c]) < 1e-9, "rows: {:.2e}", err(&cr[0][c]));
-            assert!(err(&cf[0][c]) < 1e-4, "factored: {:.2e}", err(&cf[0][c]));
-            assert!((sf[0][c] / sr[0][c] - 1.0).abs() < 1e-4, "residual {} vs {}", sf[0][c], sr[0][c]);
+        for (depth, noise) in [("[0, 0.5]", NoiseSpec::Evidence), ("[0, 0]", NoiseSpec::Auto)] {
+            let (t, _) = crate::basis::tests::sphere_rig([8.0, 6.0], [13, 10], depth, 60);
+            let y: Vec<Vec<f64>> = (0..2).map(|c| (0..t.n_wall()).map(|n| 1.0 + 0.3 * c as f64 + (0.21 * n as f64).cos() + 0.05 * (n % 5) as f64).collect()).collect();
+            let range = if depth == "[0, 0]" { [0.0, 0.0] } else { [0.0, 0.5] };
+            let opts = ReconstructOptions { solver: SolverChoice::Dense, ..ReconstructOptions::new(60, range, noise, 2.0) };
+            let solved = solve_observation(&t, &y, &opts, 0, &|_| {}).unwrap();
+            let in_span = solved.solution.posterior.as_deref().unwrap().span().is_some();
+            assert_eq!(in_span, noise == NoiseSpec::Auto, "{depth}: the 2-D cross-validated solve is the span's");
+            let op = Operator::new(&t, &solved.basis);
+            let b = FactoredB::build(&op);
+            let fast = FactorResolver::of_dense(Some(&b), &op, &solved.solution).unwrap();
+            let rows = FactorResolver::of_dense(None, &op, &solved.solution).unwrap();
+            let (cf, sf) = fast.solve(std::slice::from_ref(&y)).unwrap();
+            let (cr, sr) = rows.solve(std::slice::from_ref(&y)).unwrap();
+            for c in 0..2 {
+                let want = &solved.solution.coef[c];
+                let scale = want.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                let err = |got: &[f64]| got.iter().zip(want).fold(0.0f64, |a, (g, w)| a.max((g - w).abs())) / scale;
+                assert!(err(&cr[0][c]) < 1e-9, "rows: {:.2e}", err(&cr[0][c]));
+                assert!(err(&cf[0][c]) < 1e-4, "factored: {:.2e}", err(&cf[0][c]));
+                assert!((sf[0][c] / sr[0][c] - 1.0).abs() < 1e-4, "residual {} vs {}", sf[0][c], sr[0][c]);
+            }
         }
     }
 

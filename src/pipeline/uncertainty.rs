@@ -65,8 +65,12 @@ pub fn error_bars(op: &Operator<'_>, solution: &Solution, lf: &(impl views::View
     let montage = views::view_cells(&wall, super::MONTAGE_VIEWS);
     let block = if post.is_exact() { "exact" } else { "leading block exact, the other components' variance diagonal" };
     let (unit, method, montage_unit): (Vec<f64>, String, Vec<Vec<f64>>) = if single_depth {
-        let centre = views::view_cells(&wall, 1)[0];
-        let var = post.variance_of_map(op.view_matrix(centre).as_ref()).ok_or_else(not_definite)?;
+        // Held in a scene span, the posterior's coordinates map to the scene by its `scene`.
+        let var = match post.span() {
+            Some(sp) => post.variance_in_coordinates(sp.scene.as_ref()),
+            None => post.variance_of_map(op.view_matrix(views::view_cells(&wall, 1)[0]).as_ref()),
+        }
+        .ok_or_else(not_definite)?;
         let per_view = montage.iter().map(|_| var.clone()).collect();
         (var, format!("{block}: the scene's variance from the factor of the posterior precision"), per_view)
     } else {

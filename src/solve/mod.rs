@@ -314,9 +314,15 @@ pub fn scan(normal: Normal, variances: &[f64], lambdas_relative: &[f64]) -> Opti
 
 /// Solves for every channel with the noise level as specified.
 pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solution> {
+    solve_over(normal, variances, variances.len(), noise)
+}
+
+/// `solve` with the level's unit tau taken over `tau_columns` columns (`System::unknowns`: a
+/// 2-D scene's span is solved with the Fourier K's unit, so that a relative level means the same).
+fn solve_over(normal: Normal, variances: &[f64], tau_columns: usize, noise: NoiseSpec) -> Result<Solution> {
     let k = variances.len();
     let channels = normal.bty.ncols();
-    let s = standardise(normal, variances);
+    let s = standardise_over(normal, variances, tau_columns);
     let mut warnings = Vec::new();
     if !(s.tau > 0.0) || !s.tau.is_finite() {
         warnings.push("the transfer is zero (fully opaque occluder?): returning the prior mean".to_string());
@@ -404,6 +410,16 @@ pub fn solve(normal: Normal, variances: &[f64], noise: NoiseSpec) -> Result<Solu
     Ok(Solution { coef, lambda_relative: lam, lambda_absolute: lam * tau, solver: DENSE.into(), iterative: None, noise_sigma, prior_scale, condition_estimate: e.cond, noise_mode: mode, factorisations: tries, fallback, warnings, background_order, background, cross_validation: None, posterior, tv: None })
 }
 
+/// A solution of a 2-D scene's span carried to the Fourier coefficients (f = Q z per channel),
+/// its posterior marked as held in the span's coordinates.
+fn lifted_from_span(mut sol: Solution, span: &std::sync::Arc<SceneSpan>) -> Result<Solution> {
+    sol.coef = sol.coef.iter().map(|z| span.lift(z)).collect();
+    if let Some(post) = sol.posterior.as_mut() {
+        std::sync::Arc::get_mut(post).ok_or_else(|| Error::numerical("solve", "the span solve's posterior is shared"))?.set_span(span.clone());
+    }
+    Ok(sol)
+}
+
 /// The posterior a dense solve leaves: its standardised system at lambda (relative), the MAP
 /// `g`, and the factor of H when the work buffer still holds it (the last factorisation was
 /// at lambda; otherwise it is formed when first needed).
@@ -450,8 +466,21 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
         return solve(sys.fourier_normal(), variances, NoiseSpec::Evidence);
     };
     let c = &tried[chosen];
-    let cols = k + c.background_order.map_or(0, background::count);
-    let mut sol = solve(truncated(&sys.fourier_normal(), cols), variances, NoiseSpec::Lambda(c.lambda_relative))?;
+    let mut sol = match &sys.reduction {
+        // A 2-D scene: solved in its span (r unknowns, what the search factorised) and lifted to
+        // the Fourier coefficients, f = Q z (exact: the data and the prior see f only through
+        // the span); the posterior keeps the span's coordinates.
+        Some(span) => {
+            let (unknowns, tau_columns) = sys.unknowns(variances);
+            let cols = unknowns.len() + c.background_order.map_or(0, background::count);
+            let sol = solve_over(truncated(&sys.normal, cols), &unknowns, tau_columns, NoiseSpec::Lambda(c.lambda_relative))?;
+            lifted_from_span(sol, span)?
+        }
+        None => {
+            let cols = k + c.background_order.map_or(0, background::count);
+            solve(truncated(&sys.normal, cols), variances, NoiseSpec::Lambda(c.lambda_relative))?
+        }
+    };
     let wf = sys.wall_folds.as_ref();
     sol.noise_mode = format!(
         "auto (block cross-validation: {} folds of {} x {} wall blocks; background {})",
@@ -563,6 +592,17 @@ mod tests {
             let diff = fourier.coef[c].iter().zip(&reduced.coef[c]).fold(0.0f64, |a, (x, z)| a.max((x - z).abs()));
             assert!(diff <= 1e-6 * scale, "channel {c}: {diff:.2e} of {scale:.2e}");
             assert!((fourier.noise_sigma[c] / reduced.noise_sigma[c] - 1.0).abs() < 1e-6);
+        }
+        // The posterior held in the span's coordinates gives the scene's variance of the
+        // Fourier one, through its scene map and through the Fourier coefficients' map.
+        let (pf, pr) = (fourier.posterior.as_deref().unwrap(), reduced.posterior.as_deref().unwrap());
+        assert!(pf.span().is_none() && pr.span().is_some());
+        let s = op.view_matrix(0);
+        let want = pf.variance_of_map(s.as_ref()).unwrap();
+        let sp = pr.span().unwrap();
+        for got in [pr.variance_in_coordinates(sp.scene.as_ref()).unwrap(), pr.variance_of_map(s.as_ref()).unwrap()] {
+            let worst = want.iter().zip(&got).fold(0.0f64, |a, (w, g)| a.max((w - g).abs() / w));
+            assert!(worst < 1e-6, "scene variance {worst:.2e} apart");
         }
     }
 

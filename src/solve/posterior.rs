@@ -9,7 +9,9 @@
 //! correlations with each other and with the leading block are left out: the prior dominates
 //! those high frequencies, where H is close to its diagonal).
 
-use std::sync::OnceLock;
+use std::sync::{Arc, OnceLock};
+
+use crate::basis::reduction::SceneSpan;
 
 use faer::linalg::triangular_solve::solve_lower_triangular_in_place;
 use faer::{Mat, MatRef, Par};
@@ -128,6 +130,9 @@ pub struct Posterior {
     pub noise_sigma: Vec<f64>,
     /// The standardised system with its MAP (dense path): what an edge-preserving prior starts from.
     pub system: Option<(StandardisedSystem, Mat<f64>)>,
+    /// Where the system is a 2-D scene's span (r unknowns z, f = Q z), the span: the
+    /// posterior's coordinates are then z, not the Fourier coefficients.
+    span: Option<Arc<SceneSpan>>,
 }
 
 /// The exact block of an iterative solve's posterior: nothing is factorised until error bars
@@ -164,7 +169,7 @@ impl Posterior {
         if let Some(l) = factor {
             let _ = lock.set(Some(l));
         }
-        Posterior { sd, exact, lead: None, factor: lock, rest_variance: Vec::new(), noise_sigma, system: Some((system, g)) }
+        Posterior { sd, exact, lead: None, factor: lock, rest_variance: Vec::new(), noise_sigma, system: Some((system, g)), span: None }
     }
 
     /// The leading block exactly (L x L) and the diagonal estimate for the rest:
@@ -172,7 +177,7 @@ impl Posterior {
     pub fn leading_and_diagonal(lead: LeadingBlock, sd: Vec<f64>, rest_variance: Vec<f64>, noise_sigma: Vec<f64>) -> Posterior {
         let exact = sd.len() - rest_variance.len();
         assert_eq!(lead.size(), exact, "the leading block covers the first columns");
-        Posterior { sd, exact, lead: Some(lead), factor: OnceLock::new(), rest_variance, noise_sigma, system: None }
+        Posterior { sd, exact, lead: Some(lead), factor: OnceLock::new(), rest_variance, noise_sigma, system: None, span: None }
     }
 
     /// Whether every correlation is kept (the whole system factorised).
@@ -194,14 +199,44 @@ impl Posterior {
             .as_ref()
     }
 
-    /// Prior standard deviations of the K penalised columns (f = sd g).
+    /// Prior standard deviations of the penalised coordinates (x = sd g): the K Fourier
+    /// coefficients, or a 2-D scene span's r unknowns (`span`; all 1).
     pub fn prior_sd(&self) -> &[f64] {
         &self.sd
+    }
+
+    /// Marks the posterior as held in a 2-D scene span's coordinates (the system was solved there).
+    pub fn set_span(&mut self, span: Arc<SceneSpan>) {
+        self.span = Some(span);
+    }
+
+    /// The 2-D scene span the posterior's coordinates are in, if any (f = Q z).
+    pub fn span(&self) -> Option<&Arc<SceneSpan>> {
+        self.span.as_ref()
+    }
+
+    /// The real coefficients f of the posterior's coordinates x (`prior_sd`'s): f = Q x in a
+    /// span, x itself otherwise.
+    pub fn coefficients(&self, x: &[f64]) -> Vec<f64> {
+        match &self.span {
+            Some(sp) => sp.lift(x),
+            None => x.to_vec(),
+        }
     }
 
     /// Unit-noise posterior variance of every row of S f (S: R x K, the real coefficients'
     /// map). None when the system is not positive definite.
     pub fn variance_of_map(&self, s: MatRef<'_, f64>) -> Option<Vec<f64>> {
+        match &self.span {
+            Some(sp) => self.variance_in_coordinates((s * &sp.q).as_ref()),
+            None => self.variance_in_coordinates(s),
+        }
+    }
+
+    /// Unit-noise posterior variance of every row of S x, S a map of the posterior's own
+    /// coordinates (R x `prior_sd().len()`; in a span, its `scene` is the scene's map). None
+    /// when the system is not positive definite.
+    pub fn variance_in_coordinates(&self, s: MatRef<'_, f64>) -> Option<Vec<f64>> {
         let l = self.factor()?;
         let t = l.nrows();
         let (r, e) = (s.nrows(), self.exact);
@@ -244,7 +279,7 @@ impl Posterior {
                         let draw: f64 = StandardNormal.sample(&mut rng);
                         f.push(self.sd[self.exact + j] * v.sqrt() * draw);
                     }
-                    f
+                    self.coefficients(&f)
                 })
                 .collect(),
         )
