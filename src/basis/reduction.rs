@@ -34,6 +34,8 @@ pub struct SceneSpan {
     /// S Q = U_r diag(e_r)^1/2 (M x r): the scene each reduced unknown stands for, so that a
     /// row of B_z is the transport's row W(., u) times it (no FFT).
     pub scene: Mat<f64>,
+    /// `scene` rounded to f32, for the rows (`fill_rows_at`).
+    scene32: Mat<f32>,
 }
 
 impl SceneSpan {
@@ -73,14 +75,25 @@ impl SceneSpan {
         let q = Mat::from_fn(k, r, |i, j| sd[i] * v[(i, j)]);
         let p = Mat::from_fn(k, r, |i, j| if sd[i] > 0.0 { v[(i, j)] / sd[i] } else { 0.0 });
         let scene = Mat::from_fn(m, r, |i, j| u[(i, kept[j])] * e[kept[j]].sqrt());
-        Some(SceneSpan { q, p, scene })
+        let scene32 = Mat::from_fn(m, r, |i, j| scene[(i, j)] as f32);
+        Some(SceneSpan { q, p, scene, scene32 })
     }
 
-    /// Fills row i of `out` (r columns) with row `wall_rows[i]` of B_z = W S Q.
+    /// Fills row i of `out` (r columns) with row `wall_rows[i]` of B_z = W S Q, formed in f32
+    /// (W is held in f32; the product of a 16384 x 1024 W by the 1024 x 741 map was 0.47 s of the
+    /// real 2-D case in f64, about half that in f32; its rounding, a few 1e-7 of each row's
+    /// terms, moved that case's picture by 1.4e-6 of its peak and its level by 7e-6) and
+    /// widened to f64 for the Grams, which stay f64.
     pub fn fill_rows_at(&self, op: &Operator<'_>, wall_rows: &[usize], mut out: faer::MatMut<'_, f64>) {
-        let m = self.scene.nrows();
-        let w = Mat::<f64>::from_fn(wall_rows.len(), m, |i, x| op.transport.row(wall_rows[i])[x] as f64);
-        faer::linalg::matmul::matmul(out.as_mut(), faer::Accum::Replace, w.as_ref(), self.scene.as_ref(), 1.0, faer::Par::rayon(0));
+        let (m, r) = (self.scene32.nrows(), self.rank());
+        let w = Mat::<f32>::from_fn(wall_rows.len(), m, |i, x| op.transport.row(wall_rows[i])[x]);
+        let mut z = Mat::<f32>::zeros(wall_rows.len(), r);
+        faer::linalg::matmul::matmul(z.as_mut(), faer::Accum::Replace, w.as_ref(), self.scene32.as_ref(), 1.0, faer::Par::rayon(0));
+        for j in 0..r {
+            for i in 0..wall_rows.len() {
+                out[(i, j)] = z[(i, j)] as f64;
+            }
+        }
     }
 
     /// Number of reduced unknowns r.
@@ -131,7 +144,10 @@ mod tests {
         span.fill_rows_at(&op, &all, direct.as_mut());
         let bq = &rows * &span.q;
         let d = (0..bq.nrows()).flat_map(|i| (0..bq.ncols()).map(move |j| (i, j))).map(|(i, j)| (bq[(i, j)] - direct[(i, j)]).abs()).fold(0.0, f64::max);
-        assert!(d <= 1e-9 * scale, "W S Q - B Q: {d:.2e} of {scale:.2e}");
+        // Formed in f32 (sums over 35 scene cells): within a few f32 roundings (6e-8) of the
+        // reduced rows' largest entry.
+        let scale_z = (0..bq.nrows()).flat_map(|i| (0..bq.ncols()).map(move |j| (i, j))).map(|(i, j)| bq[(i, j)].abs()).fold(0.0, f64::max);
+        assert!(d <= 1e-6 * scale_z, "W S Q - B Q: {d:.2e} of {scale_z:.2e}");
         // Q^T P = V^T V = I.
         let i = span.q.transpose() * &span.p;
         for a in 0..span.rank() {

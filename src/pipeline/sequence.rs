@@ -411,7 +411,10 @@ mod tests {
                 let want = &solved.solution.coef[c];
                 let scale = want.iter().fold(0.0f64, |a, v| a.max(v.abs()));
                 let err = |got: &[f64]| got.iter().zip(want).fold(0.0f64, |a, (g, w)| a.max((g - w).abs())) / scale;
-                assert!(err(&cr[0][c]) < 1e-9, "rows: {:.2e}", err(&cr[0][c]));
+                // The span's solve formed its rows in f32 (`SceneSpan::fill_rows_at`), the
+                // re-solve's B^T y is f64: a few 1e-6 apart there, 1e-9 otherwise.
+                let tolerance = if in_span { 2e-5 } else { 1e-9 };
+                assert!(err(&cr[0][c]) < tolerance, "rows: {:.2e}", err(&cr[0][c]));
                 assert!(err(&cf[0][c]) < 1e-4, "factored: {:.2e}", err(&cf[0][c]));
                 assert!((sf[0][c] / sr[0][c] - 1.0).abs() < 1e-4, "residual {} vs {}", sf[0][c], sr[0][c]);
             }
