@@ -86,9 +86,13 @@ impl SceneSpan {
     /// widened to f64 for the Grams, which stay f64.
     pub fn fill_rows_at(&self, op: &Operator<'_>, wall_rows: &[usize], mut out: faer::MatMut<'_, f64>) {
         let (m, r) = (self.scene32.nrows(), self.rank());
-        let w = Mat::<f32>::from_fn(wall_rows.len(), m, |i, x| op.transport.row(wall_rows[i])[x]);
+        // W^T with one wall row per column: each copied whole from the transport's row.
+        let mut wt = Mat::<f32>::zeros(m, wall_rows.len());
+        for (i, &n) in wall_rows.iter().enumerate() {
+            wt.col_as_slice_mut(i).copy_from_slice(op.transport.row(n));
+        }
         let mut z = Mat::<f32>::zeros(wall_rows.len(), r);
-        faer::linalg::matmul::matmul(z.as_mut(), faer::Accum::Replace, w.as_ref(), self.scene32.as_ref(), 1.0, faer::Par::rayon(0));
+        faer::linalg::matmul::matmul(z.as_mut(), faer::Accum::Replace, wt.transpose(), self.scene32.as_ref(), 1.0, faer::Par::rayon(0));
         for j in 0..r {
             for i in 0..wall_rows.len() {
                 out[(i, j)] = z[(i, j)] as f64;
