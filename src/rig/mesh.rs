@@ -77,6 +77,20 @@ impl Triangle {
             }
         }
         let (lower, upper, flat) = (&lower[..n_lower], &upper[..n_upper], &flat[..n_flat]);
+        // A bound that is not finite (a subnormal slope's 1 / beta, products of coordinates past
+        // 1e154) would be dropped by max / min below: such a triangle is settled by the exact
+        // test at every cell of its bounding rectangle instead.
+        let bounds_finite = lower.iter().chain(upper).all(|&(c0, c1, m)| c0.is_finite() && c1.is_finite() && m.is_finite()) && flat.iter().all(|&(c0, c1)| c0.is_finite() && c1.is_finite());
+        if !bounds_finite {
+            for j in wall.rows_within(rect[2], rect[3]) {
+                for i in cols.clone() {
+                    if inside(wall.center(i, j)) {
+                        mask[j * wall.nx + i] = true;
+                    }
+                }
+            }
+            return;
+        }
         let inv_dx = 1.0 / wall.dx;
         // Relative widening of a bound: a million times the few ulps its rounding can reach.
         const WIDEN: f64 = 1e-9;
@@ -377,6 +391,34 @@ mod tests {
     /// The run-per-row rasterisation marks exactly the cells whose centres pass the three edge
     /// tests (every cell of the bounding rectangle tested), for triangles of all orientations,
     /// slivers, ones reaching past the wall and ones seen from off-axis scene points.
+    /// Every cell centre's exact test, for comparison.
+    fn tested_every_cell(tri: &Triangle, x: [f64; 2], d: f64, w: &Grid) -> Vec<bool> {
+        let [a, b, c] = tri.0.map(|q| project_to_wall(x, d, q));
+        let s = ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])).signum();
+        let edge = |p: [f64; 2], q: [f64; 2], u: [f64; 2]| s * ((q[0] - p[0]) * (u[1] - p[1]) - (q[1] - p[1]) * (u[0] - p[0]));
+        (0..w.len()).map(|n| {
+            let u = w.center(n % w.nx, n / w.nx);
+            s != 0.0 && edge(a, b, u) >= 0.0 && edge(b, c, u) >= 0.0 && edge(c, a, u) >= 0.0
+        }).collect()
+    }
+
+    /// An edge whose slope across the rows is subnormal (1 / beta overflows, its bound is NaN)
+    /// along a row of cell centres: the runs are settled by the exact test, not by the bounds
+    /// left (found by review: the skip of the exact test had marked the row).
+    #[test]
+    fn a_bound_that_is_not_finite_leaves_the_runs_to_the_exact_test() {
+        // Centres at multiples of 0.5 from -1.75 (columns) and -2 (rows): row 4 is v = 0.
+        let w = Grid::from_spec(&PlaneSpec { width: 4.0, height: 4.5, center: [0.0, 0.0], cells: [8, 9] });
+        assert_eq!(w.center(0, 4), [-1.75, 0.0]);
+        // From the origin at d = 10, height 5 projects at twice the coordinates: (0, 0),
+        // (1, 1e-310), (0, 1); the row v = 0 lies just below the first edge.
+        let tri = Triangle([[0.0, 0.0, 5.0], [0.5, 0.5e-310, 5.0], [0.0, 0.5, 5.0]]);
+        let mut mask = vec![false; w.len()];
+        tri.cast_shadow([0.0, 0.0], 10.0, &w, &mut mask);
+        assert_eq!(mask, tested_every_cell(&tri, [0.0, 0.0], 10.0, &w));
+        assert!(!mask[4 * 8 + 4] && !mask[4 * 8 + 5], "row v = 0 is outside");
+    }
+
     #[test]
     fn shadow_runs_match_testing_every_cell() {
         let w = Grid::from_spec(&PlaneSpec { width: 8.0, height: 6.0, center: [0.3, -0.2], cells: [97, 71] });
@@ -416,14 +458,7 @@ mod tests {
             let x = if case % 11 == 0 || case % 13 == 0 { [0.0, 0.0] } else { x };
             let mut fast = vec![false; w.len()];
             tri.cast_shadow(x, 10.0, &w, &mut fast);
-            let [a, b, c] = tri.0.map(|q| project_to_wall(x, 10.0, q));
-            let s = ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])).signum();
-            let edge = |p: [f64; 2], q: [f64; 2], u: [f64; 2]| s * ((q[0] - p[0]) * (u[1] - p[1]) - (q[1] - p[1]) * (u[0] - p[0]));
-            let slow: Vec<bool> = (0..w.len()).map(|n| {
-                let u = w.center(n % w.nx, n / w.nx);
-                s != 0.0 && edge(a, b, u) >= 0.0 && edge(b, c, u) >= 0.0 && edge(c, a, u) >= 0.0
-            }).collect();
-            assert_eq!(fast, slow, "case {case}: {tri:?} from {x:?}");
+            assert_eq!(fast, tested_every_cell(&tri, x, 10.0, &w), "case {case}: {tri:?} from {x:?}");
         }
     }
 
