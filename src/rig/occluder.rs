@@ -227,6 +227,26 @@ impl Shape {
         }
     }
 
+    /// The axis-aligned box holding the primitive ([min, max] corners), None where it is
+    /// unbounded (a screen without an extent).
+    pub fn bounds(&self) -> Option<([f64; 3], [f64; 3])> {
+        match self {
+            Shape::Ball(c, r) => Some(([c[0] - r, c[1] - r, c[2] - r], [c[0] + r, c[1] + r, c[2] + r])),
+            Shape::Disc(c, r) => Some(([c[0] - r, c[1] - r, c[2]], [c[0] + r, c[1] + r, c[2]])),
+            Shape::Screen { z, extent, .. } => extent.map(|e| ([e[0], e[2], *z], [e[1], e[3], *z])),
+            Shape::Aabb(lo, hi) => Some((*lo, *hi)),
+            Shape::Tri(t) => {
+                let (mut lo, mut hi) = (t.0[0], t.0[0]);
+                for p in &t.0[1..] {
+                    for k in 0..3 {
+                        (lo[k], hi[k]) = (lo[k].min(p[k]), hi[k].max(p[k]));
+                    }
+                }
+                Some((lo, hi))
+            }
+        }
+    }
+
     /// Marks (sets to true) the wall cells that this primitive hides from scene point `x`
     /// (lateral position, at height `d`). Cells are tested at their centres.
     pub fn cast_shadow(&self, x: [f64; 2], d: f64, wall: &Grid, mask: &mut [bool]) {

@@ -213,27 +213,30 @@ pub fn compute(rig: &Rig) -> Result<Transport> {
     let (n, m) = (wall.len(), scene.len());
     let s = rig.visibility_supersample.max(1);
     // Scene-major counts of the sub-samples that see each wall cell (at most 16^2), one scene
-    // cell per task.
+    // cell per task: s^2 less the sub-samples whose shadows cover it. A shadow lies within the
+    // shadow of the occluders' bounding box, so only those wall rows (`shadowed_rows`) are
+    // counted and cleared per sub-sample, not the whole wall.
+    let bounds = occluder_bounds(&shapes);
+    let full = (s * s) as u16;
     let mut seen_scene_major = vec![0u16; m * n];
     seen_scene_major.par_chunks_mut(n).enumerate().for_each_init(
         || vec![false; n],
         |mask, (k, seen)| {
             let c = scene.center(k % scene.nx, k / scene.nx);
+            // The first write fills the counts without reading them: a fresh zeroed page that
+            // is read first is mapped to the zero page, and the write after that costs a
+            // copy-on-write fault with a TLB shootdown across the threads.
+            seen.fill(full);
             for a in 0..s {
                 for b in 0..s {
                     let x = scene.sub_sample(c, a, b, s);
-                    mask.fill(false);
                     for sh in &shapes {
                         sh.cast_shadow(x, rig.distance, &wall, mask);
                     }
-                    // The first sub-sample writes without reading: a fresh zeroed page that is
-                    // read first is mapped to the zero page, and the write after that costs a
-                    // copy-on-write fault with a TLB shootdown across the threads.
-                    if a == 0 && b == 0 {
-                        seen.iter_mut().zip(mask.iter()).for_each(|(v, &hidden)| *v = !hidden as u16);
-                    } else {
-                        seen.iter_mut().zip(mask.iter()).for_each(|(v, &hidden)| *v += !hidden as u16);
-                    }
+                    let rows = shadowed_rows(bounds, x, rig.distance, &wall);
+                    let cells = rows.start * wall.nx..rows.end * wall.nx;
+                    seen[cells.clone()].iter_mut().zip(&mask[cells.clone()]).for_each(|(v, &hidden)| *v -= hidden as u16);
+                    mask[cells].fill(false);
                 }
             }
         },
@@ -263,6 +266,29 @@ pub fn compute(rig: &Rig) -> Result<Transport> {
     let mut t = Transport { wall, scene, distance: rig.distance, weights, occluded };
     t.blur_by_camera(rig.camera_blur);
     Ok(t)
+}
+
+/// The box holding every occluder primitive, None where one is unbounded (or there are none).
+fn occluder_bounds(shapes: &[Shape]) -> Option<([f64; 3], [f64; 3])> {
+    let mut all = shapes.iter().map(Shape::bounds);
+    let first = all.next()??;
+    all.try_fold(first, |(lo, hi), b| b.map(|(l, h)| (std::array::from_fn(|k| lo[k].min(l[k])), std::array::from_fn(|k| hi[k].max(h[k])))))
+}
+
+/// The wall rows the occluders' shadows from scene point `x` can cover: those whose centres
+/// lie within the shadow of their bounding box widened by a row each side (each primitive
+/// bounds its own shadow by the same projection of its own box's corners, which the whole
+/// box's contain up to rounding); every row where the box is unbounded or straddles the
+/// scene plane's height.
+fn shadowed_rows(bounds: Option<([f64; 3], [f64; 3])>, x: [f64; 2], d: f64, wall: &Grid) -> std::ops::Range<usize> {
+    let Some((lo, hi)) = bounds.filter(|(lo, hi)| lo[2] > 0.0 && hi[2] < d && lo.iter().chain(hi).all(|v| v.is_finite())) else { return 0..wall.ny };
+    let (mut v0, mut v1) = (f64::INFINITY, f64::NEG_INFINITY);
+    for corner in 0..8 {
+        let p = [if corner & 1 == 0 { lo[0] } else { hi[0] }, if corner & 2 == 0 { lo[1] } else { hi[1] }, if corner & 4 == 0 { lo[2] } else { hi[2] }];
+        let v = crate::rig::mesh::project_to_wall(x, d, p)[1];
+        (v0, v1) = (v0.min(v), v1.max(v));
+    }
+    wall.rows_within(v0 - wall.dy, v1 + wall.dy)
 }
 
 /// Values a wall image may hold for `blur_wall_major` (the f32 weights, f64 observations).
@@ -346,6 +372,47 @@ mod tests {
             "scene":{{"width":4,"height":4,"cells":[4,4]}},"depth_range":[0,0.5],"visibility_supersample":1,"occluders":[{occluders}]}}"#
         );
         Rig::from_json(&text, Path::new("t.json")).unwrap()
+    }
+
+    /// Every cell a primitive shades from a scene point lies in the rows `shadowed_rows` counts
+    /// (what lets the transport clear and count only those): the small rig's plant (1200
+    /// triangles), balls, discs, boxes and a bounded screen, from points across and beyond the
+    /// scene; an unbounded screen counts every row.
+    #[test]
+    fn shadows_lie_within_the_rows_the_transport_counts() {
+        let rig = Rig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/small-rig.json")).unwrap();
+        let wall = rig.wall_grid();
+        let plant = rig.occluder_shapes().unwrap();
+        let hole = crate::rig::occluder::Hole { center: [0.5, 0.0], radius: 1.0 };
+        let others = vec![
+            Shape::Ball([3.0, -2.0, 20.0], 2.5),
+            Shape::Disc([-6.0, 4.0, 30.0], 3.0),
+            Shape::Aabb([-1.0, -9.0, 5.0], [2.0, -7.5, 40.0]),
+            Shape::Screen { z: 12.0, holes: vec![hole.clone()], extent: Some([-4.0, 4.0, 1.0, 2.5]) },
+        ];
+        let small = vec![Shape::Ball([1.0, 0.5, 22.5], 1.0)];
+        for shapes in [plant, others, small] {
+            let bounds = occluder_bounds(&shapes);
+            assert!(bounds.is_some());
+            let (mut counted, mut shaded) = (0, 0);
+            for k in 0..25 {
+                let x = [-14.0 + 7.0 * (k % 5) as f64, -14.0 + 7.0 * (k / 5) as f64];
+                let mut mask = vec![false; wall.len()];
+                shapes.iter().for_each(|sh| sh.cast_shadow(x, rig.distance, &wall, &mut mask));
+                let rows = shadowed_rows(bounds, x, rig.distance, &wall);
+                let outside = mask.iter().enumerate().filter(|&(n, &m)| m && !rows.contains(&(n / wall.nx))).count();
+                let inside = mask.iter().filter(|&&m| m).count();
+                assert_eq!(outside, 0, "from {x:?}: {outside} of {inside} shaded cells outside rows {rows:?}");
+                (counted, shaded) = (counted + rows.len(), shaded + inside);
+            }
+            assert!(shaded > 0, "the shapes shade the wall");
+            if shapes.len() == 1 {
+                // The small ball's shadow spans a few of the 40 rows: most are left out.
+                assert!(counted < 25 * wall.ny / 3, "{counted} rows counted over 25 points");
+            }
+        }
+        let open = [Shape::Screen { z: 12.0, holes: vec![hole], extent: None }];
+        assert_eq!(shadowed_rows(occluder_bounds(&open), [0.0, 0.0], rig.distance, &wall), 0..wall.ny);
     }
 
     #[test]
