@@ -59,12 +59,16 @@ pub fn apply_tv(op: &Operator<'_>, solution: &mut Solution, single_depth: bool, 
     let wall = op.transport.wall;
     let cells = if single_depth { views::view_cells(&wall, 1) } else { views::view_cells(&wall, super::MONTAGE_VIEWS) };
     // The views' maps of the posterior's coordinates: in a 2-D scene's span its `scene`.
-    let maps: Vec<_> = match post.span() {
-        Some(sp) => vec![sp.scene.clone()],
-        None => cells.iter().map(|&n| op.view_matrix(n)).collect(),
+    let views: Vec<_>;
+    let maps = match post.span() {
+        Some(sp) => std::slice::from_ref(&sp.scene),
+        None => {
+            views = cells.iter().map(|&n| op.view_matrix(n)).collect();
+            &views[..]
+        }
     };
     let scene = op.transport.scene;
-    let (g, report) = tv::solve_tv(sys, g0, &maps, cells, scene.nx, scene.ny, post.prior_sd(), &solution.noise_sigma, opts)?;
+    let (g, report) = tv::solve_tv(sys, g0, maps, cells, scene.nx, scene.ny, post.prior_sd(), &solution.noise_sigma, opts)?;
     let k = post.prior_sd().len();
     for (c, coef) in solution.coef.iter_mut().enumerate() {
         let x: Vec<f64> = (0..k).map(|i| sys.sd[i] * g[(i, c)]).collect();

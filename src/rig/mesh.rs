@@ -82,13 +82,7 @@ impl Triangle {
         // test at every cell of its bounding rectangle instead.
         let bounds_finite = lower.iter().chain(upper).all(|&(c0, c1, m)| c0.is_finite() && c1.is_finite() && m.is_finite()) && flat.iter().all(|&(c0, c1)| c0.is_finite() && c1.is_finite());
         if !bounds_finite {
-            for j in wall.rows_within(rect[2], rect[3]) {
-                for i in cols.clone() {
-                    if inside(wall.center(i, j)) {
-                        mask[j * wall.nx + i] = true;
-                    }
-                }
-            }
+            super::for_cells_in_rect(wall, rect, mask, inside);
             return;
         }
         let inv_dx = 1.0 / wall.dx;
@@ -388,9 +382,6 @@ mod tests {
     use super::*;
     use crate::rig::PlaneSpec;
 
-    /// The run-per-row rasterisation marks exactly the cells whose centres pass the three edge
-    /// tests (every cell of the bounding rectangle tested), for triangles of all orientations,
-    /// slivers, ones reaching past the wall and ones seen from off-axis scene points.
     /// Every cell centre's exact test, for comparison.
     fn tested_every_cell(tri: &Triangle, x: [f64; 2], d: f64, w: &Grid) -> Vec<bool> {
         let [a, b, c] = tri.0.map(|q| project_to_wall(x, d, q));
@@ -419,6 +410,9 @@ mod tests {
         assert!(!mask[4 * 8 + 4] && !mask[4 * 8 + 5], "row v = 0 is outside");
     }
 
+    /// The run-per-row rasterisation marks exactly the cells whose centres pass the three edge
+    /// tests (every cell of the bounding rectangle tested), for triangles of all orientations,
+    /// slivers, ones reaching past the wall and ones seen from off-axis scene points.
     #[test]
     fn shadow_runs_match_testing_every_cell() {
         let w = Grid::from_spec(&PlaneSpec { width: 8.0, height: 6.0, center: [0.3, -0.2], cells: [97, 71] });

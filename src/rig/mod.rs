@@ -138,6 +138,25 @@ fn span(origin: f64, pitch: f64, n: usize, lo: f64, hi: f64) -> std::ops::Range<
     if end <= start { 0..0 } else { start..end }
 }
 
+/// Runs `test` on the wall cells whose centres lie in `rect` = [xmin, xmax, ymin, ymax],
+/// marking those for which it returns true (and skipping those already marked).
+pub(crate) fn for_cells_in_rect(wall: &Grid, rect: [f64; 4], mask: &mut [bool], test: impl Fn([f64; 2]) -> bool) {
+    let cols = wall.cols_within(rect[0], rect[1]);
+    for j in wall.rows_within(rect[2], rect[3]) {
+        let row = &mut mask[j * wall.nx..(j + 1) * wall.nx];
+        for i in cols.clone() {
+            if !row[i] && test(wall.center(i, j)) {
+                row[i] = true;
+            }
+        }
+    }
+}
+
+/// The eight corners of the axis-aligned box [lo, hi] (bit k of the index picks hi on axis k).
+pub(crate) fn box_corners(lo: [f64; 3], hi: [f64; 3]) -> [[f64; 3]; 8] {
+    std::array::from_fn(|k| [if k & 1 == 0 { lo[0] } else { hi[0] }, if k & 2 == 0 { lo[1] } else { hi[1] }, if k & 4 == 0 { lo[2] } else { hi[2] }])
+}
+
 /// Checks a depth range [a0, a1]: 0 <= a0 <= a1, finite. Returns what is wrong otherwise.
 pub fn check_depth_range([a0, a1]: [f64; 2]) -> Result<(), String> {
     if a0.is_finite() && a1.is_finite() && a0 >= 0.0 && a1 >= a0 {

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 pub use super::mesh::project_to_wall;
 use super::mesh::{self, Triangle};
 use super::plant::{self, PlantSpec};
-use super::Grid;
+use super::{box_corners, for_cells_in_rect, Grid};
 
 /// A circular hole in an opaque screen, centre (x, y) and radius in rig units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -293,10 +293,6 @@ impl Shape {
     }
 }
 
-fn box_corners(lo: [f64; 3], hi: [f64; 3]) -> [[f64; 3]; 8] {
-    std::array::from_fn(|k| [if k & 1 == 0 { lo[0] } else { hi[0] }, if k & 2 == 0 { lo[1] } else { hi[1] }, if k & 4 == 0 { lo[2] } else { hi[2] }])
-}
-
 /// Runs `test` on the wall cells inside the bounding box of the shadow of `corners` (a convex
 /// hull containing the primitive), marking those for which it returns true.
 fn for_cells_in_shadow_box(corners: &[[f64; 3]], x: [f64; 2], d: f64, wall: &Grid, mask: &mut [bool], test: impl Fn([f64; 2]) -> bool) {
@@ -306,19 +302,6 @@ fn for_cells_in_shadow_box(corners: &[[f64; 3]], x: [f64; 2], d: f64, wall: &Gri
         rect = [rect[0].min(p[0]), rect[1].max(p[0]), rect[2].min(p[1]), rect[3].max(p[1])];
     }
     for_cells_in_rect(wall, rect, mask, test);
-}
-
-/// Runs `test` on the wall cells whose centres lie in `rect` = [xmin, xmax, ymin, ymax].
-pub(crate) fn for_cells_in_rect(wall: &Grid, rect: [f64; 4], mask: &mut [bool], test: impl Fn([f64; 2]) -> bool) {
-    let cols = wall.cols_within(rect[0], rect[1]);
-    for j in wall.rows_within(rect[2], rect[3]) {
-        let row = &mut mask[j * wall.nx..(j + 1) * wall.nx];
-        for i in cols.clone() {
-            if !row[i] && test(wall.center(i, j)) {
-                row[i] = true;
-            }
-        }
-    }
 }
 
 /// Slab test: does the segment from wall point (u, 0) to `q` meet the box [lo, hi]?

@@ -283,8 +283,7 @@ fn occluder_bounds(shapes: &[Shape]) -> Option<([f64; 3], [f64; 3])> {
 fn shadowed_rows(bounds: Option<([f64; 3], [f64; 3])>, x: [f64; 2], d: f64, wall: &Grid) -> std::ops::Range<usize> {
     let Some((lo, hi)) = bounds.filter(|(lo, hi)| lo[2] > 0.0 && hi[2] < d && lo.iter().chain(hi).all(|v| v.is_finite())) else { return 0..wall.ny };
     let (mut v0, mut v1) = (f64::INFINITY, f64::NEG_INFINITY);
-    for corner in 0..8 {
-        let p = [if corner & 1 == 0 { lo[0] } else { hi[0] }, if corner & 2 == 0 { lo[1] } else { hi[1] }, if corner & 4 == 0 { lo[2] } else { hi[2] }];
+    for p in crate::rig::box_corners(lo, hi) {
         let v = crate::rig::mesh::project_to_wall(x, d, p)[1];
         (v0, v1) = (v0.min(v), v1.max(v));
     }
