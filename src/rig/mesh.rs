@@ -29,113 +29,11 @@ impl Triangle {
     }
 
     /// Marks the wall cells whose centres fall inside the triangle's shadow from scene point `x`.
+    #[inline]
     pub fn cast_shadow(&self, x: [f64; 2], d: f64, wall: &Grid, mask: &mut [bool]) {
         // (Written out: `array::map` is not inlined here, a call per triangle and scene point.)
-        let [a, b, c] = [project_to_wall(x, d, self.0[0]), project_to_wall(x, d, self.0[1]), project_to_wall(x, d, self.0[2])];
-        let area2 = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]);
-        if area2 == 0.0 || !area2.is_finite() {
-            return; // seen edge-on: no area
-        }
-        let s = area2.signum();
-        let edge = |p: [f64; 2], q: [f64; 2], u: [f64; 2]| s * ((q[0] - p[0]) * (u[1] - p[1]) - (q[1] - p[1]) * (u[0] - p[0]));
-        let inside = |u: [f64; 2]| edge(a, b, u) >= 0.0 && edge(b, c, u) >= 0.0 && edge(c, a, u) >= 0.0;
-        let rect = [a[0].min(b[0]).min(c[0]), a[0].max(b[0]).max(c[0]), a[1].min(b[1]).min(c[1]), a[1].max(b[1]).max(c[1])];
-        let cols = wall.cols_within(rect[0], rect[1]);
-        if cols.is_empty() {
-            return;
-        }
-        // A wall row's cells inside the triangle are one run: bound it from the three edges (each
-        // linear in u along the row, its bound linear in v), widened by far more than the
-        // bound's rounding error, and settle both ends with the exact test (what testing every
-        // cell of the bounding rectangle gives). The bounds need only be conservative: the
-        // exact test trims them.
-        // Per edge, edge(p, q, (u, v)) = alpha(v) + beta u with alpha(v) = a0 + a1 v: a bound
-        // u >= -alpha / beta (beta > 0, `lower`) or u <= (beta < 0, `upper`), linear in v:
-        // c0 + c1 v, with the size m of the terms its rounding scales with (|c0|, the products
-        // a0 cancels over |beta|; |c1 v| is added per row). An edge along the row (beta = 0,
-        // `flat`) keeps the row or not by the sign of alpha, computed as the exact test computes
-        // it: s (q_u - p_u) (v - p_v), held as (c0, c1) = (p_v, s (q_u - p_u)).
-        let (mut lower, mut upper, mut flat) = ([(0.0, 0.0, 0.0); 3], [(0.0, 0.0, 0.0); 3], [(0.0, 0.0); 3]);
-        let (mut n_lower, mut n_upper, mut n_flat) = (0, 0, 0);
-        for (p, q) in [(a, b), (b, c), (c, a)] {
-            let beta = -s * (q[1] - p[1]);
-            let (a1, a0) = (s * (q[0] - p[0]), s * ((q[1] - p[1]) * p[0] - (q[0] - p[0]) * p[1]));
-            if beta == 0.0 {
-                flat[n_flat] = (p[1], a1);
-                n_flat += 1;
-                continue;
-            }
-            let size = ((q[1] - p[1]) * p[0]).abs() + ((q[0] - p[0]) * p[1]).abs();
-            let inv = 1.0 / beta;
-            let line = (-a0 * inv, -a1 * inv, (a0.abs() + size) * inv.abs());
-            if beta > 0.0 {
-                lower[n_lower] = line;
-                n_lower += 1;
-            } else {
-                upper[n_upper] = line;
-                n_upper += 1;
-            }
-        }
-        let (lower, upper, flat) = (&lower[..n_lower], &upper[..n_upper], &flat[..n_flat]);
-        // A bound that is not finite (a subnormal slope's 1 / beta, products of coordinates past
-        // 1e154) would be dropped by max / min below: such a triangle is settled by the exact
-        // test at every cell of its bounding rectangle instead.
-        let bounds_finite = lower.iter().chain(upper).all(|&(c0, c1, m)| c0.is_finite() && c1.is_finite() && m.is_finite()) && flat.iter().all(|&(c0, c1)| c0.is_finite() && c1.is_finite());
-        if !bounds_finite {
-            super::for_cells_in_rect(wall, rect, mask, inside);
-            return;
-        }
-        let inv_dx = 1.0 / wall.dx;
-        // Relative widening of a bound: a million times the few ulps its rounding can reach.
-        const WIDEN: f64 = 1e-9;
-        let base = rect[0].abs().max(rect[1].abs()) + wall.x0.abs();
-        // Cell indices as i64 in the loop (one instruction to and from f64 where usize takes
-        // several); a centre is x0 + i dx as `Grid::center` computes it, bit for bit.
-        let (col_lo, col_hi) = (cols.start as i64, cols.end as i64);
-        let u_at = |i: i64| wall.x0 + i as f64 * wall.dx;
-        for j in wall.rows_within(rect[2], rect[3]) {
-            let v = wall.y0 + j as i64 as f64 * wall.dy;
-            if flat.iter().any(|&(c0, c1)| c1 * (v - c0) < 0.0) {
-                continue;
-            }
-            let (mut lo, mut hi, mut size) = (rect[0], rect[1], base);
-            for &(c0, c1, m) in lower {
-                lo = lo.max(c0 + c1 * v);
-                size = size.max(m + (c1 * v).abs());
-            }
-            for &(c0, c1, m) in upper {
-                hi = hi.min(c0 + c1 * v);
-                size = size.max(m + (c1 * v).abs());
-            }
-            let slack = WIDEN * size;
-            // The first centre at or above lo - slack (the ceiling of a non-negative index by
-            // truncation) and one past the last at or below hi + slack.
-            let first = (lo - slack - wall.x0) * inv_dx;
-            let last = (hi + slack - wall.x0) * inv_dx;
-            if !(first <= last) || last < 0.0 {
-                continue;
-            }
-            let start = if first > 0.0 { let t = first as i64; if (t as f64) < first { t.saturating_add(1) } else { t } } else { 0 };
-            let (mut i0, mut i1) = (start.max(col_lo), (last as i64).saturating_add(1).min(col_hi));
-            if i0 >= i1 {
-                continue;
-            }
-            // Where both ends' centres clear every bound by the slack, the exact test passes
-            // there (the slack bounds the exact test's rounding as it bounds the bound's), and so
-            // on the whole run: nothing to settle. Otherwise the exact test trims the ends.
-            if !(u_at(i0) >= lo + slack && u_at(i1 - 1) <= hi - slack) {
-                while i0 < i1 && !inside([u_at(i0), v]) {
-                    i0 += 1;
-                }
-                while i1 > i0 && !inside([u_at(i1 - 1), v]) {
-                    i1 -= 1;
-                }
-            }
-            if i0 < i1 {
-                let row = j * wall.nx;
-                mask[row + i0 as usize..row + i1 as usize].fill(true);
-            }
-        }
+        let projected = [project_to_wall(x, d, self.0[0]), project_to_wall(x, d, self.0[1]), project_to_wall(x, d, self.0[2])];
+        super::raster::fill_convex(&projected, wall, mask);
     }
 }
 

@@ -6,10 +6,12 @@
 //! Mx x My; cell (i, j) of a grid has centre `origin + ((i + 0.5) dx, (j + 0.5) dy)`.
 
 pub mod emitter;
+pub mod facets;
 pub mod occluder;
 pub mod mesh;
 pub mod plant;
 pub mod pose;
+pub mod raster;
 
 use std::path::{Path, PathBuf};
 
@@ -304,10 +306,12 @@ impl Rig {
         for (i, occ) in self.occluders.iter().enumerate() {
             shapes.extend(occ.shapes(&self.base_dir).map_err(|m| format!("occluders[{i}]: {m}"))?);
         }
-        match &self.occluder_pose {
-            Some(p) => p.apply(shapes),
-            None => Ok(shapes),
-        }
+        let posed = match &self.occluder_pose {
+            Some(p) => p.apply(shapes)?,
+            None => shapes,
+        };
+        // Merged after the pose (whose centroid counts the triangles' vertices).
+        Ok(facets::merged(posed))
     }
 
     /// This rig with `extra` applied after its own occluder pose (`Pose::after`).

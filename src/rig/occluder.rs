@@ -9,6 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 pub use super::mesh::project_to_wall;
+use super::facets::ConvexPolygon;
 use super::mesh::{self, Triangle};
 use super::plant::{self, PlantSpec};
 use super::{box_corners, for_cells_in_rect, Grid};
@@ -129,6 +130,8 @@ pub enum Shape {
     Aabb([f64; 3], [f64; 3]),
     /// A triangle.
     Tri(Triangle),
+    /// A planar convex polygon (coplanar triangles merged: `facets`).
+    Convex(ConvexPolygon),
 }
 
 impl Occluder {
@@ -224,6 +227,7 @@ impl Shape {
             Shape::Screen { z, .. } => (*z, *z),
             Shape::Aabb(lo, hi) => (lo[2], hi[2]),
             Shape::Tri(t) => t.z_span(),
+            Shape::Convex(p) => p.z_span(),
         }
     }
 
@@ -244,6 +248,7 @@ impl Shape {
                 }
                 Some((lo, hi))
             }
+            Shape::Convex(p) => Some(p.bounds()),
         }
     }
 
@@ -289,6 +294,7 @@ impl Shape {
                 for_cells_in_shadow_box(&corners, x, d, wall, mask, |u| segment_hits_box(u, [x[0], x[1], d], *lo, *hi));
             }
             Shape::Tri(t) => t.cast_shadow(x, d, wall, mask),
+            Shape::Convex(p) => p.cast_shadow(x, d, wall, mask),
         }
     }
 }

@@ -76,6 +76,7 @@ impl Pose {
             match s {
                 Shape::Ball(p, radius) => out.push(Shape::Ball(map(p), radius)),
                 Shape::Tri(tri) => out.push(Shape::Tri(Triangle(tri.0.map(map)))),
+                Shape::Convex(poly) => out.push(Shape::Convex(poly.mapped(map))),
                 Shape::Disc(p, radius) if !rotated => out.push(Shape::Disc(map(p), radius)),
                 Shape::Disc(p, radius) => {
                     let rim = |k: usize| {
@@ -117,6 +118,7 @@ pub fn centroid(shapes: &[Shape]) -> [f64; 3] {
             Shape::Ball(p, _) | Shape::Disc(p, _) => add(*p),
             Shape::Aabb(lo, hi) => add(std::array::from_fn(|k| 0.5 * (lo[k] + hi[k]))),
             Shape::Tri(t) => t.0.iter().for_each(|&p| add(p)),
+            Shape::Convex(poly) => poly.0.iter().for_each(|&p| add(p)),
             Shape::Screen { z, extent, .. } => add(extent.map_or([0.0, 0.0, *z], |e| [0.5 * (e[0] + e[1]), 0.5 * (e[2] + e[3]), *z])),
         }
     }

@@ -1,0 +1,379 @@
+//! Planar convex facets: a mesh's coplanar neighbouring triangles merged into one convex
+//! polygon where together they are one (a leaf's fan, a box face's two triangles, a convex
+//! polygon occluder), so that its shadow is scan-converted once instead of once per triangle.
+//!
+//! The shadow of a planar convex polygon from a scene point is the convex polygon of its
+//! vertices' projections, so a wall cell centre is in the facet's shadow exactly when it is in
+//! one of its triangles' shadows: the visibility is unchanged (up to the rounding of centres
+//! on the triangles' inner edges, which either may hold), and a leaf of the plant (8 triangles
+//! of a fan, each spanning about half the leaf's rows) is cast as one polygon over its rows.
+
+use std::collections::HashMap;
+
+use super::mesh::{project_to_wall, Triangle};
+use super::raster::{fill_convex, MAX_VERTICES};
+use super::Grid;
+
+/// A planar convex polygon in rig coordinates (x, y, z), vertices in order around it, 3 to
+/// [`MAX_VERTICES`] of them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConvexPolygon(pub Vec<[f64; 3]>);
+
+impl ConvexPolygon {
+    /// Range of heights the polygon spans.
+    pub fn z_span(&self) -> (f64, f64) {
+        self.0.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p[2]), hi.max(p[2])))
+    }
+
+    /// The axis-aligned box holding it ([min, max] corners).
+    pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
+        let (mut lo, mut hi) = (self.0[0], self.0[0]);
+        for p in &self.0[1..] {
+            for k in 0..3 {
+                (lo[k], hi[k]) = (lo[k].min(p[k]), hi[k].max(p[k]));
+            }
+        }
+        (lo, hi)
+    }
+
+    /// The polygon with every vertex moved by `map` (a rigid motion keeps it planar and convex).
+    pub fn mapped(&self, map: impl Fn([f64; 3]) -> [f64; 3]) -> ConvexPolygon {
+        ConvexPolygon(self.0.iter().map(|&p| map(p)).collect())
+    }
+
+    /// Marks the wall cells whose centres fall inside the polygon's shadow from scene point `x`.
+    #[inline]
+    pub fn cast_shadow(&self, x: [f64; 2], d: f64, wall: &Grid, mask: &mut [bool]) {
+        let mut projected = [[0.0; 2]; MAX_VERTICES];
+        let n = self.0.len().min(MAX_VERTICES);
+        for (q, &p) in projected.iter_mut().zip(&self.0[..n]) {
+            *q = project_to_wall(x, d, p);
+        }
+        fill_convex(&projected[..n], wall, mask);
+    }
+}
+
+/// Relative tolerance of the merge: a triangle joins a facet when its vertices lie within this
+/// fraction of the facet's size from the facet's plane (a mesh file's float32 coordinates round
+/// at 6e-8 of their size), and a facet is convex when its hull's area exceeds its triangles'
+/// by at most this fraction. A facet that is off by that much casts a shadow whose edges move
+/// by that fraction of its size.
+const TOLERANCE: f64 = 1e-6;
+
+/// A mesh's triangles as facets: each set of coplanar triangles joined edge to edge (their
+/// third vertices on either side of the shared edge) whose
+/// union is a convex polygon of at most [`MAX_VERTICES`] vertices becomes that polygon; every
+/// other triangle stays as it is. Returns the polygons, then the triangles left.
+pub fn convex_facets(tris: Vec<Triangle>) -> (Vec<ConvexPolygon>, Vec<Triangle>) {
+    let mut ids: HashMap<[u64; 3], usize> = HashMap::new();
+    let mut points: Vec<[f64; 3]> = Vec::new();
+    let corners: Vec<[usize; 3]> = tris
+        .iter()
+        .map(|t| {
+            t.0.map(|p| {
+                *ids.entry(p.map(f64::to_bits)).or_insert_with(|| {
+                    points.push(p);
+                    points.len() - 1
+                })
+            })
+        })
+        .collect();
+    let mut edges: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
+    for (t, c) in corners.iter().enumerate() {
+        for k in 0..3 {
+            let (a, b) = (c[k], c[(k + 1) % 3]);
+            edges.entry((a.min(b), a.max(b))).or_default().push(t);
+        }
+    }
+    let normal = |t: usize| {
+        let [a, b, c] = tris[t].0;
+        cross(sub(b, a), sub(c, a))
+    };
+    // The triangles sharing an edge with t, with the edge's ends and t's third vertex.
+    let across = |t: usize| -> Vec<(usize, usize, usize, usize)> {
+        let mut out = Vec::new();
+        for e in 0..3 {
+            let (a, b, mine) = (corners[t][e], corners[t][(e + 1) % 3], corners[t][(e + 2) % 3]);
+            for &o in edges.get(&(a.min(b), a.max(b))).into_iter().flatten() {
+                if o != t {
+                    out.push((o, a, b, mine));
+                }
+            }
+        }
+        out
+    };
+    let mut taken = vec![false; tris.len()];
+    let (mut polygons, mut rest) = (Vec::new(), Vec::new());
+    for seed in 0..tris.len() {
+        if taken[seed] {
+            continue;
+        }
+        taken[seed] = true;
+        let n = normal(seed);
+        let area2 = norm(n);
+        let size = (0..3).map(|k| norm(sub(tris[seed].0[k], tris[seed].0[(k + 1) % 3]))).fold(0.0, f64::max);
+        if !(area2 > 0.0 && area2.is_finite()) {
+            rest.push(tris[seed]);
+            continue;
+        }
+        let unit = n.map(|v| v / area2);
+        let origin = tris[seed].0[0];
+        // The coplanar region: triangles joined edge to edge (two boxes that touch share edges
+        // among more than two triangles), each in the seed's plane and on the other side of the
+        // shared edge from its neighbour (not overlapping it).
+        let mut region = vec![seed];
+        let mut k = 0;
+        while k < region.len() {
+            let t = region[k];
+            k += 1;
+            for (other, a, b, mine) in across(t) {
+                if taken[other] {
+                    continue;
+                }
+                let Some(theirs) = corners[other].into_iter().find(|&v| v != a && v != b) else { continue };
+                let side = |p: [f64; 3]| dot(cross(sub(points[b], points[a]), sub(p, points[a])), unit);
+                if dot(unit, sub(points[theirs], origin)).abs() > TOLERANCE * size || side(points[mine]) * side(points[theirs]) >= 0.0 {
+                    continue;
+                }
+                taken[other] = true;
+                region.push(other);
+            }
+        }
+        let outline = |members: &[usize]| convex_outline(&members.iter().map(|&t| tris[t]).collect::<Vec<_>>(), unit, origin);
+        if region.len() > 1 {
+            if let Some(o) = outline(&region) {
+                polygons.push(ConvexPolygon(o));
+                continue;
+            }
+        }
+        // A region whose union is not convex (or has too many corners): convex pieces grown
+        // greedily, a neighbour joining a piece where the piece stays convex.
+        let mut free: HashMap<usize, bool> = region.iter().map(|&t| (t, true)).collect();
+        for &start in &region {
+            if !free[&start] {
+                continue;
+            }
+            free.insert(start, false);
+            let (mut piece, mut shape) = (vec![start], None);
+            let mut k = 0;
+            while k < piece.len() {
+                let t = piece[k];
+                k += 1;
+                for (other, ..) in across(t) {
+                    if free.get(&other) != Some(&true) {
+                        continue;
+                    }
+                    piece.push(other);
+                    match outline(&piece) {
+                        Some(o) => {
+                            free.insert(other, false);
+                            shape = Some(o);
+                        }
+                        None => {
+                            piece.pop();
+                        }
+                    }
+                }
+            }
+            match shape {
+                Some(o) => polygons.push(ConvexPolygon(o)),
+                None => rest.push(tris[start]),
+            }
+        }
+    }
+    (polygons, rest)
+}
+
+/// The convex outline (3-D vertices in order) of coplanar triangles whose union is convex:
+/// their vertices' convex hull in the plane, where its area equals the triangles' total to
+/// [`TOLERANCE`] and it has at most [`MAX_VERTICES`] vertices; None otherwise.
+fn convex_outline(tris: &[Triangle], unit: [f64; 3], origin: [f64; 3]) -> Option<Vec<[f64; 3]>> {
+    // In-plane axes: e1 along the first edge, e2 = unit x e1.
+    let first = sub(tris[0].0[1], tris[0].0[0]);
+    let e1 = first.map(|v| v / norm(first));
+    let e2 = cross(unit, e1);
+    let mut pts: Vec<([f64; 2], [f64; 3])> = Vec::new();
+    let mut seen = std::collections::HashSet::new();
+    for p in tris.iter().flat_map(|t| t.0) {
+        if seen.insert(p.map(f64::to_bits)) {
+            let d = sub(p, origin);
+            pts.push(([dot(d, e1), dot(d, e2)], p));
+        }
+    }
+    pts.sort_by(|a, b| a.0[0].total_cmp(&b.0[0]).then(a.0[1].total_cmp(&b.0[1])));
+    // Andrew's monotone chain, collinear points dropped.
+    let turn = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+    let mut hull: Vec<([f64; 2], [f64; 3])> = Vec::new();
+    for pass in 0..2 {
+        let floor = hull.len();
+        let order: Box<dyn Iterator<Item = &([f64; 2], [f64; 3])>> = if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
+        for &p in order {
+            while hull.len() >= floor + 2 && turn(hull[hull.len() - 2].0, hull[hull.len() - 1].0, p.0) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    if hull.len() < 3 || hull.len() > MAX_VERTICES {
+        return None;
+    }
+    let hull_area = (1..hull.len() - 1).map(|k| turn(hull[0].0, hull[k].0, hull[k + 1].0)).sum::<f64>() / 2.0;
+    let total: f64 = tris.iter().map(|t| norm(cross(sub(t.0[1], t.0[0]), sub(t.0[2], t.0[0]))) / 2.0).sum();
+    ((hull_area - total).abs() <= TOLERANCE * total).then(|| hull.into_iter().map(|(_, p)| p).collect())
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn norm(a: [f64; 3]) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// `shapes` with their triangles merged into convex facets where they form them
+/// ([`convex_facets`]); the other primitives as they were, first.
+pub fn merged(shapes: Vec<super::occluder::Shape>) -> Vec<super::occluder::Shape> {
+    use super::occluder::Shape;
+    let (tris, mut out): (Vec<Shape>, Vec<Shape>) = shapes.into_iter().partition(|s| matches!(s, Shape::Tri(_)));
+    if tris.len() < 2 {
+        out.extend(tris);
+        return out;
+    }
+    let tris: Vec<Triangle> = tris.into_iter().filter_map(|s| if let Shape::Tri(t) = s { Some(t) } else { None }).collect();
+    let (polygons, rest) = convex_facets(tris);
+    out.extend(polygons.into_iter().map(Shape::Convex));
+    out.extend(rest.into_iter().map(Shape::Tri));
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::occluder::Shape;
+    use crate::rig::plant::{grow, PlantSpec};
+    use crate::rig::PlaneSpec;
+
+    fn wall() -> Grid {
+        Grid::from_spec(&PlaneSpec { width: 36.0, height: 24.0, center: [0.0, 0.0], cells: [180, 120] })
+    }
+
+    /// A 5 x 5 grid of scene points about `c`, `step` apart.
+    fn points(c: [f64; 2], step: f64) -> Vec<[f64; 2]> {
+        (0..25).map(|k| [c[0] + ((k % 5) as f64 - 2.0) * step, c[1] + ((k / 5) as f64 - 2.0) * step * 0.93]).collect()
+    }
+
+    /// The cells the shapes hide from each scene point of `xs` (at height `d`): (cells hidden
+    /// in all, cells where the two sets of shapes disagree).
+    fn compare(a: &[Shape], b: &[Shape], d: f64, w: &Grid, xs: &[[f64; 2]]) -> (usize, usize) {
+        let (mut hidden, mut differ) = (0, 0);
+        for &x in xs {
+            let mut masks = [vec![false; w.len()], vec![false; w.len()]];
+            for (set, mask) in [a, b].iter().zip(&mut masks) {
+                set.iter().for_each(|s| s.cast_shadow(x, d, w, mask));
+            }
+            hidden += masks[0].iter().filter(|h| **h).count();
+            differ += masks[0].iter().zip(&masks[1]).filter(|(p, q)| p != q).count();
+        }
+        (hidden, differ)
+    }
+
+    /// The small rig's plant (120 leaves, each a fan of 8 triangles and a stem of 2) becomes 240
+    /// facets, an octagon per leaf and a quadrilateral per stem, and casts the same shadows.
+    #[test]
+    fn a_plants_leaves_and_stems_become_one_facet_each_with_the_same_shadows() {
+        let spec = PlantSpec { center: [0.0, 0.0, 22.5], radius: 10.0, depth: 4.0, leaves: 120, leaf_length: 2.4, leaf_width: 1.1, stem_width: 0.15, seed: 5 };
+        let tris = grow(&spec).unwrap();
+        assert_eq!(tris.len(), 1200);
+        let (polygons, rest) = convex_facets(tris.clone());
+        assert!(rest.is_empty(), "{} triangles left", rest.len());
+        let mut sizes: Vec<usize> = polygons.iter().map(|p| p.0.len()).collect();
+        sizes.sort();
+        assert_eq!(sizes, [vec![4; 120], vec![8; 120]].concat());
+        let before: Vec<Shape> = tris.into_iter().map(Shape::Tri).collect();
+        let after = merged(before.clone());
+        let (hidden, differ) = compare(&before, &after, 45.0, &wall(), &points([0.0, 0.0], 3.1));
+        assert!(hidden > 50_000, "{hidden}");
+        assert_eq!(differ, 0, "of {hidden} hidden cells");
+    }
+
+    /// A rotated box's twelve triangles become its six faces; the shadows agree.
+    #[test]
+    fn a_rotated_box_becomes_six_faces() {
+        let rig = |rotate: &str| {
+            let text = format!(r#"{{"units":"inches","distance":45,"wall":{{"width":36,"height":24,"cells":[180,120]}},
+                "scene":{{"width":14,"height":14,"cells":[14,14]}},"depth_range":[0,0.5],"visibility_supersample":1,
+                "occluders":[{{"type":"box","min":[-3,-2,18],"max":[2,3,26]}}],"occluder_pose":{{"translate":[0,0,0],"rotate_deg":{rotate}}}}}"#);
+            crate::rig::Rig::from_json(&text, std::path::Path::new("r.json")).unwrap()
+        };
+        let shapes = rig("[10, 20, 30]").occluder_shapes().unwrap();
+        assert_eq!(shapes.len(), 6);
+        assert!(shapes.iter().all(|s| matches!(s, Shape::Convex(p) if p.0.len() == 4)), "{shapes:?}");
+        let tris: Vec<Shape> = crate::rig::pose::Pose { translate: [0.0; 3], rotate_deg: [10.0, 20.0, 30.0] }.apply(vec![Shape::Aabb([-3.0, -2.0, 18.0], [2.0, 3.0, 26.0])]).unwrap();
+        assert_eq!(tris.len(), 12);
+        let (hidden, differ) = compare(&tris, &shapes, 45.0, &wall(), &points([0.0, 0.0], 3.1));
+        assert!(hidden > 50_000, "{hidden}");
+        assert_eq!(differ, 0, "of {hidden} hidden cells");
+    }
+
+    /// Coplanar triangles whose union is not convex, that overlap, or whose outline has more
+    /// than MAX_VERTICES corners stay triangles; a convex quadrilateral's two merge.
+    #[test]
+    fn only_convex_unions_are_merged() {
+        let z = 5.0;
+        // A dart: (0,0), (4,0), (1,1), (0,4), split along (0,0)-(1,1).
+        let dart = vec![Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [1.0, 1.0, z]]), Triangle([[0.0, 0.0, z], [1.0, 1.0, z], [0.0, 4.0, z]])];
+        assert_eq!(convex_facets(dart).0.len(), 0);
+        // Two triangles on the same side of their shared edge.
+        let overlap = vec![Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [1.0, 2.0, z]]), Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [2.0, 3.0, z]])];
+        assert_eq!(convex_facets(overlap).0.len(), 0);
+        // A quadrilateral folded along its diagonal (not coplanar).
+        let folded = vec![Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [4.0, 4.0, z]]), Triangle([[0.0, 0.0, z], [4.0, 4.0, z], [0.0, 4.0, z + 0.5]])];
+        assert_eq!(convex_facets(folded).0.len(), 0);
+        // A convex quadrilateral.
+        let quad = vec![Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [5.0, 3.0, z]]), Triangle([[0.0, 0.0, z], [5.0, 3.0, z], [0.5, 4.0, z]])];
+        let (polygons, rest) = convex_facets(quad);
+        assert_eq!((polygons.len(), polygons[0].0.len(), rest.len()), (1, 4, 0));
+        // A fan of 20 about a centre (a 20-gon, beyond MAX_VERTICES): two convex halves.
+        let rim = |k: usize| { let a = std::f64::consts::TAU * k as f64 / 20.0; [a.cos(), a.sin(), z] };
+        let fan: Vec<Triangle> = (0..20).map(|k| Triangle([[0.0, 0.0, z], rim(k), rim(k + 1)])).collect();
+        let (polygons, rest) = convex_facets(fan.clone());
+        assert_eq!((polygons.len(), rest.len()), (2, 0));
+        // An L of three unit squares (six triangles): convex pieces, the same shadows.
+        let sq = |x: f64, y: f64| [Triangle([[x, y, z], [x + 1.0, y, z], [x + 1.0, y + 1.0, z]]), Triangle([[x, y, z], [x + 1.0, y + 1.0, z], [x, y + 1.0, z]])];
+        let ell: Vec<Triangle> = [sq(0.0, 0.0), sq(1.0, 0.0), sq(0.0, 1.0)].concat();
+        let (polygons, rest) = convex_facets(ell.clone());
+        assert_eq!((polygons.len(), rest.len()), (2, 0));
+        let w = Grid::from_spec(&PlaneSpec { width: 6.0, height: 6.0, center: [1.0, 1.0], cells: [240, 240] });
+        for tris in [fan, ell] {
+            let before: Vec<Shape> = tris.into_iter().map(Shape::Tri).collect();
+            let (hidden, differ) = compare(&before, &merged(before.clone()), 10.0, &w, &points([0.0, 0.0], 0.7));
+            assert!(hidden > 10_000 && differ == 0, "{differ} of {hidden} hidden cells differ");
+        }
+    }
+
+    /// The real dataset's STL (boxes, 336 triangles) mapped into its rig: its faces merge and
+    /// cast the same shadows as its triangles (skips without ../shared).
+    #[test]
+    fn the_real_meshs_faces_cast_its_triangles_shadows() {
+        let Some(dir) = crate::shared_data("real/snlls") else { return };
+        let placement = crate::rig::mesh::Placement::new(1.0, Some(&["x".into(), "-z".into(), "-y".into()]), [0.0; 3], [0.0, 0.0, 1.076]).unwrap();
+        let tris = crate::rig::mesh::load_mesh(&dir.join("True_occluder_real_mesh.stl"), &placement).unwrap();
+        let before: Vec<Shape> = tris.into_iter().map(Shape::Tri).collect();
+        let after = merged(before.clone());
+        // Measured: 55 facets (the boxes' faces, joined where they touch).
+        assert!(after.len() <= 60, "{} triangles -> {} primitives", before.len(), after.len());
+        let w = Grid::from_spec(&PlaneSpec { width: 0.939, height: 0.939, center: [1.2775, -0.5195], cells: [128, 128] });
+        let (hidden, differ) = compare(&before, &after, 1.076, &w, &points([0.354, -0.233], 0.15));
+        assert!(hidden > 10_000, "{hidden}");
+        assert_eq!(differ, 0, "of {hidden} hidden cells");
+    }
+}

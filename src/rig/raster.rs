@@ -1,0 +1,229 @@
+//! Scan conversion of a shadow onto the wall grid: the wall cells whose centres lie inside a
+//! convex polygon of the wall plane (a triangle's or a planar convex facet's vertices centrally
+//! projected from a scene point). A point-in-polygon test at the cell centre decides every cell
+//! exactly; the row runs between bounds only save testing cells that are plainly inside.
+
+use super::Grid;
+
+/// Vertices a shadow polygon may have (a facet with more stays triangles: `facets`).
+pub const MAX_VERTICES: usize = 16;
+
+/// Marks the cells of `wall` whose centres lie inside the convex polygon `p` (vertices in order,
+/// either orientation, at most [`MAX_VERTICES`]; wall coordinates). A cell centre on an edge is
+/// inside. Nothing is marked where the polygon has no area (seen edge-on) or is not finite.
+#[inline]
+pub fn fill_convex(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
+    let n = p.len();
+    if !(3..=MAX_VERTICES).contains(&n) {
+        return;
+    }
+    // Twice the signed area, fanned from the first vertex (for a triangle: (b - a) x (c - a)).
+    let mut area2 = 0.0;
+    for k in 1..n - 1 {
+        let (b, c) = (p[k], p[k + 1]);
+        area2 += (b[0] - p[0][0]) * (c[1] - p[0][1]) - (b[1] - p[0][1]) * (c[0] - p[0][0]);
+    }
+    if area2 == 0.0 || !area2.is_finite() {
+        return; // seen edge-on: no area
+    }
+    let s = area2.signum();
+    let edge = |p: [f64; 2], q: [f64; 2], u: [f64; 2]| s * ((q[0] - p[0]) * (u[1] - p[1]) - (q[1] - p[1]) * (u[0] - p[0]));
+    let inside = |u: [f64; 2]| (0..n).all(|k| edge(p[k], p[if k + 1 == n { 0 } else { k + 1 }], u) >= 0.0);
+    let mut rect = [p[0][0], p[0][0], p[0][1], p[0][1]];
+    for v in &p[1..] {
+        rect = [rect[0].min(v[0]), rect[1].max(v[0]), rect[2].min(v[1]), rect[3].max(v[1])];
+    }
+    // Relative widening of a bound: a million times the few ulps its rounding can reach.
+    const WIDEN: f64 = 1e-9;
+    // The rectangle widened too: a vertex on a cell centre at its edge may round to either side
+    // of it in the spans' division (the exact test settles the cells it adds).
+    let (span_x, span_y) = (WIDEN * (rect[0].abs().max(rect[1].abs()) + wall.x0.abs()), WIDEN * (rect[2].abs().max(rect[3].abs()) + wall.y0.abs()));
+    let rect = [rect[0] - span_x, rect[1] + span_x, rect[2] - span_y, rect[3] + span_y];
+    let cols = wall.cols_within(rect[0], rect[1]);
+    if cols.is_empty() {
+        return;
+    }
+    // A wall row's cells inside the polygon are one run: bound it from the edges (each linear
+    // in u along the row, its bound linear in v), widened by far more than the bound's rounding
+    // error, and settle both ends with the exact test (what testing every cell of the bounding
+    // rectangle gives). The bounds need only be conservative: the exact test trims them.
+    // Per edge, edge(p, q, (u, v)) = alpha(v) + beta u with alpha(v) = a0 + a1 v: a bound
+    // u >= -alpha / beta (beta > 0, `lower`) or u <= (beta < 0, `upper`), linear in v:
+    // c0 + c1 v, with the size m of the terms its rounding scales with (|c0|, the products
+    // a0 cancels over |beta|; |c1 v| is added per row). An edge along the row (beta = 0,
+    // `flat`) keeps the row or not by the sign of alpha, computed as the exact test computes
+    // it: s (q_u - p_u) (v - p_v), held as (c0, c1) = (p_v, s (q_u - p_u)).
+    let (mut lower, mut upper, mut flat) = ([(0.0, 0.0, 0.0); MAX_VERTICES], [(0.0, 0.0, 0.0); MAX_VERTICES], [(0.0, 0.0); MAX_VERTICES]);
+    let (mut n_lower, mut n_upper, mut n_flat) = (0, 0, 0);
+    for k in 0..n {
+        let (p, q) = (p[k], p[if k + 1 == n { 0 } else { k + 1 }]);
+        let beta = -s * (q[1] - p[1]);
+        let (a1, a0) = (s * (q[0] - p[0]), s * ((q[1] - p[1]) * p[0] - (q[0] - p[0]) * p[1]));
+        if beta == 0.0 {
+            flat[n_flat] = (p[1], a1);
+            n_flat += 1;
+            continue;
+        }
+        let size = ((q[1] - p[1]) * p[0]).abs() + ((q[0] - p[0]) * p[1]).abs();
+        let inv = 1.0 / beta;
+        let line = (-a0 * inv, -a1 * inv, (a0.abs() + size) * inv.abs());
+        if beta > 0.0 {
+            lower[n_lower] = line;
+            n_lower += 1;
+        } else {
+            upper[n_upper] = line;
+            n_upper += 1;
+        }
+    }
+    let (lower, upper, flat) = (&lower[..n_lower], &upper[..n_upper], &flat[..n_flat]);
+    // A bound that is not finite (a subnormal slope's 1 / beta, products of coordinates past
+    // 1e154) would be dropped by max / min below: such a polygon is settled by the exact test
+    // at every cell of its bounding rectangle instead.
+    let bounds_finite = lower.iter().chain(upper).all(|&(c0, c1, m)| c0.is_finite() && c1.is_finite() && m.is_finite()) && flat.iter().all(|&(c0, c1)| c0.is_finite() && c1.is_finite());
+    if !bounds_finite {
+        super::for_cells_in_rect(wall, rect, mask, inside);
+        return;
+    }
+    let inv_dx = 1.0 / wall.dx;
+    let base = rect[0].abs().max(rect[1].abs()) + wall.x0.abs();
+    // Cell indices as i64 in the loop (one instruction to and from f64 where usize takes
+    // several); a centre is x0 + i dx as `Grid::center` computes it, bit for bit.
+    let (col_lo, col_hi) = (cols.start as i64, cols.end as i64);
+    let u_at = |i: i64| wall.x0 + i as f64 * wall.dx;
+    for j in wall.rows_within(rect[2], rect[3]) {
+        let v = wall.y0 + j as i64 as f64 * wall.dy;
+        if flat.iter().any(|&(c0, c1)| c1 * (v - c0) < 0.0) {
+            continue;
+        }
+        let (mut lo, mut hi, mut size) = (rect[0], rect[1], base);
+        for &(c0, c1, m) in lower {
+            lo = lo.max(c0 + c1 * v);
+            size = size.max(m + (c1 * v).abs());
+        }
+        for &(c0, c1, m) in upper {
+            hi = hi.min(c0 + c1 * v);
+            size = size.max(m + (c1 * v).abs());
+        }
+        let slack = WIDEN * size;
+        // The first centre at or above lo - slack (the ceiling of a non-negative index by
+        // truncation) and one past the last at or below hi + slack.
+        let first = (lo - slack - wall.x0) * inv_dx;
+        let last = (hi + slack - wall.x0) * inv_dx;
+        if !(first <= last) || last < 0.0 {
+            continue;
+        }
+        let start = if first > 0.0 { let t = first as i64; if (t as f64) < first { t.saturating_add(1) } else { t } } else { 0 };
+        let (mut i0, mut i1) = (start.max(col_lo), (last as i64).saturating_add(1).min(col_hi));
+        if i0 >= i1 {
+            continue;
+        }
+        // Where both ends' centres clear every bound by the slack, the exact test passes
+        // there (the slack bounds the exact test's rounding as it bounds the bound's), and so
+        // on the whole run: nothing to settle. Otherwise the exact test trims the ends.
+        if !(u_at(i0) >= lo + slack && u_at(i1 - 1) <= hi - slack) {
+            while i0 < i1 && !inside([u_at(i0), v]) {
+                i0 += 1;
+            }
+            while i1 > i0 && !inside([u_at(i1 - 1), v]) {
+                i1 -= 1;
+            }
+        }
+        if i0 < i1 {
+            let row = j * wall.nx;
+            mask[row + i0 as usize..row + i1 as usize].fill(true);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::PlaneSpec;
+
+    /// Every cell centre's exact test, for comparison.
+    fn tested_every_cell(p: &[[f64; 2]], w: &Grid) -> Vec<bool> {
+        let n = p.len();
+        let area2: f64 = (1..n - 1).map(|k| (p[k][0] - p[0][0]) * (p[k + 1][1] - p[0][1]) - (p[k][1] - p[0][1]) * (p[k + 1][0] - p[0][0])).sum();
+        let s = area2.signum();
+        (0..w.len())
+            .map(|c| {
+                let u = w.center(c % w.nx, c / w.nx);
+                s != 0.0 && (0..n).all(|k| {
+                    let (a, b) = (p[k], p[(k + 1) % n]);
+                    s * ((b[0] - a[0]) * (u[1] - a[1]) - (b[1] - a[1]) * (u[0] - a[0])) >= 0.0
+                })
+            })
+            .collect()
+    }
+
+    /// Convex polygons of 3 to 16 corners, either orientation, some with an edge along a row or
+    /// a column of cell centres and some with a vertex on a centre: the runs mark exactly the
+    /// cells the exact test passes.
+    #[test]
+    fn polygon_runs_match_testing_every_cell() {
+        let w = Grid::from_spec(&PlaneSpec { width: 12.0, height: 8.0, center: [0.3, -0.2], cells: [61, 43] });
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..400 {
+            let n = 3 + case % 14;
+            let (c, r, phase) = ([(next() - 0.5) * 10.0, (next() - 0.5) * 6.0], 0.2 + 4.0 * next(), next() * 6.3);
+            let mut p: Vec<[f64; 2]> = (0..n).map(|k| {
+                let a = phase + std::f64::consts::TAU * (k as f64 + 0.3 * next()) / n as f64;
+                [c[0] + r * a.cos() * (1.0 + next()), c[1] + r * a.sin()]
+            }).collect();
+            // Keep the outline convex: its hull in angular order about the centroid.
+            let hull = convex_hull(&p);
+            if hull.len() < 3 {
+                continue;
+            }
+            p = hull;
+            if case % 3 == 0 {
+                p.reverse();
+            }
+            if case % 5 == 0 {
+                // An edge along a row of centres (both ends on row 20's height).
+                let v = w.center(0, 20)[1];
+                (p[0][1], p[1][1]) = (v, v);
+                p = convex_hull(&p);
+            }
+            if case % 7 == 0 {
+                // A vertex on a cell centre.
+                p[0] = w.center(30, 21);
+                p = convex_hull(&p);
+            }
+            if p.len() < 3 {
+                continue;
+            }
+            let mut fast = vec![false; w.len()];
+            fill_convex(&p, &w, &mut fast);
+            let exact = tested_every_cell(&p, &w);
+            let differ: Vec<(usize, usize, bool)> = (0..w.len()).filter(|&c| fast[c] != exact[c]).map(|c| (c % w.nx, c / w.nx, exact[c])).collect();
+            assert!(differ.is_empty(), "case {case}: {p:?}: cells (column, row, exact) {differ:?}");
+        }
+    }
+
+    /// The convex hull of `pts` (monotone chain, counter-clockwise, collinear points dropped).
+    fn convex_hull(pts: &[[f64; 2]]) -> Vec<[f64; 2]> {
+        let mut v = pts.to_vec();
+        v.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
+        let turn = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+        let mut h: Vec<[f64; 2]> = Vec::new();
+        for pass in 0..2 {
+            let floor = h.len();
+            let order: Vec<[f64; 2]> = if pass == 0 { v.clone() } else { v.iter().rev().copied().collect() };
+            for p in order {
+                while h.len() >= floor + 2 && turn(h[h.len() - 2], h[h.len() - 1], p) <= 0.0 {
+                    h.pop();
+                }
+                h.push(p);
+            }
+            h.pop();
+        }
+        h
+    }
+}
