@@ -27,8 +27,8 @@ impl ConvexPolygon {
 
     /// The axis-aligned box holding it ([min, max] corners).
     pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
-        let (mut lo, mut hi) = (self.0[0], self.0[0]);
-        for p in &self.0[1..] {
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for p in &self.0 {
             for k in 0..3 {
                 (lo[k], hi[k]) = (lo[k].min(p[k]), hi[k].max(p[k]));
             }
@@ -44,9 +44,14 @@ impl ConvexPolygon {
     /// Marks the wall cells whose centres fall inside the polygon's shadow from scene point `x`.
     #[inline]
     pub fn cast_shadow(&self, x: [f64; 2], d: f64, wall: &Grid, mask: &mut [bool]) {
+        let n = self.0.len();
+        if n > MAX_VERTICES {
+            // Not made by `convex_facets`: its fan of triangles (the same cells, it being convex).
+            (1..n - 1).for_each(|k| Triangle([self.0[0], self.0[k], self.0[k + 1]]).cast_shadow(x, d, wall, mask));
+            return;
+        }
         let mut projected = [[0.0; 2]; MAX_VERTICES];
-        let n = self.0.len().min(MAX_VERTICES);
-        for (q, &p) in projected.iter_mut().zip(&self.0[..n]) {
+        for (q, &p) in projected.iter_mut().zip(&self.0) {
             *q = project_to_wall(x, d, p);
         }
         fill_convex(&projected[..n], wall, mask);
@@ -54,11 +59,14 @@ impl ConvexPolygon {
 }
 
 /// Relative tolerance of the merge: a triangle joins a facet when its vertices lie within this
-/// fraction of the facet's size from the facet's plane (a mesh file's float32 coordinates round
-/// at 6e-8 of their size), and a facet is convex when its hull's area exceeds its triangles'
-/// by at most this fraction. A facet that is off by that much casts a shadow whose edges move
-/// by that fraction of its size.
+/// fraction of the seed triangle's longest edge from the seed's plane (a mesh file's float32
+/// coordinates round at 6e-8 of their size), a facet's boundary edges lie that close to its
+/// hull's, and its hull's area may exceed its triangles' by this fraction. A facet off by that
+/// much casts a shadow whose edges move by about that fraction of its size: beyond rounding,
+/// far within any rig's tolerances.
 const TOLERANCE: f64 = 1e-6;
+/// Triangles a convex piece of a non-convex coplanar region takes at most.
+const PIECE_TRIANGLES: usize = 64;
 
 /// A mesh's triangles as facets: each set of coplanar triangles joined edge to edge (their
 /// third vertices on either side of the shared edge) whose
@@ -139,7 +147,7 @@ pub fn convex_facets(tris: Vec<Triangle>) -> (Vec<ConvexPolygon>, Vec<Triangle>)
                 region.push(other);
             }
         }
-        let outline = |members: &[usize]| convex_outline(&members.iter().map(|&t| tris[t]).collect::<Vec<_>>(), unit, origin);
+        let outline = |members: &[usize]| convex_outline(members, &corners, &points, unit, origin, size);
         if region.len() > 1 {
             if let Some(o) = outline(&region) {
                 polygons.push(ConvexPolygon(o));
@@ -147,7 +155,9 @@ pub fn convex_facets(tris: Vec<Triangle>) -> (Vec<ConvexPolygon>, Vec<Triangle>)
             }
         }
         // A region whose union is not convex (or has too many corners): convex pieces grown
-        // greedily, a neighbour joining a piece where the piece stays convex.
+        // greedily, a neighbour joining a piece where the piece stays convex, at most
+        // PIECE_TRIANGLES to a piece (each try forms the piece's hull again: the cap keeps a
+        // finely meshed plane linear in its triangles).
         let mut free: HashMap<usize, bool> = region.iter().map(|&t| (t, true)).collect();
         for &start in &region {
             if !free[&start] {
@@ -160,7 +170,7 @@ pub fn convex_facets(tris: Vec<Triangle>) -> (Vec<ConvexPolygon>, Vec<Triangle>)
                 let t = piece[k];
                 k += 1;
                 for (other, ..) in across(t) {
-                    if free.get(&other) != Some(&true) {
+                    if free.get(&other) != Some(&true) || piece.len() == PIECE_TRIANGLES {
                         continue;
                     }
                     piece.push(other);
@@ -184,29 +194,38 @@ pub fn convex_facets(tris: Vec<Triangle>) -> (Vec<ConvexPolygon>, Vec<Triangle>)
     (polygons, rest)
 }
 
-/// The convex outline (3-D vertices in order) of coplanar triangles whose union is convex:
-/// their vertices' convex hull in the plane, where its area equals the triangles' total to
-/// [`TOLERANCE`] and it has at most [`MAX_VERTICES`] vertices; None otherwise.
-fn convex_outline(tris: &[Triangle], unit: [f64; 3], origin: [f64; 3]) -> Option<Vec<[f64; 3]>> {
+/// The convex outline (3-D vertices in order) of the coplanar triangles `members` (indices
+/// into `corners`, vertex indices into `points`) where their union is one convex polygon of at
+/// most [`MAX_VERTICES`] corners: their vertices' convex hull in the plane (unit normal `unit`
+/// through `origin`), accepted where the triangles cover it in one layer. That takes three
+/// conditions, to [`TOLERANCE`] of `size`: every edge two members share has their third
+/// vertices on either side (no fold), no edge is shared by more, and every edge only one
+/// member has lies on the hull's boundary; then the triangles cover the hull a whole number of
+/// times, and their total area equal to the hull's makes it once. None otherwise.
+fn convex_outline(members: &[usize], corners: &[[usize; 3]], points: &[[f64; 3]], unit: [f64; 3], origin: [f64; 3], size: f64) -> Option<Vec<[f64; 3]>> {
     // In-plane axes: e1 along the first edge, e2 = unit x e1.
-    let first = sub(tris[0].0[1], tris[0].0[0]);
+    let c0 = corners[*members.first()?];
+    let first = sub(points[c0[1]], points[c0[0]]);
     let e1 = first.map(|v| v / norm(first));
-    let e2 = cross(unit, e1);
-    let mut pts: Vec<([f64; 2], [f64; 3])> = Vec::new();
-    let mut seen = std::collections::HashSet::new();
-    for p in tris.iter().flat_map(|t| t.0) {
-        if seen.insert(p.map(f64::to_bits)) {
-            let d = sub(p, origin);
-            pts.push(([dot(d, e1), dot(d, e2)], p));
-        }
+    if !e1.iter().all(|v| v.is_finite()) {
+        return None;
     }
+    let e2 = cross(unit, e1);
+    let plane = |v: usize| {
+        let d = sub(points[v], origin);
+        [dot(d, e1), dot(d, e2)]
+    };
+    let mut ids: Vec<usize> = members.iter().flat_map(|&t| corners[t]).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let mut pts: Vec<([f64; 2], usize)> = ids.iter().map(|&v| (plane(v), v)).collect();
     pts.sort_by(|a, b| a.0[0].total_cmp(&b.0[0]).then(a.0[1].total_cmp(&b.0[1])));
     // Andrew's monotone chain, collinear points dropped.
     let turn = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
-    let mut hull: Vec<([f64; 2], [f64; 3])> = Vec::new();
+    let mut hull: Vec<([f64; 2], usize)> = Vec::new();
     for pass in 0..2 {
         let floor = hull.len();
-        let order: Box<dyn Iterator<Item = &([f64; 2], [f64; 3])>> = if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
+        let order: Box<dyn Iterator<Item = &([f64; 2], usize)>> = if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
         for &p in order {
             while hull.len() >= floor + 2 && turn(hull[hull.len() - 2].0, hull[hull.len() - 1].0, p.0) <= 0.0 {
                 hull.pop();
@@ -218,9 +237,40 @@ fn convex_outline(tris: &[Triangle], unit: [f64; 3], origin: [f64; 3]) -> Option
     if hull.len() < 3 || hull.len() > MAX_VERTICES {
         return None;
     }
+    // One layer: the members' edges, each with the third vertices of the members that have it.
+    let mut uses: HashMap<(usize, usize), Vec<usize>> = HashMap::new();
+    for &t in members {
+        for e in 0..3 {
+            let (a, b) = (corners[t][e], corners[t][(e + 1) % 3]);
+            uses.entry((a.min(b), a.max(b))).or_default().push(corners[t][(e + 2) % 3]);
+        }
+    }
+    let tol = TOLERANCE * size;
+    let to_boundary = |q: [f64; 2]| {
+        (0..hull.len())
+            .map(|k| {
+                let (a, b) = (hull[k].0, hull[(k + 1) % hull.len()].0);
+                turn(a, b, q).abs() / ((b[0] - a[0]).hypot(b[1] - a[1]))
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    for (&(a, b), thirds) in &uses {
+        let (pa, pb) = (plane(a), plane(b));
+        let layered = match thirds[..] {
+            [_] => [pa, pb, [(pa[0] + pb[0]) / 2.0, (pa[1] + pb[1]) / 2.0]].into_iter().all(|q| to_boundary(q) <= tol),
+            [u, w] => turn(pa, pb, plane(u)) * turn(pa, pb, plane(w)) < 0.0,
+            _ => false,
+        };
+        if !layered {
+            return None;
+        }
+    }
     let hull_area = (1..hull.len() - 1).map(|k| turn(hull[0].0, hull[k].0, hull[k + 1].0)).sum::<f64>() / 2.0;
-    let total: f64 = tris.iter().map(|t| norm(cross(sub(t.0[1], t.0[0]), sub(t.0[2], t.0[0]))) / 2.0).sum();
-    ((hull_area - total).abs() <= TOLERANCE * total).then(|| hull.into_iter().map(|(_, p)| p).collect())
+    let total: f64 = members.iter().map(|&t| {
+        let [a, b, c] = corners[t].map(|v| points[v]);
+        norm(cross(sub(b, a), sub(c, a))) / 2.0
+    }).sum();
+    ((hull_area - total).abs() <= TOLERANCE * total).then(|| hull.into_iter().map(|(_, v)| points[v]).collect())
 }
 
 fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
@@ -335,6 +385,15 @@ mod tests {
         // Two triangles on the same side of their shared edge.
         let overlap = vec![Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [1.0, 2.0, z]]), Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [2.0, 3.0, z]])];
         assert_eq!(convex_facets(overlap).0.len(), 0);
+        // The dart with its inner corner at (4/3, 4/3) and its first triangle twice (a face
+        // duplicated, as STL files have): the three triangles' area is the hull's, but they
+        // cover it twice on one side and not the notch: no facet covers the notch.
+        let t = 4.0 / 3.0;
+        let twice = vec![Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [t, t, z]]), Triangle([[0.0, 0.0, z], [t, t, z], [0.0, 4.0, z]]), Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [t, t, z]])];
+        let before: Vec<Shape> = twice.iter().map(|&t| Shape::Tri(t)).collect();
+        let w = Grid::from_spec(&PlaneSpec { width: 12.0, height: 12.0, center: [2.0, 2.0], cells: [240, 240] });
+        let (hidden, differ) = compare(&before, &merged(before.clone()), 10.0, &w, &points([1.0, 1.0], 0.5));
+        assert!(hidden > 10_000 && differ == 0, "{differ} of {hidden} hidden cells differ");
         // A quadrilateral folded along its diagonal (not coplanar).
         let folded = vec![Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [4.0, 4.0, z]]), Triangle([[0.0, 0.0, z], [4.0, 4.0, z], [0.0, 4.0, z + 0.5]])];
         assert_eq!(convex_facets(folded).0.len(), 0);

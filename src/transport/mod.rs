@@ -374,8 +374,8 @@ mod tests {
     }
 
     /// Every cell a primitive shades from a scene point lies in the rows `shadowed_rows` counts
-    /// (what lets the transport clear and count only those): the small rig's plant (1200
-    /// triangles), balls, discs, boxes and a bounded screen, from points across and beyond the
+    /// (what lets the transport clear and count only those): the small rig's plant (240 convex
+    /// facets of 1200 triangles), balls, discs, boxes and a bounded screen, from points across and beyond the
     /// scene; an unbounded screen counts every row.
     #[test]
     fn shadows_lie_within_the_rows_the_transport_counts() {
