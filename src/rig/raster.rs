@@ -95,14 +95,18 @@ pub fn fill_convex(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
         if flat.iter().any(|&(c0, c1)| c1 * (v - c0) < 0.0) {
             continue;
         }
+        // (Compared by hand: the bounds are finite or infinite, never NaN, and `f64::max`'s NaN
+        // handling cost a compare and a blend per edge and row.)
         let (mut lo, mut hi, mut size) = (rect[0], rect[1], base);
         for &(c0, c1, m) in lower {
-            lo = lo.max(c0 + c1 * v);
-            size = size.max(m + (c1 * v).abs());
+            let (b, e) = (c0 + c1 * v, m + (c1 * v).abs());
+            lo = if b > lo { b } else { lo };
+            size = if e > size { e } else { size };
         }
         for &(c0, c1, m) in upper {
-            hi = hi.min(c0 + c1 * v);
-            size = size.max(m + (c1 * v).abs());
+            let (b, e) = (c0 + c1 * v, m + (c1 * v).abs());
+            hi = if b < hi { b } else { hi };
+            size = if e > size { e } else { size };
         }
         let slack = WIDEN * size;
         // The first centre at or above lo - slack (the ceiling of a non-negative index by
