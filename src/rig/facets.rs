@@ -148,11 +148,9 @@ pub fn convex_facets(tris: Vec<Triangle>) -> (Vec<ConvexPolygon>, Vec<Triangle>)
             }
         }
         let outline = |members: &[usize]| convex_outline(members, &corners, &points, unit, origin, size);
-        if region.len() > 1 {
-            if let Some(o) = outline(&region) {
-                polygons.push(ConvexPolygon(o));
-                continue;
-            }
+        if let Some(o) = (region.len() > 1).then(|| outline(&region)).flatten() {
+            polygons.push(ConvexPolygon(o));
+            continue;
         }
         // A region whose union is not convex (or has too many corners): convex pieces grown
         // greedily, a neighbour joining a piece where the piece stays convex, at most

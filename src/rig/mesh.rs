@@ -1,10 +1,11 @@
-//! Triangles as occluder primitives: shadow rasterisation onto the wall grid, polygon
-//! triangulation and mesh loading (Wavefront OBJ through tobj, binary and ASCII STL through
-//! stl_io), placed into the rig by a [`Placement`].
+//! Triangles as occluder primitives: their shadows, polygon triangulation and mesh loading
+//! (Wavefront OBJ through tobj, binary and ASCII STL through stl_io), placed into the rig by a
+//! [`Placement`].
 //!
 //! The shadow of a triangle seen from a scene point is the triangle of its three vertices
 //! centrally projected onto the wall (every vertex lies strictly between the planes), so the
-//! visibility test per wall cell is an exact point-in-triangle test at the cell centre.
+//! visibility test per wall cell is an exact point-in-triangle test at the cell centre
+//! (`raster::fill_convex`). Coplanar neighbours are cast together as convex facets (`facets`).
 
 use std::path::Path;
 
