@@ -290,7 +290,7 @@ impl PoseScorer {
         if shapes.iter().any(|s| { let (lo, hi) = s.z_span(); !(lo > 0.0 && hi < rig.distance) }) {
             return Ok(None);
         }
-        Ok(Some(transport::compute(&rig)?))
+        Ok(Some(transport::compute_with_shapes(&rig, &shapes)?))
     }
 
     /// The residual y - B f - background of every channel over the scorer's wall cells at the

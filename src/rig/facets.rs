@@ -11,7 +11,8 @@
 use std::collections::HashMap;
 
 use super::mesh::{project_to_wall, Triangle};
-use super::raster::{fill_convex, MAX_VERTICES};
+use super::raster::{convex_hull, fill_convex, turn, MAX_VERTICES};
+use super::vec3::{cross, dot, norm, sub};
 use super::Grid;
 
 /// A planar convex polygon in rig coordinates (x, y, z), vertices in order around it, 3 to
@@ -27,13 +28,7 @@ impl ConvexPolygon {
 
     /// The axis-aligned box holding it ([min, max] corners).
     pub fn bounds(&self) -> ([f64; 3], [f64; 3]) {
-        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
-        for p in &self.0 {
-            for k in 0..3 {
-                (lo[k], hi[k]) = (lo[k].min(p[k]), hi[k].max(p[k]));
-            }
-        }
-        (lo, hi)
+        super::bounds_of(&self.0)
     }
 
     /// The polygon with every vertex moved by `map` (a rigid motion keeps it planar and convex).
@@ -216,22 +211,7 @@ fn convex_outline(members: &[usize], corners: &[[usize; 3]], points: &[[f64; 3]]
     let mut ids: Vec<usize> = members.iter().flat_map(|&t| corners[t]).collect();
     ids.sort_unstable();
     ids.dedup();
-    let mut pts: Vec<([f64; 2], usize)> = ids.iter().map(|&v| (plane(v), v)).collect();
-    pts.sort_by(|a, b| a.0[0].total_cmp(&b.0[0]).then(a.0[1].total_cmp(&b.0[1])));
-    // Andrew's monotone chain, collinear points dropped.
-    let turn = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
-    let mut hull: Vec<([f64; 2], usize)> = Vec::new();
-    for pass in 0..2 {
-        let floor = hull.len();
-        let order: Box<dyn Iterator<Item = &([f64; 2], usize)>> = if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
-        for &p in order {
-            while hull.len() >= floor + 2 && turn(hull[hull.len() - 2].0, hull[hull.len() - 1].0, p.0) <= 0.0 {
-                hull.pop();
-            }
-            hull.push(p);
-        }
-        hull.pop();
-    }
+    let hull = convex_hull(ids.iter().map(|&v| (plane(v), v)).collect());
     if hull.len() < 3 || hull.len() > MAX_VERTICES {
         return None;
     }
@@ -271,32 +251,17 @@ fn convex_outline(members: &[usize], corners: &[[usize; 3]], points: &[[f64; 3]]
     ((hull_area - total).abs() <= TOLERANCE * total).then(|| hull.into_iter().map(|(_, v)| points[v]).collect())
 }
 
-fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-}
-
-fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
-    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-}
-
-fn norm(a: [f64; 3]) -> f64 {
-    dot(a, a).sqrt()
-}
-
 /// `shapes` with their triangles merged into convex facets where they form them
 /// ([`convex_facets`]); the other primitives as they were, first.
 pub fn merged(shapes: Vec<super::occluder::Shape>) -> Vec<super::occluder::Shape> {
     use super::occluder::Shape;
-    let (tris, mut out): (Vec<Shape>, Vec<Shape>) = shapes.into_iter().partition(|s| matches!(s, Shape::Tri(_)));
-    if tris.len() < 2 {
-        out.extend(tris);
-        return out;
+    let (mut tris, mut out) = (Vec::new(), Vec::new());
+    for s in shapes {
+        match s {
+            Shape::Tri(t) => tris.push(t),
+            other => out.push(other),
+        }
     }
-    let tris: Vec<Triangle> = tris.into_iter().filter_map(|s| if let Shape::Tri(t) = s { Some(t) } else { None }).collect();
     let (polygons, rest) = convex_facets(tris);
     out.extend(polygons.into_iter().map(Shape::Convex));
     out.extend(rest.into_iter().map(Shape::Tri));

@@ -281,15 +281,9 @@ mod tests {
     use super::*;
     use crate::rig::PlaneSpec;
 
-    /// Every cell centre's exact test, for comparison.
+    /// Every cell centre's exact test of the triangle's shadow from `x`, for comparison.
     fn tested_every_cell(tri: &Triangle, x: [f64; 2], d: f64, w: &Grid) -> Vec<bool> {
-        let [a, b, c] = tri.0.map(|q| project_to_wall(x, d, q));
-        let s = ((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])).signum();
-        let edge = |p: [f64; 2], q: [f64; 2], u: [f64; 2]| s * ((q[0] - p[0]) * (u[1] - p[1]) - (q[1] - p[1]) * (u[0] - p[0]));
-        (0..w.len()).map(|n| {
-            let u = w.center(n % w.nx, n / w.nx);
-            s != 0.0 && edge(a, b, u) >= 0.0 && edge(b, c, u) >= 0.0 && edge(c, a, u) >= 0.0
-        }).collect()
+        crate::rig::raster::tests::tested_every_cell(&tri.0.map(|q| project_to_wall(x, d, q)), w)
     }
 
     /// An edge whose slope across the rows is subnormal (1 / beta overflows, its bound is NaN)

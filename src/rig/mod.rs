@@ -12,6 +12,7 @@ pub mod mesh;
 pub mod plant;
 pub mod pose;
 pub mod raster;
+pub mod vec3;
 
 use std::path::{Path, PathBuf};
 
@@ -152,6 +153,17 @@ pub(crate) fn for_cells_in_rect(wall: &Grid, rect: [f64; 4], mask: &mut [bool], 
             }
         }
     }
+}
+
+/// The axis-aligned box [min, max] holding `points` (an empty box, +inf to -inf, for none).
+pub(crate) fn bounds_of(points: &[[f64; 3]]) -> ([f64; 3], [f64; 3]) {
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for p in points {
+        for k in 0..3 {
+            (lo[k], hi[k]) = (lo[k].min(p[k]), hi[k].max(p[k]));
+        }
+    }
+    (lo, hi)
 }
 
 /// The eight corners of the axis-aligned box [lo, hi] (bit k of the index picks hi on axis k).

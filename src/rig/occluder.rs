@@ -239,15 +239,7 @@ impl Shape {
             Shape::Disc(c, r) => Some(([c[0] - r, c[1] - r, c[2]], [c[0] + r, c[1] + r, c[2]])),
             Shape::Screen { z, extent, .. } => extent.map(|e| ([e[0], e[2], *z], [e[1], e[3], *z])),
             Shape::Aabb(lo, hi) => Some((*lo, *hi)),
-            Shape::Tri(t) => {
-                let (mut lo, mut hi) = (t.0[0], t.0[0]);
-                for p in &t.0[1..] {
-                    for k in 0..3 {
-                        (lo[k], hi[k]) = (lo[k].min(p[k]), hi[k].max(p[k]));
-                    }
-                }
-                Some((lo, hi))
-            }
+            Shape::Tri(t) => Some(super::bounds_of(&t.0)),
             Shape::Convex(p) => Some(p.bounds()),
         }
     }

@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::mesh::Triangle;
+use super::vec3::cross;
 
 /// Parameters of a plant, rig units.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -91,10 +92,6 @@ pub fn grow(spec: &PlantSpec) -> Result<Vec<Triangle>, String> {
         }
     }
     Ok(tris)
-}
-
-fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
-    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
 fn normalize(a: [f64; 3]) -> [f64; 3] {

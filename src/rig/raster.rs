@@ -139,13 +139,37 @@ pub fn fill_convex(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
     }
 }
 
+/// Twice the signed area of the triangle (o, a, b): positive where a -> b turns left about o.
+pub fn turn(o: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+}
+
+/// The convex hull of points in a plane, each carrying a tag (Andrew's monotone chain):
+/// counter-clockwise, collinear points dropped; fewer than 3 points where they span no area.
+pub fn convex_hull<T: Copy>(mut pts: Vec<([f64; 2], T)>) -> Vec<([f64; 2], T)> {
+    pts.sort_by(|a, b| a.0[0].total_cmp(&b.0[0]).then(a.0[1].total_cmp(&b.0[1])));
+    let mut hull: Vec<([f64; 2], T)> = Vec::with_capacity(pts.len() + 1);
+    for pass in 0..2 {
+        let floor = hull.len();
+        let order: Box<dyn Iterator<Item = &([f64; 2], T)>> = if pass == 0 { Box::new(pts.iter()) } else { Box::new(pts.iter().rev()) };
+        for &p in order {
+            while hull.len() >= floor + 2 && turn(hull[hull.len() - 2].0, hull[hull.len() - 1].0, p.0) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::rig::PlaneSpec;
 
-    /// Every cell centre's exact test, for comparison.
-    fn tested_every_cell(p: &[[f64; 2]], w: &Grid) -> Vec<bool> {
+    /// Every cell centre's exact test of the convex polygon `p`, for comparison.
+    pub(crate) fn tested_every_cell(p: &[[f64; 2]], w: &Grid) -> Vec<bool> {
         let n = p.len();
         let area2: f64 = (1..n - 1).map(|k| (p[k][0] - p[0][0]) * (p[k + 1][1] - p[0][1]) - (p[k][1] - p[0][1]) * (p[k + 1][0] - p[0][0])).sum();
         let s = area2.signum();
@@ -211,23 +235,8 @@ mod tests {
         }
     }
 
-    /// The convex hull of `pts` (monotone chain, counter-clockwise, collinear points dropped).
+    /// The convex hull of `pts` ([`super::convex_hull`] without tags).
     fn convex_hull(pts: &[[f64; 2]]) -> Vec<[f64; 2]> {
-        let mut v = pts.to_vec();
-        v.sort_by(|a, b| a[0].total_cmp(&b[0]).then(a[1].total_cmp(&b[1])));
-        let turn = |o: [f64; 2], a: [f64; 2], b: [f64; 2]| (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
-        let mut h: Vec<[f64; 2]> = Vec::new();
-        for pass in 0..2 {
-            let floor = h.len();
-            let order: Vec<[f64; 2]> = if pass == 0 { v.clone() } else { v.iter().rev().copied().collect() };
-            for p in order {
-                while h.len() >= floor + 2 && turn(h[h.len() - 2], h[h.len() - 1], p) <= 0.0 {
-                    h.pop();
-                }
-                h.push(p);
-            }
-            h.pop();
-        }
-        h
+        super::convex_hull(pts.iter().map(|&p| (p, ())).collect()).into_iter().map(|(p, _)| p).collect()
     }
 }

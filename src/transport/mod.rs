@@ -208,15 +208,21 @@ pub fn area_visibility(shapes: &[Shape], distance: f64, wall: &Grid, scene: &Gri
 /// Computes visibility by casting every occluder's shadow from every scene cell (sub-sampled
 /// `rig.visibility_supersample` times per axis for fractional penumbra visibility), then the weights.
 pub fn compute(rig: &Rig) -> Result<Transport> {
-    let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
     let shapes: Vec<Shape> = rig.occluder_shapes().map_err(|m| Error::invalid("<rig>", "occluders", m))?;
+    compute_with_shapes(rig, &shapes)
+}
+
+/// [`compute`] with the rig's occluder primitives already formed (`Rig::occluder_shapes`), for
+/// callers that hold them (a pose fit checks them before each transport).
+pub fn compute_with_shapes(rig: &Rig, shapes: &[Shape]) -> Result<Transport> {
+    let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
     let (n, m) = (wall.len(), scene.len());
     let s = rig.visibility_supersample.max(1);
     // Scene-major counts of the sub-samples that see each wall cell (at most 16^2), one scene
     // cell per task: s^2 less the sub-samples whose shadows cover it. A shadow lies within the
     // shadow of the occluders' bounding box, so only those wall rows (`shadowed_rows`) are
     // counted and cleared per sub-sample, not the whole wall.
-    let bounds = occluder_bounds(&shapes);
+    let bounds = occluder_bounds(shapes);
     let full = (s * s) as u16;
     let mut seen_scene_major = vec![0u16; m * n];
     seen_scene_major.par_chunks_mut(n).enumerate().for_each_init(
@@ -230,7 +236,7 @@ pub fn compute(rig: &Rig) -> Result<Transport> {
             for a in 0..s {
                 for b in 0..s {
                     let x = scene.sub_sample(c, a, b, s);
-                    for sh in &shapes {
+                    for sh in shapes {
                         sh.cast_shadow(x, rig.distance, &wall, mask);
                     }
                     let rows = shadowed_rows(bounds, x, rig.distance, &wall);
