@@ -34,6 +34,8 @@ pub const WALL_SAMPLES: usize = 4;
 const COARSE_SAMPLES: (usize, usize) = (2, 2);
 /// Fewest valid wall cells a frame needs to enter the fit.
 const MIN_VALID: usize = 16;
+/// Steps of the final sweep each side of the optimum (its curvature from the central five).
+const IMPULSE_CURVE_REACH: i32 = 4;
 
 /// One impulse frame, rectified to the rig's wall grid.
 #[derive(Debug, Clone)]
@@ -203,7 +205,7 @@ pub fn fit_pose_to_impulses(rig: &Rig, frames: &[ImpulseResponse], opts: &PoseFi
     nelder_mead(&score, &step, &mut best)?;
     // The curves a tenth as wide as the scene fit's: the impulse score is far narrower.
     let steps: Vec<f64> = curve_steps(&range).iter().map(|h| 0.1 * h).collect();
-    let (curves, sigma) = axis_curves(&score, &best.params, &steps)?;
+    let (curves, sigma) = axis_curves(&score, &best.params, &steps, IMPULSE_CURVE_REACH, &best.seen)?;
     let pose = Pose::from_params(&best.params);
     let median = |s: &ImpulseScorer| {
         let mut t = s.seconds.borrow().clone();

@@ -33,8 +33,9 @@ const MAX_ITERS: u64 = 80;
 /// Nelder-Mead stops when the scores at the simplex's vertices spread less than this (the
 /// held-out score is -2 ln L up to a constant: 0.05 is a likelihood ratio of 1.03).
 const SD_TOLERANCE: f64 = 0.05;
-/// Points of the final sweep along each axis (offsets -4..4 steps).
-const CURVE_POINTS: i32 = 4;
+/// Steps of the final sweep each side of the optimum along each axis (offsets -2..2 steps: the
+/// five the curvature is taken from; the plot adds the refinement's poses on the axis).
+pub const CURVE_REACH: i32 = 2;
 /// Step of the final sweep as a fraction of the search range (translations) and in degrees.
 const CURVE_STEP: f64 = 1.0 / 20.0;
 const CURVE_STEP_DEG: f64 = 0.5;
@@ -164,20 +165,27 @@ pub fn nelder_mead(score: &ScoreFn, step: &[f64], best: &mut Best) -> Result<()>
     Ok(())
 }
 
-/// A sweep along every axis through the optimum, `steps[i]` apart: the curves for the plot and
-/// each parameter's standard deviation from the curvature.
-pub fn axis_curves(score: &ScoreFn, best: &[f64], steps: &[f64]) -> Result<(Vec<AxisCurve>, Vec<Option<f64>>)> {
+/// A sweep of `2 reach + 1` points along every axis through the optimum, `steps[i]` apart:
+/// each parameter's standard deviation from the curvature of its central five, and the curves
+/// for the plot, which also take every pose in `seen` that lies on the axis (the other
+/// parameters equal to the optimum's: the refinement's last design about it), at no cost.
+pub fn axis_curves(score: &ScoreFn, best: &[f64], steps: &[f64], reach: i32, seen: &[(f64, Vec<f64>)]) -> Result<(Vec<AxisCurve>, Vec<Option<f64>>)> {
     let mut curves = Vec::with_capacity(best.len());
     let mut sigma = Vec::with_capacity(best.len());
     for (i, &h) in steps.iter().enumerate() {
-        let offsets: Vec<f64> = (-CURVE_POINTS..=CURVE_POINTS).map(|k| k as f64 * h).collect();
-        let mut scores = Vec::with_capacity(offsets.len());
-        for &o in &offsets {
+        let mut points: Vec<(f64, f64)> = Vec::new();
+        for k in -reach..=reach {
             let mut p = best.to_vec();
-            p[i] += o;
-            scores.push(score(&p)?);
+            p[i] += k as f64 * h;
+            points.push((k as f64 * h, score(&p)?));
         }
+        let (offsets, scores): (Vec<f64>, Vec<f64>) = points.iter().copied().unzip();
         sigma.push(curvature_sigma(&offsets, &scores));
+        let on_axis = |p: &[f64]| p.len() == best.len() && (0..best.len()).all(|j| j == i || p[j] == best[j]);
+        points.extend(seen.iter().filter(|(_, p)| on_axis(p)).map(|(s, p)| (p[i] - best[i], *s)));
+        points.sort_by(|a, b| a.0.total_cmp(&b.0));
+        points.dedup_by(|a, b| (a.0 - b.0).abs() <= 1e-9 * h.abs());
+        let (offsets, scores) = points.into_iter().unzip();
         curves.push(AxisCurve { parameter: NAMES[i].into(), offsets, scores });
     }
     Ok((curves, sigma))
@@ -218,7 +226,9 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     progress(&format!("pose fit: refining at level {lam:.3e} with background {}", cand.map_or("none".into(), |o| format!("of degree {o}"))));
     // Where the coarse search sampled the cells more coarsely than the rig, its depth is biased
     // (module notes of `fit`), by more than the range where the penumbrae are wide: the
-    // refinement's first design is centred on the stated depth.
+    // refinement's first design is centred on the stated depth. (Sweeping only the lateral
+    // axes in the coarse search, the depth left at the stated pose, lost accuracy: 20 random
+    // offsets, median 4.84 -> 6.23 mm, the views' loss 90 % 0.73 -> 1.47 dB, session 23.)
     let biased_depth = coarse.rig().visibility_supersample != scorer.rig().visibility_supersample;
     let mut start = fine.params.clone();
     if biased_depth {
@@ -230,7 +240,7 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     let optimum_score = fine_score(&optimum)?;
 
     // A sweep along every axis through the estimate: the curvature and the plot.
-    let (curves, sigma) = axis_curves(&fine_score, &optimum, &curve_steps(&range))?;
+    let (curves, sigma) = axis_curves(&fine_score, &optimum, &curve_steps(&range), CURVE_REACH, &fine.seen)?;
     // The curvature counts every wall cell as independent: scaled by the residual's correlation.
     let wall = scorer.wall();
     let residual_correlation = scorer.residual(&optimum)?.map(|r| super::residual::of(&r, wall.nx, wall.ny));
@@ -451,6 +461,21 @@ mod tests {
         let mut best = Best::start(&sharp, truth.to_vec()).unwrap();
         let got = quadratic_rounds(&sharp, &[1.0; 3], truth.to_vec(), &mut best, &|_, _| {}).unwrap();
         assert_eq!(got, truth.to_vec());
+    }
+
+    #[test]
+    fn the_curves_take_the_poses_seen_on_each_axis_and_the_sigma_only_the_sweep() -> Result<()> {
+        let f = |p: &[f64]| -> Result<f64> { Ok(4.0 * p[0] * p[0] + p[1] * p[1]) };
+        let seen = vec![(f(&[0.3, 0.0])?, vec![0.3, 0.0]), (f(&[0.0, -0.7])?, vec![0.0, -0.7]), (9.0, vec![0.2, 0.1])];
+        let (curves, sigma) = axis_curves(&f, &[0.0, 0.0], &[0.1, 0.1], 2, &seen).unwrap();
+        assert_eq!(curves[0].offsets.len(), 6, "{:?}", curves[0].offsets);
+        assert!(curves[0].offsets.windows(2).all(|w| w[0] < w[1]));
+        assert!(curves[0].offsets.iter().zip(&curves[0].scores).all(|(o, s)| (s - 4.0 * o * o).abs() < 1e-12));
+        assert_eq!(curves[1].offsets[0], -0.7);
+        assert_eq!(curves[1].offsets.len(), 6);
+        // S = x^2 / sigma^2: 4 x^2 is sigma 0.5, y^2 sigma 1.
+        assert!((sigma[0].unwrap() - 0.5).abs() < 1e-9 && (sigma[1].unwrap() - 1.0).abs() < 1e-9, "{sigma:?}");
+        Ok(())
     }
 
     #[test]
