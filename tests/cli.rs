@@ -66,6 +66,19 @@ fn simulate_then_reconstruct_reports_every_figure() {
     let r2 = report(&rec);
     assert_eq!(r2["components_angular"].as_u64(), Some(0), "one depth: a 2-D reconstruction");
     assert!(r2["psnr_db"].is_null(), "no ground truth given this time");
+    // A K that a cosine-sine pair rounds says so; `--components all` keeps every component the
+    // grids allow, as many as a request beyond them gets (with its warning), and says nothing.
+    let warned = |r: &serde_json::Value, what: &str| r["warnings"].as_array().unwrap().iter().any(|w| w.as_str().unwrap().contains(what));
+    assert_eq!(warned(&r, "K = 600 rounded to"), r["components"].as_u64() != Some(600), "{}", r["warnings"]);
+    let (all, beyond) = (dir.join("all"), dir.join("beyond"));
+    for (out, k) in [(&all, "all"), (&beyond, "100000")] {
+        run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(sim.join("observation.npy")).args(["--components", k, "--depth-range", "0,0", "--out"]).arg(out));
+    }
+    let (ra, rb) = (report(&all), report(&beyond));
+    let k_all = ra["components"].as_u64().unwrap();
+    assert!(k_all >= 32 && k_all == rb["components"].as_u64().unwrap(), "{k_all} vs {}", rb["components"]);
+    assert!(warned(&rb, &format!("only {k_all} components have non-zero prior variance")), "{}", rb["warnings"]);
+    assert!(!warned(&ra, "components") && !warned(&ra, "rounded"), "{}", ra["warnings"]);
     std::fs::remove_dir_all(&dir).ok();
 }
 

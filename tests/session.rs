@@ -286,6 +286,32 @@ fn calibration_measures_a_directional_display() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// The display's profile from only five impulse frames (the scene's corners and centre, a
+/// few-impulse session): the frames' unoccluded wall cells pin both exponents, and the fitted
+/// calibration carries the profile (the cells' own gains stay 1: they do not carry to the cells
+/// that were not lit).
+#[test]
+fn a_few_impulse_calibration_measures_the_display_profile() {
+    let dir = tmp("emitter-few");
+    let rig = dir.join("rig.json");
+    std::fs::write(&rig, TINY_RIG.replace("\"depth_range\"", "\"emitter\":{\"exponent_x\":1,\"exponent_y\":18},\"depth_range\"")).unwrap();
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/two-squares.scene.json");
+    let sess = dir.join("sess");
+    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", "png", "--camera", "256x192", "--impulses", "corners", "--out"]).arg(&sess));
+    let mut manifest = json(&sess.join("session.json"));
+    assert_eq!(manifest["calibration"], "fit");
+    manifest["rig"].as_object_mut().unwrap().remove("emitter");
+    std::fs::write(sess.join("session.json"), serde_json::to_string(&manifest).unwrap()).unwrap();
+    let cal = dir.join("cal");
+    run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&cal));
+    let fit = &json(&cal.join("calibration.json"))["emitter"];
+    let (px, py) = (fit["profile"]["exponent_x"].as_f64().unwrap(), fit["profile"]["exponent_y"].as_f64().unwrap());
+    eprintln!("measured from 5 frames: cos^{px:.2} x, cos^{py:.2} y, log residual {}", fit["rms_log_residual"]);
+    assert!((px - 1.0).abs() < 0.25 && (py - 18.0).abs() < 1.0, "px {px}, py {py}"); // measured 1.00, 17.97
+    assert!(fit["gains"].as_array().unwrap().iter().all(|g| g.as_f64() == Some(1.0)));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 /// Few-impulse calibration: a session of five impulse frames (the scene's corners and centre),
 /// photographed with the occluder 7.6 mm, -5.1 mm and 6.4 mm off the rig file's pose (small rig,
 /// plant). `calibrate` fits the pose to the frames (measured: within 0.2 mm) and the

@@ -396,11 +396,12 @@ mod tests {
     }
 
     /// The real dataset's occluder (binary STL, world metres: x lateral, y depth from the
-    /// monitor, z height) mapped into a rig with the wall at z = 0 and the monitor at z = 1.076.
+    /// monitor, z height) mapped into a rig with the wall at z = 0 and the monitor at z = 1.076,
+    /// as `calibration/snlls-rig.json` maps it (rig y = -world z).
     #[test]
     fn real_stl_mesh_maps_into_the_rig() {
         let Some(dir) = crate::shared_data("real/snlls") else { return };
-        let axes = ["x", "z", "-y"].map(String::from);
+        let axes = ["x", "-z", "-y"].map(String::from);
         let placement = Placement::new(1.0, Some(&axes), [0.0; 3], [0.0, 0.0, 1.076]).unwrap();
         let tris = load_mesh(&dir.join("True_occluder_real_mesh.stl"), &placement).unwrap();
         assert_eq!(tris.len(), 336);
@@ -408,7 +409,7 @@ mod tests {
         for p in tris.iter().flat_map(|t| t.0) {
             (0..3).for_each(|k| (lo[k], hi[k]) = (lo[k].min(p[k]), hi[k].max(p[k])));
         }
-        let want = [(0.553, 0.806), (0.08, 0.386), (0.478, 0.5135)];
+        let want = [(0.553, 0.806), (-0.386, -0.08), (0.478, 0.5135)];
         for k in 0..3 {
             assert!((lo[k] - want[k].0).abs() < 1e-3 && (hi[k] - want[k].1).abs() < 1e-3, "axis {k}: {} .. {}", lo[k], hi[k]);
         }
