@@ -294,14 +294,14 @@ fn calibration_measures_a_directional_display() {
 fn a_few_impulse_calibration_measures_the_display_profile() {
     let dir = tmp("emitter-few");
     let rig = dir.join("rig.json");
-    std::fs::write(&rig, TINY_RIG.replace("\"depth_range\"", "\"emitter\":{\"exponent_x\":1,\"exponent_y\":18},\"depth_range\"")).unwrap();
+    std::fs::write(&rig, TINY_RIG).unwrap();
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/two-squares.scene.json");
     let sess = dir.join("sess");
-    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", "png", "--camera", "256x192", "--impulses", "corners", "--out"]).arg(&sess));
-    let mut manifest = json(&sess.join("session.json"));
+    // The display photographed is directional (`--emitter`); the session's rig says nothing.
+    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", "png", "--camera", "256x192", "--impulses", "corners", "--emitter", "1,18", "--out"]).arg(&sess));
+    let manifest = json(&sess.join("session.json"));
     assert_eq!(manifest["calibration"], "fit");
-    manifest["rig"].as_object_mut().unwrap().remove("emitter");
-    std::fs::write(sess.join("session.json"), serde_json::to_string(&manifest).unwrap()).unwrap();
+    assert!(manifest["rig"]["emitter"].is_null(), "{}", manifest["rig"]);
     let cal = dir.join("cal");
     run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&cal));
     let fit = &json(&cal.join("calibration.json"))["emitter"];

@@ -160,7 +160,7 @@ pub fn markdown(s: &Summary) -> String {
     let mut m = String::new();
     let f = &s.flatland;
     let _ = writeln!(m, "# The paper's simulated experiments, reproduced\n");
-    let _ = writeln!(m, "Scale `{}`: rig {}, K = {} real components, observation PSNR 20 dB unless stated, noise level chosen by the marginal likelihood (`--noise auto`), gamma = 2, depth range [{}, {}]. Total run time {:.1} s.\n",
+    let _ = writeln!(m, "Scale `{}`: rig {}, K = {} real components, observation PSNR 20 dB unless stated, noise level chosen as `--noise auto` chooses it (block cross-validation over the wall where the dense search is affordable, the marginal likelihood otherwise), gamma = 2, depth range [{}, {}]. Total run time {:.1} s.\n",
         s.scale.name(), s.rig, s.components, f.setup.depth_range[0], f.setup.depth_range[1], s.seconds.total);
     let _ = writeln!(m, "PSNRs compare reconstructed views with the ground truth, the peak being the truth's range over the views compared. \"Slice views\" are the views from three wall cells on the middle wall row (left, centre and right sixths); \"montage\" is the mean over the 3 x 3 grid of views that `penumbra reconstruct` reports.\n");
     let _ = writeln!(m, "## Figs. 3/4: the light field of a textured line and its spectrum (flatland)\n");

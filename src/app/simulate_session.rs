@@ -12,7 +12,8 @@
 //!
 //! `--impulses corners` writes impulse frames of the four corner cells and the centre only and
 //! asks for a few-impulse calibration (`"calibration": "fit"`); `--pose-error` photographs the
-//! occluders moved from where the manifest's rig states them. Impulses are photographed with at
+//! occluders moved from where the manifest's rig states them, `--emitter` a display whose
+//! emission differs from the rig's profile. Impulses are photographed with at
 //! least `PHOTO_SCENE_SUPERSAMPLE`^2 points per LCD cell.
 
 use std::path::{Path, PathBuf};
@@ -70,6 +71,9 @@ pub struct SimulateSessionArgs {
     /// The wall's albedo texture (relative RMS) and vignetting (fall-off at the corners) in
     /// every photo; with either, the session also holds flat-field frames.
     pub wall_gain: [f64; 2],
+    /// The display's true emission exponents [x, y] in every photo (None: the rig's profile);
+    /// the manifest states the rig as it is.
+    pub emitter: Option<[f64; 2]>,
     /// Replace an existing output folder.
     pub force: bool,
 }
@@ -192,7 +196,10 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     }
     // The world photographed: the occluders where they really are, the LCD cells and the wall
     // sampled finely.
-    let world = args.pose_error.map_or_else(|| rig.clone(), |p| rig.with_extra_pose(&p));
+    let mut world = args.pose_error.map_or_else(|| rig.clone(), |p| rig.with_extra_pose(&p));
+    if let Some([x, y]) = args.emitter {
+        world.emitter = Some(crate::rig::emitter::EmitterProfile { exponent_x: x, exponent_y: y, table: None });
+    }
     let mut fine_rig = world.clone();
     fine_rig.wall.cells = [rig.wall.cells[0] * s, rig.wall.cells[1] * s];
     fine_rig.visibility_supersample = rig.visibility_supersample.max(PHOTO_SCENE_SUPERSAMPLE);

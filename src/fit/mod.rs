@@ -13,7 +13,9 @@
 //! parameters, and optimistic where neighbouring wall cells share the misfit.
 //!
 //! The search (`search`): coordinate sweeps over a coarse grid with a coarse model (K =
-//! COARSE_COMPONENTS, the LCD cells sampled half as finely per axis), then the rig's own model at the
+//! COARSE_COMPONENTS, the LCD cells sampled half as finely per axis and, where that is 2 x 2
+//! points or more, every other wall cell centre of the refinement's on both axes), then the
+//! rig's own model at the
 //! coarse search's best points, trust-region rounds of a quadratic fitted to a design of poses
 //! about the estimate (`search::quadratic_rounds`), then a sweep along every axis for the
 //! curvature and the plot.
@@ -68,6 +70,9 @@ pub const FIT_COMPONENTS: usize = 400;
 pub const COARSE_COMPONENTS: usize = 100;
 /// Wall cells above which the fit subsamples the wall.
 pub const FIT_WALL_CELLS: usize = 10_000;
+/// The coarse search's wall subsampling step, in steps of the refinement's, where it samples
+/// the LCD cells by 2 x 2 points or more (see `fit_pose`).
+pub const COARSE_WALL_STEP: usize = 2;
 
 /// What the user chose for a pose fit.
 #[derive(Debug, Clone)]
@@ -212,6 +217,12 @@ impl PoseScorer {
     /// A scorer for `rig` and `observation` (`observation[c][n]`, the rig's wall cells). Refuses
     /// a rig without occluders (nothing to fit) or a wall too small to cut into folds.
     pub fn new(rig: &Rig, observation: &[Vec<f64>], opts: &PoseFitOptions, components: usize, kind: PoseScore) -> Result<PoseScorer> {
+        PoseScorer::with_wall_step(rig, observation, opts, components, kind, 1)
+    }
+
+    /// As `new`, with `factor` times the wall subsampling step `new` takes (every s-th cell
+    /// centre on both axes, s the least that leaves at most FIT_WALL_CELLS cells).
+    pub fn with_wall_step(rig: &Rig, observation: &[Vec<f64>], opts: &PoseFitOptions, components: usize, kind: PoseScore, factor: usize) -> Result<PoseScorer> {
         if rig.occluders.is_empty() {
             return Err(Error::Refused("the rig has no occluder: there is no pose to fit".into()));
         }
@@ -222,7 +233,7 @@ impl PoseScorer {
                 return Err(Error::Refused(format!("observation has {} wall cells, the rig has {n}", ch.len())));
             }
         }
-        let step = (n as f64 / FIT_WALL_CELLS as f64).sqrt().ceil().max(1.0) as usize;
+        let step = (n as f64 / FIT_WALL_CELLS as f64).sqrt().ceil().max(1.0) as usize * factor.max(1);
         let (rig, observation) = subsample_wall(rig, observation, step);
         let (wall, scene) = (rig.wall_grid(), rig.scene_grid());
         let folds = WallFolds::new(&wall).ok_or_else(|| Error::Refused(format!("a wall of {} x {} cells is too small to cut into cross-validation blocks; the pose cannot be scored", wall.nx, wall.ny)))?;
@@ -368,7 +379,18 @@ pub fn fit_pose(rig: &Rig, observation: &[Vec<f64>], opts: &PoseFitOptions, prog
     // alternated by 15 000 units with a period of 1 cm, against a trend of about 2 000 over 8 cm;
     // at 2 x 2 no alternation showed at 5 mm steps.
     let coarse_samples = rig.visibility_supersample.div_ceil(2).max(1);
-    let coarse = PoseScorer::new(&Rig { visibility_supersample: coarse_samples, ..rig.clone() }, observation, opts, COARSE_COMPONENTS, opts.score)?;
+    // Where it samples the cells by 2 x 2 points or more, the coarse search also sees only
+    // every other wall cell centre of the refinement's on both axes (a quarter of the casting's
+    // rows and cells and of the normal equations' rows). Measured on 20 random offsets (small
+    // rig, 4 x 4 model, 20 and 30 dB; docs/pose.md, session 23): the fits as accurate or more
+    // (median 4.84 -> 4.06 mm; at 30 dB 4.4 -> 2.2 mm, none of the ten worse), a fit 1.2x
+    // faster, at the paper's scale 185 -> 152 s. Not from cell centres alone: the score is then
+    // rough with the kept cells' period (a sharp shadow edge jumps from one kept centre to the
+    // next as the occluder moves by a coarse cell x (D - h) / D), and on tests/pose.rs's
+    // capture the coarse search settled 12 mm off in a neighbouring dip; sub-sampled cells
+    // spread each edge over a penumbra of several sub-edges.
+    let wall_step = if coarse_samples >= 2 { COARSE_WALL_STEP } else { 1 };
+    let coarse = PoseScorer::with_wall_step(&Rig { visibility_supersample: coarse_samples, ..rig.clone() }, observation, opts, COARSE_COMPONENTS, opts.score, wall_step)?;
     let fine = PoseScorer::new(rig, observation, opts, FIT_COMPONENTS, opts.score)?;
     let w = fine.wall();
     progress(&format!(

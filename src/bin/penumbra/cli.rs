@@ -415,6 +415,10 @@ pub(crate) enum Command {
         /// flat-field frames.
         #[arg(long, default_value = "0")]
         vignetting: f64,
+        /// The display's true emission, cos^X along x and cos^Y along y, in every photo (the
+        /// session's rig states its own profile: a mismatch for calibrate to measure).
+        #[arg(long, value_delimiter = ',')]
+        emitter: Option<Vec<f64>>,
         /// Replace the output folder if it exists.
         #[arg(long)]
         force: bool,

@@ -35,6 +35,15 @@ fn parse_noise(s: &str) -> Result<NoiseSpec> {
     }
 }
 
+/// The `--emitter` values: two exponents X,Y >= 0.
+fn parse_emitter(v: Option<&[f64]>) -> Result<Option<[f64; 2]>> {
+    match v {
+        None => Ok(None),
+        Some([x, y]) if x.is_finite() && y.is_finite() && *x >= 0.0 && *y >= 0.0 => Ok(Some([*x, *y])),
+        Some(v) => bail!("--emitter: expected two exponents X,Y >= 0 (e.g. 1,18), got {v:?}"),
+    }
+}
+
 /// The `--pose-error` values: X,Y,Z or X,Y,Z,RX,RY,RZ.
 fn parse_pose_error(v: Option<&[f64]>) -> Result<Option<penumbra::rig::pose::Pose>> {
     match v {
@@ -142,11 +151,7 @@ fn run(cli: Cli) -> Result<PathBuf> {
             if obs_psnr.is_nan() || obs_psnr == f64::NEG_INFINITY {
                 bail!("--obs-psnr: expected a number of dB, or inf for no noise");
             }
-            let emitter = match emitter.as_deref() {
-                None => None,
-                Some([x, y]) if x.is_finite() && y.is_finite() && *x >= 0.0 && *y >= 0.0 => Some([*x, *y]),
-                Some(v) => bail!("--emitter: expected two exponents X,Y >= 0 (e.g. 1,18), got {v:?}"),
-            };
+            let emitter = parse_emitter(emitter.as_deref())?;
             let pose_error = parse_pose_error(pose_error.as_deref())?;
             let camera = camera.camera()?;
             Ok(app::simulate::run(&app::simulate::SimulateArgs { rig, scene, obs_psnr_db: obs_psnr, seed, camera, emitter, pose_error, views: parse_views(&views)?, out, force })?)
@@ -194,12 +199,12 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let args = app::reconstruct::ReconstructArgs { rig, observation, format, out, solve, flat_field, fit_blur, fit_emitter, fit_occluder, force };
             Ok(app::reconstruct::run(&args)?)
         }
-        Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, impulses, pose_error, albedo, vignetting, force } => {
+        Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, impulses, pose_error, albedo, vignetting, emitter, force } => {
             let gain = CameraFlags { ambient: 0.0, albedo, vignetting, blur: 0.0, peak_photons: None }.camera()?;
             let impulses = if impulses == "corners" { app::simulate_session::ImpulseSet::Corners } else { app::simulate_session::ImpulseSet::All };
             let pose_error = parse_pose_error(pose_error.as_deref())?;
             let format = if raw == "png" { app::simulate_session::FrameFormat::Png } else { app::simulate_session::FrameFormat::Dng };
-            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, impulses, pose_error, wall_gain: [gain.albedo, gain.vignetting], force };
+            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, impulses, pose_error, wall_gain: [gain.albedo, gain.vignetting], emitter: parse_emitter(emitter.as_deref())?, force };
             Ok(app::simulate_session::run(&args)?)
         }
         Command::Calibrate(a) => Ok(app::calibrate::run(&a.args())?),
