@@ -240,7 +240,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     let photographed = |img: Vec<[f64; 3]>| -> Vec<[f64; 3]> { img.iter().zip(&gain).map(|(p, g)| p.map(|v| v * g)).collect() };
     let mut frames = Vec::new();
     let mut entry = |role: Role, file: String, exposure_s: Option<f64>| {
-        frames.push(FrameEntry { role, file: file.into(), exposure_s });
+        frames.push(FrameEntry { role, file: file.into(), exposure_s, variable: None });
         frames.len() as u64
     };
     let dark = vec![[0.0; 3]; fine_wall.len()];

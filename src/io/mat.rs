@@ -358,7 +358,12 @@ pub(crate) mod tests {
     /// A little-endian .mat file of one double variable `name` of MATLAB size `dims`, values
     /// column-major (for other modules' tests).
     pub(crate) fn one_double(name: &str, dims: &[i32], column_major: &[f64]) -> Vec<u8> {
-        file(true, &[matrix(true, 6, dims, name, 9, &doubles(true, column_major), None)])
+        doubles_file(&[(name, dims, column_major)])
+    }
+
+    /// A little-endian v5 file of double variables (name, MATLAB size, column-major values).
+    pub(crate) fn doubles_file(vars: &[(&str, &[i32], &[f64])]) -> Vec<u8> {
+        file(true, &vars.iter().map(|(name, dims, v)| matrix(true, 6, dims, name, 9, &doubles(true, v), None)).collect::<Vec<_>>())
     }
 
     fn doubles(le: bool, v: &[f64]) -> Vec<u8> {

@@ -2,7 +2,8 @@
 //! camera RAW / DNG (through `formats::raw`: black and white levels applied, colour by 2 x 2 Bayer
 //! binning, so the image has half the sensor's size), 16-bit PNG/TIFF, 8-bit PNG/JPEG (sRGB,
 //! linearised), or .npy / MATLAB .mat ((H, W) or (H, W, 3), linear, never saturated; a .mat file's
-//! only numeric variable, leading singleton axes dropped).
+//! variable named by the manifest's frame entry, else its only numeric one; leading singleton
+//! axes dropped).
 
 use std::path::Path;
 
@@ -38,22 +39,31 @@ fn kind(path: &Path) -> &'static str {
 /// Loads a frame file (see the module notes for the conventions per type); anything but a
 /// regular file is refused before reading.
 pub fn load(path: &Path) -> Result<FrameImage> {
-    load_named(path, path)
+    load_named(path, path, None)
 }
 
 /// [`load`] of the file at `stored` whose messages name `shown` (the user's file that `stored`
-/// is a copy of; its extension picks the loader).
-pub fn load_named(stored: &Path, shown: &Path) -> Result<FrameImage> {
+/// is a copy of; its extension picks the loader); `variable`: the .mat variable to read.
+pub fn load_named(stored: &Path, shown: &Path, variable: Option<&str>) -> Result<FrameImage> {
     let bytes = crate::io::input::read(stored).map_err(|e| Error::io(shown, "reading the frame", e))?;
-    from_bytes(bytes, shown)
+    from_bytes_variable(bytes, shown, variable)
 }
 
 /// [`load`] on the bytes of a frame file already in memory: `path` names it in error messages and
 /// its extension picks the loader, as for a file on disk.
 pub fn from_bytes(bytes: Vec<u8>, path: &Path) -> Result<FrameImage> {
+    from_bytes_variable(bytes, path, None)
+}
+
+/// [`from_bytes`], reading the .mat variable `variable` where one is named (refused for a file
+/// of another type: the name would be ignored).
+pub fn from_bytes_variable(bytes: Vec<u8>, path: &Path, variable: Option<&str>) -> Result<FrameImage> {
+    if let (Some(v), false) = (variable, kind(path) == "mat") {
+        return Err(Error::bad_array(path, format!("the session names the variable {v:?} for this frame, but it is not a MATLAB .mat file; remove \"variable\" from its entry")));
+    }
     match kind(path) {
         "npy" => from_npy(npy::from_bytes(&bytes, path)?, path),
-        "mat" => from_npy(mat::from_bytes(&bytes, path, None)?.drop_leading_singletons(), path),
+        "mat" => from_npy(mat::from_bytes(&bytes, path, variable)?.drop_leading_singletons(), path),
         "image" => {
             let format = image::ImageFormat::from_path(path).map_err(|e| bad_image(path, e))?;
             from_image(image::load_from_memory_with_format(&bytes, format).map_err(|e| bad_image(path, e))?, path)
@@ -206,6 +216,16 @@ mod tests {
         let h = load(&m).unwrap();
         assert_eq!((h.width, h.height, h.rgb.clone()), (3, 2, g.rgb.clone()));
         assert_eq!(from_bytes(std::fs::read(&m).unwrap(), &m).unwrap().rgb, g.rgb);
+        // Of two variables the named one; none named is refused naming the file, as is a name
+        // for a frame that is not a .mat file.
+        let two = dir.join("two.mat");
+        std::fs::write(&two, crate::io::mat::tests::doubles_file(&[("dark", &[2, 1], &[7.0, 8.0]), ("frame", &[1, 2, 3], &[0.0, 3.0, 1.0, 4.0, 2.0, 5.0])])).unwrap();
+        assert_eq!(load_named(&two, &two, Some("frame")).unwrap().rgb, g.rgb);
+        assert_eq!(load_named(&two, &two, Some("dark")).unwrap().rgb, vec![[7.0; 3], [8.0; 3]]);
+        let e = load(&two).unwrap_err().to_string();
+        assert!(e.contains("two.mat"), "{e}");
+        let e = load_named(&q, &q, Some("frame")).unwrap_err().to_string();
+        assert!(e.contains("f.npy") && e.contains("not a MATLAB"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
     }
 }

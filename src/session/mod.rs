@@ -218,6 +218,9 @@ pub struct FrameEntry {
     /// Exposure, seconds: captures and backgrounds are divided by it (default 1).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub exposure_s: Option<f64>,
+    /// The variable to read from a MATLAB .mat frame file (default: its only numeric one).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub variable: Option<String>,
 }
 
 /// What `calibrate` does with a session's impulse frames (docs/dataset.md, "Calibration modes").
@@ -462,6 +465,16 @@ mod tests {
               "frames":[{{"role":"impulse","row":1,"col":1,"file":"a.npy"}}]}}"#
         )
         .into_bytes()
+    }
+
+    /// A frame entry may name the variable of its .mat file; others leave it out.
+    #[test]
+    fn a_frame_entry_names_its_mat_variable() {
+        let text = String::from_utf8(manifest(r#"{"lcd":[20,20],"origin":[0,0],"pitch":[10,10],"cell":[10,10]}"#)).unwrap().replace(r#""file":"a.npy""#, r#""file":"a.mat","variable":"img""#);
+        let s = Session::from_bytes(text.into_bytes(), Path::new("s.json")).unwrap();
+        assert_eq!(s.manifest.frames[0].variable.as_deref(), Some("img"));
+        let plain = Session::from_bytes(manifest(r#"{"lcd":[20,20],"origin":[0,0],"pitch":[10,10],"cell":[10,10]}"#), Path::new("s.json")).unwrap();
+        assert_eq!(plain.manifest.frames[0].variable, None);
     }
 
     /// Regression (the session fuzz target): an impulse grid whose far edge overflows usize

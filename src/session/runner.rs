@@ -191,12 +191,14 @@ pub struct StoredFrame {
     /// What messages about the frame name: the user's file it is a copy of (a replay), else
     /// the stored file itself (a live capture's original).
     pub shown: PathBuf,
+    /// The .mat variable the manifest names for the frame.
+    pub variable: Option<String>,
 }
 
 impl StoredFrame {
     /// Decodes the stored frame ([`frames::load_named`]); errors name [`StoredFrame::shown`].
     pub fn load(&self) -> Result<FrameImage> {
-        frames::load_named(&self.stored, &self.shown)
+        frames::load_named(&self.stored, &self.shown, self.variable.as_deref())
     }
 }
 
@@ -235,7 +237,8 @@ pub fn run_frames<T: Send>(
                 }
                 let stored = check_stored(store, i)?;
                 let shown = shown[k].clone().unwrap_or_else(|| stored.clone());
-                if work_tx.send((k, StoredFrame { stored, shown })).is_err() {
+                let variable = session.manifest.frames[i].variable.clone();
+                if work_tx.send((k, StoredFrame { stored, shown, variable })).is_err() {
                     break;
                 }
             }
