@@ -12,12 +12,14 @@ use common::{assert_clean_error, bin, hand_session, journal_frames, run_ok, same
 use penumbra::io::npy;
 use penumbra::rig::Rig;
 
-fn simulated(dir: &Path, format: &str, camera: &str) -> (PathBuf, PathBuf) {
+/// A session simulated on the tiny rig (two squares) with frames of `format`, a `camera`
+/// sensor and the `simulate-session` flags `extra`: the rig file and the session folder.
+fn simulated(dir: &Path, format: &str, camera: &str, extra: &[&str]) -> (PathBuf, PathBuf) {
     let rig = dir.join("rig.json");
     std::fs::write(&rig, TINY_RIG).unwrap();
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/two-squares.scene.json");
     let sess = dir.join(format!("sess-{format}"));
-    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", format, "--camera", camera, "--out"]).arg(&sess));
+    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", format, "--camera", camera]).args(extra).arg("--out").arg(&sess));
     (rig, sess)
 }
 
@@ -28,7 +30,7 @@ fn json(path: &Path) -> serde_json::Value {
 #[test]
 fn replayed_session_calibrates_and_reconstructs_like_the_analytic_transfer() {
     let dir = tmp("replay");
-    let (rig, sess) = simulated(&dir, "dng", "256x192");
+    let (rig, sess) = simulated(&dir, "dng", "256x192", &[]);
     let manifest = json(&sess.join("session.json"));
     let c = &manifest["wall_corners"];
     // A real perspective: the wall's opposite sides are not parallel in the photo.
@@ -116,7 +118,7 @@ fn replayed_session_calibrates_and_reconstructs_like_the_analytic_transfer() {
 #[test]
 fn interrupted_live_calibration_resumes_and_captures_nothing_twice() {
     let dir = tmp("resume");
-    let (_, sess) = simulated(&dir, "png", "160x120");
+    let (_, sess) = simulated(&dir, "png", "160x120", &[]);
     // A "live" session: the same manifest with a stub camera (copies the recorded frame, logs it)
     // and a stub display (logs the cell).
     let live = dir.join("live");
@@ -262,16 +264,9 @@ fn bad_sessions_fail_with_one_line_naming_the_file() {
 #[test]
 fn calibration_measures_a_directional_display() {
     let dir = tmp("emitter");
-    let rig = dir.join("rig.json");
-    let directed = TINY_RIG.replace("\"depth_range\"", "\"emitter\":{\"exponent_x\":1,\"exponent_y\":18},\"depth_range\"");
-    std::fs::write(&rig, directed).unwrap();
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/two-squares.scene.json");
-    let sess = dir.join("sess");
-    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", "png", "--camera", "256x192", "--out"]).arg(&sess));
-    // The session's rig states no emitter profile.
-    let mut manifest = json(&sess.join("session.json"));
-    manifest["rig"].as_object_mut().unwrap().remove("emitter");
-    std::fs::write(sess.join("session.json"), serde_json::to_string(&manifest).unwrap()).unwrap();
+    // The display photographed is directional; the session's rig states no emitter profile.
+    let (_, sess) = simulated(&dir, "png", "256x192", &["--emitter", "1,18"]);
+    assert!(json(&sess.join("session.json"))["rig"]["emitter"].is_null());
     let cal = dir.join("cal");
     run_ok(bin().args(["calibrate", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&cal));
     let fit = &json(&cal.join("calibration.json"))["emitter"];
@@ -293,12 +288,8 @@ fn calibration_measures_a_directional_display() {
 #[test]
 fn a_few_impulse_calibration_measures_the_display_profile() {
     let dir = tmp("emitter-few");
-    let rig = dir.join("rig.json");
-    std::fs::write(&rig, TINY_RIG).unwrap();
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/two-squares.scene.json");
-    let sess = dir.join("sess");
     // The display photographed is directional (`--emitter`); the session's rig says nothing.
-    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", "png", "--camera", "256x192", "--impulses", "corners", "--emitter", "1,18", "--out"]).arg(&sess));
+    let (_, sess) = simulated(&dir, "png", "256x192", &["--impulses", "corners", "--emitter", "1,18"]);
     let manifest = json(&sess.join("session.json"));
     assert_eq!(manifest["calibration"], "fit");
     assert!(manifest["rig"]["emitter"].is_null(), "{}", manifest["rig"]);
@@ -373,11 +364,7 @@ fn few_impulse_calibration_fits_the_occluders_pose() {
 #[test]
 fn flat_field_frames_measure_the_walls_gain() {
     let dir = tmp("flat");
-    let rig = dir.join("rig.json");
-    std::fs::write(&rig, TINY_RIG).unwrap();
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/two-squares.scene.json");
-    let sess = dir.join("sess");
-    run_ok(bin().args(["simulate-session", "--rig"]).arg(&rig).arg("--scene").arg(&scene).args(["--raw", "png", "--camera", "256x192", "--albedo", "0.1", "--vignetting", "0.3", "--out"]).arg(&sess));
+    let (_, sess) = simulated(&dir, "png", "256x192", &["--albedo", "0.1", "--vignetting", "0.3"]);
     let manifest = json(&sess.join("session.json"));
     let flats = manifest["frames"].as_array().unwrap().iter().filter(|f| f["role"] == "flat-field").count();
     assert_eq!(flats, 2, "the session holds flat-field frames");

@@ -119,6 +119,17 @@ pub fn write_observation(out: &OutputDir, w: &crate::rig::Grid, observation: &Ob
     pic.save_png(&out.file("observation.png"), white, picture::zoom_for(w.nx, w.ny, w.dx, w.dy, 480))
 }
 
+/// The set-up as it truly is, where the rig file is off: the occluders moved by `pose_error`
+/// (relative to the rig's pose) and the display emitting cos^x along x and cos^y along y
+/// (`emitter`) in place of the rig's profile.
+pub fn true_rig(rig: &Rig, pose_error: Option<&Pose>, emitter: Option<[f64; 2]>) -> Rig {
+    let mut truth = pose_error.map_or_else(|| rig.clone(), |p| rig.with_extra_pose(p));
+    if let Some([x, y]) = emitter {
+        truth.emitter = Some(EmitterProfile { exponent_x: x, exponent_y: y, table: None });
+    }
+    truth
+}
+
 /// Runs `simulate`: the ground truth is rendered a block of wall rows at a time, written to
 /// `lightfield.npy` (or the `--views` chosen) as it goes and observed through the transport, so
 /// that no light field is held whole.
@@ -130,14 +141,7 @@ pub fn run(args: &SimulateArgs) -> Result<PathBuf> {
     let chosen = args.views.cells_on(&wall).map_err(|m| crate::error::Error::invalid("<command line>", "--views", m))?;
     crate::pipeline::check_simulation_memory(&rig, false, "give the rig coarser wall or scene cells")?;
     let out = OutputDir::create(&args.out, args.force)?;
-    // The set-up as it truly is: the display's emission and the occluders' pose.
-    let mut truth_rig = match &args.pose_error {
-        Some(e) => rig.with_extra_pose(e),
-        None => rig.clone(),
-    };
-    if let Some([x, y]) = args.emitter {
-        truth_rig.emitter = Some(EmitterProfile { exponent_x: x, exponent_y: y, table: None });
-    }
+    let truth_rig = true_rig(&rig, args.pose_error.as_ref(), args.emitter);
     let t0 = Instant::now();
     p(&format!("transport: visibility of {} scene cells x {} wall cells", truth_rig.scene_grid().len(), wall.len()));
     let transport = transport::compute(&truth_rig)?;

@@ -196,10 +196,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     }
     // The world photographed: the occluders where they really are, the LCD cells and the wall
     // sampled finely.
-    let mut world = args.pose_error.map_or_else(|| rig.clone(), |p| rig.with_extra_pose(&p));
-    if let Some([x, y]) = args.emitter {
-        world.emitter = Some(crate::rig::emitter::EmitterProfile { exponent_x: x, exponent_y: y, table: None });
-    }
+    let world = super::simulate::true_rig(&rig, args.pose_error.as_ref(), args.emitter);
     let mut fine_rig = world.clone();
     fine_rig.wall.cells = [rig.wall.cells[0] * s, rig.wall.cells[1] * s];
     fine_rig.visibility_supersample = rig.visibility_supersample.max(PHOTO_SCENE_SUPERSAMPLE);

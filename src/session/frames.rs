@@ -58,10 +58,11 @@ pub fn from_bytes(bytes: Vec<u8>, path: &Path) -> Result<FrameImage> {
 /// [`from_bytes`], reading the .mat variable `variable` where one is named (refused for a file
 /// of another type: the name would be ignored).
 pub fn from_bytes_variable(bytes: Vec<u8>, path: &Path, variable: Option<&str>) -> Result<FrameImage> {
-    if let (Some(v), false) = (variable, kind(path) == "mat") {
+    let kind = kind(path);
+    if let (Some(v), false) = (variable, kind == "mat") {
         return Err(Error::bad_array(path, format!("the session names the variable {v:?} for this frame, but it is not a MATLAB .mat file; remove \"variable\" from its entry")));
     }
-    match kind(path) {
+    match kind {
         "npy" => from_npy(npy::from_bytes(&bytes, path)?, path),
         "mat" => from_npy(mat::from_bytes(&bytes, path, variable)?.drop_leading_singletons(), path),
         "image" => {
