@@ -80,6 +80,30 @@ fn reproduce_small_writes_every_figure_and_the_paper_orderings_hold() {
     // Fig. 7: a textured multi-plane scene is recovered well above the no-occluder level.
     let fig7 = summary["fig7"]["recovered"]["montage_psnr_db"].as_f64().unwrap();
     assert!(fig7 > none + 3.0 && fig7.is_finite(), "Fig. 7 {fig7:.2}");
+    // Every figure stays within 0.2 dB of (or above) the recorded one (fixtures/reproduce-small.json).
+    let floor: Value = serde_json::from_str(&std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/reproduce-small.json")).unwrap()).unwrap();
+    let mut below = Vec::new();
+    let mut check = |what: String, got: f64, recorded: f64| {
+        if !(got >= recorded - 0.2) {
+            below.push(format!("{what}: {got:.2} dB, recorded {recorded:.2}"));
+        }
+    };
+    for r in fig5 {
+        let label = r["label"].as_str().unwrap();
+        check(format!("Fig. 5 {label}"), r["recovered"]["montage_psnr_db"].as_f64().unwrap(), floor["fig5"][label].as_f64().unwrap_or_else(|| panic!("no recorded Fig. 5 {label}")));
+    }
+    for c in fig6 {
+        let label = c["label"].as_str().unwrap();
+        let recorded = floor["fig6"][label].as_array().unwrap_or_else(|| panic!("no recorded Fig. 6 {label}"));
+        let points = c["points"].as_array().unwrap();
+        assert_eq!(points.len(), recorded.len(), "Fig. 6 {label}: points");
+        for (p, r) in points.iter().zip(recorded) {
+            assert_eq!(p["obs_psnr_db"].as_f64(), r[0].as_f64(), "Fig. 6 {label}: observation PSNRs");
+            check(format!("Fig. 6 {label} at {} dB", r[0]), p["psnr_db"].as_f64().unwrap(), r[1].as_f64().unwrap());
+        }
+    }
+    check("Fig. 7".into(), fig7, floor["fig7"].as_f64().unwrap());
+    assert!(below.is_empty(), "figures more than 0.2 dB below fixtures/reproduce-small.json: {below:?}");
     // The scene that reproduce writes is an ordinary scene file: `simulate` takes it.
     let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/small-rig.json");
     let sim = out.with_extension("sim");

@@ -402,3 +402,52 @@ fn flat_field_frames_measure_the_walls_gain() {
     assert!(p1 > p0, "the gain applied: {p1} dB against {p0} left out");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Room light that changed between the backgrounds and the captures (`--ambient 0.2`: 20 % of
+/// the captures' mean plus a gradient) is left in the background-subtracted capture; the
+/// default `--background auto` fits it with the scene (measured: 20.93 dB against 19.82 with
+/// `--background none`; 21.22 without the ambient light).
+#[test]
+fn room_light_the_backgrounds_miss_is_fitted_as_a_background() {
+    let dir = tmp("ambient");
+    let (_, sess) = simulated(&dir, "png", "256x192", &["--ambient", "0.2"]);
+    let solve = |name: &str, extra: &[&str]| {
+        let out = dir.join(name);
+        run_ok(bin().args(["reconstruct", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--ground-truth").arg(sess.join("lightfield.npy")).args(["--components", "600"]).args(extra).arg("--out").arg(&out));
+        json(&out.join("reconstruction/report.json"))
+    };
+    let (fitted, none) = (solve("auto", &[]), solve("none", &["--background", "none"]));
+    let psnr = |r: &serde_json::Value| r["psnr_db"].as_f64().unwrap();
+    eprintln!("ambient 0.2: background auto {:.2} dB, none {:.2} dB", psnr(&fitted), psnr(&none));
+    assert!(fitted["background"].as_array().unwrap().iter().all(|c| !c.as_array().unwrap().is_empty()), "a background is fitted: {}", fitted["background"]);
+    assert!(psnr(&fitted) > psnr(&none) + 0.5, "{} against {}", psnr(&fitted), psnr(&none));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The camera's blur and shot noise of `simulate-session` show in the processed capture: its
+/// misfit to the sharp rig model's ideal observation grows with `--blur 1.5`, and the scatter
+/// between two seeds' captures with `--peak-photons 20` (6000 photons otherwise).
+#[test]
+fn simulated_blur_and_shot_noise_reach_the_capture() {
+    let dir = tmp("camera");
+    let captured = |name: &str, extra: &[&str]| {
+        let sub = dir.join(name);
+        std::fs::create_dir_all(&sub).unwrap();
+        let (_, sess) = simulated(&sub, "png", "256x192", extra);
+        let cap = sub.join("cap");
+        run_ok(bin().args(["capture", "--session"]).arg(&sess).arg("--replay").arg(&sess).arg("--out").arg(&cap));
+        (npy::read(&cap.join("observation.npy")).unwrap().data, npy::read(&sess.join("observation-ideal.npy")).unwrap().data)
+    };
+    let rms = |a: &[f64], b: &[f64]| (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt();
+    let (plain, ideal) = captured("plain", &[]);
+    let (blurred, _) = captured("blur", &["--blur", "1.5"]);
+    let (plain2, _) = captured("plain2", &["--seed", "2"]);
+    let (photons, _) = captured("photons", &["--peak-photons", "20"]);
+    let (photons2, _) = captured("photons2", &["--peak-photons", "20", "--seed", "2"]);
+    let (misfit, misfit_blurred) = (rms(&plain, &ideal), rms(&blurred, &ideal));
+    let (scatter, scatter_photons) = (rms(&plain, &plain2), rms(&photons, &photons2));
+    eprintln!("capture against the ideal observation: {misfit:.3e}, blur 1.5 {misfit_blurred:.3e}; between seeds: {scatter:.3e}, 20 photons {scatter_photons:.3e}");
+    assert!(misfit_blurred > 1.5 * misfit, "blur {misfit_blurred} against {misfit}");
+    assert!(scatter_photons > 3.0 * scatter, "shot noise {scatter_photons} against {scatter}");
+    std::fs::remove_dir_all(&dir).ok();
+}

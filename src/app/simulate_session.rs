@@ -13,8 +13,11 @@
 //! `--impulses corners` writes impulse frames of the four corner cells and the centre only and
 //! asks for a few-impulse calibration (`"calibration": "fit"`); `--pose-error` photographs the
 //! occluders moved from where the manifest's rig states them, `--emitter` a display whose
-//! emission differs from the rig's profile. Impulses are photographed with at
-//! least `PHOTO_SCENE_SUPERSAMPLE`^2 points per LCD cell.
+//! emission differs from the rig's profile; `--albedo`, `--vignetting` and `--blur` change every
+//! photo as `sim::camera::WallCamera` does (a gain adds flat-field frames), `--ambient` adds
+//! light to the captures that the backgrounds do not hold, and `--peak-photons` sets the
+//! sensor's shot noise. Impulses are photographed with at least `PHOTO_SCENE_SUPERSAMPLE`^2
+//! points per LCD cell.
 
 use std::path::{Path, PathBuf};
 
@@ -68,9 +71,12 @@ pub struct SimulateSessionArgs {
     /// The occluders' true pose relative to the rig file's: the photos are taken with them
     /// moved, the manifest states the rig as it is (a tape-measure error to calibrate away).
     pub pose_error: Option<Pose>,
-    /// The wall's albedo texture (relative RMS) and vignetting (fall-off at the corners) in
-    /// every photo; with either, the session also holds flat-field frames.
-    pub wall_gain: [f64; 2],
+    /// What the photographed wall departs from the model's by: its albedo texture and the
+    /// lens's vignetting and blur (in the rig's wall cells) in every photo (with a gain, the
+    /// session also holds flat-field frames); ambient light in the captures that the
+    /// backgrounds do not hold (the room's light changed between them); the photons counted at
+    /// the captures' peak (None: `DEFAULT_PEAK_PHOTONS`).
+    pub photo: WallCamera,
     /// The display's true emission exponents [x, y] in every photo (None: the rig's profile);
     /// the manifest states the rig as it is.
     pub emitter: Option<[f64; 2]>,
@@ -103,6 +109,14 @@ impl ImpulseSet {
     }
 }
 
+/// Photons counted where a capture peaks when `--peak-photons` is not given: the sensor's
+/// shot noise, variance 1e-4 v in normalised units at the captures' peak of 0.6.
+pub const DEFAULT_PEAK_PHOTONS: f64 = 6000.0;
+/// Where the captures peak, as a fraction of the sensor's range (impulses peak at half of it).
+const CAPTURE_PEAK: f64 = 0.6;
+/// Variance of the sensor's read noise, normalised units squared.
+const READ_VARIANCE: f64 = 4e-6;
+
 /// Flat-field frames a session with a wall gain holds.
 const FLATS: usize = 2;
 /// Sub-samples per scene-cell axis of the photographed impulses at least: a real LCD cell is
@@ -129,6 +143,8 @@ struct SimCamera {
     height: usize,
     render: Resampler,
     glint: [f64; 3],
+    /// Shot noise: variance per normalised unit of signal.
+    shot_per_unit: f64,
 }
 
 impl SimCamera {
@@ -148,9 +164,10 @@ impl SimCamera {
     fn frame(&self, wall: &[[f64; 3]], exposure: f64, seed: u64, format: FrameFormat, path: &Path) -> Result<()> {
         let clean = self.render.render(wall, [0.0; 3]);
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let shot = self.shot_per_unit;
         let mut noisy = |v: f64| {
             let z: f64 = StandardNormal.sample(&mut rng);
-            v + (4e-6 + 1e-4 * v.max(0.0)).sqrt() * z
+            v + (READ_VARIANCE + shot * v.max(0.0)).sqrt() * z
         };
         match format {
             FrameFormat::Dng => {
@@ -220,7 +237,8 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
     let h = Homography::from_wall_corners(&fine_wall, &corners).map_err(|m| Error::invalid("<simulator>", "wall_corners", m))?;
     let glint = [corners[3][0] + 0.02 * width as f64, corners[3][1] - 0.01 * height as f64, 0.025 * width as f64];
     let ignore = vec![[glint[0] - 1.5 * glint[2], glint[1] - 1.5 * glint[2], glint[0] + 1.5 * glint[2], glint[1] + 1.5 * glint[2]]];
-    let cam = SimCamera { width, height, render: Resampler::new(&h, width, height, 1.0, &fine_wall, &[]), glint };
+    let shot_per_unit = CAPTURE_PEAK / args.photo.peak_photons.unwrap_or(DEFAULT_PEAK_PHOTONS);
+    let cam = SimCamera { width, height, render: Resampler::new(&h, width, height, 1.0, &fine_wall, &[]), glint, shot_per_unit };
 
     // Exposure scales: impulses peak at half the sensor range, captures at 60% of it.
     let w_max = t.weights.iter().fold(0.0f64, |a, &b| a.max(b as f64));
@@ -229,12 +247,21 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
         return Err(Error::Refused("the scene is black or the rig hides every scene cell from the whole wall; nothing to photograph".into()));
     }
     let k_impulse = 0.5 / w_max;
-    let k_capture = 0.6 / (CAPTURE_EXPOSURE_S * y_max);
+    let k_capture = CAPTURE_PEAK / (CAPTURE_EXPOSURE_S * y_max);
 
-    // The wall's albedo and the lens's vignetting, on the fine grid, in every photo.
-    let camera = WallCamera { albedo: args.wall_gain[0], vignetting: args.wall_gain[1], ..Default::default() };
-    let gain = camera.gain(&fine_wall, args.seed);
-    let photographed = |img: Vec<[f64; 3]>| -> Vec<[f64; 3]> { img.iter().zip(&gain).map(|(p, g)| p.map(|v| v * g)).collect() };
+    // The wall's albedo, the lens's blur (in fine cells) and vignetting in every photo; the
+    // ambient light in the captures only (`with_ambient`).
+    let camera = WallCamera { blur_cells: args.photo.blur_cells * s as f64, peak_photons: None, ..args.photo };
+    let expose = |img: Vec<[f64; 3]>, with_ambient: bool| -> Vec<[f64; 3]> {
+        let cam = WallCamera { ambient: if with_ambient { camera.ambient } else { 0.0 }, ..camera };
+        if cam.is_ideal() {
+            return img;
+        }
+        let channels: Vec<Vec<f64>> = (0..3).map(|c| img.iter().map(|p| p[c]).collect()).collect();
+        let seen = cam.expose(&fine_wall, &channels, args.seed);
+        (0..img.len()).map(|n| std::array::from_fn(|c| seen[c][n])).collect()
+    };
+    let photographed = |img: Vec<[f64; 3]>| expose(img, false);
     let mut frames = Vec::new();
     let mut entry = |role: Role, file: String, exposure_s: Option<f64>| {
         frames.push(FrameEntry { role, file: file.into(), exposure_s, variable: None });
@@ -273,7 +300,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
             cam.frame(&img, 1.0, seed(k), args.format, &out.file(&f))?;
         }
     }
-    let scene_img = photographed((0..fine_wall.len()).map(|n| std::array::from_fn(|c| k_capture * clean[c][n])).collect());
+    let scene_img = expose((0..fine_wall.len()).map(|n| std::array::from_fn(|c| k_capture * clean[c][n])).collect(), true);
     for (role, name, img) in [(Role::Background, "background", &dark), (Role::Capture, "capture", &scene_img)] {
         for i in 0..CAPTURES {
             let f = format!("{name}-{i}.{ext}");

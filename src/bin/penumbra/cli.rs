@@ -408,13 +408,8 @@ pub(crate) enum Command {
         /// their centroid) from where the session's rig states them.
         #[arg(long = "pose-error", value_delimiter = ',', allow_hyphen_values = true)]
         pose_error: Option<Vec<f64>>,
-        /// Wall albedo texture in every photo: relative RMS (e.g. 0.1); adds flat-field frames.
-        #[arg(long, default_value = "0")]
-        albedo: f64,
-        /// Vignetting in every photo: darkening at the wall's corners (e.g. 0.3); adds
-        /// flat-field frames.
-        #[arg(long, default_value = "0")]
-        vignetting: f64,
+        #[command(flatten)]
+        photo: CameraFlags,
         /// The display's true emission, cos^X along x and cos^Y along y, in every photo (the
         /// session's rig states its own profile: a mismatch for calibrate to measure).
         #[arg(long, value_delimiter = ',')]
@@ -463,26 +458,26 @@ impl ObservationFlags {
     }
 }
 
-/// What `simulate`'s photographed wall adds to the ideal one.
+/// What the photographed wall adds to the ideal one (`simulate`, `simulate-session`).
 #[derive(clap::Args, Debug, Clone)]
 pub(crate) struct CameraFlags {
     /// Ambient light: a constant of this fraction of the mean observation plus a left-to-right
-    /// gradient of half of it, per channel.
+    /// gradient of half of it, per channel (in a session: in the captures, not the backgrounds).
     #[arg(long, default_value = "0")]
     pub(crate) ambient: f64,
     /// Wall albedo texture: relative RMS of a smooth random texture (e.g. 0.1); also writes
-    /// flat-field.npy.
+    /// flat-field.npy (a session: flat-field frames).
     #[arg(long, default_value = "0")]
     pub(crate) albedo: f64,
     /// Vignetting: the image darkened by this fraction at the wall's corners (e.g. 0.3); also
-    /// writes flat-field.npy.
+    /// writes flat-field.npy (a session: flat-field frames).
     #[arg(long, default_value = "0")]
     pub(crate) vignetting: f64,
     /// Camera blur: Gaussian standard deviation in wall cells.
     #[arg(long, default_value = "0")]
     pub(crate) blur: f64,
     /// Poisson-Gaussian noise: photons counted where the observation peaks (the read noise is
-    /// --obs-psnr's white noise).
+    /// --obs-psnr's white noise; a session's sensor counts 6000 unless told).
     #[arg(long = "peak-photons")]
     pub(crate) peak_photons: Option<f64>,
 }

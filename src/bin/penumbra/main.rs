@@ -12,7 +12,7 @@ use penumbra::solve::cg::CgOptions;
 use penumbra::solve::NoiseSpec;
 
 mod cli;
-use cli::{CameraFlags, Cli, Command};
+use cli::{Cli, Command};
 
 
 fn parse_size(s: &str) -> Result<[usize; 2]> {
@@ -199,12 +199,12 @@ fn run(cli: Cli) -> Result<PathBuf> {
             let args = app::reconstruct::ReconstructArgs { rig, observation, format, out, solve, flat_field, fit_blur, fit_emitter, fit_occluder, force };
             Ok(app::reconstruct::run(&args)?)
         }
-        Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, impulses, pose_error, albedo, vignetting, emitter, force } => {
-            let gain = CameraFlags { ambient: 0.0, albedo, vignetting, blur: 0.0, peak_photons: None }.camera()?;
+        Command::SimulateSession { rig, scene, out, raw, camera, seed, wall_supersample, impulses, pose_error, photo, emitter, force } => {
+            let photo = photo.camera()?;
             let impulses = if impulses == "corners" { app::simulate_session::ImpulseSet::Corners } else { app::simulate_session::ImpulseSet::All };
             let pose_error = parse_pose_error(pose_error.as_deref())?;
             let format = if raw == "png" { app::simulate_session::FrameFormat::Png } else { app::simulate_session::FrameFormat::Dng };
-            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, impulses, pose_error, wall_gain: [gain.albedo, gain.vignetting], emitter: parse_emitter(emitter.as_deref())?, force };
+            let args = app::simulate_session::SimulateSessionArgs { rig, scene, out, format, camera: parse_size(&camera)?, seed, wall_supersample, impulses, pose_error, photo, emitter: parse_emitter(emitter.as_deref())?, force };
             Ok(app::simulate_session::run(&args)?)
         }
         Command::Calibrate(a) => Ok(app::calibrate::run(&a.args())?),
