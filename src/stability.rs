@@ -199,7 +199,7 @@ pub fn run_case(case: &Case, scene: &Scene) -> Outcome {
         let iterative = {
             let lam = rec.solution.lambda_relative;
             let cg = CgOptions { tolerance: 1e-7, max_iterations: 2000, leading: (rec.basis.n_real / 4).max(1) };
-            let o = ReconstructOptions { solver: SolverChoice::Iterative, cg, ..ReconstructOptions::new(case.components, case.depth_range, NoiseSpec::Lambda(lam), case.gamma) };
+            let o = ReconstructOptions { solver: SolverChoice::Iterative, cg, background: BackgroundChoice::None, ..ReconstructOptions::new(case.components, case.depth_range, NoiseSpec::Lambda(lam), case.gamma) };
             let o = if lam.is_finite() { o } else { ReconstructOptions { noise: case.noise, ..o } };
             reconstruct(&s.transport, &s.observation.noisy, &o, &|_| {})
         };

@@ -44,3 +44,37 @@ fn mitigations_win_back_what_their_mismatches_cost() {
     assert!(f(&reg, "mitigated_db") <= f(&reg, "matched_db") + 0.05, "{reg}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Ambient light (`simulate --ambient 0.2`: 20 % of the mean plus a gradient) where no
+/// cross-validation runs (conjugate gradients, the marginal likelihood's level): `--background
+/// auto` fits a plane per channel where the information criterion says the data pay for it
+/// (measured on the small rig, K = 1000, 30 dB: 21.07 dB against 20.36 with `--background
+/// none`), and none without the ambient light (21.18 dB, as `--background none`).
+#[test]
+fn the_iterative_path_fits_the_rooms_light_by_default() {
+    let dir = tmp("cg-ambient");
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let rig = root.join("calibration/small-rig.json");
+    let solve = |sim: &std::path::Path, name: &str, extra: &[&str]| -> serde_json::Value {
+        let out = dir.join(name);
+        run_ok(bin().arg("reconstruct").arg("--rig").arg(&rig).arg("--observation").arg(sim.join("observation.npy")).arg("--ground-truth").arg(sim.join("lightfield.npy")).args(["--components", "1000", "--solver", "cg", "--views", "none", "--no-error-bars"]).args(extra).arg("--out").arg(&out));
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
+    };
+    let simulated = |name: &str, ambient: &str| {
+        let sim = dir.join(name);
+        run_ok(bin().arg("simulate").arg("--rig").arg(&rig).arg("--scene").arg(root.join("fixtures/two-squares.scene.json")).args(["--obs-psnr", "30", "--ambient", ambient, "--out"]).arg(&sim));
+        sim
+    };
+    let lit = simulated("lit", "0.2");
+    let (auto, none) = (solve(&lit, "auto", &[]), solve(&lit, "none", &["--background", "none"]));
+    let psnr = |r: &serde_json::Value| r["psnr_db"].as_f64().unwrap();
+    let mode = |r: &serde_json::Value| r["noise_mode"].as_str().unwrap().to_string();
+    eprintln!("conjugate gradients under ambient light: background auto {:.2} dB, none {:.2} dB", psnr(&auto), psnr(&none));
+    assert_eq!(auto["background_order"].as_u64(), Some(1), "{}", mode(&auto));
+    assert!(mode(&auto).contains("marginal likelihood") && mode(&auto).ends_with("background of degree 1 (information criterion)"), "{}", mode(&auto));
+    assert!(psnr(&auto) > psnr(&none) + 0.4, "{} against {}", psnr(&auto), psnr(&none));
+    let dark = simulated("dark", "0");
+    let plain = solve(&dark, "plain", &[]);
+    assert!(plain["background_order"].is_null() && mode(&plain).ends_with("no background (information criterion)"), "{}: {}", plain["background_order"], mode(&plain));
+    std::fs::remove_dir_all(&dir).ok();
+}

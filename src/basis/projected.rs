@@ -21,6 +21,19 @@ pub struct Projected<P: Products> {
     projection: Option<Projection>,
 }
 
+/// The normal equations of B's leading L columns beside the background's orthonormal basis Q
+/// (`Projected::leading_with_background`).
+pub struct LeadingWithBackground {
+    /// B_L^T B_L (L x L, lower triangle).
+    pub gram: Mat<f64>,
+    /// C_L = B_L^T Q (L x p).
+    pub c: Mat<f64>,
+    /// B_L^T y (L x C).
+    pub bty: Mat<f64>,
+    /// Q^T y (p x C).
+    pub qty: Mat<f64>,
+}
+
 struct Projection {
     /// The background columns as given (N x p), for the coefficients.
     columns: Mat<f64>,
@@ -59,6 +72,28 @@ impl<P: Products> Projected<P> {
     /// Whether a background is projected out.
     pub fn has_background(&self) -> bool {
         self.projection.is_some()
+    }
+
+    /// B without the projection.
+    pub fn into_inner(self) -> P {
+        self.inner
+    }
+
+    /// The leading L columns of B beside the background's orthonormal basis Q, unprojected, for
+    /// `channels`: the normal equations of [B_L, Q], from which both the plain and the projected
+    /// leading problems follow (the projected Gram is B_L^T B_L - C_L C_L^T). None without a
+    /// background.
+    pub fn leading_with_background(&self, l: usize, channels: &[Vec<f64>]) -> Option<LeadingWithBackground> {
+        let p = self.projection.as_ref()?;
+        let l = l.clamp(1, self.inner.cols());
+        let gram = self.inner.leading_gram(l);
+        let cl = p.c.as_ref().subrows(0, l).to_owned();
+        let y = Mat::<f32>::from_fn(self.inner.rows(), channels.len(), |n, c| channels[c][n] as f32);
+        let mut bty = Mat::<f32>::zeros(self.inner.cols(), channels.len());
+        self.inner.apply_adjoint(y.as_ref(), bty.as_mut());
+        let bty_l = Mat::from_fn(l, channels.len(), |i, c| bty[(i, c)] as f64);
+        let qty = Mat::from_fn(p.q.ncols(), channels.len(), |j, c| (0..p.q.nrows()).map(|n| p.q[(n, j)] * channels[c][n]).sum());
+        Some(LeadingWithBackground { gram, c: cl, bty: bty_l, qty })
     }
 
     /// (I - Q Q^T) y for every channel: the observation with its best background fit removed.

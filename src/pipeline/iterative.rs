@@ -3,13 +3,17 @@
 //! joint MAP of scene and background). With `--noise cv` the level and the background are
 //! cross-validated over wall blocks as on the dense path, but on the leading components
 //! (densely: the K unknowns are too many); with `--noise auto` the level is the leading
-//! block's marginal likelihood (`solve::iterative`) and a background is estimated only where
-//! `--background D` names its degree. Measured at the paper's scale (two squares, K = 10^4):
-//! cross-validation on 2000 leading components chose the evidence's level at 20 dB (20.70
-//! against 20.72 dB) and a larger, better one under 20 % ambient light at 30 dB (22.14 against
-//! 21.54), but took 34-38 s against 10-21 s (41-47 s before the candidates shared their
-//! factorisations); on 1000 components it under-regularised (0.25-0.4 dB below the evidence).
-//! So `auto` stays the evidence here.
+//! block's marginal likelihood (`solve::iterative`) and the background is the one
+//! `--background D` names, or under `--background auto` none or a plane per channel, by the
+//! information criterion of the leading block's fits (`plane_if_it_pays`; none where the rig
+//! has no occluder). Measured at the paper's
+//! scale (two squares, K = 10^4): cross-validation on 2000 leading components chose the
+//! evidence's level at 20 dB (20.70 against 20.72 dB) and a larger, better one under 20 %
+//! ambient light at 30 dB (22.14 against 21.54 with no background), but took 34-38 s against
+//! 10-21 s (41-47 s before the candidates shared their factorisations); on 1000 components it
+//! under-regularised (0.25-0.4 dB below the evidence). So `auto` stays the evidence here; the
+//! plane the criterion keeps there (session 24) takes that case to 22.49 dB at the evidence's
+//! cost, and without ambient light it keeps none (22.86 dB, as before).
 //!
 //! The level carries over from the leading problem because in standardised unknowns it is
 //! s^2 / sigma_p^2, which does not depend on K (the same argument as the marginal likelihood's
@@ -19,9 +23,11 @@ use super::systems::{dense_system, scaled_background, NO_BACKGROUND_WITHOUT_OCCL
 use super::{cv_affordable, BackgroundChoice, ReconstructOptions};
 use crate::basis::factored::FactoredB;
 use crate::basis::projected::Projected;
-use crate::basis::Operator;
+use crate::basis::{Operator, Products};
+use faer::Mat;
 use crate::error::Result;
 use crate::prior::Basis;
+use crate::solve::background::{UNCHOSEN_BACKGROUNDS, UNCHOSEN_BACKGROUND_DEGREE};
 use crate::solve::{self, NoiseSpec, Solution, WallFolds};
 
 /// Most leading components the iterative path cross-validates on (see the module's note).
@@ -52,11 +58,16 @@ pub struct IterativeProblem {
     /// level is given and reported in, as on the dense path (whose background columns stand
     /// beside B's instead of being projected out of them).
     tau_unprojected: Option<f64>,
+    /// The leading block's B^T B of `b`, where the background's choice formed it already.
+    lead_gram: Option<Mat<f64>>,
+    /// What the information criterion chose, where it chose (for the report's noise mode).
+    bic_note: Option<String>,
 }
 
 /// Chooses the level and background as `--noise` and `--background` ask (cross-validated on the
 /// leading components where `--noise cv` and the wall has folds; else the level from the
-/// leading block's marginal likelihood and a background only of the degree the user gave) and
+/// leading block's marginal likelihood and the background the user gave, or under `auto` the
+/// information criterion's) and
 /// builds the factored B with that background projected out. `row_scale`: the Poisson-Gaussian
 /// weights' square roots the rows of the transport already carry.
 pub fn prepare(op: &Operator<'_>, basis: &Basis, observation: &[Vec<f64>], opts: &ReconstructOptions, row_scale: Option<&[f64]>, warnings: &mut Vec<String>, progress: &dyn Fn(&str)) -> Result<IterativeProblem> {
@@ -92,15 +103,67 @@ pub fn prepare(op: &Operator<'_>, basis: &Basis, observation: &[Vec<f64>], opts:
         }
     };
     let factored = FactoredB::build(op);
-    let b = match order {
-        Some(o) => Projected::new(factored, scaled_background(&transport.wall, o, row_scale)),
-        None => Projected::plain(factored),
+    let unchosen = choice.is_none() && opts.background == BackgroundChoice::Auto && transport.occluded && solve::background::unchosen_candidates(&transport.wall).len() > 1;
+    let (b, lead_gram, bic_note) = if unchosen {
+        let leading = if opts.cg.leading == 0 { solve::leading_for(basis.n_real) } else { opts.cg.leading };
+        let (b, gram, order) = plane_if_it_pays(factored, &transport.wall, basis, observation, leading, row_scale)?;
+        (b, Some(gram), Some(solve::background::bic_note(order)))
+    } else {
+        let b = match order {
+            Some(o) => Projected::new(factored, scaled_background(&transport.wall, o, row_scale)),
+            None => Projected::plain(factored),
+        };
+        (b, None, None)
     };
     let tau_unprojected = b.unprojected_norms().map(|norms| basis.column_variances().iter().zip(norms).map(|(d, c)| d * c).sum::<f64>() / basis.n_real as f64);
-    Ok(IterativeProblem { b, choice, leading, tau_unprojected })
+    Ok(IterativeProblem { b, choice, leading, tau_unprojected, lead_gram, bic_note })
+}
+
+/// `--background auto` where nothing cross-validates: the plane (`UNCHOSEN_BACKGROUND_DEGREE`)
+/// projected out of B where the information criterion of the leading block's fit prefers it to
+/// none (`solve::background::choose_by_bic`, on the normal equations of the leading `leading`
+/// columns beside the plane's orthonormal basis). Returns B, its leading block's B^T B (formed
+/// once for both candidates) and the order chosen.
+fn plane_if_it_pays(factored: FactoredB, wall: &crate::rig::Grid, basis: &Basis, observation: &[Vec<f64>], leading: usize, row_scale: Option<&[f64]>) -> Result<(Projected<FactoredB>, Mat<f64>, Option<usize>)> {
+    let b = Projected::new(factored, scaled_background(wall, UNCHOSEN_BACKGROUND_DEGREE, row_scale));
+    let lead = b.leading_with_background(leading, observation).ok_or_else(|| crate::error::Error::numerical("solve", "the background's columns were not projected"))?;
+    let (gram, cl, bty, qty) = (lead.gram, lead.c, lead.bty, lead.qty);
+    let (l, p, c) = (gram.nrows(), cl.ncols(), observation.len());
+    let btb = Mat::from_fn(l + p, l + p, |i, j| match (i < l, j < l) {
+        (true, true) => gram[(i, j)],
+        (false, true) => cl[(j, i - l)],
+        (true, false) => cl[(i, j - l)],
+        (false, false) => if i == j { 1.0 } else { 0.0 },
+    });
+    let rhs = Mat::from_fn(l + p, c, |i, ch| if i < l { bty[(i, ch)] } else { qty[(i - l, ch)] });
+    let normal = solve::Normal { btb, bty: rhs, yty: solve::squared_norms(observation), n_obs: b.rows() };
+    let variances = basis.column_variances();
+    let (chosen, _, _) = solve::background::choose_by_bic(&normal, &variances[..l], &UNCHOSEN_BACKGROUNDS)?;
+    Ok(match UNCHOSEN_BACKGROUNDS[chosen] {
+        Some(o) => {
+            // The projected leading Gram: B_L^T B_L - C_L C_L^T.
+            let mut projected = gram;
+            faer::linalg::matmul::matmul(projected.as_mut(), faer::Accum::Add, cl.as_ref(), cl.transpose(), -1.0, faer::Par::rayon(0));
+            (b, projected, Some(o))
+        }
+        None => (Projected::plain(b.into_inner()), gram, None),
+    })
 }
 
 impl IterativeProblem {
+    /// The iterative solver prepared on this problem's B, its stiffness judged in the
+    /// unprojected B's unit (`Prepared::with_stiffness_unit`).
+    pub fn prepared(&self, variances: &[f64], leading: usize) -> solve::Prepared<'_> {
+        let prepared = match &self.lead_gram {
+            Some(gram) => solve::Prepared::with_leading_gram(&self.b, variances, gram.clone()),
+            None => solve::Prepared::new(&self.b, variances, leading),
+        };
+        match self.tau_unprojected {
+            Some(unit) => prepared.with_stiffness_unit(unit),
+            None => prepared,
+        }
+    }
+
     /// The first capture's solve on `prepared` (made from this problem's `b`): the observation
     /// projected, at the level chosen here or as `noise` asks, the solution annotated with what
     /// was chosen; and what a re-solve of later captures reuses.
@@ -139,6 +202,9 @@ impl IterativeProblem {
             }
             solution.factorisations += c.factorisations;
             solution.warnings.extend(c.warnings.iter().cloned());
+        }
+        if let Some(note) = &self.bic_note {
+            solution.noise_mode.push_str(note);
         }
         if self.b.has_background() {
             solution.background = self.b.background(observation, &solution.coef);
@@ -189,6 +255,11 @@ mod tests {
         let none = solve_observation(&t, &y, &ReconstructOptions { background: BackgroundChoice::None, ..cg.clone() }, 0, &|_| {}).unwrap().solution;
         assert!(none.background_order.is_none());
         assert!((0..3).all(|c| a.noise_sigma[c] < 0.98 * none.noise_sigma[c]), "the background explains part of the data (measured 3-16 % less misfit): {:?} against {:?}", a.noise_sigma, none.noise_sigma);
+        // `--background auto` without cross-validation (the marginal likelihood's level) fits
+        // the room's plane per channel.
+        let auto = solve_observation(&t, &y, &ReconstructOptions { noise: NoiseSpec::Auto, background: BackgroundChoice::Auto, ..cg.clone() }, 0, &|_| {}).unwrap().solution;
+        assert_eq!(auto.background_order, Some(UNCHOSEN_BACKGROUND_DEGREE), "{}", auto.noise_mode);
+        assert!((0..3).all(|c| (auto.background[c][0] - offsets[c]).abs() < 0.25 * offsets[c]), "{:?} against {offsets:?}", auto.background);
         let cv = ReconstructOptions { noise: NoiseSpec::CrossValidation, background: BackgroundChoice::Auto, ..cg };
         let s = solve_observation(&t, &y, &cv, 0, &|_| {}).unwrap().solution;
         assert!(s.noise_mode.contains("block cross-validation") && s.noise_mode.ends_with("on the leading 599 of 599 components"), "{}", s.noise_mode);

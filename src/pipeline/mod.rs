@@ -426,7 +426,7 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             let t_basis = t0.elapsed().as_secs_f64();
             progress(&format!("solve: conjugate gradients{} ({:.2} s so far)", if problem.choice.is_some() { " at the cross-validated level" } else { ", the noise level on the leading components" }, t_basis));
             let t1 = Instant::now();
-            let prepared = solve::Prepared::new(&problem.b, &variances, opts.cg.leading);
+            let prepared = problem.prepared(&variances, opts.cg.leading);
             let (solution, _) = problem.solve(&prepared, observation, opts.noise, opts.cg)?;
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }

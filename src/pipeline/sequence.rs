@@ -183,7 +183,7 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
         SolverPath::Iterative => {
             let op = Operator::new(transport, &basis);
             let problem = super::iterative::prepare(&op, &basis, &first, &opts, None, &mut warnings, progress)?;
-            let prepared = solve::Prepared::new(&problem.b, &basis.column_variances(), opts.cg.leading);
+            let prepared = problem.prepared(&basis.column_variances(), opts.cg.leading);
             let (sol, recycled) = problem.solve(&prepared, &first, opts.noise, opts.cg)?;
             figures.push(FrameFigures { seconds: t0.elapsed().as_secs_f64(), iterations: sol.iterative.as_ref().map_or(0, |o| o.iterations), residual_sigma: sol.noise_sigma.clone() });
             sink(0, &op, &sol.coef)?;

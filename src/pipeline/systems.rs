@@ -34,8 +34,8 @@ pub fn scaled_background(wall: &Grid, order: usize, row_scale: Option<&[f64]>) -
 /// The system of `op` (prior variances `variances`) for the observation: with every background
 /// candidate's columns and the folds where the level is cross-validated (`--noise auto` within
 /// the budget, or `--noise cv`), the candidates cut to none where nothing can tell a background
-/// from the scene (no folds under `--background auto`, or an open rig, with a warning where the
-/// user asked for one). Returns the system, how the level will be chosen (for the progress
+/// from the scene (an open rig, with a warning where the user asked for one) and to
+/// `UNCHOSEN_BACKGROUNDS` where `--background auto` has no folds to choose with. Returns the system, how the level will be chosen (for the progress
 /// line) and, `with_orientations` and cross-validated, the observation's rearrangements for
 /// the orientation check (`orientation_check::warning`).
 pub fn dense_system(op: &Operator<'_>, observation: &[Vec<f64>], variances: &[f64], opts: &ReconstructOptions, row_scale: Option<&[f64]>, with_orientations: bool, warnings: &mut Vec<String>) -> Result<(solve::System, String, Option<Alternatives>)> {
@@ -51,11 +51,15 @@ pub fn dense_system(op: &Operator<'_>, observation: &[Vec<f64>], variances: &[f6
     }
     let span = span.filter(|_| folds.is_some());
     // Without occluders nothing tells a background from the scene's mean: it stays out.
-    if (folds.is_none() && opts.background == BackgroundChoice::Auto) || !op.transport.occluded {
+    if !op.transport.occluded {
         if opts.background != BackgroundChoice::Auto && opts.background != BackgroundChoice::None {
             warnings.push(NO_BACKGROUND_WITHOUT_OCCLUDER.into());
         }
         candidates = vec![None];
+    } else if folds.is_none() && opts.background == BackgroundChoice::Auto {
+        // Nothing cross-validates a choice: none or the room's light, a plane per channel, by
+        // the information criterion (`solve::background::choose_by_bic`).
+        candidates = crate::solve::background::unchosen_candidates(wall);
     }
     let nuisance = candidates.iter().flatten().copied().max().map(|o| scaled_background(wall, o, row_scale));
     // Where the level is cross-validated the orientation check runs too: the rearranged

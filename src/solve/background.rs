@@ -73,10 +73,103 @@ impl BackgroundChoice {
 /// and total degrees 0 to 3.
 pub const AUTO_BACKGROUNDS: [Option<usize>; 5] = [None, Some(0), Some(1), Some(2), Some(3)];
 
+/// The background `BackgroundChoice::Auto` may fit where no cross-validation chooses one (the
+/// iterative path under `--noise auto`, `--noise evidence`, a dense system too large to
+/// cross-validate) and the rig has an occluder: a plane per channel, the ambient light of a room
+/// (a constant and a gradient), kept where the data pay for it (`choose_by_bic`).
+/// Cross-validation, where it runs, chooses among `AUTO_BACKGROUNDS` instead.
+pub const UNCHOSEN_BACKGROUND_DEGREE: usize = 1;
+
+/// The candidates compared where nothing cross-validates: none, and the plane.
+pub const UNCHOSEN_BACKGROUNDS: [Option<usize>; 2] = [None, Some(UNCHOSEN_BACKGROUND_DEGREE)];
+
+/// `UNCHOSEN_BACKGROUNDS` where the wall can hold a plane (3 cells or more along each axis; a
+/// single row or column cannot tell a gradient across it from a constant), else none alone.
+pub fn unchosen_candidates(wall: &Grid) -> Vec<Option<usize>> {
+    if wall.nx >= 3 && wall.ny >= 3 { UNCHOSEN_BACKGROUNDS.to_vec() } else { vec![None] }
+}
+
+/// A candidate's Bayesian information criterion: n sum_c ln(s_c^2) + C p ln n, with s_c the
+/// residual standard deviation of channel c's MAP fit at the marginal likelihood's level, p the
+/// candidate's background columns and n the wall cells (the scene's unknowns are the same in
+/// every candidate, so only the background's columns are counted).
+fn bic(residual_sigma: &[f64], background_columns: usize, n_obs: usize) -> f64 {
+    let n = n_obs.max(2) as f64;
+    n * residual_sigma.iter().map(|s| (s * s).max(f64::MIN_POSITIVE).ln()).sum::<f64>() + (residual_sigma.len() * background_columns) as f64 * n.ln()
+}
+
+/// Chooses among background `candidates` (simplest first; `normal`'s nuisance columns after the
+/// K = `variances.len()` penalised ones hold the largest's) by the Bayesian information
+/// criterion of each one's fit at its own marginal-likelihood level: a background stays out
+/// unless it explains more of the observation than its columns' ln n each. Returns the chosen
+/// index, every candidate's criterion and the chosen candidate's solution. Measured where
+/// nothing cross-validates (two squares, 30 dB, view PSNR; none / plane / chosen): the small
+/// rig at K = 1000 21.18 / 21.16 / none, under `simulate --ambient 0.2` 20.36 / 21.07 / the
+/// plane; docs/guide.md has the paper rig and the tiny one, where the plane forced cost 0.4 dB.
+pub fn choose_by_bic(normal: &super::Normal, variances: &[f64], candidates: &[Option<usize>]) -> crate::error::Result<(usize, Vec<f64>, super::Solution)> {
+    let k = variances.len();
+    let mut best: Option<(usize, super::Solution)> = None;
+    let mut scores = Vec::with_capacity(candidates.len());
+    for (i, cand) in candidates.iter().enumerate() {
+        let cols = k + cand.map_or(0, count);
+        if cols > normal.btb.ncols() {
+            scores.push(f64::INFINITY);
+            continue;
+        }
+        let sol = super::solve(super::truncated(normal, cols), variances, super::NoiseSpec::Evidence)?;
+        let score = bic(&sol.noise_sigma, cols - k, normal.n_obs);
+        let better = best.as_ref().is_none_or(|(b, _)| score < scores[*b]);
+        scores.push(score);
+        if better {
+            best = Some((i, sol));
+        }
+    }
+    let (chosen, sol) = best.ok_or_else(|| crate::error::Error::numerical("solve", "no background candidate to compare"))?;
+    Ok((chosen, scores, sol))
+}
+
+/// What `choose_by_bic` chose, for the report's noise mode.
+pub fn bic_note(order: Option<usize>) -> String {
+    match order {
+        Some(o) => format!("; background of degree {o} (information criterion)"),
+        None => "; no background (information criterion)".into(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::rig::{Grid, PlaneSpec};
+
+    /// An observation of a random B (400 wall cells, 30 unknowns, white noise): the plane is
+    /// left out when the observation holds none, and kept when it holds a gradient of ambient
+    /// light a few noise levels in size.
+    #[test]
+    fn the_information_criterion_keeps_a_plane_only_where_the_data_hold_one() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let wall = Grid::from_spec(&PlaneSpec { width: 2.0, height: 2.0, center: [0.0, 0.0], cells: [20, 20] });
+        let (n, k) = (wall.len(), 30);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut draw = || -> f64 { StandardNormal.sample(&mut rng) };
+        let plane = columns(&wall, UNCHOSEN_BACKGROUND_DEGREE);
+        let b = Mat::from_fn(n, k + plane.ncols(), |i, j| if j < k { draw().abs() } else { plane[(i, j - k)] });
+        let f: Vec<f64> = (0..k).map(|_| draw()).collect();
+        let clean: Vec<f64> = (0..n).map(|i| (0..k).map(|j| b[(i, j)] * f[j]).sum()).collect();
+        let sigma = 0.1;
+        let noisy: Vec<f64> = clean.iter().map(|v| v + sigma * draw()).collect();
+        let variances = vec![1.0; k];
+        let choose = |y: Vec<f64>| {
+            let normal = super::super::Normal::from_dense(b.as_ref(), &[y]);
+            choose_by_bic(&normal, &variances, &UNCHOSEN_BACKGROUNDS).unwrap()
+        };
+        let (without, scores, _) = choose(noisy.clone());
+        assert_eq!(UNCHOSEN_BACKGROUNDS[without], None, "no ambient light: {scores:?}");
+        let lit: Vec<f64> = noisy.iter().enumerate().map(|(i, v)| v + 3.0 * sigma * (1.0 + plane[(i, 1)])).collect();
+        let (with, scores, sol) = choose(lit);
+        assert_eq!(UNCHOSEN_BACKGROUNDS[with], Some(UNCHOSEN_BACKGROUND_DEGREE), "ambient light: {scores:?}");
+        assert_eq!(sol.background_order, Some(UNCHOSEN_BACKGROUND_DEGREE));
+    }
 
     #[test]
     fn columns_are_the_low_order_monomials() {

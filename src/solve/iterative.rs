@@ -61,6 +61,11 @@ pub struct Prepared<'a> {
     tau: f64,
     /// B^T B of the leading components (f64, lower triangle used).
     lead_btb: Mat<f64>,
+    /// The unit in which lambda's stiffness is judged (`STIFF_LAMBDA`, `effective_tolerance`):
+    /// tau, or the unprojected B's trace / K where a background is projected out of B (the
+    /// thresholds were measured in it; the projection removes B's smooth part, so its own tau
+    /// is smaller and the same level would look less stiff).
+    stiffness_unit: f64,
 }
 
 /// What a solve leaves for re-solving another capture with the same calibration: lambda, the
@@ -78,10 +83,25 @@ impl<'a> Prepared<'a> {
     pub fn new(b: &'a dyn Products, variances: &[f64], leading: usize) -> Prepared<'a> {
         let k = variances.len();
         let leading = if leading == 0 { leading_for(k) } else { leading };
+        Prepared::with_leading_gram(b, variances, b.leading_gram(leading.clamp(1, k)))
+    }
+
+    /// `new` with B's leading block's B^T B already formed (its size is the leading block's;
+    /// lower triangle used).
+    pub fn with_leading_gram(b: &'a dyn Products, variances: &[f64], lead_btb: Mat<f64>) -> Prepared<'a> {
+        let k = variances.len();
         let norms = b.column_norms_squared();
         let tau = variances.iter().zip(&norms).map(|(d, c)| d * c).sum::<f64>() / k as f64;
-        let lead_btb = b.leading_gram(leading.clamp(1, k));
-        Prepared { b, variances: variances.to_vec(), norms, tau, lead_btb }
+        Prepared { b, variances: variances.to_vec(), norms, tau, lead_btb, stiffness_unit: tau }
+    }
+
+    /// Judges lambda's stiffness against `unit` (the unprojected B's trace / K) instead of this
+    /// B's own tau.
+    pub fn with_stiffness_unit(mut self, unit: f64) -> Prepared<'a> {
+        if unit > 0.0 && unit.is_finite() {
+            self.stiffness_unit = unit;
+        }
+        self
     }
 
     /// trace(M) / K: the unit of `NoiseSpec::Lambda`'s relative level on this system.
@@ -121,7 +141,7 @@ impl<'a> Prepared<'a> {
                 tries = sub.factorisations;
                 let first = self.lead_btb.nrows();
                 let grow_to = grown_leading(first, k);
-                if sub.lambda_absolute / self.tau < STIFF_LAMBDA && grow_to > first {
+                if sub.lambda_absolute / self.stiffness_unit < STIFF_LAMBDA && grow_to > first {
                     // A stiff system: its lambda again on a larger leading block (see `grown_leading`).
                     let btb = self.b.leading_gram(grow_to);
                     sub = choose(&btb)?;
@@ -142,7 +162,7 @@ impl<'a> Prepared<'a> {
         let (system, _) = CgSystem::new(self.b, &self.variances, &self.norms, lambda).with_leading_block(grown.as_ref().unwrap_or(&self.lead_btb));
         let rhs = system.rhs_from(&bty);
         let mut directions = Directions::new(k, KEPT_DIRECTIONS);
-        let opts = CgOptions { tolerance: effective_tolerance(opts.tolerance, lambda / self.tau), ..opts };
+        let opts = CgOptions { tolerance: effective_tolerance(opts.tolerance, lambda / self.stiffness_unit), ..opts };
         let (g, outcome) = system.solve(&rhs, opts, Some(&mut directions));
         directions.seal();
         let recycled = Recycled { prepared: self, system, directions, noise };

@@ -456,7 +456,19 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
     if !use_cv {
         let cross = noise == NoiseSpec::CrossValidation;
         let normal = if sys.reduction.is_some() { sys.fourier_normal() } else { sys.normal };
-        let mut sol = solve(normal, variances, if cross { NoiseSpec::Evidence } else { noise })?;
+        let mut sol = if sys.candidates.len() > 1 {
+            // No folds to cross-validate the background with: the information criterion.
+            let (chosen, _, at_evidence) = background::choose_by_bic(&normal, variances, &sys.candidates)?;
+            let order = sys.candidates[chosen];
+            let mut sol = match noise {
+                NoiseSpec::Lambda(_) | NoiseSpec::Sigma(_) => solve(truncated(&normal, k + order.map_or(0, background::count)), variances, noise)?,
+                _ => at_evidence,
+            };
+            sol.noise_mode.push_str(&background::bic_note(order));
+            sol
+        } else {
+            solve(normal, variances, if cross { NoiseSpec::Evidence } else { noise })?
+        };
         if cross {
             sol.warnings.push("--noise cv needs wall folds, which this run does not carry (the iterative path, or a wall too small to cut into blocks): the marginal likelihood chose the noise level".into());
         }

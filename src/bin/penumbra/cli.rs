@@ -290,7 +290,9 @@ pub(crate) enum Command {
         #[arg(long, default_value = "auto")]
         noise: String,
         /// Wall background estimated with the scene, per channel: "auto" (chosen by block
-        /// cross-validation among none and degrees 0-3), "none", or a polynomial degree 0-3.
+        /// cross-validation among none and degrees 0-3; where nothing cross-validates, none or a
+        /// plane by the information criterion),
+        /// "none", or a polynomial degree 0-3.
         #[arg(long, default_value = "auto")]
         background: String,
         /// Texture exponent gamma of the prior (power ~ 1/f^gamma).
