@@ -32,7 +32,7 @@ fn reproduce_small_writes_every_figure_and_the_paper_orderings_hold() {
     assert!(o.status.success(), "reproduce failed: {}", String::from_utf8_lossy(&o.stderr));
     eprintln!("reproduce --scale small took {secs:.1} s");
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
-    for heading in ["## Figs. 3/4", "## Fig. 5", "## Fig. 6", "## Fig. 7", "## Run time"] {
+    for heading in ["## Figs. 3/4", "## Fig. 5", "## Fig. 6", "## Error bars", "## Fig. 7", "## Run time"] {
         assert!(report.contains(heading), "report.md lacks {heading:?}");
     }
     // Every picture the report links exists and decodes, and every figure is linked.
@@ -56,6 +56,8 @@ fn reproduce_small_writes_every_figure_and_the_paper_orderings_hold() {
     let fig5 = summary["fig5"].as_array().unwrap();
     assert_eq!(fig5.len(), 6, "panels a-f");
     for r in fig5 {
+        // Every reconstruction reports the posterior's own prediction of its view PSNR.
+        assert!(r["recovered"]["predicted_psnr_db"].as_f64().is_some_and(f64::is_finite), "{}", r["recovered"]);
         let p = r["recovered"]["slice_psnr_db"].as_array().unwrap();
         assert!(p.iter().all(|v| v.as_f64().is_some_and(f64::is_finite)), "slice PSNRs {p:?}");
         assert!(report.contains(r["label"].as_str().unwrap()), "report.md lacks {}", r["label"]);

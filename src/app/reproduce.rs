@@ -199,11 +199,29 @@ pub fn markdown(s: &Summary) -> String {
         m.push('\n');
     }
     let _ = writeln!(m, "\nMontage-mean view PSNR. Cleaner observations must never reconstruct worse: the noise level is chosen from the data, so truncation to K components acts as a noise floor instead of being over-fitted.\n");
+    m.push_str(&predicted_section(s));
     let g = &s.fig7;
     let _ = writeln!(m, "## Fig. 7: a more complex hidden scene behind the plants\n");
     let _ = writeln!(m, "{} textured planes: a photo cut into three strips at depths 0.1, 0.2 and 0.3 (a folded subject), a foreground patch at a = 0 and a background at a = 0.5; textures: {}. The scene file is `fig7.scene.json` in this folder (`penumbra simulate --scene` takes it).\n", g.planes, g.source.note);
     let v = &g.recovered;
     let _ = writeln!(m, "![Fig. 7](fig7.png)\n\n| left (dB) | centre (dB) | right (dB) | montage mean (dB) | time (s) |\n|---|---|---|---|---|\n| {:.2} | {:.2} | {:.2} | {:.2} | {:.1} |\n", v.slice_psnr_db[0], v.slice_psnr_db[1], v.slice_psnr_db[2], v.montage_psnr_db, s.seconds.fig7);
     let _ = writeln!(m, "## Run time\n\n| part | seconds |\n|---|---|\n| Figs. 3/4 | {:.2} |\n| Figs. 5 and 6 | {:.1} |\n| Fig. 7 | {:.1} |\n| total | {:.1} |", s.seconds.flatland, s.seconds.fig5_fig6, s.seconds.fig7, s.seconds.total);
+    m
+}
+
+/// The report's section comparing the posterior's predicted view PSNR (what a lab run without
+/// ground truth reports) with the measured one, over Figs. 5 and 6.
+fn predicted_section(s: &Summary) -> String {
+    let mut m = String::from("## Error bars: the posterior's predicted view PSNR against the measured one\n\n| case | measured (dB) | predicted (dB) | predicted - measured (dB) |\n|---|---|---|---|\n");
+    let mut pairs = Vec::new();
+    let fig5 = s.fig5.iter().map(|r| (format!("Fig. 5({}) {}", r.panel, r.label), r.recovered.montage_psnr_db, r.recovered.predicted_psnr_db));
+    let fig6 = s.fig6.iter().flat_map(|c| c.points.iter().map(move |p| (format!("Fig. 6({}) {} at {} dB", c.panel, c.label, p.obs_psnr_db), p.psnr_db, p.predicted_psnr_db)));
+    for (case, measured, predicted) in fig5.chain(fig6) {
+        let Some(predicted) = predicted else { continue };
+        let _ = writeln!(m, "| {case} | {measured:.2} | {predicted:.2} | {:+.2} |", predicted - measured);
+        pairs.push(predicted - measured);
+    }
+    let within = pairs.iter().filter(|d| d.abs() <= 1.0).count();
+    let _ = writeln!(m, "\n{within} of {} within 1 dB. The prediction is the posterior's expected squared error over the montage views: it knows the noise and the prior, not what truncating to K components leaves out (docs/guide.md, \"Error bars\").\n", pairs.len());
     m
 }

@@ -72,9 +72,12 @@ pub struct Recovered {
     pub slice_psnr_db: [f64; 3],
     /// Mean PSNR of the 3 x 3 montage views (what `reconstruct` reports), dB.
     pub montage_psnr_db: f64,
+    /// The posterior's own prediction of `montage_psnr_db` (report.json's `predicted_psnr_db`:
+    /// what a lab run without ground truth reports), dB; None where no error bars were computed.
+    pub predicted_psnr_db: Option<f64>,
     /// Solver used.
     pub solver: String,
-    /// Seconds for the reconstruction (basis, solve, synthesis).
+    /// Seconds for the reconstruction (basis, solve, synthesis, error bars).
     pub seconds: f64,
 }
 
@@ -98,6 +101,8 @@ pub struct Fig6Point {
     pub obs_psnr_db: f64,
     /// Mean montage-view PSNR of the reconstruction, dB.
     pub psnr_db: f64,
+    /// The posterior's prediction of it, dB (`Recovered::predicted_psnr_db`).
+    pub predicted_psnr_db: Option<f64>,
 }
 
 /// Fig. 6's curve for one occluder.
@@ -128,13 +133,14 @@ pub fn rig_of(base: &Rig, case: &Case) -> Result<Rig> {
 /// Reconstructs from one observation and compares with the truth.
 fn recover(set: &Settings, transport: &Transport, truth: &LightField, observation: &[Vec<f64>]) -> Result<(LightField, Recovered)> {
     let t0 = Instant::now();
-    let opts = ReconstructOptions { solver: set.solver, ..ReconstructOptions::new(set.components, set.rig.depth_range, NoiseSpec::Auto, 2.0) };
+    let opts = ReconstructOptions { solver: set.solver, error_bars: true, ..ReconstructOptions::new(set.components, set.rig.depth_range, NoiseSpec::Auto, 2.0) };
     let rec = reconstruct(transport, observation, &opts, &|_| {})?;
     let slice = ReferenceViews::of(truth, &slice_cells(&transport.wall)).psnr_db(&rec.lightfield);
     let montage = ReferenceViews::of(truth, &views::view_cells(&transport.wall, MONTAGE_VIEWS)).psnr_db(&rec.lightfield);
     let recovered = Recovered {
         slice_psnr_db: [slice[0], slice[1], slice[2]],
         montage_psnr_db: montage.iter().sum::<f64>() / montage.len() as f64,
+        predicted_psnr_db: rec.uncertainty.as_ref().map(|u| u.report.predicted_psnr_db),
         solver: rec.solution.solver.clone(),
         seconds: t0.elapsed().as_secs_f64(),
     };
@@ -173,7 +179,7 @@ pub fn fig5_and_6(out: &OutputDir, set: &Settings, scene: &Scene, fig6_levels: &
                 let obs = sim::observe(&s.transport, &s.truth, db, SEED);
                 let (_, r) = recover(set, &s.transport, &s.truth, &obs.noisy)?;
                 progress(&format!("Fig. 6({}) obs PSNR {db} dB: {:.2} dB ({:.1} s)", case.panel, r.montage_psnr_db, r.seconds));
-                points.push(Fig6Point { obs_psnr_db: db, psnr_db: r.montage_psnr_db });
+                points.push(Fig6Point { obs_psnr_db: db, psnr_db: r.montage_psnr_db, predicted_psnr_db: r.predicted_psnr_db });
             }
             curves.push(Fig6Curve { panel: case.panel.into(), label: case.label.into(), points });
         }
