@@ -114,6 +114,9 @@ impl ImpulseSet {
 pub const DEFAULT_PEAK_PHOTONS: f64 = 6000.0;
 /// Where the captures peak, as a fraction of the sensor's range (impulses peak at half of it).
 const CAPTURE_PEAK: f64 = 0.6;
+/// How far above `CAPTURE_PEAK` a capture may reach with its ambient light and wall gain before
+/// its exposure is shortened (0.6 x 1.4 plus the room's light stays below the sensor's range).
+const CAPTURE_HEADROOM: f64 = 1.4;
 /// Variance of the sensor's read noise, normalised units squared.
 const READ_VARIANCE: f64 = 4e-6;
 
@@ -247,7 +250,7 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
         return Err(Error::Refused("the scene is black or the rig hides every scene cell from the whole wall; nothing to photograph".into()));
     }
     let k_impulse = 0.5 / w_max;
-    let k_capture = CAPTURE_PEAK / (CAPTURE_EXPOSURE_S * y_max);
+    let mut k_capture = CAPTURE_PEAK / (CAPTURE_EXPOSURE_S * y_max);
 
     // The wall's albedo, the lens's blur (in fine cells) and vignetting in every photo; the
     // ambient light in the captures only (`with_ambient`).
@@ -300,7 +303,15 @@ pub fn run(args: &SimulateSessionArgs) -> Result<PathBuf> {
             cam.frame(&img, 1.0, seed(k), args.format, &out.file(&f))?;
         }
     }
-    let scene_img = expose((0..fine_wall.len()).map(|n| std::array::from_fn(|c| k_capture * clean[c][n])).collect(), true);
+    let mut scene_img = expose((0..fine_wall.len()).map(|n| std::array::from_fn(|c| k_capture * clean[c][n])).collect(), true);
+    // Ambient light and the wall's gain may raise the captures above the clean peak: beyond
+    // `CAPTURE_HEADROOM` of it the exposure is shortened so that nothing clips.
+    let peak = scene_img.iter().flatten().fold(0.0f64, |a, &b| a.max(b)) * CAPTURE_EXPOSURE_S;
+    if peak > CAPTURE_HEADROOM * CAPTURE_PEAK {
+        let shorter = CAPTURE_HEADROOM * CAPTURE_PEAK / peak;
+        k_capture *= shorter;
+        scene_img.iter_mut().for_each(|p| p.iter_mut().for_each(|v| *v *= shorter));
+    }
     for (role, name, img) in [(Role::Background, "background", &dark), (Role::Capture, "capture", &scene_img)] {
         for i in 0..CAPTURES {
             let f = format!("{name}-{i}.{ext}");

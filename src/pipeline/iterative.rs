@@ -58,8 +58,9 @@ pub struct IterativeProblem {
     /// level is given and reported in, as on the dense path (whose background columns stand
     /// beside B's instead of being projected out of them).
     tau_unprojected: Option<f64>,
-    /// The leading block's B^T B of `b`, where the background's choice formed it already.
-    lead_gram: Option<Mat<f64>>,
+    /// The leading block's B^T B of `b`, where the background's choice formed it already
+    /// (taken by the first `prepared`).
+    lead_gram: std::cell::Cell<Option<Mat<f64>>>,
     /// What the information criterion chose, where it chose (for the report's noise mode).
     bic_note: Option<String>,
 }
@@ -116,7 +117,7 @@ pub fn prepare(op: &Operator<'_>, basis: &Basis, observation: &[Vec<f64>], opts:
         (b, None, None)
     };
     let tau_unprojected = b.unprojected_norms().map(|norms| basis.column_variances().iter().zip(norms).map(|(d, c)| d * c).sum::<f64>() / basis.n_real as f64);
-    Ok(IterativeProblem { b, choice, leading, tau_unprojected, lead_gram, bic_note })
+    Ok(IterativeProblem { b, choice, leading, tau_unprojected, lead_gram: std::cell::Cell::new(lead_gram), bic_note })
 }
 
 /// `--background auto` where nothing cross-validates: the plane (`UNCHOSEN_BACKGROUND_DEGREE`)
@@ -138,7 +139,7 @@ fn plane_if_it_pays(factored: FactoredB, wall: &crate::rig::Grid, basis: &Basis,
     let rhs = Mat::from_fn(l + p, c, |i, ch| if i < l { bty[(i, ch)] } else { qty[(i - l, ch)] });
     let normal = solve::Normal { btb, bty: rhs, yty: solve::squared_norms(observation), n_obs: b.rows() };
     let variances = basis.column_variances();
-    let (chosen, _, _) = solve::background::choose_by_bic(&normal, &variances[..l], &UNCHOSEN_BACKGROUNDS)?;
+    let (chosen, _) = solve::background::choose_by_bic(&normal, &variances[..l], &UNCHOSEN_BACKGROUNDS)?;
     Ok(match UNCHOSEN_BACKGROUNDS[chosen] {
         Some(o) => {
             // The projected leading Gram: B_L^T B_L - C_L C_L^T.
@@ -151,11 +152,14 @@ fn plane_if_it_pays(factored: FactoredB, wall: &crate::rig::Grid, basis: &Basis,
 }
 
 impl IterativeProblem {
-    /// The iterative solver prepared on this problem's B, its stiffness judged in the
-    /// unprojected B's unit (`Prepared::with_stiffness_unit`).
+    /// The iterative solver prepared on this problem's B with a leading block of `leading`
+    /// components (0: `solve::leading_for`), its stiffness judged in the unprojected B's unit
+    /// (`Prepared::with_stiffness_unit`). The leading block's Gram that `prepare` formed for the
+    /// background's choice (of the same size, from the same `opts.cg.leading`) is moved in, not
+    /// formed again.
     pub fn prepared(&self, variances: &[f64], leading: usize) -> solve::Prepared<'_> {
-        let prepared = match &self.lead_gram {
-            Some(gram) => solve::Prepared::with_leading_gram(&self.b, variances, gram.clone()),
+        let prepared = match self.lead_gram.take() {
+            Some(gram) => solve::Prepared::with_leading_gram(&self.b, variances, gram),
             None => solve::Prepared::new(&self.b, variances, leading),
         };
         match self.tau_unprojected {

@@ -144,7 +144,8 @@ pub(crate) fn dense_fits(wall: &Grid, scene_cells: usize, basis: &Basis, fixed: 
 
 /// Bytes the solver itself holds: two K x K f64 matrices (dense), and where `--noise auto`
 /// cross-validates, each fold's normal equations, the kept copy for the orientation check and a
-/// candidate's standardised system with its work buffer (FOLDS + 4 more, K + 10 columns); or
+/// candidate's standardised system with its work buffer (FOLDS + 4 more, K + 10 columns), where
+/// it does not, one more for the background's information criterion; or
 /// the factored B plus the leading blocks' matrices (iterative; the grown block a stiff system
 /// may take), or the cross-validated search on its leading components before it if that is more.
 pub fn solver_bytes(path: SolverPath, wall: &Grid, scene_cells: usize, basis: &Basis) -> u128 {
@@ -155,7 +156,10 @@ pub fn solver_bytes(path: SolverPath, wall: &Grid, scene_cells: usize, basis: &B
             let searched = searched_unknowns(basis, scene_cells);
             let kb = searched as u128 + background::count(background::MAX_ORDER) as u128;
             let cv = if cv_affordable(searched, background::AUTO_BACKGROUNDS.len()) { (crate::solve::crossval::FOLDS as u128 + 4) * 8 * kb * kb } else { 0 };
-            16 * k * k + cv
+            // Without cross-validation the background's information criterion holds one
+            // truncated copy of the normal equations beside them.
+            let bic = if cv == 0 { 8 * kb * kb } else { 0 };
+            16 * k * k + cv + bic
         }
         SolverPath::Iterative => {
             // The first leading block stays held while a stiff system's grown one is made.

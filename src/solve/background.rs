@@ -50,7 +50,7 @@ pub fn image(wall: &Grid, coefficients: &[f64]) -> Vec<f64> {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum BackgroundChoice {
     /// Where block cross-validation chooses the noise level, it also chooses among no
-    /// background and degrees 0 to 3; no background elsewhere.
+    /// background and degrees 0 to 3; elsewhere none or a plane, by `choose_by_bic`.
     Auto,
     /// No background.
     None,
@@ -89,43 +89,43 @@ pub fn unchosen_candidates(wall: &Grid) -> Vec<Option<usize>> {
     if wall.nx >= 3 && wall.ny >= 3 { UNCHOSEN_BACKGROUNDS.to_vec() } else { vec![None] }
 }
 
-/// A candidate's Bayesian information criterion: n sum_c ln(s_c^2) + C p ln n, with s_c the
-/// residual standard deviation of channel c's MAP fit at the marginal likelihood's level, p the
-/// candidate's background columns and n the wall cells (the scene's unknowns are the same in
-/// every candidate, so only the background's columns are counted).
-fn bic(residual_sigma: &[f64], background_columns: usize, n_obs: usize) -> f64 {
-    let n = n_obs.max(2) as f64;
-    n * residual_sigma.iter().map(|s| (s * s).max(f64::MIN_POSITIVE).ln()).sum::<f64>() + (residual_sigma.len() * background_columns) as f64 * n.ln()
-}
+/// Penalised components the level of `choose_by_bic` is searched on (the leading ones; every
+/// candidate is then scored at that level on all of them).
+const BIC_LEVEL_COMPONENTS: usize = 1000;
 
 /// Chooses among background `candidates` (simplest first; `normal`'s nuisance columns after the
-/// K = `variances.len()` penalised ones hold the largest's) by the Bayesian information
-/// criterion of each one's fit at its own marginal-likelihood level: a background stays out
-/// unless it explains more of the observation than its columns' ln n each. Returns the chosen
-/// index, every candidate's criterion and the chosen candidate's solution. Measured where
-/// nothing cross-validates (two squares, 30 dB, view PSNR; none / plane / chosen): the small
-/// rig at K = 1000 21.18 / 21.16 / none, under `simulate --ambient 0.2` 20.36 / 21.07 / the
-/// plane; docs/guide.md has the paper rig and the tiny one, where the plane forced cost 0.4 dB.
-pub fn choose_by_bic(normal: &super::Normal, variances: &[f64], candidates: &[Option<usize>]) -> crate::error::Result<(usize, Vec<f64>, super::Solution)> {
+/// K = `variances.len()` penalised ones hold the largest's) by a Bayesian information criterion:
+/// each candidate's MAP objective at one common level, sum_c n ln(q_c / n) (`map_score`), plus
+/// C p ln n for its p background columns (n wall cells, C channels; the scene's unknowns are the
+/// same in every candidate). A background stays out unless it explains more of the observation
+/// than ln n a column. The level is the marginal likelihood's without a background on the leading
+/// `BIC_LEVEL_COMPONENTS` components (one search on a small block; a level from the same data for
+/// every candidate, so that the comparison is like for like). Returns the chosen index and every
+/// candidate's criterion (+inf where it does not fit the system). Holds one truncated copy of the
+/// normal equations beside them at a time. Measured where nothing cross-validates (two squares,
+/// 30 dB, view PSNR; none / plane / chosen): small rig, K = 1000: 21.18 / 21.16 / none, under
+/// `simulate --ambient 0.2` 20.36 / 21.07 / the plane; docs/guide.md has the paper rig and the
+/// tiny one, where the plane forced cost 0.4 dB.
+pub fn choose_by_bic(normal: &super::Normal, variances: &[f64], candidates: &[Option<usize>]) -> crate::error::Result<(usize, Vec<f64>)> {
     let k = variances.len();
-    let mut best: Option<(usize, super::Solution)> = None;
-    let mut scores = Vec::with_capacity(candidates.len());
-    for (i, cand) in candidates.iter().enumerate() {
-        let cols = k + cand.map_or(0, count);
-        if cols > normal.btb.ncols() {
-            scores.push(f64::INFINITY);
-            continue;
-        }
-        let sol = super::solve(super::truncated(normal, cols), variances, super::NoiseSpec::Evidence)?;
-        let score = bic(&sol.noise_sigma, cols - k, normal.n_obs);
-        let better = best.as_ref().is_none_or(|(b, _)| score < scores[*b]);
-        scores.push(score);
-        if better {
-            best = Some((i, sol));
-        }
-    }
-    let (chosen, sol) = best.ok_or_else(|| crate::error::Error::numerical("solve", "no background candidate to compare"))?;
-    Ok((chosen, scores, sol))
+    let lead = k.min(BIC_LEVEL_COMPONENTS);
+    let level = super::solve(super::truncated(normal, lead), &variances[..lead], super::NoiseSpec::Evidence)?;
+    // The level in the whole system's unit, trace(M) / K over its K penalised columns.
+    let tau = (0..k).map(|i| normal.btb[(i, i)] * variances[i]).sum::<f64>() / k.max(1) as f64;
+    let lambda_relative = level.lambda_absolute / tau;
+    let (n, channels) = (normal.n_obs.max(2) as f64, normal.bty.ncols() as f64);
+    let scores: Vec<f64> = candidates
+        .iter()
+        .map(|cand| {
+            let p = cand.map_or(0, count);
+            if k + p > normal.btb.ncols() || !(lambda_relative.is_finite() && lambda_relative > 0.0) {
+                return f64::INFINITY;
+            }
+            super::map_score(normal, variances, *cand, lambda_relative).map_or(f64::INFINITY, |s| s + channels * p as f64 * n.ln())
+        })
+        .collect();
+    let chosen = (0..scores.len()).fold(0, |b, i| if scores[i] < scores[b] { i } else { b });
+    Ok((chosen, scores))
 }
 
 /// What `choose_by_bic` chose, for the report's noise mode.
@@ -163,12 +163,11 @@ mod tests {
             let normal = super::super::Normal::from_dense(b.as_ref(), &[y]);
             choose_by_bic(&normal, &variances, &UNCHOSEN_BACKGROUNDS).unwrap()
         };
-        let (without, scores, _) = choose(noisy.clone());
+        let (without, scores) = choose(noisy.clone());
         assert_eq!(UNCHOSEN_BACKGROUNDS[without], None, "no ambient light: {scores:?}");
         let lit: Vec<f64> = noisy.iter().enumerate().map(|(i, v)| v + 3.0 * sigma * (1.0 + plane[(i, 1)])).collect();
-        let (with, scores, sol) = choose(lit);
+        let (with, scores) = choose(lit);
         assert_eq!(UNCHOSEN_BACKGROUNDS[with], Some(UNCHOSEN_BACKGROUND_DEGREE), "ambient light: {scores:?}");
-        assert_eq!(sol.background_order, Some(UNCHOSEN_BACKGROUND_DEGREE));
     }
 
     #[test]

@@ -458,12 +458,11 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
         let normal = if sys.reduction.is_some() { sys.fourier_normal() } else { sys.normal };
         let mut sol = if sys.candidates.len() > 1 {
             // No folds to cross-validate the background with: the information criterion.
-            let (chosen, _, at_evidence) = background::choose_by_bic(&normal, variances, &sys.candidates)?;
+            let (chosen, _) = background::choose_by_bic(&normal, variances, &sys.candidates)?;
             let order = sys.candidates[chosen];
-            let mut sol = match noise {
-                NoiseSpec::Lambda(_) | NoiseSpec::Sigma(_) => solve(truncated(&normal, k + order.map_or(0, background::count)), variances, noise)?,
-                _ => at_evidence,
-            };
+            let cols = k + order.map_or(0, background::count);
+            let normal = if cols == normal.btb.ncols() { normal } else { truncated(&normal, cols) };
+            let mut sol = solve(normal, variances, if cross { NoiseSpec::Evidence } else { noise })?;
             sol.noise_mode.push_str(&background::bic_note(order));
             sol
         } else {
