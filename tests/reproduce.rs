@@ -104,7 +104,9 @@ fn reproduce_small_writes_every_figure_and_the_paper_orderings_hold() {
             check(format!("Fig. 6 {label} at {} dB", r[0]), p["psnr_db"].as_f64().unwrap(), r[1].as_f64().unwrap());
         }
     }
-    check("Fig. 7".into(), fig7, floor["fig7"].as_f64().unwrap());
+    // Fig. 7's textures are the shared photos where they are found, procedural ones otherwise.
+    let textures = if summary["fig7"]["source"]["photos"].is_null() { "procedural" } else { "photos" };
+    check(format!("Fig. 7 ({textures})"), fig7, floor["fig7"][textures].as_f64().unwrap_or_else(|| panic!("no recorded Fig. 7 for {textures}")));
     assert!(below.is_empty(), "figures more than 0.2 dB below fixtures/reproduce-small.json: {below:?}");
     // The scene that reproduce writes is an ordinary scene file: `simulate` takes it.
     let rig = Path::new(env!("CARGO_MANIFEST_DIR")).join("calibration/small-rig.json");
