@@ -92,7 +92,8 @@ impl<P: Products> Projected<P> {
         let mut bty = Mat::<f32>::zeros(self.inner.cols(), channels.len());
         self.inner.apply_adjoint(y.as_ref(), bty.as_mut());
         let bty_l = Mat::from_fn(l, channels.len(), |i, c| bty[(i, c)] as f64);
-        let qty = Mat::from_fn(p.q.ncols(), channels.len(), |j, c| (0..p.q.nrows()).map(|n| p.q[(n, j)] * channels[c][n]).sum());
+        let coords: Vec<Vec<f64>> = channels.iter().map(|y| p.coordinates(y)).collect();
+        let qty = Mat::from_fn(p.q.ncols(), channels.len(), |j, c| coords[c][j]);
         Some(LeadingWithBackground { gram, c: cl, bty: bty_l, qty })
     }
 
@@ -121,9 +122,14 @@ impl<P: Products> Projected<P> {
 }
 
 impl Projection {
+    /// Q^T y: the coordinates of y's best background fit in the orthonormal basis.
+    fn coordinates(&self, y: &[f64]) -> Vec<f64> {
+        (0..self.q.ncols()).map(|j| (0..y.len()).map(|n| self.q[(n, j)] * y[n]).sum()).collect()
+    }
+
     /// (I - Q Q^T) y.
     fn residual(&self, y: &[f64]) -> Vec<f64> {
-        let coef: Vec<f64> = (0..self.q.ncols()).map(|j| (0..y.len()).map(|n| self.q[(n, j)] * y[n]).sum()).collect();
+        let coef = self.coordinates(y);
         (0..y.len()).map(|n| y[n] - (0..self.q.ncols()).map(|j| self.q[(n, j)] * coef[j]).sum::<f64>()).collect()
     }
 }

@@ -106,7 +106,7 @@ pub fn prepare(op: &Operator<'_>, basis: &Basis, observation: &[Vec<f64>], opts:
     let factored = FactoredB::build(op);
     let unchosen = choice.is_none() && opts.background == BackgroundChoice::Auto && transport.occluded && solve::background::unchosen_candidates(&transport.wall).len() > 1;
     let (b, lead_gram, bic_note) = if unchosen {
-        let leading = if opts.cg.leading == 0 { solve::leading_for(basis.n_real) } else { opts.cg.leading };
+        let leading = solve::leading_size(opts.cg.leading, basis.n_real);
         let (b, gram, order) = plane_if_it_pays(factored, &transport.wall, basis, observation, leading, row_scale)?;
         (b, Some(gram), Some(solve::background::bic_note(order)))
     } else {

@@ -111,7 +111,7 @@ pub fn choose_by_bic(normal: &super::Normal, variances: &[f64], candidates: &[Op
     let lead = k.min(BIC_LEVEL_COMPONENTS);
     let level = super::solve(super::truncated(normal, lead), &variances[..lead], super::NoiseSpec::Evidence)?;
     // The level in the whole system's unit, trace(M) / K over its K penalised columns.
-    let tau = (0..k).map(|i| normal.btb[(i, i)] * variances[i]).sum::<f64>() / k.max(1) as f64;
+    let (_, tau) = super::column_scales(&normal.btb, variances, k);
     let lambda_relative = level.lambda_absolute / tau;
     let (n, channels) = (normal.n_obs.max(2) as f64, normal.bty.ncols() as f64);
     let scores: Vec<f64> = candidates

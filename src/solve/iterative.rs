@@ -23,6 +23,12 @@ pub fn leading_for(k: usize) -> usize {
     (k * 3 / 10).clamp(LEADING_COMPONENTS, 2 * LEADING_COMPONENTS).min(k)
 }
 
+/// The leading block's size for K unknowns where `requested` were asked for (`--cg-leading`;
+/// 0: `leading_for(K)`), between 1 and K.
+pub fn leading_size(requested: usize, k: usize) -> usize {
+    if requested == 0 { leading_for(k) } else { requested }.clamp(1, k.max(1))
+}
+
 /// The leading block on which a stiff system's noise level is chosen again (`Prepared::solve`):
 /// twice the first, at most 6000 and K. The leading problem's lambda comes out low, more so the
 /// cleaner the data (paper rig, 25 spheres, 40 dB, K = 10^4: 4.7e-5 on 3000 components, 7.8e-5
@@ -81,9 +87,7 @@ impl<'a> Prepared<'a> {
     /// Prepares the solve for B and the prior variances of its columns, with a leading block of
     /// `leading` components (0: `leading_for(K)`).
     pub fn new(b: &'a dyn Products, variances: &[f64], leading: usize) -> Prepared<'a> {
-        let k = variances.len();
-        let leading = if leading == 0 { leading_for(k) } else { leading };
-        Prepared::with_leading_gram(b, variances, b.leading_gram(leading.clamp(1, k)))
+        Prepared::with_leading_gram(b, variances, b.leading_gram(leading_size(leading, variances.len())))
     }
 
     /// `new` with B's leading block's B^T B already formed (its size is the leading block's;

@@ -27,7 +27,7 @@ pub use crossval::{choose_by_cross_validation, cross_validate, held_out_score, C
 use level::choose_lambda;
 pub(crate) use level::{refine_log_lambda, walk_log_lambda};
 pub use normal::{adjoint_with, normal_equations, normal_equations_with, squared_norms, Normal};
-pub use iterative::{grown_leading, leading_for, Prepared, Recycled, LEADING_COMPONENTS};
+pub use iterative::{grown_leading, leading_for, leading_size, Prepared, Recycled, LEADING_COMPONENTS};
 use spectral::Spectral;
 use crate::error::{Error, Result};
 
@@ -456,18 +456,18 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
     if !use_cv {
         let cross = noise == NoiseSpec::CrossValidation;
         let normal = if sys.reduction.is_some() { sys.fourier_normal() } else { sys.normal };
-        let mut sol = if sys.candidates.len() > 1 {
-            // No folds to cross-validate the background with: the information criterion.
+        // No folds to cross-validate the background with: the information criterion chooses
+        // among the candidates, where there are several.
+        let (normal, note) = if sys.candidates.len() > 1 {
             let (chosen, _) = background::choose_by_bic(&normal, variances, &sys.candidates)?;
             let order = sys.candidates[chosen];
             let cols = k + order.map_or(0, background::count);
-            let normal = if cols == normal.btb.ncols() { normal } else { truncated(&normal, cols) };
-            let mut sol = solve(normal, variances, if cross { NoiseSpec::Evidence } else { noise })?;
-            sol.noise_mode.push_str(&background::bic_note(order));
-            sol
+            (if cols == normal.btb.ncols() { normal } else { truncated(&normal, cols) }, Some(background::bic_note(order)))
         } else {
-            solve(normal, variances, if cross { NoiseSpec::Evidence } else { noise })?
+            (normal, None)
         };
+        let mut sol = solve(normal, variances, if cross { NoiseSpec::Evidence } else { noise })?;
+        sol.noise_mode.push_str(note.as_deref().unwrap_or(""));
         if cross {
             sol.warnings.push("--noise cv needs wall folds, which this run does not carry (the iterative path, or a wall too small to cut into blocks): the marginal likelihood chose the noise level".into());
         }
