@@ -234,13 +234,17 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     if biased_depth {
         start[2] = 0.0;
     }
-    let optimum = quadratic_rounds(&fine_score, &range, start, &mut fine, &|round, p| {
+    let refined = quadratic_rounds(&fine_score, &range, start, &mut fine, &|round, p| {
         progress(&format!("pose fit: refinement round {round}: {} ({} poses scored)", show(p), scorer.evaluations()))
     })?;
+    let optimum = refined.optimum;
     let optimum_score = fine_score(&optimum)?;
 
-    // A sweep along every axis through the estimate: the curvature and the plot.
-    let (curves, sigma) = axis_curves(&fine_score, &optimum, &curve_steps(&range), CURVE_REACH, &fine.seen)?;
+    // A sweep along every axis through the estimate: the curvature and the plot. Where the
+    // last design was centred on the estimate, its axis poses are the sweep (steps h / 2, all
+    // scored: the scorer's cache returns them); otherwise a sweep a 20th of the range apart.
+    let steps = refined.centred_design.map_or_else(|| curve_steps(&range), |h| h.iter().map(|v| 0.5 * v).collect());
+    let (curves, sigma) = axis_curves(&fine_score, &optimum, &steps, CURVE_REACH, &fine.seen)?;
     // The curvature counts every wall cell as independent: scaled by the residual's correlation.
     let wall = scorer.wall();
     let residual_correlation = scorer.residual(&optimum)?.map(|r| super::residual::of(&r, wall.nx, wall.ny));
@@ -287,13 +291,14 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
 /// lateral and depth offsets' coupling (the shadows' magnification). Where model and capture
 /// agree the score's minimum is sharp, and the trust region keeps the coarse optimum when no
 /// proposal beats it. Returns the estimate; every pose scored lands in `best`.
-pub fn quadratic_rounds(score: &ScoreFn, range: &[f64], start: Vec<f64>, best: &mut Best, progress: &dyn Fn(usize, &[f64])) -> Result<Vec<f64>> {
+pub fn quadratic_rounds(score: &ScoreFn, range: &[f64], start: Vec<f64>, best: &mut Best, progress: &dyn Fn(usize, &[f64])) -> Result<Refined> {
     let n = range.len();
     let mut at = start;
     let mut at_score = best.try_pose(score, at.clone())?;
     let mut h: Vec<f64> = (0..n).map(|i| range[i] * REFINE_START[if i < 2 { 0 } else if i == 2 { 1 } else { 2 }]).collect();
     let design = quadratic_design(n);
     let mut shrinks = 0;
+    let mut centred_design = None;
     for r in 0..REFINE_MAX_ROUNDS {
         let mut scores = Vec::with_capacity(design.len());
         for u in &design {
@@ -310,6 +315,7 @@ pub fn quadratic_rounds(score: &ScoreFn, range: &[f64], start: Vec<f64>, best: &
         if taken {
             (at, at_score) = (proposal, proposal_score);
         }
+        centred_design = (!taken).then(|| h.clone());
         progress(r + 1, &at);
         if !taken || step.iter().all(|s| s.abs() <= 0.5) {
             if shrinks == REFINE_SHRINKS {
@@ -319,7 +325,17 @@ pub fn quadratic_rounds(score: &ScoreFn, range: &[f64], start: Vec<f64>, best: &
             h.iter_mut().for_each(|v| *v *= 0.5);
         }
     }
-    Ok(at)
+    Ok(Refined { optimum: at, centred_design })
+}
+
+/// What the refinement found.
+pub struct Refined {
+    /// The estimate.
+    pub optimum: Vec<f64>,
+    /// The half-widths h of the last round's design where that design was centred on the
+    /// estimate (its proposal not taken): its poses at -h, -h/2, h/2 and h along each axis are
+    /// then already scored about the optimum.
+    pub centred_design: Option<Vec<f64>>,
 }
 
 /// The refinement's design in units of h (see `quadratic_rounds`).
@@ -452,15 +468,25 @@ mod tests {
             Ok(p.iter().zip(&truth).map(|(a, b)| 100.0 * (a - b).powi(2) + 4.0 * (a * 125.0).sin()).sum())
         };
         let mut best = Best::start(&rough, vec![0.0; 3]).unwrap();
-        let got = quadratic_rounds(&rough, &[1.0; 3], vec![0.0; 3], &mut best, &|_, _| {}).unwrap();
+        let got = quadratic_rounds(&rough, &[1.0; 3], vec![0.0; 3], &mut best, &|_, _| {}).unwrap().optimum;
         for i in 0..3 {
             assert!((got[i] - truth[i]).abs() < 0.06, "{got:?} against {truth:?}");
         }
         // A sharp minimum at the start (model and capture agree): the estimate stays.
         let sharp = |p: &[f64]| -> Result<f64> { Ok(p.iter().zip(&truth).map(|(a, b)| 50.0 * (a - b).abs()).sum()) };
         let mut best = Best::start(&sharp, truth.to_vec()).unwrap();
-        let got = quadratic_rounds(&sharp, &[1.0; 3], truth.to_vec(), &mut best, &|_, _| {}).unwrap();
-        assert_eq!(got, truth.to_vec());
+        let refined = quadratic_rounds(&sharp, &[1.0; 3], truth.to_vec(), &mut best, &|_, _| {}).unwrap();
+        assert_eq!(refined.optimum, truth.to_vec());
+        // Its last design was centred there: the final sweep's poses at steps h / 2 (as `run`
+        // takes them) are, bit for bit, poses the design scored, so the scorer's cache holds them.
+        let h = refined.centred_design.expect("the last design is centred on the estimate");
+        for (i, step) in h.iter().map(|v| 0.5 * v).enumerate() {
+            for k in [-2, -1, 1, 2] {
+                let mut p = truth.to_vec();
+                p[i] += k as f64 * step;
+                assert!(best.seen.iter().any(|(_, q)| q.iter().zip(&p).all(|(a, b)| a.to_bits() == b.to_bits())), "axis {i}, {k} steps: {p:?} not scored");
+            }
+        }
     }
 
     #[test]
