@@ -70,7 +70,7 @@ pub enum Error {
     Refused(String),
     /// A camera RAW or DNG file could not be read or written (the message names the file).
     #[error(transparent)]
-    Raw(#[from] crate::formats::raw::RawError),
+    Raw(#[from] RawError),
     /// A lab device (display, camera) could not be opened or driven.
     #[error("{device}: {message}")]
     Device {
@@ -154,4 +154,65 @@ pub fn check_finite(stage: &'static str, what: &str, values: &[f64]) -> Result<(
         Some(i) => Err(Error::numerical(stage, format!("{what} holds a non-finite value at index {i}"))),
         None => Ok(()),
     }
+}
+
+/// Errors from reading or writing RAW/DNG files. Every message is one line,
+/// starts with the file path, says what is wrong and what to do.
+#[derive(Debug, thiserror::Error)]
+pub enum RawError {
+    /// The file could not be opened or read.
+    #[error("{}: cannot read the file ({cause}); check that the path exists and is readable", .path.display())]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The underlying I/O error (in the message, not a `source`: the error line says it once).
+        cause: std::io::Error,
+    },
+    /// The file has zero bytes.
+    #[error("{}: file is empty (0 bytes), not a RAW file; copy it again from the camera or card", .path.display())]
+    Empty {
+        /// The file.
+        path: PathBuf,
+    },
+    /// rawler returned an error (unknown format, unsupported camera, truncated data).
+    #[error("{}: not a RAW file rawler can decode (truncated or unsupported camera): {reason}; check the file is complete and from a supported camera", .path.display())]
+    Decode {
+        /// The file.
+        path: PathBuf,
+        /// rawler's explanation, flattened to one line.
+        reason: String,
+    },
+    /// rawler panicked while decoding; the panic was caught.
+    #[error("{}: not a RAW file rawler can decode (truncated or corrupt: the decoder crashed: {message}); check the file is complete", .path.display())]
+    Panic {
+        /// The file.
+        path: PathBuf,
+        /// The panic message, flattened to one line.
+        message: String,
+    },
+    /// The file decoded, but is not a single-channel 2x2 Bayer (R, G, G, B) image.
+    #[error("{}: decoded, but not usable as a Bayer frame: {reason}; only 2x2 RGGB-family CFA sensors are supported", .path.display())]
+    NotBayer {
+        /// The file.
+        path: PathBuf,
+        /// What was found instead.
+        reason: String,
+    },
+    /// A frame given to the DNG writer is inconsistent.
+    #[error("{}: cannot write DNG, the frame is invalid: {reason}", .path.display())]
+    InvalidFrame {
+        /// The output file.
+        path: PathBuf,
+        /// What is inconsistent.
+        reason: String,
+    },
+    /// Writing or renaming the output file failed.
+    #[error("{}: cannot write the file ({source}); check that the directory exists, is writable and has free space", .path.display())]
+    Write {
+        /// The output file.
+        path: PathBuf,
+        /// The underlying I/O error.
+        #[source]
+        source: std::io::Error,
+    },
 }

@@ -8,6 +8,7 @@
 //! DNG) are the file adapters; [`pipeline`] runs the stages and [`app`] holds the commands.
 
 pub mod error;
+pub mod input;
 pub mod memory;
 pub mod rig;
 pub mod transport;

@@ -56,8 +56,14 @@ fn reproduce_small_writes_every_figure_and_the_paper_orderings_hold() {
     let fig5 = summary["fig5"].as_array().unwrap();
     assert_eq!(fig5.len(), 6, "panels a-f");
     for r in fig5 {
-        // Every reconstruction reports the posterior's own prediction of its view PSNR.
-        assert!(r["recovered"]["predicted_psnr_db"].as_f64().is_some_and(f64::is_finite), "{}", r["recovered"]);
+        // Every reconstruction with an occluder reports the posterior's own prediction of its
+        // view PSNR; without one (panel a: the mean alone) it is withheld.
+        let predicted = &r["recovered"]["predicted_psnr_db"];
+        if r["panel"] == "a" {
+            assert!(predicted.is_null(), "{}", r["recovered"]);
+        } else {
+            assert!(predicted.as_f64().is_some_and(f64::is_finite), "{}", r["recovered"]);
+        }
         let p = r["recovered"]["slice_psnr_db"].as_array().unwrap();
         assert!(p.iter().all(|v| v.as_f64().is_some_and(f64::is_finite)), "slice PSNRs {p:?}");
         assert!(report.contains(r["label"].as_str().unwrap()), "report.md lacks {}", r["label"]);

@@ -61,13 +61,12 @@ impl Scale {
 
     /// The rig of this scale.
     pub fn rig(self) -> Result<Rig> {
-        const PAPER: &str = include_str!("../../calibration/paper-rig.json");
         match self {
             Scale::Small => super::demo::demo_rig(),
-            Scale::Paper => Rig::from_json(PAPER, Path::new("<built-in paper-rig.json>")),
+            Scale::Paper => super::demo::paper_rig(),
             Scale::Four | Scale::Eight => {
                 let f = if self == Scale::Four { 2 } else { 4 };
-                let mut rig = Rig::from_json(PAPER, Path::new("<built-in paper-rig.json>"))?;
+                let mut rig = super::demo::paper_rig()?;
                 rig.name = format!("paper-rig at {}", self.name());
                 rig.wall.cells = [rig.wall.cells[0] * f, rig.wall.cells[1] * f];
                 rig.scene.cells = [rig.scene.cells[0] * f, rig.scene.cells[1] * f];

@@ -436,7 +436,7 @@ fn load(session: &Session, out: &Path) -> Result<Calibration> {
         return Err(Error::bad_array(out.join("visibility.npy"), "does not match the session's rig; pass --force to calibrate again"));
     }
     let report = out.join("calibration.json");
-    let text = crate::io::input::read_to_string(&report).map_err(|e| Error::io(&report, "reading the calibration report", e))?;
+    let text = crate::input::read_to_string(&report).map_err(|e| Error::io(&report, "reading the calibration report", e))?;
     let value: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::Json { path: report.clone(), what: "calibration report", message: e.to_string() })?;
     let emitter: Option<EmitterFit> = serde_json::from_value(value["emitter"].clone()).map_err(|e| Error::Json { path: report.clone(), what: "calibration report's emitter", message: e.to_string() })?;
     if emitter.as_ref().is_some_and(|f| f.gains.len() != grid.len() || f.profile.check().is_err()) {

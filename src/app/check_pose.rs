@@ -164,7 +164,7 @@ pub(crate) fn trial_components(small: bool) -> usize {
 pub fn rig_of(scale: &str, occluder: &str) -> Result<Rig> {
     let mut rig = match scale {
         "small" => super::demo::demo_rig()?,
-        "paper" => super::bench::Scale::Paper.rig()?,
+        "paper" => super::demo::paper_rig()?,
         _ => return Err(Error::invalid("<command line>", "--scale", format!("expected small or paper, got {scale:?}"))),
     };
     match occluder {

@@ -20,6 +20,14 @@ pub fn demo_rig() -> Result<Rig> {
     Rig::from_json(DEMO_RIG, Path::new("<built-in small-rig.json>"))
 }
 
+/// The paper's rig (calibration/paper-rig.json, built in): wall 225 x 150, scene 30 x 30.
+pub fn paper_rig() -> Result<Rig> {
+    Rig::from_json(PAPER_RIG, Path::new("<built-in paper-rig.json>"))
+}
+
+/// calibration/paper-rig.json, built in.
+pub const PAPER_RIG: &str = include_str!("../../calibration/paper-rig.json");
+
 /// The built-in scene.
 pub fn demo_scene() -> Result<Scene> {
     let origin = Path::new("<built-in two-squares.scene.json>");

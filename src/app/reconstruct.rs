@@ -122,7 +122,7 @@ pub fn report_of(command: &str, rig_label: String, opts: &ReconstructOptions, re
         peak_rss_bytes: peak_rss_bytes(),
         warnings: rec.warnings.clone(),
         noise_model: rec.noise_fit.clone(),
-        predicted_psnr_db: rec.uncertainty.as_ref().map(|u| u.report.predicted_psnr_db),
+        predicted_psnr_db: rec.uncertainty.as_ref().and_then(|u| u.report.predicted_psnr_db),
         uncertainty: rec.uncertainty.as_ref().map(|u| u.report.clone()),
         tv: s.tv.clone(),
         ..Default::default()

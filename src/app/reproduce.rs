@@ -8,7 +8,7 @@ pub mod experiments;
 pub mod flatland;
 
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -16,12 +16,8 @@ use serde::Serialize;
 use crate::error::Result;
 use crate::io::output::{write_atomic, OutputDir};
 use crate::pipeline::SolverChoice;
-use crate::rig::Rig;
 use experiments::{Fig5Row, Fig6Curve, Fig7Result, Settings};
 use flatland::FlatlandResult;
-
-/// The paper's rig (calibration/paper-rig.json, built in).
-pub const PAPER_RIG: &str = include_str!("../../calibration/paper-rig.json");
 
 /// Problem size of a reproduce run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -47,7 +43,7 @@ impl Scale {
     pub fn settings(self) -> Result<Settings> {
         Ok(match self {
             Scale::Small => Settings { rig: super::demo::demo_rig()?, components: 1000, solver: SolverChoice::Auto },
-            Scale::Paper => Settings { rig: Rig::from_json(PAPER_RIG, Path::new("<built-in paper-rig.json>"))?, components: 10_000, solver: SolverChoice::Auto },
+            Scale::Paper => Settings { rig: super::demo::paper_rig()?, components: 10_000, solver: SolverChoice::Auto },
         })
     }
 
@@ -222,6 +218,7 @@ fn predicted_section(s: &Summary) -> String {
         pairs.push(predicted - measured);
     }
     let within = pairs.iter().filter(|d| d.abs() <= 1.0).count();
-    let _ = writeln!(m, "\n{within} of {} within 1 dB. The prediction is the posterior's expected squared error over the montage views: it knows the noise and the prior, not what truncating to K components leaves out (docs/guide.md, \"Error bars\").\n", pairs.len());
+    let withheld = s.fig5.iter().filter(|r| r.recovered.predicted_psnr_db.is_none()).count();
+    let _ = writeln!(m, "\n{within} of {} within 1 dB{}. The prediction is the posterior's expected squared error over the montage views: it knows the noise and the prior, not what truncating to K components leaves out (docs/guide.md, \"Error bars\").\n", pairs.len(), if withheld > 0 { format!(" ({withheld} withheld: a rig without an occluder recovers the mean alone, and its posterior models none of the rest)") } else { String::new() });
     m
 }

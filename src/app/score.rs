@@ -75,7 +75,7 @@ pub fn truth_on_grid(path: &Path, variable: Option<&str>, nx: usize, ny: usize, 
     } else {
         // The format from the file's bytes, not its name (a PNG named .jpg is common).
         let bad = |e: String| Error::bad_array(path, format!("cannot read the picture: {e}"));
-        crate::io::input::check_regular(path).map_err(|e| Error::io(path, "reading the picture", e))?;
+        crate::input::check_regular(path).map_err(|e| Error::io(path, "reading the picture", e))?;
         let reader = image::ImageReader::open(path).map_err(|e| bad(e.to_string()))?.with_guessed_format().map_err(|e| bad(e.to_string()))?;
         let img = reader.decode().map_err(|e| bad(e.to_string()))?;
         let small = image::imageops::resize(&img.to_rgb8(), nx as u32, ny as u32, image::imageops::FilterType::Triangle);

@@ -224,8 +224,9 @@ impl FactoredB {
     }
 
     /// Bytes the factored B of `basis` on `wall` takes (G, the phase tables, the bookkeeping
-    /// and the leading Gram block's explicit rows), its lines the way `build` takes them.
-    pub fn bytes_for(wall: &crate::rig::Grid, basis: &crate::prior::Basis) -> u128 {
+    /// and the explicit rows of a leading Gram block of `leading` columns), its lines the way
+    /// `build` takes them.
+    pub fn bytes_for(wall: &crate::rig::Grid, basis: &crate::prior::Basis, leading: usize) -> u128 {
         let lines = Lines::cheaper(wall, basis);
         let (nl, n_lines) = lines.shape(wall);
         let nlp = nl.div_ceil(LANES) * LANES;
@@ -233,7 +234,7 @@ impl FactoredB {
         let bins = distinct(&|f| [f.kx as u64, f.ky as u64]);
         let (fu, fv) = (distinct(&|f| [f.fu.to_bits(), 0]), distinct(&|f| [f.fv.to_bits(), 0]));
         let (fa, fc) = if lines == Lines::Rows { (fu, fv) } else { (fv, fu) };
-        let lead = crate::solve::leading_for(basis.n_real) as u128;
+        let lead = leading as u128;
         8 * (n_lines as u128 * nlp as u128 * bins + fa * nlp as u128) + 16 * n_lines as u128 * fc + 64 * basis.freqs.len() as u128 + 4 * lead * GRAM_ROWS as u128
     }
 

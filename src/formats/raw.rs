@@ -25,7 +25,7 @@
 //! is caught and returned as [`RawError::Panic`], and the panic message is not
 //! printed to stderr.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use rawler::decoders::RawDecodeParams;
 use rawler::rawsource::RawSource;
@@ -34,66 +34,7 @@ use rawler::{RawImage, RawImageData};
 use super::raw_guard;
 use crate::io::quiet::run_quietly;
 
-/// Errors from reading or writing RAW/DNG files. Every message is one line,
-/// starts with the file path, says what is wrong and what to do.
-#[derive(Debug, thiserror::Error)]
-pub enum RawError {
-    /// The file could not be opened or read.
-    #[error("{}: cannot read the file ({cause}); check that the path exists and is readable", .path.display())]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The underlying I/O error (in the message, not a `source`: the error line says it once).
-        cause: std::io::Error,
-    },
-    /// The file has zero bytes.
-    #[error("{}: file is empty (0 bytes), not a RAW file; copy it again from the camera or card", .path.display())]
-    Empty {
-        /// The file.
-        path: PathBuf,
-    },
-    /// rawler returned an error (unknown format, unsupported camera, truncated data).
-    #[error("{}: not a RAW file rawler can decode (truncated or unsupported camera): {reason}; check the file is complete and from a supported camera", .path.display())]
-    Decode {
-        /// The file.
-        path: PathBuf,
-        /// rawler's explanation, flattened to one line.
-        reason: String,
-    },
-    /// rawler panicked while decoding; the panic was caught.
-    #[error("{}: not a RAW file rawler can decode (truncated or corrupt: the decoder crashed: {message}); check the file is complete", .path.display())]
-    Panic {
-        /// The file.
-        path: PathBuf,
-        /// The panic message, flattened to one line.
-        message: String,
-    },
-    /// The file decoded, but is not a single-channel 2x2 Bayer (R, G, G, B) image.
-    #[error("{}: decoded, but not usable as a Bayer frame: {reason}; only 2x2 RGGB-family CFA sensors are supported", .path.display())]
-    NotBayer {
-        /// The file.
-        path: PathBuf,
-        /// What was found instead.
-        reason: String,
-    },
-    /// A frame given to the DNG writer is inconsistent.
-    #[error("{}: cannot write DNG, the frame is invalid: {reason}", .path.display())]
-    InvalidFrame {
-        /// The output file.
-        path: PathBuf,
-        /// What is inconsistent.
-        reason: String,
-    },
-    /// Writing or renaming the output file failed.
-    #[error("{}: cannot write the file ({source}); check that the directory exists, is writable and has free space", .path.display())]
-    Write {
-        /// The output file.
-        path: PathBuf,
-        /// The underlying I/O error.
-        #[source]
-        source: std::io::Error,
-    },
-}
+pub use crate::error::RawError;
 
 /// A decoded Bayer (CFA) frame, visible area only, in raw sensor units.
 #[derive(Debug, Clone, PartialEq)]
@@ -251,7 +192,7 @@ fn one_line(s: &str) -> String {
 /// becomes a [`RawError`]. See the module documentation for the visible-area,
 /// CFA and black-level conventions (all chosen to match LibRaw).
 pub fn decode_raw(path: &Path) -> Result<CfaFrame, RawError> {
-    let bytes = crate::io::input::read(path).map_err(|cause| RawError::Io { path: path.to_owned(), cause })?;
+    let bytes = crate::input::read(path).map_err(|cause| RawError::Io { path: path.to_owned(), cause })?;
     decode_raw_bytes(bytes, path)
 }
 

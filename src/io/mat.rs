@@ -14,6 +14,7 @@ use std::path::Path;
 
 use super::npy::{fortran_to_c, Array};
 use crate::error::{Error, Result};
+use super::mat_vars::{choose, State, WHAT};
 
 /// The MATLAB top-level data element types penumbra reads.
 const MI_MATRIX: u32 = 14;
@@ -26,7 +27,7 @@ const MI_COMPRESSED: u32 = 15;
 /// are refused, naming the file and the variable. v7.3 (HDF5) files are read the same way
 /// (`mat73`).
 pub fn read(path: &Path, variable: Option<&str>) -> Result<Array> {
-    let bytes = super::input::read(path).map_err(|e| Error::io(path, "reading", e))?;
+    let bytes = crate::input::read(path).map_err(|e| Error::io(path, "reading", e))?;
     if is_v73(&bytes) {
         // The HDF5 reader owns its buffer: handed over, not copied (v7.3 files can be large).
         return super::mat73::from_vec(bytes, path, variable);
@@ -133,58 +134,6 @@ pub fn from_bytes(bytes: &[u8], path: &Path, variable: Option<&str>) -> Result<A
         State::Refused(why) => Err(bad(format!("variable `{name}` is a {why} array; {WHAT}"))),
         State::Numeric(None) | State::Hidden => Err(bad(format!("variable `{name}` could not be decoded"))),
     }
-}
-
-/// What penumbra reads of a .mat file, for messages.
-pub(super) const WHAT: &str = "penumbra reads real numeric arrays (double, single, integer)";
-
-/// The variable to read among a file's top-level `vars` (name, what became of it): the one
-/// named `variable`, or with `None` the only numeric one; an error naming `path` that lists
-/// the variables when there is no such one or several.
-pub(super) fn choose(mut vars: Vec<(Option<String>, State)>, variable: Option<&str>, path: &Path) -> Result<(String, State)> {
-    let bad = |m: String| Error::bad_array(path, m);
-    let hidden = vars.iter().filter(|(_, s)| matches!(s, State::Hidden)).count();
-    let listing = || {
-        let mut parts: Vec<String> = vars
-            .iter()
-            .filter_map(|(n, s)| match s {
-                State::Numeric(_) => Some(format!("`{}`", n.as_deref()?)),
-                State::Refused(why) => Some(format!("`{}` ({why})", n.as_deref()?)),
-                State::Hidden => None,
-            })
-            .collect();
-        if hidden > 0 {
-            parts.push(format!("{hidden} compressed variable(s) of a non-numeric class (char, cell, struct, sparse or object) whose names matfile does not read"));
-        }
-        if parts.is_empty() { "none".to_string() } else { parts.join(", ") }
-    };
-    let numeric = |v: &(Option<String>, State)| matches!(v.1, State::Numeric(_));
-    let found = match variable {
-        Some(v) => match vars.iter().position(|(n, _)| n.as_deref() == Some(v)) {
-            Some(i) => i,
-            None => return Err(bad(format!("has no variable `{v}`; its variables: {}", listing()))),
-        },
-        None => match vars.iter().filter(|v| numeric(v)).count() {
-            1 => vars.iter().position(numeric).expect("one numeric variable"),
-            0 => return Err(bad(format!("holds no numeric variable ({WHAT}); its variables: {}", listing()))),
-            _ => {
-                let names: Vec<String> = vars.iter().filter(|v| numeric(v)).filter_map(|(n, _)| Some(format!("`{}`", n.as_deref()?))).collect();
-                return Err(bad(format!("holds several numeric variables ({}); pass the name of the one to read", names.join(", "))));
-            }
-        },
-    };
-    let (name, state) = vars.swap_remove(found);
-    Ok((name.unwrap_or_default(), state))
-}
-
-/// What became of one variable.
-pub(super) enum State {
-    /// Numeric; decoded when it was a candidate.
-    Numeric(Option<Array>),
-    /// Not readable: its class ("char", "complex", ...).
-    Refused(&'static str),
-    /// A compressed variable matfile skips (non-numeric): its name is unknown.
-    Hidden,
 }
 
 /// How an entry is named in messages.

@@ -17,7 +17,7 @@ use std::path::Path;
 
 use hdf5_pure::{AttrValue, DType, File};
 
-use super::mat::{choose, State, WHAT};
+use super::mat_vars::{choose, State, WHAT};
 use super::npy::{fortran_to_c, Array};
 use crate::error::{Error, Result};
 

@@ -198,7 +198,7 @@ pub fn fortran_to_c(shape: &[usize], data: &[f64]) -> Vec<f64> {
 /// `fortran_order: True`, is reordered); refuses other dtypes and truncated files with a
 /// message naming the file.
 pub fn read(path: &Path) -> Result<Array> {
-    let bytes = super::input::read(path).map_err(|e| Error::io(path, "reading", e))?;
+    let bytes = crate::input::read(path).map_err(|e| Error::io(path, "reading", e))?;
     from_bytes(&bytes, path)
 }
 

@@ -164,7 +164,7 @@ pub fn solve_sequence(transport: &Transport, source: &mut dyn FrameSource, opts:
             let op = Operator::new(transport, &solved.basis);
             let sol = &solved.solution;
             // The factored B where it fits beside the dense system; the operator's rows otherwise.
-            let need = super::solver_bytes(SolverPath::Dense, &transport.wall, transport.n_scene(), &solved.basis) + FactoredB::bytes_for(&transport.wall, &solved.basis) + fixed;
+            let need = super::solver_bytes(SolverPath::Dense, &transport.wall, transport.n_scene(), &solved.basis) + FactoredB::bytes_for(&transport.wall, &solved.basis, crate::solve::leading_for(solved.basis.n_real)) + fixed;
             let b = (need < super::memory_budget_bytes() as u128).then(|| FactoredB::build(&op));
             let resolver = FactorResolver::of_dense(b.as_ref(), &op, sol)?;
             // The first frame's residual as every other frame's is measured (not the noise

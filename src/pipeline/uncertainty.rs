@@ -42,8 +42,13 @@ pub struct UncertaintyReport {
     /// estimate's range over those views (as the measured PSNR takes the truth's), the error
     /// the posterior's expected squared error.
     pub predicted_views_psnr_db: Vec<f64>,
-    /// Their mean, dB.
-    pub predicted_psnr_db: f64,
+    /// Their mean, dB; None where the prediction is withheld (`withheld` says why).
+    pub predicted_psnr_db: Option<f64>,
+    /// Why no PSNR is predicted, where none is: a basis of the mean alone (a rig without an
+    /// occluder) models none of the light field's variation, so its posterior would predict
+    /// next to no error for a picture that is all error but its mean (48.8 dB predicted
+    /// against 11.2 measured on `reproduce`'s Fig. 5(a)).
+    pub withheld: Option<String>,
     /// Mean posterior standard deviation over the montage views and channels, radiance units.
     pub mean_stddev: f64,
     /// The posterior's expected RMS error over the montage views and channels, radiance units.
@@ -90,11 +95,13 @@ pub fn error_bars(op: &Operator<'_>, solution: &Solution, lf: &(impl views::View
             10.0 * (peak * peak / mse.max(1e-300)).log10()
         })
         .collect();
+    let withheld = (op.basis.n_real <= 1).then(|| "the rig recovers the mean alone (no occluder): the posterior models none of the light field's variation, so it would predict next to no error where all but the mean is missing; no PSNR is predicted".to_string());
     let mean_stddev = sigma.iter().map(|s| montage_unit.iter().flatten().map(|v| s * v.max(0.0).sqrt()).sum::<f64>()).sum::<f64>() / (sigma.len() * montage_unit.len() * m).max(1) as f64;
     let report = UncertaintyReport {
         method,
-        predicted_psnr_db: predicted.iter().sum::<f64>() / predicted.len().max(1) as f64,
-        predicted_views_psnr_db: predicted,
+        predicted_psnr_db: withheld.is_none().then(|| predicted.iter().sum::<f64>() / predicted.len().max(1) as f64),
+        predicted_views_psnr_db: if withheld.is_none() { predicted } else { Vec::new() },
+        withheld,
         mean_stddev,
         rms_error,
         peak,

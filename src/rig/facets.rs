@@ -251,27 +251,10 @@ fn convex_outline(members: &[usize], corners: &[[usize; 3]], points: &[[f64; 3]]
     ((hull_area - total).abs() <= TOLERANCE * total).then(|| hull.into_iter().map(|(_, v)| points[v]).collect())
 }
 
-/// `shapes` with their triangles merged into convex facets where they form them
-/// ([`convex_facets`]); the other primitives as they were, first.
-pub fn merged(shapes: Vec<super::occluder::Shape>) -> Vec<super::occluder::Shape> {
-    use super::occluder::Shape;
-    let (mut tris, mut out) = (Vec::new(), Vec::new());
-    for s in shapes {
-        match s {
-            Shape::Tri(t) => tris.push(t),
-            other => out.push(other),
-        }
-    }
-    let (polygons, rest) = convex_facets(tris);
-    out.extend(polygons.into_iter().map(Shape::Convex));
-    out.extend(rest.into_iter().map(Shape::Tri));
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rig::occluder::Shape;
+    use crate::rig::occluder::{merged, Shape};
     use crate::rig::plant::{grow, PlantSpec};
     use crate::rig::PlaneSpec;
 

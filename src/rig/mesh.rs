@@ -216,7 +216,7 @@ pub fn load_obj(path: &Path, scale: f64, translate: [f64; 3]) -> Result<Vec<Tria
 
 fn read_obj(path: &Path) -> Result<Vec<[[f64; 3]; 3]>, String> {
     let opts = tobj::LoadOptions { triangulate: true, single_index: true, ..Default::default() };
-    let bytes = crate::io::input::read(path).map_err(|e| format!("{}: cannot read the OBJ mesh: {e}", path.display()))?;
+    let bytes = crate::input::read(path).map_err(|e| format!("{}: cannot read the OBJ mesh: {e}", path.display()))?;
     // Materials (`mtllib`) are never opened: penumbra does not use them, and the file they
     // name could be anything (a device).
     let (models, _) = tobj::load_obj_buf(&mut std::io::Cursor::new(bytes), &opts, |_| Err(tobj::LoadError::OpenFileFailed)).map_err(|e| format!("{}: cannot read the OBJ mesh: {e}", path.display()))?;
@@ -241,7 +241,7 @@ fn read_obj(path: &Path) -> Result<Vec<[[f64; 3]; 3]>, String> {
 /// starts with `solid` as some exporters write; otherwise it must be ASCII (`solid name`,
 /// `facet normal ...`, ...).
 fn read_stl(path: &Path) -> Result<Vec<[[f64; 3]; 3]>, String> {
-    let mut bytes = crate::io::input::read(path).map_err(|e| format!("{}: cannot read the STL mesh: {e}", path.display()))?;
+    let mut bytes = crate::input::read(path).map_err(|e| format!("{}: cannot read the STL mesh: {e}", path.display()))?;
     let count = bytes.get(80..84).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u64);
     let binary_len = count.map(|n| 84 + 50 * n);
     let as_binary = match (count, binary_len) {

@@ -238,7 +238,7 @@ const AUTO_SHADOW_STEP_CELLS: f64 = 0.5;
 impl Rig {
     /// Reads and validates a rig file.
     pub fn load(path: &Path) -> Result<Rig> {
-        let text = crate::io::input::read_to_string(path).map_err(|e| Error::io(path, "reading the rig", e))?;
+        let text = crate::input::read_to_string(path).map_err(|e| Error::io(path, "reading the rig", e))?;
         Rig::from_json(&text, path)
     }
 
@@ -323,7 +323,7 @@ impl Rig {
             None => shapes,
         };
         // Merged after the pose (whose centroid counts the triangles' vertices).
-        Ok(facets::merged(posed))
+        Ok(occluder::merged(posed))
     }
 
     /// This rig with `extra` applied after its own occluder pose (`Pose::after`).

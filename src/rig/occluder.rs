@@ -324,6 +324,22 @@ fn segment_hits_box(u: [f64; 2], q: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> boo
     true
 }
 
+/// `shapes` with their triangles merged into convex facets where they form them
+/// ([`super::facets::convex_facets`]); the other primitives as they were, first.
+pub fn merged(shapes: Vec<Shape>) -> Vec<Shape> {
+    let (mut tris, mut out) = (Vec::new(), Vec::new());
+    for s in shapes {
+        match s {
+            Shape::Tri(t) => tris.push(t),
+            other => out.push(other),
+        }
+    }
+    let (polygons, rest) = super::facets::convex_facets(tris);
+    out.extend(polygons.into_iter().map(Shape::Convex));
+    out.extend(rest.into_iter().map(Shape::Tri));
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -74,7 +74,7 @@ pub struct ReplayCamera {
 impl Camera for ReplayCamera {
     fn capture(&mut self, entry: &FrameEntry, dest: &Path) -> Result<()> {
         let src = self.dir.join(&entry.file);
-        crate::io::input::check_regular(&src).map_err(|e| Error::io(&src, "reading the recorded frame", e))?;
+        crate::input::check_regular(&src).map_err(|e| Error::io(&src, "reading the recorded frame", e))?;
         if std::fs::hard_link(&src, dest).is_err() {
             std::fs::copy(&src, dest).map_err(|e| Error::io(&src, "reading the recorded frame", e))?;
         }

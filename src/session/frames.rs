@@ -45,7 +45,7 @@ pub fn load(path: &Path) -> Result<FrameImage> {
 /// [`load`] of the file at `stored` whose messages name `shown` (the user's file that `stored`
 /// is a copy of; its extension picks the loader); `variable`: the .mat variable to read.
 pub fn load_named(stored: &Path, shown: &Path, variable: Option<&str>) -> Result<FrameImage> {
-    let bytes = crate::io::input::read(stored).map_err(|e| Error::io(shown, "reading the frame", e))?;
+    let bytes = crate::input::read(stored).map_err(|e| Error::io(shown, "reading the frame", e))?;
     from_bytes_variable(bytes, shown, variable)
 }
 

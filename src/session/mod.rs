@@ -319,7 +319,7 @@ impl Session {
     /// Loads `path` (a session.json, or a folder holding one) and validates it.
     pub fn load(path: &Path) -> Result<Session> {
         let path = if path.is_dir() { path.join("session.json") } else { path.to_path_buf() };
-        let bytes = crate::io::input::read(&path).map_err(|e| Error::io(&path, "reading the session manifest", e))?;
+        let bytes = crate::input::read(&path).map_err(|e| Error::io(&path, "reading the session manifest", e))?;
         Session::from_bytes(bytes, &path)
     }
 

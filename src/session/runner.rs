@@ -153,7 +153,7 @@ fn take(store: &mut Store, session: &Session, index: usize, display: &mut dyn Di
     let tmp = dest.with_file_name(format!(".capturing-{name}"));
     let _ = std::fs::remove_file(&tmp);
     camera.capture(entry, &tmp)?;
-    let bytes = crate::io::input::read(&tmp).map_err(|e| Error::io(&tmp, "reading the captured frame", e))?;
+    let bytes = crate::input::read(&tmp).map_err(|e| Error::io(&tmp, "reading the captured frame", e))?;
     if crate::io::output::disk_budget(bytes.len()) < bytes.len() {
         let _ = std::fs::remove_file(&tmp);
         return Err(Error::io(&dest, "storing the captured frame", crate::io::output::disk_full()));

@@ -61,7 +61,7 @@ struct Texture {
 
 impl Texture {
     fn load(path: &Path) -> Result<Texture> {
-        crate::io::input::check_regular(path).map_err(|e| Error::io(path, "reading the texture image", e))?;
+        crate::input::check_regular(path).map_err(|e| Error::io(path, "reading the texture image", e))?;
         let img = image::open(path).map_err(|e| Error::bad_array(path, format!("cannot read the texture image: {e}")))?;
         let rgb = img.to_rgb32f();
         let (w, h) = (rgb.width() as usize, rgb.height() as usize);
@@ -95,7 +95,7 @@ impl Texture {
 impl Scene {
     /// Reads a scene file, validates it and loads its textures.
     pub fn load(path: &Path) -> Result<Scene> {
-        let text = crate::io::input::read_to_string(path).map_err(|e| Error::io(path, "reading the scene", e))?;
+        let text = crate::input::read_to_string(path).map_err(|e| Error::io(path, "reading the scene", e))?;
         Scene::parse(&text, path)?.prepare(path, path.parent().unwrap_or(Path::new(".")))
     }
 

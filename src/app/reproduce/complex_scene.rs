@@ -66,7 +66,7 @@ fn load(dir: Option<&Path>, name: &str, kind: u32) -> Result<RgbImage> {
     match dir {
         Some(d) => {
             let p = d.join(name);
-            crate::io::input::check_regular(&p).map_err(|e| Error::io(&p, "reading the photo", e))?;
+            crate::input::check_regular(&p).map_err(|e| Error::io(&p, "reading the photo", e))?;
             Ok(image::open(&p).map_err(|e| Error::bad_array(&p, format!("cannot read the photo: {e}")))?.to_rgb8())
         }
         None => Ok(procedural(kind, 4 * TEXTURE_PX, 4 * TEXTURE_PX)),

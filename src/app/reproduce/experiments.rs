@@ -140,7 +140,7 @@ fn recover(set: &Settings, transport: &Transport, truth: &LightField, observatio
     let recovered = Recovered {
         slice_psnr_db: [slice[0], slice[1], slice[2]],
         montage_psnr_db: montage.iter().sum::<f64>() / montage.len() as f64,
-        predicted_psnr_db: rec.uncertainty.as_ref().map(|u| u.report.predicted_psnr_db),
+        predicted_psnr_db: rec.uncertainty.as_ref().and_then(|u| u.report.predicted_psnr_db),
         solver: rec.solution.solver.clone(),
         seconds: t0.elapsed().as_secs_f64(),
     };
