@@ -370,6 +370,11 @@ pub fn is_scene_plane(depth_range: [f64; 2]) -> bool {
     depth_range == [0.0, 0.0]
 }
 
+/// Whether a value is zero (fields left out of a written rig when they are).
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -453,9 +458,4 @@ mod tests {
         let shipped = Rig::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/calibration/small-rig.json"))).unwrap();
         assert_eq!(shipped.visibility_supersample, 1, "the simulation rigs state the paper's cell-centre model");
     }
-}
-
-/// Whether a value is zero (fields left out of a written rig when they are).
-fn is_zero(v: &f64) -> bool {
-    *v == 0.0
 }
