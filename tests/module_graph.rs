@@ -19,7 +19,45 @@ fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
     }
 }
 
-/// The identifiers that follow `prefix` in `text` (`crate::` -> the module named).
+fn is_ident(c: char) -> bool {
+    c.is_alphanumeric() || c == '_'
+}
+
+/// The first segments of the paths of a `{...}` group that starts `text` (nested groups
+/// included: `{a, b::c, d::{e}}` -> a, b, d), and what follows the group.
+fn group_heads(text: &str) -> (Vec<&str>, &str) {
+    let (mut depth, mut heads, mut at_start) = (0usize, Vec::new(), true);
+    let mut chars = text.char_indices().peekable();
+    while let Some((i, c)) = chars.next() {
+        match c {
+            '{' => {
+                depth += 1;
+                at_start = depth == 1;
+            }
+            '}' => {
+                depth -= 1;
+                if depth == 0 {
+                    return (heads, &text[i + 1..]);
+                }
+            }
+            ',' if depth == 1 => at_start = true,
+            c if at_start && depth == 1 && is_ident(c) => {
+                let end = text[i..].find(|c: char| !is_ident(c)).map_or(text.len(), |e| i + e);
+                heads.push(&text[i..end]);
+                at_start = false;
+                while chars.peek().is_some_and(|&(j, _)| j < end) {
+                    chars.next();
+                }
+            }
+            c if !c.is_whitespace() => at_start = false,
+            _ => {}
+        }
+    }
+    (heads, "")
+}
+
+/// The identifiers that follow `prefix` in `text` (`crate::` -> the module named; a group
+/// `prefix{a, b::c}` -> each path's first segment).
 fn names_after<'a>(text: &'a str, prefix: &str) -> Vec<&'a str> {
     let mut out = Vec::new();
     let mut rest = text;
@@ -27,10 +65,16 @@ fn names_after<'a>(text: &'a str, prefix: &str) -> Vec<&'a str> {
         // Not the tail of a longer path (`x::super::`) or identifier.
         let before = rest[..i].chars().next_back();
         rest = &rest[i + prefix.len()..];
-        if before.is_some_and(|c| c.is_alphanumeric() || c == '_' || c == ':') {
+        if before.is_some_and(|c| is_ident(c) || c == ':') {
             continue;
         }
-        let end = rest.find(|c: char| !(c.is_alphanumeric() || c == '_')).unwrap_or(rest.len());
+        if rest.starts_with('{') {
+            let (heads, after) = group_heads(rest);
+            out.extend(heads);
+            rest = after;
+            continue;
+        }
+        let end = rest.find(|c: char| !is_ident(c)).unwrap_or(rest.len());
         if end > 0 {
             out.push(&rest[..end]);
         }
@@ -38,11 +82,40 @@ fn names_after<'a>(text: &'a str, prefix: &str) -> Vec<&'a str> {
     out
 }
 
-/// A module's code: up to its tests, comment lines dropped.
+/// A module's code: up to its test module (`#[cfg(test)]` then `mod`), comment lines dropped.
 fn code(path: &Path) -> String {
     let text = std::fs::read_to_string(path).unwrap();
-    let text = text.split("#[cfg(test)]").next().unwrap_or("");
-    text.lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n")
+    let mut end = text.len();
+    let mut from = 0;
+    while let Some(i) = text[from..].find("#[cfg(test)]") {
+        let at = from + i;
+        if text[at + "#[cfg(test)]".len()..].trim_start().starts_with("mod ") {
+            end = at;
+            break;
+        }
+        from = at + 1;
+    }
+    text[..end].lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n")
+}
+
+/// The items a parent module (`mod.rs` or `lib.rs`) re-exports from its submodules
+/// (`pub use sub::Item`, `pub(crate) use sub::{A, B}`): item name -> submodule.
+fn re_exports(text: &str) -> BTreeMap<String, String> {
+    let mut map = BTreeMap::new();
+    for line in text.lines().map(str::trim_start) {
+        let Some(rest) = line.strip_prefix("pub use ").or_else(|| line.strip_prefix("pub(crate) use ")) else { continue };
+        let rest = rest.strip_prefix("self::").unwrap_or(rest);
+        let Some(sep) = rest.find("::") else { continue };
+        let (sub, items) = (&rest[..sep], &rest[sep + 2..]);
+        if !sub.chars().all(is_ident) || sub == "crate" || sub == "super" {
+            continue;
+        }
+        let names = if items.starts_with('{') { group_heads(items).0 } else { vec![&items[..items.find(|c: char| !is_ident(c)).unwrap_or(items.len())]] };
+        for n in names {
+            map.insert(n.to_string(), sub.to_string());
+        }
+    }
+    map
 }
 
 /// A cycle through `start` in `graph`, if there is one (the path back to it).
@@ -76,7 +149,21 @@ fn the_module_graph_has_no_cycles() {
     sources(&src, &mut files);
     let (mut top, mut sub): (BTreeMap<String, BTreeSet<String>>, BTreeMap<String, BTreeSet<String>>) = Default::default();
     let mut subs = BTreeSet::new();
+    // Each module's re-exported items, so that `super::Item` counts as an edge to the
+    // submodule that defines it.
+    let mut exported: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
     for f in &files {
+        let rel = f.strip_prefix(&src).unwrap();
+        if rel.file_name().is_some_and(|n| n == "mod.rs") && rel.components().count() == 2 {
+            let module = rel.iter().next().unwrap().to_string_lossy().into_owned();
+            exported.insert(module, re_exports(&code(f)));
+        }
+    }
+    for f in &files {
+        // Test files included by `#[path]` from a test module are tests, not modules.
+        if f.file_name().is_some_and(|n| n.to_string_lossy().ends_with("_tests.rs")) {
+            continue;
+        }
         let rel = f.strip_prefix(&src).unwrap().with_extension("");
         let mut parts: Vec<String> = rel.iter().map(|s| s.to_string_lossy().into_owned()).collect();
         if parts.first().is_some_and(|p| p == "bin") {
@@ -100,6 +187,7 @@ fn the_module_graph_has_no_cycles() {
                 named.extend(names_after(&text, "super::"));
             }
             for m in named {
+                let m = exported.get(&first).and_then(|e| e.get(m)).map_or(m, String::as_str);
                 let other = format!("{first}/{m}");
                 if other != me {
                     sub.entry(me.clone()).or_default().insert(other);
@@ -119,6 +207,10 @@ fn the_module_graph_has_no_cycles() {
             }
         }
     }
-    assert!(top.contains_key("pipeline") && top["pipeline"].contains("solve"), "the scan found no edges: {top:?}");
+    // The scan sees edges of every kind it reads: a path, a group, a re-export.
+    assert!(top.get("pipeline").is_some_and(|t| t.contains("solve")), "the scan found no edges: {top:?}");
+    assert!(sub.get("io/mat").is_some_and(|t| t.contains("io/mat_vars")), "no sibling edge found: {sub:?}");
+    assert!(sub.get("pipeline/sequence").is_some_and(|t| t.contains("pipeline/wall_model")), "no edge from a group import: {sub:?}");
+    assert!(sub.get("solve/crossval").is_some_and(|t| t.contains("solve/level")), "no edge through a re-export: {sub:?}");
     assert!(cycles.is_empty(), "module cycles:\n{}", cycles.join("\n"));
 }

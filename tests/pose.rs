@@ -64,3 +64,21 @@ fn fit_occluder_refuses_an_open_rig_and_a_bad_search() {
     assert_clean_error(&out, &["--search"]);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// A fit never ends on a pose its own score likes less than the rig file's: on the sphere cloud
+/// (`check-pose --occluder spheres`, seed 1, 30 dB) the refinement once ended 10.4 units above
+/// the stated pose's score, 23 mm off; the stated pose is now a candidate and the fallback.
+#[test]
+fn a_pose_fit_never_ends_scoring_worse_than_the_stated_pose() {
+    let dir = tmp("check-pose-spheres");
+    run_ok(bin().args(["check-pose", "--occluder", "spheres", "--trials", "2", "--obs-psnr", "30", "--out"]).arg(dir.join("cp")));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("cp/check-pose.json")).unwrap()).unwrap();
+    let trials = report["trials"].as_array().unwrap();
+    assert_eq!(trials.len(), 2);
+    for t in trials {
+        let gain = t["score_gain"].as_f64().expect("a capture fit's score gain");
+        assert!(gain >= 0.0, "the fit scores {gain:.2} below the stated pose: {t}");
+        assert!(t["variance_inflation"].as_f64().is_some_and(|v| v >= 1.0), "{t}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

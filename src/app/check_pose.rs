@@ -109,6 +109,13 @@ pub struct PoseTrial {
     pub fit_seconds: f64,
     /// Poses scored.
     pub evaluations: usize,
+    /// How much better the fitted pose scores than the rig file's (the score at the stated pose
+    /// less the optimum's, the score's units: -2 ln L up to a constant); None for impulse fits.
+    pub score_gain: Option<f64>,
+    /// The residual's N / N_eff at the optimum (`fit::residual`). `score_gain` counts every
+    /// wall cell as independent; divided by this it is the gain corrected for the residual's
+    /// correlation between neighbouring cells.
+    pub variance_inflation: Option<f64>,
 }
 
 /// The distribution of one figure over the trials.
@@ -203,15 +210,16 @@ pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, from:
     let truth = ReferenceViews::montage_of(&s.truth);
     let y = &s.observation.noisy;
     let opts = PoseFitOptions::for_rig(rig, rotate);
-    let (f, fit_seconds, evaluations, sigma) = match from {
+    let (f, fit_seconds, evaluations, sigma, score_gain, variance_inflation) = match from {
         FitSource::Capture => {
             let fitted = fit::fit_pose(rig, y, &opts, progress)?;
-            (fitted.pose(), fitted.seconds, fitted.evaluations, fitted.sigma)
+            let inflation = fitted.residual_correlation.as_ref().map(|c| c.variance_inflation);
+            (fitted.pose(), fitted.seconds, fitted.evaluations, fitted.sigma, Some(fitted.start_score - fitted.score), inflation)
         }
         FitSource::Impulses => {
             let frames = simulated_impulses(rig, truth_pose, obs_psnr_db, seed ^ 0x5EED)?;
             let fitted = fit_pose_to_impulses(rig, &frames, &opts, progress)?;
-            (fitted.pose(), fitted.seconds, fitted.evaluations, fitted.sigma)
+            (fitted.pose(), fitted.seconds, fitted.evaluations, fitted.sigma, None, None)
         }
     };
     let mm = mm_per_unit(rig.units);
@@ -230,6 +238,8 @@ pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, from:
         sigma_mm,
         fit_seconds,
         evaluations,
+        score_gain,
+        variance_inflation,
     })
 }
 

@@ -94,6 +94,9 @@ pub fn fit(rig: &Rig, observation: &[Vec<f64>], choice: &FitChoice, progress: &d
         fitted.rotate_deg[0], fitted.rotate_deg[1], fitted.rotate_deg[2], fitted.score, fitted.start_score,
         fitted.evaluations, fitted.seconds, fitted.seconds_per_evaluation
     ));
+    for w in &fitted.warnings {
+        progress(&format!("warning: {w}"));
+    }
     if let Some(w) = beyond_search(&fitted.pose(), &fitted.units, &choice.options(rig)) {
         progress(&w);
         fitted.warnings.push(w);

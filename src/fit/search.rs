@@ -222,6 +222,11 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     for p in leaders.into_iter().skip(1) {
         fine.try_pose(&fine_score, p)?;
     }
+    // The stated pose's score, the fit's floor below. (Not a candidate of the refinement's
+    // start: tried on the sphere cloud, seed 1, 30 dB, it moved the rounds' start and the
+    // first two fits from 4.7 and 23.5 mm off to 10.6 and 14.7 mm.)
+    let stated = vec![0.0; dims];
+    let start_score = fine_score(&stated)?;
     let (cand, lam) = scorer.chosen();
     progress(&format!("pose fit: refining at level {lam:.3e} with background {}", cand.map_or("none".into(), |o| format!("of degree {o}"))));
     // Where the coarse search sampled the cells more coarsely than the rig, its depth is biased
@@ -237,20 +242,30 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     let refined = quadratic_rounds(&fine_score, &range, start, &mut fine, &|round, p| {
         progress(&format!("pose fit: refinement round {round}: {} ({} poses scored)", show(p), scorer.evaluations()))
     })?;
-    let optimum = refined.optimum;
-    let optimum_score = fine_score(&optimum)?;
+    // Never a pose the score likes less than the rig file's: where the rounds (started with the
+    // depth at the stated pose, from the best lateral candidate) end above the stated pose's
+    // score, the stated pose is the fit. Measured on the sphere cloud (check-pose, seed 1, 10
+    // offsets at 30 dB): 2 of 10 fits ended so, 23.5 and 17.1 mm off with views 3.5 and 0.6 dB
+    // below the stated pose's.
+    let mut warnings = Vec::new();
+    let refined_score = fine_score(&refined.optimum)?;
+    let (optimum, optimum_score, centred_design) = if refined_score <= start_score {
+        (refined.optimum, refined_score, refined.centred_design)
+    } else {
+        warnings.push(format!("no pose the search reached scores better than the rig file's ({refined_score:.2} at best against {start_score:.2}): the stated pose is kept"));
+        (stated, start_score, None)
+    };
 
     // A sweep along every axis through the estimate: the curvature and the plot. Where the
     // last design was centred on the estimate, its axis poses are the sweep (steps h / 2, all
     // scored: the scorer's cache returns them); otherwise a sweep a 20th of the range apart.
-    let steps = refined.centred_design.map_or_else(|| curve_steps(&range), |h| h.iter().map(|v| 0.5 * v).collect());
+    let steps = centred_design.map_or_else(|| curve_steps(&range), |h| h.iter().map(|v| 0.5 * v).collect());
     let (curves, sigma) = axis_curves(&fine_score, &optimum, &steps, CURVE_REACH, &fine.seen)?;
     // The curvature counts every wall cell as independent: scaled by the residual's correlation.
     let wall = scorer.wall();
     let residual_correlation = scorer.residual(&optimum)?.map(|r| super::residual::of(&r, wall.nx, wall.ny));
     let inflation = residual_correlation.map_or(1.0, |c| c.variance_inflation);
     let sigma: Vec<Option<f64>> = sigma.into_iter().map(|s| s.map(|v| v * inflation.sqrt())).collect();
-    let start_score = scorer.score(&vec![0.0; dims])?;
     let pose = Pose::from_params(&optimum);
     Ok(PoseFit {
         translate: pose.translate,
@@ -271,7 +286,7 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
         seconds_per_evaluation: scorer.median_seconds(),
         coarse_seconds_per_evaluation: coarse.median_seconds(),
         seconds: 0.0,
-        warnings: Vec::new(),
+        warnings,
     })
 }
 
@@ -290,7 +305,8 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
 /// it to 1 mm: the fitted trend, not the roughness, is followed, and the cross terms follow the
 /// lateral and depth offsets' coupling (the shadows' magnification). Where model and capture
 /// agree the score's minimum is sharp, and the trust region keeps the coarse optimum when no
-/// proposal beats it. Returns the estimate; every pose scored lands in `best`.
+/// proposal beats it. Returns the estimate and, where the rounds ended by shrinking with the
+/// last design centred on it, that design's h; every pose scored lands in `best`.
 pub fn quadratic_rounds(score: &ScoreFn, range: &[f64], start: Vec<f64>, best: &mut Best, progress: &dyn Fn(usize, &[f64])) -> Result<Refined> {
     let n = range.len();
     let mut at = start;
@@ -315,10 +331,12 @@ pub fn quadratic_rounds(score: &ScoreFn, range: &[f64], start: Vec<f64>, best: &
         if taken {
             (at, at_score) = (proposal, proposal_score);
         }
-        centred_design = (!taken).then(|| h.clone());
         progress(r + 1, &at);
         if !taken || step.iter().all(|s| s.abs() <= 0.5) {
             if shrinks == REFINE_SHRINKS {
+                // The rounds end here; where this design's proposal was not taken, it is centred
+                // on the estimate at the finest h.
+                centred_design = (!taken).then(|| h.clone());
                 break;
             }
             shrinks += 1;
@@ -332,9 +350,10 @@ pub fn quadratic_rounds(score: &ScoreFn, range: &[f64], start: Vec<f64>, best: &
 pub struct Refined {
     /// The estimate.
     pub optimum: Vec<f64>,
-    /// The half-widths h of the last round's design where that design was centred on the
-    /// estimate (its proposal not taken): its poses at -h, -h/2, h/2 and h along each axis are
-    /// then already scored about the optimum.
+    /// The half-widths h of the last round's design where the rounds ended by shrinking (at
+    /// the finest h, `REFINE_SHRINKS` halvings) and that design was centred on the estimate
+    /// (its proposal not taken): its poses at -h, -h/2, h/2 and h along each axis are then
+    /// already scored about the optimum. None otherwise (the rounds ran out, or moved last).
     pub centred_design: Option<Vec<f64>>,
 }
 

@@ -40,14 +40,15 @@ pub struct UncertaintyReport {
     pub method: String,
     /// The view PSNR (dB) the posterior predicts for each montage view: the peak is the
     /// estimate's range over those views (as the measured PSNR takes the truth's), the error
-    /// the posterior's expected squared error.
+    /// the posterior's expected squared error. Empty where the prediction is withheld.
     pub predicted_views_psnr_db: Vec<f64>,
     /// Their mean, dB; None where the prediction is withheld (`withheld` says why).
     pub predicted_psnr_db: Option<f64>,
     /// Why no PSNR is predicted, where none is: a basis of the mean alone (a rig without an
-    /// occluder) models none of the light field's variation, so its posterior would predict
-    /// next to no error for a picture that is all error but its mean (48.8 dB predicted
-    /// against 11.2 measured on `reproduce`'s Fig. 5(a)).
+    /// occluder, or K below 3) models none of the light field's variation, so its posterior
+    /// would predict next to no error for a picture that is all error but its mean (48.8 dB
+    /// predicted against 11.2 measured on `reproduce`'s Fig. 5(a)). `rms_error` is then the
+    /// mean's error alone.
     pub withheld: Option<String>,
     /// Mean posterior standard deviation over the montage views and channels, radiance units.
     pub mean_stddev: f64,
@@ -95,7 +96,7 @@ pub fn error_bars(op: &Operator<'_>, solution: &Solution, lf: &(impl views::View
             10.0 * (peak * peak / mse.max(1e-300)).log10()
         })
         .collect();
-    let withheld = (op.basis.n_real <= 1).then(|| "the rig recovers the mean alone (no occluder): the posterior models none of the light field's variation, so it would predict next to no error where all but the mean is missing; no PSNR is predicted".to_string());
+    let withheld = (op.basis.n_real <= 1).then(|| "the basis holds the mean alone (a rig without an occluder, or K below 3): the posterior models none of the light field's variation, so it would predict next to no error where all but the mean is missing; no PSNR is predicted".to_string());
     let mean_stddev = sigma.iter().map(|s| montage_unit.iter().flatten().map(|v| s * v.max(0.0).sqrt()).sum::<f64>()).sum::<f64>() / (sigma.len() * montage_unit.len() * m).max(1) as f64;
     let report = UncertaintyReport {
         method,
@@ -205,6 +206,25 @@ mod tests {
             }
             let share = within.map(|w| w as f64 / total as f64);
             assert!((share[0] - 0.683).abs() < 0.05 && (share[1] - 0.954).abs() < 0.03, "{depths}: within 1 and 2 sigma {share:?}");
+        }
+    }
+
+    /// A basis of the mean alone predicts no PSNR and says why; a larger one predicts one.
+    #[test]
+    fn the_prediction_is_withheld_for_a_basis_of_the_mean_alone() {
+        for (k, withheld) in [(1, true), (2, true), (30, false)] {
+            let (t, basis) = crate::basis::tests::sphere_rig([8.0, 6.0], [13, 10], "[0, 0.5]", k);
+            let op = Operator::new(&t, &basis);
+            let variances = basis.column_variances();
+            let truth: Vec<Vec<f64>> = vec![variances.iter().enumerate().map(|(i, v)| v.sqrt() * (1.0 + 0.1 * i as f64)).collect()];
+            let ys: Vec<Vec<f64>> = truth.iter().map(|f| op.apply(f).iter().enumerate().map(|(n, v)| v + 1e-3 * ((n * 7919 % 13) as f64 - 6.0)).collect()).collect();
+            let sol = solve(normal_equations(&op, &ys).unwrap(), &variances, NoiseSpec::Sigma(1e-3)).unwrap();
+            let est = views::synthesize(&op, &sol.coef).unwrap();
+            let u = error_bars(&op, &sol, &est, basis.single_depth).unwrap().report;
+            assert_eq!(u.withheld.is_some(), withheld, "K = {k}: {:?}", u.withheld);
+            assert_eq!(u.predicted_psnr_db.is_none(), withheld, "K = {k}");
+            assert_eq!(u.predicted_views_psnr_db.is_empty(), withheld, "K = {k}");
+            assert!(u.predicted_psnr_db.is_none_or(f64::is_finite));
         }
     }
 }

@@ -16,67 +16,13 @@
 use faer::{Accum, Mat, Par};
 use serde::Serialize;
 
+pub use super::folds::{WallFolds, BLOCKS, FOLDS};
 use super::{background, refine_log_lambda, standardise_over, walk_log_lambda, truncated, Normal, Standardised, System, NUISANCE_RIDGE};
 use crate::error::Result;
-use crate::rig::Grid;
 
-/// Blocks per wall axis.
-pub const BLOCKS: usize = 6;
-/// Folds the blocks are dealt to.
-pub const FOLDS: usize = 9;
 /// Width in decades of the bracket at which the cross-validation search stops refining.
 pub const BRACKET_DECADES: f64 = 0.1;
 
-/// The assignment of wall cells to cross-validation folds.
-#[derive(Debug, Clone)]
-pub struct WallFolds {
-    /// Fold of every wall cell (wall-major, n = j * Nu + i).
-    pub fold_of: Vec<usize>,
-    /// Number of folds that hold cells.
-    pub folds: usize,
-    /// Blocks along [u, v].
-    pub blocks: [usize; 2],
-}
-
-impl WallFolds {
-    /// The folds of a wall grid: BLOCKS x BLOCKS blocks (at most one per cell along an axis),
-    /// block (bi, bj) in fold (bi + 3 bj) mod FOLDS, so that blocks side by side or one above
-    /// the other are in different folds. None when fewer than 3 folds would hold cells.
-    pub fn new(wall: &Grid) -> Option<WallFolds> {
-        let (bu, bv) = (BLOCKS.min(wall.nx), BLOCKS.min(wall.ny));
-        let fold_of: Vec<usize> = (0..wall.len())
-            .map(|n| {
-                let (bi, bj) = ((n % wall.nx) * bu / wall.nx, (n / wall.nx) * bv / wall.ny);
-                (bi + 3 * bj) % FOLDS
-            })
-            .collect();
-        let mut used = [false; FOLDS];
-        fold_of.iter().for_each(|&f| used[f] = true);
-        let folds = used.iter().filter(|&&u| u).count();
-        if folds < 3 {
-            return None;
-        }
-        // Renumber the folds that hold cells 0..folds.
-        let mut index = [0usize; FOLDS];
-        let mut next = 0;
-        for f in 0..FOLDS {
-            if used[f] {
-                index[f] = next;
-                next += 1;
-            }
-        }
-        Some(WallFolds { fold_of: fold_of.into_iter().map(|f| index[f]).collect(), folds, blocks: [bu, bv] })
-    }
-
-    /// The wall cells of every fold, in wall order.
-    pub fn rows(&self) -> Vec<Vec<usize>> {
-        let mut rows = vec![Vec::new(); self.folds];
-        for (n, &f) in self.fold_of.iter().enumerate() {
-            rows[f].push(n);
-        }
-        rows
-    }
-}
 
 /// What the cross-validation found for one candidate model (a background order).
 #[derive(Debug, Clone, Serialize)]
@@ -399,7 +345,7 @@ pub fn choose_by_cross_validation(sys: &System, variances: &[f64]) -> Result<Opt
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::rig::PlaneSpec;
+    use crate::rig::{Grid, PlaneSpec};
 
     #[test]
     fn folds_deal_neighbouring_blocks_apart() {

@@ -15,6 +15,7 @@ use serde::Serialize;
 pub mod background;
 pub mod cg;
 pub mod crossval;
+pub mod folds;
 pub mod iterative;
 mod level;
 mod normal;

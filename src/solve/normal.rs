@@ -5,7 +5,7 @@
 use faer::linalg::matmul::triangular::BlockStructure;
 use faer::{Accum, Mat, Par};
 
-use super::WallFolds;
+use super::folds::WallFolds;
 use crate::basis::reduction::SceneSpan;
 use crate::basis::Operator;
 use crate::error::{Error, Result};

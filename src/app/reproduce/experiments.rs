@@ -73,7 +73,8 @@ pub struct Recovered {
     /// Mean PSNR of the 3 x 3 montage views (what `reconstruct` reports), dB.
     pub montage_psnr_db: f64,
     /// The posterior's own prediction of `montage_psnr_db` (report.json's `predicted_psnr_db`:
-    /// what a lab run without ground truth reports), dB; None where no error bars were computed.
+    /// what a lab run without ground truth reports), dB; None where no error bars were computed
+    /// or the prediction was withheld (a basis of the mean alone, `UncertaintyReport::withheld`).
     pub predicted_psnr_db: Option<f64>,
     /// Solver used.
     pub solver: String,
