@@ -82,6 +82,29 @@ fn names_after<'a>(text: &'a str, prefix: &str) -> Vec<&'a str> {
     out
 }
 
+/// Whether `text` (what follows a `#[cfg(test)]`) opens a module: other attributes and a
+/// visibility (`pub`, `pub(crate)`) may come first.
+fn opens_module(mut text: &str) -> bool {
+    loop {
+        text = text.trim_start();
+        if text.starts_with("#[") {
+            match text.find(']') {
+                Some(e) => text = &text[e + 1..],
+                None => return false,
+            }
+        } else if let Some(rest) = text.strip_prefix("pub(") {
+            match rest.find(')') {
+                Some(e) => text = &rest[e + 1..],
+                None => return false,
+            }
+        } else if let Some(rest) = text.strip_prefix("pub ") {
+            text = rest;
+        } else {
+            return text.starts_with("mod ");
+        }
+    }
+}
+
 /// A module's code: up to its test module (`#[cfg(test)]` then `mod`), comment lines dropped.
 fn code(path: &Path) -> String {
     let text = std::fs::read_to_string(path).unwrap();
@@ -89,7 +112,7 @@ fn code(path: &Path) -> String {
     let mut from = 0;
     while let Some(i) = text[from..].find("#[cfg(test)]") {
         let at = from + i;
-        if text[at + "#[cfg(test)]".len()..].trim_start().starts_with("mod ") {
+        if opens_module(&text[at + "#[cfg(test)]".len()..]) {
             end = at;
             break;
         }
@@ -98,12 +121,13 @@ fn code(path: &Path) -> String {
     text[..end].lines().filter(|l| !l.trim_start().starts_with("//")).collect::<Vec<_>>().join("\n")
 }
 
-/// The items a parent module (`mod.rs` or `lib.rs`) re-exports from its submodules
-/// (`pub use sub::Item`, `pub(crate) use sub::{A, B}`): item name -> submodule.
+/// The items a module's `mod.rs` re-exports from its submodules (`pub use sub::Item`,
+/// `pub(crate) use sub::{A, B}`, a group over several lines too): item name -> submodule.
 fn re_exports(text: &str) -> BTreeMap<String, String> {
     let mut map = BTreeMap::new();
-    for line in text.lines().map(str::trim_start) {
-        let Some(rest) = line.strip_prefix("pub use ").or_else(|| line.strip_prefix("pub(crate) use ")) else { continue };
+    let starts = text.match_indices("pub use ").map(|(i, m)| i + m.len()).chain(text.match_indices("pub(crate) use ").map(|(i, m)| i + m.len()));
+    for start in starts {
+        let rest = &text[start..];
         let rest = rest.strip_prefix("self::").unwrap_or(rest);
         let Some(sep) = rest.find("::") else { continue };
         let (sub, items) = (&rest[..sep], &rest[sep + 2..]);

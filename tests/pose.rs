@@ -67,7 +67,7 @@ fn fit_occluder_refuses_an_open_rig_and_a_bad_search() {
 
 /// A fit never ends on a pose its own score likes less than the rig file's: on the sphere cloud
 /// (`check-pose --occluder spheres`, seed 1, 30 dB) the refinement once ended 10.4 units above
-/// the stated pose's score, 23 mm off; the stated pose is now a candidate and the fallback.
+/// the stated pose's score, 23 mm off; the stated pose is now the fallback.
 #[test]
 fn a_pose_fit_never_ends_scoring_worse_than_the_stated_pose() {
     let dir = tmp("check-pose-spheres");

@@ -214,7 +214,7 @@ pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, from:
         FitSource::Capture => {
             let fitted = fit::fit_pose(rig, y, &opts, progress)?;
             let inflation = fitted.residual_correlation.as_ref().map(|c| c.variance_inflation);
-            (fitted.pose(), fitted.seconds, fitted.evaluations, fitted.sigma, Some(fitted.start_score - fitted.score), inflation)
+            (fitted.pose(), fitted.seconds, fitted.evaluations, fitted.sigma, Some(fitted.start_score - fitted.score).filter(|g| g.is_finite()), inflation)
         }
         FitSource::Impulses => {
             let frames = simulated_impulses(rig, truth_pose, obs_psnr_db, seed ^ 0x5EED)?;

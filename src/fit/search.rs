@@ -244,16 +244,17 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     })?;
     // Never a pose the score likes less than the rig file's: where the rounds (started with the
     // depth at the stated pose, from the best lateral candidate) end above the stated pose's
-    // score, the stated pose is the fit. Measured on the sphere cloud (check-pose, seed 1, 10
+    // score, the stated pose is the fit (not the lowest pose sampled: the rounds follow the
+    // score's trend, and a lone low sample is its roughness as often as its minimum). Measured on the sphere cloud (check-pose, seed 1, 10
     // offsets at 30 dB): 2 of 10 fits ended so, 23.5 and 17.1 mm off with views 3.5 and 0.6 dB
     // below the stated pose's.
     let mut warnings = Vec::new();
     let refined_score = fine_score(&refined.optimum)?;
-    let (optimum, optimum_score, centred_design) = if refined_score <= start_score {
-        (refined.optimum, refined_score, refined.centred_design)
-    } else {
-        warnings.push(format!("no pose the search reached scores better than the rig file's ({refined_score:.2} at best against {start_score:.2}): the stated pose is kept"));
+    let (optimum, optimum_score, centred_design) = if refined_score > start_score {
+        warnings.push(format!("warning: the refinement's estimate scores worse than the rig file's pose ({refined_score:.2} against {start_score:.2}; lower is better): the stated pose is kept, and this capture does not pin the occluder's pose (docs/pose.md)"));
         (stated, start_score, None)
+    } else {
+        (refined.optimum, refined_score, refined.centred_design)
     };
 
     // A sweep along every axis through the estimate: the curvature and the plot. Where the

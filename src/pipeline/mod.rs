@@ -73,7 +73,7 @@ const CV_WORK_LIMIT: f64 = 1.5e12;
 /// background models to compare (12 levels per candidate is what the search takes).
 pub fn cv_affordable(k: usize, candidates: usize) -> bool {
     let kf = (k + crate::solve::background::count(crate::solve::background::MAX_ORDER)) as f64;
-    crate::solve::crossval::FOLDS as f64 * 12.0 * candidates.max(1) as f64 * kf * kf * kf / 3.0 <= CV_WORK_LIMIT
+    crate::solve::folds::FOLDS as f64 * 12.0 * candidates.max(1) as f64 * kf * kf * kf / 3.0 <= CV_WORK_LIMIT
 }
 
 /// The user's choice of solver (`--solver`).
@@ -155,7 +155,7 @@ pub fn solver_bytes(path: SolverPath, wall: &Grid, scene_cells: usize, basis: &B
             // A 2-D scene's folds are formed in its span (`searched_unknowns`).
             let searched = searched_unknowns(basis, scene_cells);
             let kb = searched as u128 + background::count(background::MAX_ORDER) as u128;
-            let cv = if cv_affordable(searched, background::AUTO_BACKGROUNDS.len()) { (crate::solve::crossval::FOLDS as u128 + 4) * 8 * kb * kb } else { 0 };
+            let cv = if cv_affordable(searched, background::AUTO_BACKGROUNDS.len()) { (crate::solve::folds::FOLDS as u128 + 4) * 8 * kb * kb } else { 0 };
             // Without cross-validation the background's information criterion holds one
             // truncated copy of the normal equations beside them.
             let bic = if cv == 0 { 8 * kb * kb } else { 0 };
@@ -169,7 +169,7 @@ pub fn solver_bytes(path: SolverPath, wall: &Grid, scene_cells: usize, basis: &B
             // `--noise cv`: the level cross-validated on the leading components, before B is factored.
             let cv = iterative::cv_leading(basis.n_real, background::AUTO_BACKGROUNDS.len()).map_or(0, |lc| {
                 let lb = (lc + background::count(background::MAX_ORDER)) as u128;
-                (crate::solve::crossval::FOLDS as u128 + 6) * 8 * lb * lb
+                (crate::solve::folds::FOLDS as u128 + 6) * 8 * lb * lb
             });
             solve.max(cv)
         }

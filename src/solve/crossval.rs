@@ -6,7 +6,7 @@
 //! noise level, and so does cross-validation over random wall cells, because neighbouring cells
 //! share the misfit. Leaving out whole blocks of the wall does not: a level that fits the
 //! misfit of the cells it sees predicts the unseen blocks badly. The wall is cut into
-//! BLOCKS x BLOCKS rectangles (fewer along an axis with fewer cells), dealt to FOLDS folds so
+//! `folds::BLOCKS` x BLOCKS rectangles (fewer along an axis with fewer cells), dealt to `folds::FOLDS` folds so
 //! that neighbouring blocks fall in different folds.
 //!
 //! Each fold's normal equations are accumulated beside the whole system's (B^T B = sum of the
@@ -16,13 +16,11 @@
 use faer::{Accum, Mat, Par};
 use serde::Serialize;
 
-pub use super::folds::{WallFolds, BLOCKS, FOLDS};
 use super::{background, refine_log_lambda, standardise_over, walk_log_lambda, truncated, Normal, Standardised, System, NUISANCE_RIDGE};
 use crate::error::Result;
 
 /// Width in decades of the bracket at which the cross-validation search stops refining.
 pub const BRACKET_DECADES: f64 = 0.1;
-
 
 /// What the cross-validation found for one candidate model (a background order).
 #[derive(Debug, Clone, Serialize)]
@@ -340,29 +338,4 @@ pub fn choose_by_cross_validation(sys: &System, variances: &[f64]) -> Result<Opt
     let (tried, tries) = search_candidates(&s, &folds, candidates, REFINE_WITHIN)?;
     let chosen = parsimonious(&tried);
     Ok(Some((tried, chosen, tries)))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::rig::{Grid, PlaneSpec};
-
-    #[test]
-    fn folds_deal_neighbouring_blocks_apart() {
-        let wall = Grid::from_spec(&PlaneSpec { width: 1.0, height: 1.0, center: [0.0, 0.0], cells: [24, 18] });
-        let f = WallFolds::new(&wall).unwrap();
-        assert_eq!((f.folds, f.blocks), (9, [6, 6]));
-        let rows = f.rows();
-        assert!(rows.iter().all(|r| r.len() == 24 * 18 / 9), "{:?}", rows.iter().map(Vec::len).collect::<Vec<_>>());
-        // Blocks are 4 x 3 cells; the cell right of a block edge and the one above are in other folds.
-        let at = |i: usize, j: usize| f.fold_of[j * 24 + i];
-        assert_eq!(at(0, 0), at(3, 2));
-        assert_ne!(at(3, 0), at(4, 0));
-        assert_ne!(at(0, 2), at(0, 3));
-        // A one-row wall has 6 blocks, 6 folds; a 2 x 1 wall too few.
-        let strip = Grid::from_spec(&PlaneSpec { width: 1.0, height: 1.0, center: [0.0, 0.0], cells: [60, 1] });
-        assert_eq!(WallFolds::new(&strip).unwrap().folds, 6);
-        let tiny = Grid::from_spec(&PlaneSpec { width: 1.0, height: 1.0, center: [0.0, 0.0], cells: [2, 1] });
-        assert!(WallFolds::new(&tiny).is_none());
-    }
 }

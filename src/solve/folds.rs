@@ -59,3 +59,28 @@ impl WallFolds {
         rows
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rig::PlaneSpec;
+
+    #[test]
+    fn folds_deal_neighbouring_blocks_apart() {
+        let wall = Grid::from_spec(&PlaneSpec { width: 1.0, height: 1.0, center: [0.0, 0.0], cells: [24, 18] });
+        let f = WallFolds::new(&wall).unwrap();
+        assert_eq!((f.folds, f.blocks), (9, [6, 6]));
+        let rows = f.rows();
+        assert!(rows.iter().all(|r| r.len() == 24 * 18 / 9), "{:?}", rows.iter().map(Vec::len).collect::<Vec<_>>());
+        // Blocks are 4 x 3 cells; the cell right of a block edge and the one above are in other folds.
+        let at = |i: usize, j: usize| f.fold_of[j * 24 + i];
+        assert_eq!(at(0, 0), at(3, 2));
+        assert_ne!(at(3, 0), at(4, 0));
+        assert_ne!(at(0, 2), at(0, 3));
+        // A one-row wall has 6 blocks, 6 folds; a 2 x 1 wall too few.
+        let strip = Grid::from_spec(&PlaneSpec { width: 1.0, height: 1.0, center: [0.0, 0.0], cells: [60, 1] });
+        assert_eq!(WallFolds::new(&strip).unwrap().folds, 6);
+        let tiny = Grid::from_spec(&PlaneSpec { width: 1.0, height: 1.0, center: [0.0, 0.0], cells: [2, 1] });
+        assert!(WallFolds::new(&tiny).is_none());
+    }
+}

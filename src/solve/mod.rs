@@ -24,7 +24,8 @@ pub mod spectral;
 pub mod tv;
 
 use crate::basis::reduction::SceneSpan;
-pub use crossval::{choose_by_cross_validation, cross_validate, held_out_score, CvReport, WallFolds};
+pub use crossval::{choose_by_cross_validation, cross_validate, held_out_score, CvReport};
+pub use folds::WallFolds;
 use level::choose_lambda;
 pub(crate) use level::{refine_log_lambda, walk_log_lambda};
 pub use normal::{adjoint_with, normal_equations, normal_equations_with, squared_norms, Normal};
