@@ -175,15 +175,16 @@ fn the_module_graph_has_no_cycles() {
     let mut subs = BTreeSet::new();
     // Each module's re-exported items, so that `super::Item` counts as an edge to the
     // submodule that defines it.
+    let codes: Vec<String> = files.iter().map(|f| code(f)).collect();
     let mut exported: BTreeMap<String, BTreeMap<String, String>> = BTreeMap::new();
-    for f in &files {
+    for (f, text) in files.iter().zip(&codes) {
         let rel = f.strip_prefix(&src).unwrap();
         if rel.file_name().is_some_and(|n| n == "mod.rs") && rel.components().count() == 2 {
             let module = rel.iter().next().unwrap().to_string_lossy().into_owned();
-            exported.insert(module, re_exports(&code(f)));
+            exported.insert(module, re_exports(text));
         }
     }
-    for f in &files {
+    for (f, text) in files.iter().zip(&codes) {
         // Test files included by `#[path]` from a test module are tests, not modules.
         if f.file_name().is_some_and(|n| n.to_string_lossy().ends_with("_tests.rs")) {
             continue;
@@ -196,9 +197,9 @@ fn the_module_graph_has_no_cycles() {
         if parts.last().is_some_and(|p| p == "mod") {
             parts.pop();
         }
-        let (Some(first), text) = (parts.first().cloned(), code(f)) else { continue };
+        let Some(first) = parts.first().cloned() else { continue };
         let first = if parts.len() == 1 && first == "lib" { continue } else { first };
-        for m in names_after(&text, "crate::") {
+        for m in names_after(text, "crate::") {
             if m != first {
                 top.entry(first.clone()).or_default().insert(m.to_string());
             }
@@ -206,9 +207,9 @@ fn the_module_graph_has_no_cycles() {
         if parts.len() >= 2 {
             let me = format!("{first}/{}", parts[1]);
             subs.insert(me.clone());
-            let mut named: Vec<&str> = names_after(&text, &format!("crate::{first}::"));
+            let mut named: Vec<&str> = names_after(text, &format!("crate::{first}::"));
             if parts.len() == 2 {
-                named.extend(names_after(&text, "super::"));
+                named.extend(names_after(text, "super::"));
             }
             for m in named {
                 let m = exported.get(&first).and_then(|e| e.get(m)).map_or(m, String::as_str);

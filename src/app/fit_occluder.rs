@@ -95,7 +95,7 @@ pub fn fit(rig: &Rig, observation: &[Vec<f64>], choice: &FitChoice, progress: &d
         fitted.evaluations, fitted.seconds, fitted.seconds_per_evaluation
     ));
     for w in &fitted.warnings {
-        progress(&format!("warning: {w}"));
+        progress(w);
     }
     if let Some(w) = beyond_search(&fitted.pose(), &fitted.units, &choice.options(rig)) {
         progress(&w);

@@ -245,9 +245,9 @@ pub fn run(coarse: &PoseScorer, scorer: &PoseScorer, opts: &PoseFitOptions, prog
     // Never a pose the score likes less than the rig file's: where the rounds (started with the
     // depth at the stated pose, from the best lateral candidate) end above the stated pose's
     // score, the stated pose is the fit (not the lowest pose sampled: the rounds follow the
-    // score's trend, and a lone low sample is its roughness as often as its minimum). Measured on the sphere cloud (check-pose, seed 1, 10
-    // offsets at 30 dB): 2 of 10 fits ended so, 23.5 and 17.1 mm off with views 3.5 and 0.6 dB
-    // below the stated pose's.
+    // score's trend, and a lone low sample is its roughness as often as its minimum). Measured
+    // on the sphere cloud (check-pose, seed 1, 10 offsets at 30 dB): 2 of 10 fits ended so,
+    // 23.5 and 17.1 mm off with views 3.5 and 0.6 dB below the stated pose's.
     let mut warnings = Vec::new();
     let refined_score = fine_score(&refined.optimum)?;
     let (optimum, optimum_score, centred_design) = if refined_score > start_score {

@@ -165,7 +165,7 @@ pub fn solver_bytes(path: SolverPath, wall: &Grid, scene_cells: usize, basis: &B
             // The first leading block stays held while a stiff system's grown one is made.
             let l = solve::leading_for(basis.n_real) as u128;
             let grown = solve::grown_leading(l as usize, basis.n_real) as u128;
-            let solve = FactoredB::bytes_for(wall, basis, crate::solve::leading_for(basis.n_real)) + 8 * l * l + 32 * grown * grown + 64 * k;
+            let solve = FactoredB::bytes_for(wall, basis, l as usize) + 8 * l * l + 32 * grown * grown + 64 * k;
             // `--noise cv`: the level cross-validated on the leading components, before B is factored.
             let cv = iterative::cv_leading(basis.n_real, background::AUTO_BACKGROUNDS.len()).map_or(0, |lc| {
                 let lb = (lc + background::count(background::MAX_ORDER)) as u128;

@@ -89,19 +89,23 @@ pub fn error_bars(op: &Operator<'_>, solution: &Solution, lf: &(impl views::View
     let mean_s2: f64 = sigma.iter().map(|s| s * s).sum::<f64>() / sigma.len().max(1) as f64;
     let rms_error = (mean_s2 * montage_unit.iter().flatten().sum::<f64>() / (montage_unit.len() * m).max(1) as f64).sqrt();
     let peak = estimated_peak(&views::ReferenceViews::of(lf, &montage), rms_error);
-    let predicted: Vec<f64> = montage_unit
-        .iter()
-        .map(|v| {
-            let mse = mean_s2 * v.iter().sum::<f64>() / v.len().max(1) as f64;
-            10.0 * (peak * peak / mse.max(1e-300)).log10()
-        })
-        .collect();
     let withheld = (op.basis.n_real <= 1).then(|| "the basis holds the mean alone (a rig without an occluder, or K below 3): the posterior models none of the light field's variation, so it would predict next to no error where all but the mean is missing; no PSNR is predicted".to_string());
+    let predicted: Vec<f64> = if withheld.is_some() {
+        Vec::new()
+    } else {
+        montage_unit
+            .iter()
+            .map(|v| {
+                let mse = mean_s2 * v.iter().sum::<f64>() / v.len().max(1) as f64;
+                10.0 * (peak * peak / mse.max(1e-300)).log10()
+            })
+            .collect()
+    };
     let mean_stddev = sigma.iter().map(|s| montage_unit.iter().flatten().map(|v| s * v.max(0.0).sqrt()).sum::<f64>()).sum::<f64>() / (sigma.len() * montage_unit.len() * m).max(1) as f64;
     let report = UncertaintyReport {
         method,
         predicted_psnr_db: withheld.is_none().then(|| predicted.iter().sum::<f64>() / predicted.len().max(1) as f64),
-        predicted_views_psnr_db: if withheld.is_none() { predicted } else { Vec::new() },
+        predicted_views_psnr_db: predicted,
         withheld,
         mean_stddev,
         rms_error,

@@ -6,8 +6,8 @@
 //! noise level, and so does cross-validation over random wall cells, because neighbouring cells
 //! share the misfit. Leaving out whole blocks of the wall does not: a level that fits the
 //! misfit of the cells it sees predicts the unseen blocks badly. The wall is cut into
-//! `folds::BLOCKS` x BLOCKS rectangles (fewer along an axis with fewer cells), dealt to `folds::FOLDS` folds so
-//! that neighbouring blocks fall in different folds.
+//! `folds::BLOCKS` x BLOCKS rectangles (fewer along an axis with fewer cells), dealt to
+//! `folds::FOLDS` folds so that neighbouring blocks fall in different folds.
 //!
 //! Each fold's normal equations are accumulated beside the whole system's (B^T B = sum of the
 //! folds'), so a level costs one factorisation of (M - M_f + lambda I) per fold, and the
