@@ -4,20 +4,25 @@
 //! With every wall frequency zero the light field does not depend on the wall position,
 //! l(x, u) = (C g)(x) with C = S D^1/2 (S: the M x K synthesis at the scene cells, D the prior
 //! variances, g the standardised coefficients), so B_std = W C and the data depend on g only
-//! through its projection on the row space of C. With C C^T = U diag(e) U^T, the r columns of
-//! V = C^T U_r diag(e_r)^-1/2 are orthonormal and span it; z = V^T g ~ N(0, I_r) carries the
-//! same posterior over the scene as g does (the other directions of g keep their prior and no
-//! view sees them). On a padded scene grid K is typically twice the M scene cells and the prior
-//! variance of C C^T decays fast, so r < M < K: every factorisation of a noise-level search
-//! (block cross-validation takes hundreds) costs (r / K)^3 of the Fourier one.
+//! through its projection on the row space of C. A pivoted Cholesky factor of the scene's prior
+//! covariance, P C C^T P^T = L L^T (L: M x r, cut where the next pivot falls below the floor),
+//! gives that row space's orthonormal basis V = C_I^T L_1^-T (I the r pivot cells, L_1 their
+//! block of L); z = V^T g ~ N(0, I_r) carries the same posterior over the scene as g does (the
+//! other directions of g keep their prior and no view sees them). On a padded scene grid K is
+//! typically twice the M scene cells and the prior variance of C C^T decays fast, so
+//! r < M < K: every factorisation of a noise-level search (block cross-validation takes
+//! hundreds) costs (r / K)^3 of the Fourier one. (The span was an eigendecomposition of C C^T
+//! until session 26: the same posterior to 1e-9 on the real 2-D case, r 741 -> 746, its cost
+//! 0.25 -> 0.06 s; C C^T itself is now read off the kept spectrum, 0.1 s -> 0.02 s.)
 
 use faer::linalg::matmul::triangular::BlockStructure;
-use faer::{Mat, Side};
+use faer::Mat;
 
 use super::Operator;
 
-/// Eigenvalues of C C^T below this fraction of the largest are dropped: directions with a prior
-/// standard deviation under 1e-5 of the largest (invisible at any noise level a photo has).
+/// Directions of C C^T whose variance is below this fraction of its largest eigenvalue are
+/// dropped (the factor stops at the first pivot below it): a prior standard deviation under
+/// 1e-5 of the largest (invisible at any noise level a photo has).
 pub const RELATIVE_FLOOR: f64 = 1e-10;
 
 /// The reduction is used only when it keeps at most this fraction of the columns (below that
@@ -31,7 +36,7 @@ pub struct SceneSpan {
     pub q: Mat<f64>,
     /// D^-1/2 V: B = B_z P^T.
     pub p: Mat<f64>,
-    /// S Q = U_r diag(e_r)^1/2 (M x r): the scene each reduced unknown stands for, so that a
+    /// S Q = C V = P^T L (M x r): the scene each reduced unknown stands for, so that a
     /// row of B_z is the transport's row W(., u) times it (no FFT).
     pub scene: Mat<f64>,
     /// `scene` rounded to f32, for the rows (`fill_rows_at`).
@@ -53,28 +58,30 @@ impl SceneSpan {
         for (j, s) in sd.iter().enumerate() {
             c.col_mut(j).iter_mut().for_each(|v| *v *= s);
         }
-        // C C^T: only its lower triangle is formed (the eigensolver reads no more).
-        let mut sigma = Mat::<f64>::zeros(c.nrows(), c.nrows());
-        faer::linalg::matmul::triangular::matmul(sigma.as_mut(), BlockStructure::TriangularLower, faer::Accum::Replace, c.as_ref(), BlockStructure::Rectangular, c.transpose(), BlockStructure::Rectangular, 1.0, faer::Par::rayon(0));
-        let evd = sigma.self_adjoint_eigen(Side::Lower).ok()?;
-        let e = evd.S().column_vector();
-        let m = e.nrows();
-        let largest = (0..m).map(|i| e[i]).fold(0.0f64, f64::max);
-        if !(largest > 0.0 && largest.is_finite()) {
-            return None;
-        }
-        // Eigenvalues ascend: keep the top r.
-        let kept: Vec<usize> = (0..m).rev().filter(|&i| e[i] > RELATIVE_FLOOR * largest).collect();
-        let r = kept.len();
+        // C C^T, the scene's prior covariance (its lower triangle: all the factor reads).
+        let sigma = stationary_covariance(op, variances).unwrap_or_else(|| {
+            let mut sigma = Mat::<f64>::zeros(c.nrows(), c.nrows());
+            faer::linalg::matmul::triangular::matmul(sigma.as_mut(), BlockStructure::TriangularLower, faer::Accum::Replace, c.as_ref(), BlockStructure::Rectangular, c.transpose(), BlockStructure::Rectangular, 1.0, faer::Par::rayon(0));
+            sigma
+        });
+        let (l, cells) = pivoted_factor(sigma)?;
+        let (m, r) = (l.nrows(), l.ncols());
         if r == 0 || r as f64 > WORTH_IT * k as f64 {
             return None;
         }
-        let u = evd.U();
-        let ur = Mat::from_fn(m, r, |i, j| u[(i, kept[j])] / e[kept[j]].sqrt());
-        let v = c.transpose() * &ur;
+        // V = C_I^T L_1^-T (K x r), I the pivot cells and L_1 their r x r block of the factor:
+        // V^T V = L_1^-1 C_I C_I^T L_1^-T = I, and C V = Sigma_(:, I) L_1^-T = L.
+        let mut x = Mat::from_fn(r, k, |i, j| c[(cells[i], j)]);
+        faer::linalg::triangular_solve::solve_lower_triangular_in_place(l.as_ref().subrows(0, r), x.as_mut(), faer::Par::rayon(0));
+        let v = x.transpose().to_owned();
         let q = Mat::from_fn(k, r, |i, j| sd[i] * v[(i, j)]);
         let p = Mat::from_fn(k, r, |i, j| if sd[i] > 0.0 { v[(i, j)] / sd[i] } else { 0.0 });
-        let scene = Mat::from_fn(m, r, |i, j| u[(i, kept[j])] * e[kept[j]].sqrt());
+        let mut scene = Mat::<f64>::zeros(m, r);
+        for (i, &cell) in cells.iter().enumerate() {
+            for j in 0..r.min(i + 1) {
+                scene[(cell, j)] = l[(i, j)];
+            }
+        }
         let scene32 = Mat::from_fn(m, r, |i, j| scene[(i, j)] as f32);
         Some(SceneSpan { q, p, scene, scene32 })
     }
@@ -123,6 +130,103 @@ impl SceneSpan {
     }
 }
 
+/// The scene's prior covariance C C^T (lower triangle) from the kept spectrum: on the padded
+/// grid each frequency's cosine and sine of equal variance v add to v cos(2 pi f . (x_i - x_j)),
+/// so entry (i, j) depends on the cells' offset alone and is read from a table of every offset
+/// (M^2 lookups, where the product is M^2 K / 2 multiply-adds). None where a frequency's cosine
+/// and sine have different variances (no longer a function of the offset).
+fn stationary_covariance(op: &Operator<'_>, variances: &[f64]) -> Option<Mat<f64>> {
+    let basis = op.basis;
+    let scene = op.transport.scene;
+    let [px, py] = basis.scene_pad;
+    let (nx, ny) = (scene.nx, scene.ny);
+    // Per frequency its variance, and the cos / sin of its phase at every offset along x
+    // (-(nx - 1) ..= nx - 1, shifted by nx - 1) and y (0 ..= ny - 1).
+    let offsets = basis.column_offsets();
+    let f = basis.freqs.len();
+    let (wx, wy) = (2 * nx - 1, ny);
+    let mut ax = Mat::<f64>::zeros(wx, 2 * f);
+    let mut by = Mat::<f64>::zeros(2 * f, wy);
+    for (q, fr) in basis.freqs.iter().enumerate() {
+        let v = variances[offsets[q]];
+        if fr.with_sin && variances[offsets[q] + 1] != v {
+            return None;
+        }
+        for d in 0..wx {
+            let t = std::f64::consts::TAU * fr.kx as f64 * (d as f64 - (nx - 1) as f64) / px as f64;
+            ax[(d, 2 * q)] = v * t.cos();
+            ax[(d, 2 * q + 1)] = -v * t.sin();
+        }
+        for d in 0..wy {
+            let t = std::f64::consts::TAU * fr.ky as f64 * d as f64 / py as f64;
+            by[(2 * q, d)] = t.cos();
+            by[(2 * q + 1, d)] = t.sin();
+        }
+    }
+    // table[(dx + nx - 1, dy)] = sum_f v cos(a_x + a_y) = sum_f v (cos a_x cos a_y - sin a_x sin a_y).
+    let table = &ax * &by;
+    let m = nx * ny;
+    let mut sigma = Mat::<f64>::zeros(m, m);
+    for b in 0..m {
+        let (ib, jb) = ((b % nx) as isize, (b / nx) as isize);
+        for a in b..m {
+            let (ia, ja) = ((a % nx) as isize, (a / nx) as isize);
+            // c(d) = c(-d): the y offset is made non-negative (ja >= jb here, as a >= b).
+            let (dx, dy) = (ia - ib, ja - jb);
+            sigma[(a, b)] = table[((dx + nx as isize - 1) as usize, dy as usize)];
+        }
+    }
+    Some(sigma)
+}
+
+/// The pivoted Cholesky factor of the covariance `sigma` (its lower triangle) cut where the
+/// next pivot falls below RELATIVE_FLOOR of the largest eigenvalue: L (M x r, rows in pivot
+/// order, lower trapezoidal) with P Sigma P^T ~ L L^T, and the cell of each row. Every
+/// direction left out has a prior variance under the floor times M (the trace of the rest);
+/// the leading r x r block is the exact factor of the pivot cells' covariance. None where the
+/// covariance is zero, not finite or not positive semi-definite.
+fn pivoted_factor(mut sigma: Mat<f64>) -> Option<(Mat<f64>, Vec<usize>)> {
+    use faer::dyn_stack::{MemBuffer, MemStack};
+    use faer::linalg::cholesky::llt_pivoting::factor;
+    let m = sigma.nrows();
+    let largest = largest_eigenvalue(sigma.as_ref());
+    if !(largest > 0.0 && largest.is_finite()) {
+        return None;
+    }
+    let par = faer::Par::rayon(0);
+    let (mut perm, mut perm_inv) = (vec![0usize; m], vec![0usize; m]);
+    let mut buf = MemBuffer::new(factor::cholesky_in_place_scratch::<usize, f64>(m, par, Default::default()));
+    let (info, _) = factor::cholesky_in_place(sigma.as_mut(), &mut perm, &mut perm_inv, par, MemStack::new(&mut buf), Default::default()).ok()?;
+    // Pivots descend: the factor's diagonal squared is each step's largest remaining variance.
+    let r = (0..info.rank).take_while(|&j| sigma[(j, j)] * sigma[(j, j)] > RELATIVE_FLOOR * largest).count();
+    let l = Mat::from_fn(m, r, |i, j| if i >= j { sigma[(i, j)] } else { 0.0 });
+    Some((l, perm))
+}
+
+/// The largest eigenvalue of the symmetric positive semi-definite matrix whose lower triangle
+/// is `a`, to a few per cent (power iteration from the all-ones vector: a covariance of
+/// positively correlated cells has its leading eigenvector close to it).
+fn largest_eigenvalue(a: faer::MatRef<'_, f64>) -> f64 {
+    let m = a.nrows();
+    let full = Mat::from_fn(m, m, |i, j| if i >= j { a[(i, j)] } else { a[(j, i)] });
+    let mut x = Mat::<f64>::from_fn(m, 1, |_, _| 1.0 / (m as f64).sqrt());
+    let mut lambda = 0.0;
+    for _ in 0..30 {
+        let y = &full * &x;
+        let norm = y.norm_l2();
+        if !(norm > 0.0 && norm.is_finite()) {
+            return norm;
+        }
+        let converged = (norm - lambda).abs() <= 1e-3 * norm;
+        lambda = norm;
+        x = y * faer::Scale(1.0 / norm);
+        if converged {
+            break;
+        }
+    }
+    lambda
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -159,6 +263,31 @@ mod tests {
                 assert!((i[(a, b)] - if a == b { 1.0 } else { 0.0 }).abs() < 1e-6, "({a}, {b}) {}", i[(a, b)]);
             }
         }
+    }
+
+    #[test]
+    fn the_covariance_from_the_spectrum_is_c_c_transpose() {
+        // A scene of 7 x 5 cells on its padded grid, 120 components (DC, and pairs).
+        let (t, b) = sphere_rig([8.0, 6.0], [14, 12], "[0, 0]", 120);
+        let op = Operator::new(&t, &b);
+        let variances = b.column_variances();
+        let mut c = op.view_matrix(0);
+        for (j, v) in variances.iter().enumerate() {
+            c.col_mut(j).iter_mut().for_each(|x| *x *= v.sqrt());
+        }
+        let direct = &c * c.transpose();
+        let table = stationary_covariance(&op, &variances).expect("cosine and sine share a variance");
+        let m = t.scene.len();
+        let scale = (0..m).map(|i| direct[(i, i)]).fold(0.0, f64::max);
+        for j in 0..m {
+            for i in j..m {
+                assert!((table[(i, j)] - direct[(i, j)]).abs() <= 1e-12 * scale, "({i}, {j}): {} vs {}", table[(i, j)], direct[(i, j)]);
+            }
+        }
+        // A pair with unequal variances is no longer a function of the offset: refused.
+        let mut uneven = variances.clone();
+        uneven[2] *= 2.0;
+        assert!(stationary_covariance(&op, &uneven).is_none());
     }
 
     #[test]

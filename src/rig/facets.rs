@@ -338,7 +338,10 @@ mod tests {
         let twice = vec![Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [t, t, z]]), Triangle([[0.0, 0.0, z], [t, t, z], [0.0, 4.0, z]]), Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [t, t, z]])];
         let before: Vec<Shape> = twice.iter().map(|&t| Shape::Tri(t)).collect();
         let w = Grid::from_spec(&PlaneSpec { width: 12.0, height: 12.0, center: [2.0, 2.0], cells: [240, 240] });
-        let (hidden, differ) = compare(&before, &merged(before.clone()), 10.0, &w, &points([1.0, 1.0], 0.5));
+        let once = merged(before.clone());
+        // The repeated triangle is cast once: the dart's two triangles stay.
+        assert_eq!(once.len(), 2, "{once:?}");
+        let (hidden, differ) = compare(&before, &once, 10.0, &w, &points([1.0, 1.0], 0.5));
         assert!(hidden > 10_000 && differ == 0, "{differ} of {hidden} hidden cells differ");
         // A quadrilateral folded along its diagonal (not coplanar).
         let folded = vec![Triangle([[0.0, 0.0, z], [4.0, 0.0, z], [4.0, 4.0, z]]), Triangle([[0.0, 0.0, z], [4.0, 4.0, z], [0.0, 4.0, z + 0.5]])];
@@ -374,8 +377,9 @@ mod tests {
         let tris = crate::rig::mesh::load_mesh(&dir.join("True_occluder_real_mesh.stl"), &placement).unwrap();
         let before: Vec<Shape> = tris.into_iter().map(Shape::Tri).collect();
         let after = merged(before.clone());
-        // Measured: 55 facets (the boxes' faces, joined where they touch).
-        assert!(after.len() <= 60, "{} triangles -> {} primitives", before.len(), after.len());
+        // Measured: 36 facets (the boxes' faces, joined where they touch; 55 while the 70
+        // triangles the file lists twice were cast twice).
+        assert!(after.len() <= 40, "{} triangles -> {} primitives", before.len(), after.len());
         let w = Grid::from_spec(&PlaneSpec { width: 0.939, height: 0.939, center: [1.2775, -0.5195], cells: [128, 128] });
         let (hidden, differ) = compare(&before, &after, 1.076, &w, &points([0.354, -0.233], 0.15));
         assert!(hidden > 10_000, "{hidden}");

@@ -325,7 +325,8 @@ fn segment_hits_box(u: [f64; 2], q: [f64; 3], lo: [f64; 3], hi: [f64; 3]) -> boo
 }
 
 /// `shapes` with their triangles merged into convex facets where they form them
-/// ([`super::facets::convex_facets`]); the other primitives as they were, first.
+/// ([`super::facets::convex_facets`]), a triangle listed twice kept once; the other
+/// primitives as they were, first.
 pub fn merged(shapes: Vec<Shape>) -> Vec<Shape> {
     let (mut tris, mut out) = (Vec::new(), Vec::new());
     for s in shapes {
@@ -334,6 +335,14 @@ pub fn merged(shapes: Vec<Shape>) -> Vec<Shape> {
             other => out.push(other),
         }
     }
+    // A mesh file may list a triangle twice (the real case's 336 hold 70 twice): the copy casts
+    // the same shadow, so it is cast once.
+    let mut seen = std::collections::HashSet::new();
+    tris.retain(|t: &super::mesh::Triangle| {
+        let mut key = t.0.map(|p| p.map(f64::to_bits));
+        key.sort_unstable();
+        seen.insert(key)
+    });
     let (polygons, rest) = super::facets::convex_facets(tris);
     out.extend(polygons.into_iter().map(Shape::Convex));
     out.extend(rest.into_iter().map(Shape::Tri));

@@ -103,9 +103,8 @@ pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda
     let (m, rhs, pen, ridge) = (&s.m, &s.rhs, s.pen, NUISANCE_RIDGE * s.tau);
     let training = |a: &mut Mat<f64>, f: &StdFold, k: usize| {
         for j in 0..k {
-            for i in j..k {
-                a[(i, j)] = m[(i, j)] - f.m[(i, j)];
-            }
+            let (whole, fold) = (&m.col_as_slice(j)[j..k], &f.m.col_as_slice(j)[j..k]);
+            a.col_as_slice_mut(j)[j..k].iter_mut().zip(whole.iter().zip(fold)).for_each(|(v, (w, f))| *v = w - f);
             a[(j, j)] += if j < pen { lambda } else { ridge };
         }
     };
@@ -117,6 +116,9 @@ pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda
             |a, f| {
                 training(a, f, k);
                 let shared = super::cholesky_factor_in_place_with(a.as_mut(), Par::Seq);
+                if shared && sizes.iter().all(|&kc| kc >= pen) {
+                    return nested_fold_errors(a.as_ref().submatrix(0, 0, k, k), rhs, f, pen, sizes);
+                }
                 sizes
                     .iter()
                     .map(|&kc| {
@@ -163,6 +165,76 @@ fn fold_error(l: faer::MatRef<'_, f64>, rhs: &Mat<f64>, f: &StdFold) -> Option<V
             })
             .collect(),
     )
+}
+
+/// `fold_error` of every nested candidate (the first `sizes[i]` columns, each at least the
+/// `pen` penalised ones) from `l`, the Cholesky factor of the largest candidate's training
+/// system: the candidates differ only in their last few (background) columns, so with
+/// L = [L11 0; L21 L22] (L11 pen x pen) one forward solve y1 = L11^-1 b1 and one backward solve
+/// Z = L11^-T [y1 | L21^T] serve them all, as does R = M_f[:, :pen] Z; a candidate's
+/// background unknowns g2 then come from its own few rows (L21c, L22c) and g1 = Z_y - Z_Lc g2.
+/// The same errors as each candidate's own solve (to rounding), reading the large matrices
+/// three times per fold instead of three times per candidate.
+fn nested_fold_errors(l: faer::MatRef<'_, f64>, rhs: &Mat<f64>, f: &StdFold, pen: usize, sizes: &[usize]) -> Vec<Option<Vec<f64>>> {
+    use faer::linalg::triangular_solve::{solve_lower_triangular_in_place, solve_upper_triangular_in_place};
+    let (k, ch, p) = (l.nrows(), rhs.ncols(), pen);
+    let e = k - p;
+    let b = Mat::from_fn(k, ch, |i, c| rhs[(i, c)] - f.rhs[(i, c)]);
+    let (l11, l21, l22) = (l.submatrix(0, 0, p, p), l.submatrix(p, 0, e, p), l.submatrix(p, p, e, e));
+    let mut z = Mat::<f64>::zeros(p, ch + e);
+    z.as_mut().subcols_mut(0, ch).copy_from(b.as_ref().subrows(0, p));
+    solve_lower_triangular_in_place(l11, z.as_mut().subcols_mut(0, ch), Par::Seq);
+    let y1 = z.as_ref().subcols(0, ch).to_owned();
+    z.as_mut().subcols_mut(ch, e).copy_from(l21.transpose());
+    solve_upper_triangular_in_place(l11.transpose(), z.as_mut(), Par::Seq);
+    let mut r = Mat::<f64>::zeros(k, ch + e);
+    faer::linalg::matmul::matmul(r.as_mut(), Accum::Replace, f.m.as_ref().submatrix(0, 0, k, p), z.as_ref(), 1.0, Par::Seq);
+    sizes
+        .iter()
+        .map(|&kc| {
+            let ec = kc.min(k) - p;
+            // g2 = L22c^-T L22c^-1 (b2 - L21c y1), by substitution (a few rows).
+            let mut g2 = Mat::from_fn(ec, ch, |i, c| b[(p + i, c)] - (0..p).map(|t| l21[(i, t)] * y1[(t, c)]).sum::<f64>());
+            for c in 0..ch {
+                for i in 0..ec {
+                    let v = (0..i).fold(g2[(i, c)], |acc, t| acc - l22[(i, t)] * g2[(t, c)]);
+                    g2[(i, c)] = v / l22[(i, i)];
+                }
+                for i in (0..ec).rev() {
+                    let v = (i + 1..ec).fold(g2[(i, c)], |acc, t| acc - l22[(t, i)] * g2[(t, c)]);
+                    g2[(i, c)] = v / l22[(i, i)];
+                }
+            }
+            let mut errors = Vec::with_capacity(ch);
+            for c in 0..ch {
+                let (mut gb, mut gmg) = (0.0, 0.0);
+                // Rows 0..p: g1 = Z_y - Z_Lc g2 and (M_f g)_1 = R_y - R_Lc g2 + M_f[:p, p..kc] g2.
+                for i in 0..p {
+                    let (mut g1, mut mg) = (z[(i, c)], r[(i, c)]);
+                    for t in 0..ec {
+                        g1 -= z[(i, ch + t)] * g2[(t, c)];
+                        mg += (f.m[(i, p + t)] - r[(i, ch + t)]) * g2[(t, c)];
+                    }
+                    gb += g1 * f.rhs[(i, c)];
+                    gmg += g1 * mg;
+                }
+                // Rows p..kc: g2 and (M_f g)_2 = R2_y - R2_Lc g2 + M_f[p..kc, p..kc] g2.
+                for i in 0..ec {
+                    let mut mg = r[(p + i, c)];
+                    for t in 0..ec {
+                        mg += (f.m[(p + i, p + t)] - r[(p + i, ch + t)]) * g2[(t, c)];
+                    }
+                    gb += g2[(i, c)] * f.rhs[(p + i, c)];
+                    gmg += g2[(i, c)] * mg;
+                }
+                if !(gb.is_finite() && gmg.is_finite()) {
+                    return None;
+                }
+                errors.push((f.yty[c] - 2.0 * gb + gmg).max(0.0));
+            }
+            Some(errors)
+        })
+        .collect()
 }
 
 /// Per channel, the held-out error summed over the folds.
@@ -338,4 +410,39 @@ pub fn choose_by_cross_validation(sys: &System, variances: &[f64]) -> Result<Opt
     let (tried, tries) = search_candidates(&s, &folds, candidates, REFINE_WITHIN)?;
     let chosen = parsimonious(&tried);
     Ok(Some((tried, chosen, tries)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardUniform};
+
+    #[test]
+    fn the_nested_candidates_errors_match_each_candidates_own_solve() {
+        // 40 penalised columns and 6 background ones; candidates keep 0, 1, 3 and 6 of them.
+        let (pen, e, ch) = (40, 6, 3);
+        let k = pen + e;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let u = |rng: &mut rand_chacha::ChaCha8Rng| -> f64 { StandardUniform.sample(rng) };
+        let rows = |rng: &mut rand_chacha::ChaCha8Rng, n: usize| Mat::<f64>::from_fn(n, k, |_, _| u(&mut *rng) - 0.5);
+        let (bf, bt) = (rows(&mut rng, 30), rows(&mut rng, 90));
+        let mf = bf.transpose() * &bf;
+        let mut a = bt.transpose() * &bt;
+        for j in 0..k {
+            a[(j, j)] += 0.3;
+        }
+        assert!(super::super::cholesky_factor_in_place_with(a.as_mut(), Par::Seq));
+        let rhs = Mat::<f64>::from_fn(k, ch, |_, _| u(&mut rng));
+        let f = StdFold { m: mf, rhs: Mat::from_fn(k, ch, |_, _| u(&mut rng) * 0.3), yty: vec![5.0, 7.0, 9.0] };
+        let sizes = [pen, pen + 1, pen + 3, pen + 6];
+        let nested = nested_fold_errors(a.as_ref(), &rhs, &f, pen, &sizes);
+        for (&kc, got) in sizes.iter().zip(&nested) {
+            let want = fold_error(a.as_ref().submatrix(0, 0, kc, kc), &rhs, &f).expect("finite");
+            let got = got.as_ref().expect("finite");
+            for c in 0..ch {
+                assert!((got[c] - want[c]).abs() <= 1e-10 * want[c].abs().max(1.0), "{kc} columns, channel {c}: {} vs {}", got[c], want[c]);
+            }
+        }
+    }
 }
