@@ -20,9 +20,10 @@ use faer::Mat;
 
 use super::Operator;
 
-/// Directions of C C^T whose variance is below this fraction of its largest eigenvalue are
-/// dropped (the factor stops at the first pivot below it): a prior standard deviation under
-/// 1e-5 of the largest (invisible at any noise level a photo has).
+/// The span's pivoted Cholesky factor of C C^T stops at the first pivot (the largest variance
+/// left unexplained) below this fraction of C C^T's largest eigenvalue: every direction left
+/// out has a prior variance under M times it (the trace of what is left), a standard deviation
+/// under 3e-4 of the largest at M = 1000 (invisible at any noise level a photo has).
 pub const RELATIVE_FLOOR: f64 = 1e-10;
 
 /// The reduction is used only when it keeps at most this fraction of the columns (below that
@@ -36,7 +37,8 @@ pub struct SceneSpan {
     pub q: Mat<f64>,
     /// D^-1/2 V: B = B_z P^T.
     pub p: Mat<f64>,
-    /// S Q = C V = P^T L (M x r): the scene each reduced unknown stands for, so that a
+    /// S Q = C V (M x r; the pivoted factor's rows put back in cell order): the scene each
+    /// reduced unknown stands for, so that a
     /// row of B_z is the transport's row W(., u) times it (no FFT).
     pub scene: Mat<f64>,
     /// `scene` rounded to f32, for the rows (`fill_rows_at`).
@@ -148,8 +150,9 @@ fn stationary_covariance(op: &Operator<'_>, variances: &[f64]) -> Option<Mat<f64
     let mut ax = Mat::<f64>::zeros(wx, 2 * f);
     let mut by = Mat::<f64>::zeros(2 * f, wy);
     for (q, fr) in basis.freqs.iter().enumerate() {
-        let v = variances[offsets[q]];
-        if fr.with_sin && variances[offsets[q] + 1] != v {
+        let v = variances[offsets[q]].max(0.0);
+        // Only the DC term comes without its sine (its cosine is 1 at every cell).
+        if (fr.with_sin && variances[offsets[q] + 1].max(0.0) != v) || (!fr.with_sin && (fr.kx, fr.ky) != (0, 0)) {
             return None;
         }
         for d in 0..wx {
@@ -189,7 +192,8 @@ fn pivoted_factor(mut sigma: Mat<f64>) -> Option<(Mat<f64>, Vec<usize>)> {
     use faer::dyn_stack::{MemBuffer, MemStack};
     use faer::linalg::cholesky::llt_pivoting::factor;
     let m = sigma.nrows();
-    let largest = largest_eigenvalue(sigma.as_ref());
+    // The power iteration's estimate is a lower bound; the largest variance bounds it too.
+    let largest = largest_eigenvalue(sigma.as_ref()).max((0..m).map(|i| sigma[(i, i)]).fold(0.0, f64::max));
     if !(largest > 0.0 && largest.is_finite()) {
         return None;
     }
@@ -204,8 +208,10 @@ fn pivoted_factor(mut sigma: Mat<f64>) -> Option<(Mat<f64>, Vec<usize>)> {
 }
 
 /// The largest eigenvalue of the symmetric positive semi-definite matrix whose lower triangle
-/// is `a`, to a few per cent (power iteration from the all-ones vector: a covariance of
-/// positively correlated cells has its leading eigenvector close to it).
+/// is `a`, from below (power iteration from the all-ones vector, stopped at a relative change
+/// of 1e-3: a covariance of positively correlated cells has its leading eigenvector close to
+/// it; a start orthogonal to it would return a smaller eigenvalue, which the caller bounds by
+/// the largest diagonal entry).
 fn largest_eigenvalue(a: faer::MatRef<'_, f64>) -> f64 {
     let m = a.nrows();
     let full = Mat::from_fn(m, m, |i, j| if i >= j { a[(i, j)] } else { a[(j, i)] });
