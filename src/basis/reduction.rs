@@ -56,26 +56,37 @@ impl SceneSpan {
             return None;
         }
         let sd: Vec<f64> = variances.iter().map(|v| v.max(0.0).sqrt()).collect();
-        let mut c = op.view_matrix(0);
-        for (j, s) in sd.iter().enumerate() {
-            c.col_mut(j).iter_mut().for_each(|v| *v *= s);
-        }
-        // C C^T, the scene's prior covariance (its lower triangle: all the factor reads).
-        let sigma = stationary_covariance(op, variances).unwrap_or_else(|| {
-            let mut sigma = Mat::<f64>::zeros(c.nrows(), c.nrows());
-            faer::linalg::matmul::triangular::matmul(sigma.as_mut(), BlockStructure::TriangularLower, faer::Accum::Replace, c.as_ref(), BlockStructure::Rectangular, c.transpose(), BlockStructure::Rectangular, 1.0, faer::Par::rayon(0));
-            sigma
-        });
+        // C C^T, the scene's prior covariance (its lower triangle: all the factor reads), read
+        // off the spectrum; where that does not apply, formed from C.
+        let scaled_view = || {
+            let mut c = op.view_matrix(0);
+            for (j, s) in sd.iter().enumerate() {
+                c.col_mut(j).iter_mut().for_each(|v| *v *= s);
+            }
+            c
+        };
+        let (sigma, c) = match stationary_covariance(op, variances) {
+            Some(sigma) => (sigma, None),
+            None => {
+                let c = scaled_view();
+                let mut sigma = Mat::<f64>::zeros(c.nrows(), c.nrows());
+                faer::linalg::matmul::triangular::matmul(sigma.as_mut(), BlockStructure::TriangularLower, faer::Accum::Replace, c.as_ref(), BlockStructure::Rectangular, c.transpose(), BlockStructure::Rectangular, 1.0, faer::Par::rayon(0));
+                (sigma, Some(c))
+            }
+        };
         let (l, cells) = pivoted_factor(sigma)?;
         let (m, r) = (l.nrows(), l.ncols());
         if r == 0 || r as f64 > WORTH_IT * k as f64 {
             return None;
         }
         // V = C_I^T L_1^-T (K x r), I the pivot cells and L_1 their r x r block of the factor:
-        // V^T V = L_1^-1 C_I C_I^T L_1^-T = I, and C V = Sigma_(:, I) L_1^-T = L.
-        let mut x = Mat::from_fn(r, k, |i, j| c[(cells[i], j)]);
-        faer::linalg::triangular_solve::solve_lower_triangular_in_place(l.as_ref().subrows(0, r), x.as_mut(), faer::Par::rayon(0));
-        let v = x.transpose().to_owned();
+        // V^T V = L_1^-1 C_I C_I^T L_1^-T = I, and C V = Sigma_(:, I) L_1^-T = L. Solved as
+        // L_1 V^T = C_I on V's transposed view (V is formed column by column, a pivot cell each).
+        let mut v = match &c {
+            Some(c) => Mat::from_fn(k, r, |i, j| c[(cells[j], i)]),
+            None => scaled_synthesis_at(op, &cells[..r], &sd),
+        };
+        faer::linalg::triangular_solve::solve_lower_triangular_in_place(l.as_ref().subrows(0, r), v.as_mut().transpose_mut(), faer::Par::rayon(0));
         let q = Mat::from_fn(k, r, |i, j| sd[i] * v[(i, j)]);
         let p = Mat::from_fn(k, r, |i, j| if sd[i] > 0.0 { v[(i, j)] / sd[i] } else { 0.0 });
         let mut scene = Mat::<f64>::zeros(m, r);
@@ -180,6 +191,31 @@ fn stationary_covariance(op: &Operator<'_>, variances: &[f64]) -> Option<Mat<f64
         }
     }
     Some(sigma)
+}
+
+/// C^T at the scene cells `cells` (K x cells.len(): column j is row cells[j] of C = S D^1/2,
+/// the Fourier components' values at that cell times their prior standard deviations `sd`),
+/// for a basis on the scene plane (every wall phase 1), as `Operator::view_matrix(0)` forms
+/// its rows.
+fn scaled_synthesis_at(op: &Operator<'_>, cells: &[usize], sd: &[f64]) -> Mat<f64> {
+    let basis = op.basis;
+    let nx = op.transport.scene.nx;
+    let [px, py] = basis.scene_pad;
+    let offsets = basis.column_offsets();
+    let mut out = Mat::<f64>::zeros(basis.n_real, cells.len());
+    for (j, &cell) in cells.iter().enumerate() {
+        let (ix, iy) = ((cell % nx) as f64, (cell / nx) as f64);
+        let col = out.col_as_slice_mut(j);
+        for (f, &o) in basis.freqs.iter().zip(&offsets) {
+            let theta = std::f64::consts::TAU * (f.kx as f64 * ix / px as f64 + f.ky as f64 * iy / py as f64);
+            let (sin, cos) = theta.sin_cos();
+            col[o] = cos * sd[o];
+            if f.with_sin {
+                col[o + 1] = sin * sd[o + 1];
+            }
+        }
+    }
+    out
 }
 
 /// The pivoted Cholesky factor of the covariance `sigma` (its lower triangle) cut where the
@@ -288,6 +324,15 @@ mod tests {
         for j in 0..m {
             for i in j..m {
                 assert!((table[(i, j)] - direct[(i, j)]).abs() <= 1e-12 * scale, "({i}, {j}): {} vs {}", table[(i, j)], direct[(i, j)]);
+            }
+        }
+        // The synthesis at chosen cells is C's rows there, transposed.
+        let sd: Vec<f64> = variances.iter().map(|v| v.sqrt()).collect();
+        let cells = [0, 5, 17, m - 1];
+        let at = scaled_synthesis_at(&op, &cells, &sd);
+        for (j, &cell) in cells.iter().enumerate() {
+            for i in 0..op.cols() {
+                assert!((at[(i, j)] - c[(cell, i)]).abs() <= 1e-12 * scale.sqrt(), "cell {cell}, column {i}");
             }
         }
         // A pair with unequal variances is no longer a function of the offset: refused.
