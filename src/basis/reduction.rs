@@ -195,8 +195,8 @@ fn stationary_covariance(op: &Operator<'_>, variances: &[f64]) -> Option<Mat<f64
 
 /// C^T at the scene cells `cells` (K x cells.len(): column j is row cells[j] of C = S D^1/2,
 /// the Fourier components' values at that cell times their prior standard deviations `sd`),
-/// for a basis on the scene plane (every wall phase 1), as `Operator::view_matrix(0)` forms
-/// its rows.
+/// for a basis on the scene plane (every wall phase 1): `Operator::view_matrix(0)`'s rows to
+/// rounding (the phase here from the signed frequency, there from its bin on the padded grid).
 fn scaled_synthesis_at(op: &Operator<'_>, cells: &[usize], sd: &[f64]) -> Mat<f64> {
     let basis = op.basis;
     let nx = op.transport.scene.nx;
