@@ -12,8 +12,9 @@
 //! typically twice the M scene cells and the prior variance of C C^T decays fast, so
 //! r < M < K: every factorisation of a noise-level search (block cross-validation takes
 //! hundreds) costs (r / K)^3 of the Fourier one. (The span was an eigendecomposition of C C^T
-//! until session 26: the same posterior to 1e-9 on the real 2-D case, r 741 -> 746, its cost
-//! 0.25 -> 0.06 s; C C^T itself is now read off the kept spectrum, 0.1 s -> 0.02 s.)
+//! until session 26: on the real 2-D case the noise levels moved by 2e-7 and the picture's
+//! score by 5e-13, r 741 -> 746, its cost 0.25 -> 0.06 s; C C^T itself is now read off the
+//! kept spectrum, 0.1 s -> 0.02 s.)
 
 use faer::linalg::matmul::triangular::BlockStructure;
 use faer::Mat;
