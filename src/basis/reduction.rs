@@ -58,23 +58,14 @@ impl SceneSpan {
         }
         let sd: Vec<f64> = variances.iter().map(|v| v.max(0.0).sqrt()).collect();
         // C C^T, the scene's prior covariance (its lower triangle: all the factor reads), read
-        // off the spectrum; where that does not apply, formed from C.
-        let scaled_view = || {
-            let mut c = op.view_matrix(0);
-            for (j, s) in sd.iter().enumerate() {
-                c.col_mut(j).iter_mut().for_each(|v| *v *= s);
-            }
-            c
-        };
-        let (sigma, c) = match stationary_covariance(op, variances) {
-            Some(sigma) => (sigma, None),
-            None => {
-                let c = scaled_view();
-                let mut sigma = Mat::<f64>::zeros(c.nrows(), c.nrows());
-                faer::linalg::matmul::triangular::matmul(sigma.as_mut(), BlockStructure::TriangularLower, faer::Accum::Replace, c.as_ref(), BlockStructure::Rectangular, c.transpose(), BlockStructure::Rectangular, 1.0, faer::Par::rayon(0));
-                (sigma, Some(c))
-            }
-        };
+        // off the spectrum; where that does not apply, formed from C (as C^T, every cell's).
+        let sigma = stationary_covariance(op, variances).unwrap_or_else(|| {
+            let cells: Vec<usize> = (0..op.transport.scene.len()).collect();
+            let ct = scaled_synthesis_at(op, &cells, &sd);
+            let mut sigma = Mat::<f64>::zeros(ct.ncols(), ct.ncols());
+            faer::linalg::matmul::triangular::matmul(sigma.as_mut(), BlockStructure::TriangularLower, faer::Accum::Replace, ct.transpose(), BlockStructure::Rectangular, ct.as_ref(), BlockStructure::Rectangular, 1.0, faer::Par::rayon(0));
+            sigma
+        });
         let (l, cells) = pivoted_factor(sigma)?;
         let (m, r) = (l.nrows(), l.ncols());
         if r == 0 || r as f64 > WORTH_IT * k as f64 {
@@ -83,10 +74,7 @@ impl SceneSpan {
         // V = C_I^T L_1^-T (K x r), I the pivot cells and L_1 their r x r block of the factor:
         // V^T V = L_1^-1 C_I C_I^T L_1^-T = I, and C V = Sigma_(:, I) L_1^-T = L. Solved as
         // L_1 V^T = C_I on V's transposed view (V is formed column by column, a pivot cell each).
-        let mut v = match &c {
-            Some(c) => Mat::from_fn(k, r, |i, j| c[(cells[j], i)]),
-            None => scaled_synthesis_at(op, &cells[..r], &sd),
-        };
+        let mut v = scaled_synthesis_at(op, &cells[..r], &sd);
         faer::linalg::triangular_solve::solve_lower_triangular_in_place(l.as_ref().subrows(0, r), v.as_mut().transpose_mut(), faer::Par::rayon(0));
         let q = Mat::from_fn(k, r, |i, j| sd[i] * v[(i, j)]);
         let p = Mat::from_fn(k, r, |i, j| if sd[i] > 0.0 { v[(i, j)] / sd[i] } else { 0.0 });
@@ -340,6 +328,31 @@ mod tests {
         let mut uneven = variances.clone();
         uneven[2] *= 2.0;
         assert!(stationary_covariance(&op, &uneven).is_none());
+    }
+
+    #[test]
+    fn the_span_formed_from_c_where_the_spectrum_does_not_give_the_covariance() {
+        // A pair with unequal variances: C C^T is formed from C. The span still holds
+        // Q^T P = I and S Q = the scene map.
+        let (t, b) = sphere_rig([8.0, 6.0], [14, 12], "[0, 0]", 120);
+        let op = Operator::new(&t, &b);
+        let mut variances = b.column_variances();
+        variances[2] *= 2.0;
+        assert!(stationary_covariance(&op, &variances).is_none());
+        let span = SceneSpan::of(&op, &variances).expect("a 2-D basis reduces");
+        let i = span.q.transpose() * &span.p;
+        for a in 0..span.rank() {
+            for c in 0..span.rank() {
+                assert!((i[(a, c)] - if a == c { 1.0 } else { 0.0 }).abs() < 1e-6, "({a}, {c}) {}", i[(a, c)]);
+            }
+        }
+        let sq = op.view_matrix(0) * &span.q;
+        let scale = (0..sq.nrows()).map(|m| span.scene[(m, 0)].abs()).fold(0.0, f64::max);
+        for m in 0..sq.nrows() {
+            for j in 0..span.rank() {
+                assert!((sq[(m, j)] - span.scene[(m, j)]).abs() <= 1e-9 * scale, "cell {m}, unknown {j}: {} vs {}", sq[(m, j)], span.scene[(m, j)]);
+            }
+        }
     }
 
     #[test]
