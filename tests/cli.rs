@@ -373,11 +373,11 @@ fn bench_writes_records_and_a_plot() {
     assert!(dense(300)["resolve"].is_null(), "{}", dense(300)["resolve"]);
     assert!(b["summary"].as_array().unwrap().iter().any(|s| s.as_str().unwrap().contains("tv takes")), "{}", b["summary"]);
     // The timed pose fit: the occluder 1 cm (0.394 in) off along x. The rig's model samples
-    // every LCD cell 4 x 4 (as its geometry asks), the capture's penumbrae are cast from 8 x 8
-    // points; that model error biases the depth by a few mm. Measured: 5.6 mm off (x 1.9 mm,
-    // depth 5.3 mm), the views 0.1 dB below the true pose's (docs/pose.md; the cell-centre
-    // model of session 14 was 83 mm off in depth). The bounds allow about 1.6x the error
-    // (x: the 3 mm).
+    // every LCD cell 4 x 4 (as its geometry asks), the capture's penumbrae are cast from 16 x 16
+    // points (a real display's whole cells, to about 0.2 %). Measured: 2.6 mm off (x 1.0, y
+    // 0.9, depth 2.2 mm), the views 0.06 dB below the true pose's (docs/pose.md; 5.6 mm with
+    // the 8 x 8 captures before session 27, the cell-centre model of session 14 83 mm off in
+    // depth). The bounds allow 3.4x the error (x: the 3 mm).
     let fit = &b["pose_fit"];
     let t = &fit["trial"];
     let x_error_mm = (t["fitted_pose"]["translate"][0].as_f64().unwrap() - 0.3937).abs() * 25.4;
@@ -386,8 +386,8 @@ fn bench_writes_records_and_a_plot() {
     assert!(t["fitted_psnr_db"].as_f64().unwrap() > t["true_psnr_db"].as_f64().unwrap() - 0.5, "{fit}");
     assert!(fit["seconds_per_evaluation"].as_f64().unwrap() > 0.0 && fit["trial"]["evaluations"].as_u64().unwrap() > 10, "{fit}");
     // The fit's own translation sigma (curvature, widened for the residual's correlation):
-    // measured 2.45 mm against the 5.6 mm error (most of it the depth's bias, which no
-    // curvature sees); the bounds allow a factor 4 either way.
+    // measured 1.9 mm against the 2.6 mm error (2.45 mm against 5.6 with 8 x 8 captures); the
+    // bounds allow a factor 3 either way and more.
     let sigma_mm = t["sigma_mm"].as_f64().expect("a convex score along every axis");
     assert!(sigma_mm > 0.6 && sigma_mm < 10.0, "{sigma_mm} mm: {fit}");
     assert!(b["summary"].as_array().unwrap().iter().any(|s| s.as_str().unwrap().starts_with("pose fit")), "{}", b["summary"]);

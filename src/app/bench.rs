@@ -295,7 +295,8 @@ struct BenchReport {
 
 /// What `bench --pose-fit` measures: one `fit-occluder` run (translation only, the MAP score)
 /// on a 30 dB capture of the scale's rig with its occluder moved 1 cm along x (the capture's
-/// penumbrae sampled 3 x 3, as `check-pose` does), and what the fitted pose reconstructs.
+/// penumbrae cast from 16 x 16 points per LCD cell, as `check-pose` casts them), and what the
+/// fitted pose reconstructs.
 #[derive(Debug, Clone, Serialize)]
 pub struct PoseFitRecord {
     /// The trial: offsets, errors, view PSNRs with the fitted, true and stated poses, seconds.

@@ -1,8 +1,8 @@
 //! `penumbra check-pose`: how well `fit-occluder` finds a displaced occluder, measured with the
 //! simulator. Every trial moves the rig's occluders by a random offset (1 to 2 cm in a random
 //! direction, and with `--rotate` up to 5 degrees about each axis), simulates a capture of the
-//! demo scene through the moved rig (penumbrae cast from twice as many points per LCD-cell axis
-//! as the model's, at least 6), fits the pose starting from the rig file with its LCD cells
+//! demo scene through the moved rig (penumbrae cast from 16 x 16 points per LCD cell, the most
+//! the transport takes: converged to about 0.2 %), fits the pose starting from the rig file with its LCD cells
 //! sub-sampled as their geometry asks (`Rig::resolved_supersample`), and reconstructs with the
 //! fitted and with the true pose. With `--from impulses` the pose is fitted instead to
 //! five simulated impulse frames (corner cells and centre; few-impulse calibration), sampled
@@ -193,19 +193,25 @@ fn psnr(rig: &Rig, observation: &[Vec<f64>], truth: &ReferenceViews, components:
     Ok(v.iter().sum::<f64>() / v.len() as f64)
 }
 
-/// Fewest sub-samples per LCD-cell axis a trial's capture casts its penumbrae from.
-const CAPTURE_MIN_SUPERSAMPLE: usize = 6;
+/// Sub-samples per LCD-cell axis a trial's capture casts its penumbrae from: the most the
+/// transport takes, standing for a real display's whole cells. Measured on the small rig (two
+/// squares, noise-free): the capture from 4 x 4, 8 x 8 and 12 x 12 points differs from the one
+/// from 16 x 16 by 1.04 %, 0.37 % and 0.22 % RMS. Until session 27 the capture took twice the
+/// model's points (8 x 8 against the small rig's 4 x 4), a sampling error of its own that a
+/// real display does not have (on the same twenty offsets and noise the fitted poses' median
+/// error 3.62 mm then, 3.10 mm now; docs/pose.md).
+const CAPTURE_SUPERSAMPLE: usize = crate::rig::MAX_SUPERSAMPLE;
 
 /// Runs one trial with the offset `truth_pose`.
 pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, from: FitSource, seed: u64, components: usize, progress: &dyn Fn(&str)) -> Result<PoseTrial> {
     let scene = super::demo::demo_scene()?;
     // The model: the rig with its LCD cells sub-sampled as their geometry asks (what a rig file
     // that leaves visibility_supersample out gets); the capture: the moved occluder, its
-    // penumbrae cast from twice as many points per axis (at least 6), as a real display's
-    // whole cells cast them.
+    // penumbrae cast from the most points per axis the transport takes (CAPTURE_SUPERSAMPLE),
+    // as a real display's whole cells cast them.
     let resolved = rig.resolved_supersample().map_err(|m| Error::invalid("<check-pose rig>", "occluders", m))?;
     let rig = &Rig { visibility_supersample: rig.visibility_supersample.max(resolved), ..rig.clone() };
-    let moved = Rig { visibility_supersample: (2 * rig.visibility_supersample).max(CAPTURE_MIN_SUPERSAMPLE), ..rig.with_extra_pose(truth_pose) };
+    let moved = Rig { visibility_supersample: CAPTURE_SUPERSAMPLE.max(rig.visibility_supersample), ..rig.with_extra_pose(truth_pose) };
     let s = super::simulate::simulate_in_memory(&moved, &scene, obs_psnr_db, seed, &|_| {})?;
     let truth = ReferenceViews::montage_of(&s.truth);
     let y = &s.observation.noisy;

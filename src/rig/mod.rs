@@ -226,6 +226,10 @@ pub struct Rig {
     pub base_dir: PathBuf,
 }
 
+/// Most sub-samples per LCD-cell axis a rig may ask for (`visibility_supersample`): 256
+/// shadows cast per scene cell.
+pub const MAX_SUPERSAMPLE: usize = 16;
+
 /// Largest sub-sampling chosen automatically (16 shadows cast per scene cell): the score of a
 /// rendered session levels off there (small rig: 15.09, 19.50, 20.19, 20.37, 20.33 dB at 1, 2, 3,
 /// 4, 6 sub-samples per axis).
@@ -288,7 +292,7 @@ impl Rig {
         if !(self.camera_blur.is_finite() && self.camera_blur >= 0.0) {
             return bad("camera_blur", "must be a finite standard deviation >= 0 (rig units)".into());
         }
-        if self.visibility_supersample > 16 {
+        if self.visibility_supersample > MAX_SUPERSAMPLE {
             return bad("visibility_supersample", "must be between 1 and 16 (or 0 / omitted: chosen from the geometry)".into());
         }
         for (i, occ) in self.occluders.iter().enumerate() {
