@@ -2,8 +2,8 @@
 //! simulator. Every trial moves the rig's occluders by a random offset (1 to 2 cm in a random
 //! direction, and with `--rotate` up to 5 degrees about each axis), simulates a capture of the
 //! demo scene through the moved rig (penumbrae cast from 16 x 16 points per LCD cell, the most
-//! the transport takes: converged to about 0.2 %), fits the pose starting from the rig file with its LCD cells
-//! sub-sampled as their geometry asks (`Rig::resolved_supersample`), and reconstructs with the
+//! the transport takes: converged to about 0.2 %), fits the pose starting from the rig file
+//! with its LCD cells sub-sampled as their geometry asks (`Rig::resolved_supersample`), and reconstructs with the
 //! fitted and with the true pose. With `--from impulses` the pose is fitted instead to
 //! five simulated impulse frames (corner cells and centre; few-impulse calibration), sampled
 //! 6 x 6 per LCD cell and per wall cell, at the same PSNR below each frame's peak. Printed as a table and written as `check-pose.json`
@@ -211,7 +211,7 @@ pub fn trial(rig: &Rig, truth_pose: &Pose, obs_psnr_db: f64, rotate: bool, from:
     // as a real display's whole cells cast them.
     let resolved = rig.resolved_supersample().map_err(|m| Error::invalid("<check-pose rig>", "occluders", m))?;
     let rig = &Rig { visibility_supersample: rig.visibility_supersample.max(resolved), ..rig.clone() };
-    let moved = Rig { visibility_supersample: CAPTURE_SUPERSAMPLE.max(rig.visibility_supersample), ..rig.with_extra_pose(truth_pose) };
+    let moved = Rig { visibility_supersample: CAPTURE_SUPERSAMPLE, ..rig.with_extra_pose(truth_pose) };
     let s = super::simulate::simulate_in_memory(&moved, &scene, obs_psnr_db, seed, &|_| {})?;
     let truth = ReferenceViews::montage_of(&s.truth);
     let y = &s.observation.noisy;

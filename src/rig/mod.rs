@@ -293,7 +293,7 @@ impl Rig {
             return bad("camera_blur", "must be a finite standard deviation >= 0 (rig units)".into());
         }
         if self.visibility_supersample > MAX_SUPERSAMPLE {
-            return bad("visibility_supersample", "must be between 1 and 16 (or 0 / omitted: chosen from the geometry)".into());
+            return bad("visibility_supersample", format!("must be between 1 and {MAX_SUPERSAMPLE} (or 0 / omitted: chosen from the geometry)"));
         }
         for (i, occ) in self.occluders.iter().enumerate() {
             occ.validate(self.distance, &self.base_dir)
