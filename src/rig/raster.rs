@@ -43,6 +43,11 @@ pub fn fill_convex(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
     if cols.is_empty() {
         return;
     }
+    let rows = wall.rows_within(rect[2], rect[3]);
+    if cols.len() * rows.len() <= SMALL_RECT_CELLS {
+        fill_small(p, s, wall, cols, rows, mask);
+        return;
+    }
     // A wall row's cells inside the polygon are one run: bound it from the edges (each linear
     // in u along the row, its bound linear in v), widened by far more than the bound's rounding
     // error, and settle both ends with the exact test (what testing every cell of the bounding
@@ -90,7 +95,7 @@ pub fn fill_convex(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
     // several); a centre is x0 + i dx as `Grid::center` computes it, bit for bit.
     let (col_lo, col_hi) = (cols.start as i64, cols.end as i64);
     let u_at = |i: i64| wall.x0 + i as f64 * wall.dx;
-    for j in wall.rows_within(rect[2], rect[3]) {
+    for j in rows {
         let v = wall.y0 + j as i64 as f64 * wall.dy;
         if flat.iter().any(|&(c0, c1)| c1 * (v - c0) < 0.0) {
             continue;
@@ -134,7 +139,54 @@ pub fn fill_convex(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
         }
         if i0 < i1 {
             let row = j * wall.nx;
-            mask[row + i0 as usize..row + i1 as usize].fill(true);
+            let run = &mut mask[row + i0 as usize..row + i1 as usize];
+            if run.len() <= SHORT_RUN {
+                // (A run of a few cells, a call to memset's dispatch each otherwise.)
+                run.iter_mut().for_each(|c| *c = true);
+            } else {
+                run.fill(true);
+            }
+        }
+    }
+}
+
+/// Shadows whose bounding rectangle holds at most this many wall cell centres are filled by
+/// testing every one of them ([`fill_small`]) instead of by row runs: a plant's leaf from one
+/// LCD sub-sample covers about 8 rows of 2 cells, where the runs' set-up and the exact tests
+/// that settle both ends of every row cost more than the whole rectangle's tests.
+const SMALL_RECT_CELLS: usize = 48;
+
+/// Row runs up to this many cells are set cell by cell, longer ones by `fill`.
+const SHORT_RUN: usize = 16;
+
+/// [`fill_convex`]'s exact test at every cell centre of `cols` x `rows` (the polygon `p`'s
+/// bounding rectangle, `s` the sign of its area), with each edge's factor that does not
+/// change along a row taken once per row: the same products in the same order as the test's,
+/// so the same cells, bit for bit.
+#[inline]
+fn fill_small(p: &[[f64; 2]], s: f64, wall: &Grid, cols: std::ops::Range<usize>, rows: std::ops::Range<usize>, mask: &mut [bool]) {
+    let n = p.len();
+    // Edge k from p[k] to q: s ((q_u - p_u) (v - p_v) - (q_v - p_v) (u - p_u)) >= 0.
+    let mut du = [0.0; MAX_VERTICES];
+    let mut dv = [0.0; MAX_VERTICES];
+    for k in 0..n {
+        let q = p[if k + 1 == n { 0 } else { k + 1 }];
+        (du[k], dv[k]) = (q[0] - p[k][0], q[1] - p[k][1]);
+    }
+    let mut along = [0.0; MAX_VERTICES];
+    for j in rows {
+        let v = wall.y0 + j as i64 as f64 * wall.dy;
+        for k in 0..n {
+            along[k] = du[k] * (v - p[k][1]);
+        }
+        let row = &mut mask[j * wall.nx..(j + 1) * wall.nx];
+        for i in cols.clone() {
+            let u = wall.x0 + i as i64 as f64 * wall.dx;
+            let mut inside = true;
+            for k in 0..n {
+                inside &= s * (along[k] - dv[k] * (u - p[k][0])) >= 0.0;
+            }
+            row[i] |= inside;
         }
     }
 }
@@ -197,9 +249,13 @@ pub(crate) mod tests {
             state ^= state << 17;
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
-        for case in 0..400 {
+        let (mut small, mut runs) = (0, 0);
+        for case in 0..800 {
             let n = 3 + case % 14;
-            let (c, r, phase) = ([(next() - 0.5) * 10.0, (next() - 0.5) * 6.0], 0.2 + 4.0 * next(), next() * 6.3);
+            // Every other one small (a leaf's shadow: SMALL_RECT_CELLS or fewer cells in its
+            // rectangle, tested cell by cell), the others up to 40 cells across (row runs).
+            let size = if case % 2 == 0 { 0.03 + 0.5 * next() } else { 0.2 + 4.0 * next() };
+            let (c, r, phase) = ([(next() - 0.5) * 10.0, (next() - 0.5) * 6.0], size, next() * 6.3);
             let mut p: Vec<[f64; 2]> = (0..n).map(|k| {
                 let a = phase + std::f64::consts::TAU * (k as f64 + 0.3 * next()) / n as f64;
                 [c[0] + r * a.cos() * (1.0 + next()), c[1] + r * a.sin()]
@@ -227,12 +283,19 @@ pub(crate) mod tests {
             if p.len() < 3 {
                 continue;
             }
+            let (lo, hi) = p.iter().fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(lo, hi), q| ([lo[0].min(q[0]), lo[1].min(q[1])], [hi[0].max(q[0]), hi[1].max(q[1])]));
+            match w.cols_within(lo[0], hi[0]).len() * w.rows_within(lo[1], hi[1]).len() {
+                0 => {}
+                cells if cells <= SMALL_RECT_CELLS => small += 1,
+                _ => runs += 1,
+            }
             let mut fast = vec![false; w.len()];
             fill_convex(&p, &w, &mut fast);
             let exact = tested_every_cell(&p, &w);
             let differ: Vec<(usize, usize, bool)> = (0..w.len()).filter(|&c| fast[c] != exact[c]).map(|c| (c % w.nx, c / w.nx, exact[c])).collect();
             assert!(differ.is_empty(), "case {case}: {p:?}: cells (column, row, exact) {differ:?}");
         }
+        assert!(small >= 150 && runs >= 300, "both ways of filling tried: {small} small, {runs} by runs");
     }
 
     /// The convex hull of `pts` ([`super::convex_hull`] without tags).

@@ -250,6 +250,7 @@ pub fn compute_with_shapes(rig: &Rig, shapes: &[Shape]) -> Result<Transport> {
     // The weights a tile of wall cells at a time: the geometry row by row, then the
     // visibility transposed in (each scene cell's run of counts over the tile is contiguous).
     const TILE: usize = 64;
+    const TRANSPOSE_CELLS: usize = 8;
     let share = 1.0 / (s * s) as f32;
     let geometry = Geometry::new(rig, &scene);
     let mut weights = vec![0.0f32; n * m];
@@ -258,10 +259,15 @@ pub fn compute_with_shapes(rig: &Rig, shapes: &[Shape]) -> Result<Transport> {
         for (r, row) in rows.chunks_exact_mut(m).enumerate() {
             geometry.row(wall.center((n0 + r) % wall.nx, (n0 + r) / wall.nx), row);
         }
-        for k in 0..m {
-            let seen = &seen_scene_major[k * n + n0..k * n + n0 + rows.len() / m];
-            for (row, &v) in rows.chunks_exact_mut(m).zip(seen) {
-                row[k] *= (v as f32 * share).min(1.0);
+        // A few scene cells at a time across the tile's rows: one cache line of each row per
+        // pass. (Cell by cell, the writes strode a whole row apart, 4 KB on a 1024-cell scene:
+        // every one in the same cache set, a quarter of the real case's transport.)
+        for k0 in (0..m).step_by(TRANSPOSE_CELLS) {
+            let k1 = (k0 + TRANSPOSE_CELLS).min(m);
+            for (r, row) in rows.chunks_exact_mut(m).enumerate() {
+                for (k, w) in (k0..k1).zip(&mut row[k0..k1]) {
+                    *w *= (seen_scene_major[k * n + n0 + r] as f32 * share).min(1.0);
+                }
             }
         }
     });
