@@ -1,7 +1,9 @@
 //! Scan conversion of a shadow onto the wall grid: the wall cells whose centres lie inside a
 //! convex polygon of the wall plane (a triangle's or a planar convex facet's vertices centrally
 //! projected from a scene point). A point-in-polygon test at the cell centre decides every cell
-//! exactly; the row runs between bounds only save testing cells that are plainly inside.
+//! exactly; the row runs between bounds only save testing cells that are plainly inside. Both
+//! loops run several rows or centres side by side, compiled for AVX2 where the processor has it
+//! (the same operations in the same order: the same cells, bit for bit).
 
 use super::Grid;
 
@@ -13,6 +15,27 @@ pub const MAX_VERTICES: usize = 16;
 /// inside. Nothing is marked where the polygon has no area (seen edge-on) or is not finite.
 #[inline]
 pub fn fill_convex(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2 (checked just above).
+        unsafe { fill_convex_avx2(p, wall, mask) };
+        return;
+    }
+    fill_convex_lanes(p, wall, mask);
+}
+
+/// [`fill_convex_lanes`] compiled for AVX2 (the same operations: no fused multiply-adds, so
+/// the same cells bit for bit).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn fill_convex_avx2(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
+    fill_convex_lanes(p, wall, mask);
+}
+
+/// [`fill_convex`]'s body: the small shadows by [`fill_small_lanes`], the others by row runs
+/// whose bounds are formed [`ROW_LANES`] rows side by side.
+#[inline(always)]
+fn fill_convex_lanes(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
     let n = p.len();
     if !(3..=MAX_VERTICES).contains(&n) {
         return;
@@ -45,7 +68,7 @@ pub fn fill_convex(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
     }
     let rows = wall.rows_within(rect[2], rect[3]);
     if cols.len() * rows.len() <= SMALL_RECT_CELLS {
-        fill_small(p, s, wall, cols, rows, mask);
+        fill_small_lanes(p, s, wall, cols, rows, mask);
         return;
     }
     // A wall row's cells inside the polygon are one run: bound it from the edges (each linear
@@ -95,29 +118,46 @@ pub fn fill_convex(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
     // several); a centre is x0 + i dx as `Grid::center` computes it, bit for bit.
     let (col_lo, col_hi) = (cols.start as i64, cols.end as i64);
     let u_at = |i: i64| wall.x0 + i as f64 * wall.dx;
-    for j in rows {
-        let v = wall.y0 + j as i64 as f64 * wall.dy;
+    // Each row's bounds, ROW_LANES rows side by side (the rows past the last are formed and
+    // dropped): per row the same operations in the same order as one row at a time.
+    let (mut vs, mut los, mut his, mut sizes) = ([0.0; ROW_LANES], [0.0; ROW_LANES], [0.0; ROW_LANES], [0.0; ROW_LANES]);
+    let (mut firsts, mut lasts) = ([0.0; ROW_LANES], [0.0; ROW_LANES]);
+    for (r, j) in rows.clone().enumerate() {
+        let lane = r % ROW_LANES;
+        if lane == 0 {
+            for (l, v) in vs.iter_mut().enumerate() {
+                *v = wall.y0 + (j + l) as i64 as f64 * wall.dy;
+            }
+            (los, his, sizes) = ([rect[0]; ROW_LANES], [rect[1]; ROW_LANES], [base; ROW_LANES]);
+            // (Compared by hand: the bounds are finite or infinite, never NaN, and `f64::max`'s
+            // NaN handling cost a compare and a blend per edge and row.)
+            for &(c0, c1, m) in lower {
+                for l in 0..ROW_LANES {
+                    let (b, e) = (c0 + c1 * vs[l], m + (c1 * vs[l]).abs());
+                    los[l] = if b > los[l] { b } else { los[l] };
+                    sizes[l] = if e > sizes[l] { e } else { sizes[l] };
+                }
+            }
+            for &(c0, c1, m) in upper {
+                for l in 0..ROW_LANES {
+                    let (b, e) = (c0 + c1 * vs[l], m + (c1 * vs[l]).abs());
+                    his[l] = if b < his[l] { b } else { his[l] };
+                    sizes[l] = if e > sizes[l] { e } else { sizes[l] };
+                }
+            }
+            for l in 0..ROW_LANES {
+                let slack = WIDEN * sizes[l];
+                (firsts[l], lasts[l]) = ((los[l] - slack - wall.x0) * inv_dx, (his[l] + slack - wall.x0) * inv_dx);
+            }
+        }
+        let (v, lo, hi, size) = (vs[lane], los[lane], his[lane], sizes[lane]);
         if flat.iter().any(|&(c0, c1)| c1 * (v - c0) < 0.0) {
             continue;
-        }
-        // (Compared by hand: the bounds are finite or infinite, never NaN, and `f64::max`'s NaN
-        // handling cost a compare and a blend per edge and row.)
-        let (mut lo, mut hi, mut size) = (rect[0], rect[1], base);
-        for &(c0, c1, m) in lower {
-            let (b, e) = (c0 + c1 * v, m + (c1 * v).abs());
-            lo = if b > lo { b } else { lo };
-            size = if e > size { e } else { size };
-        }
-        for &(c0, c1, m) in upper {
-            let (b, e) = (c0 + c1 * v, m + (c1 * v).abs());
-            hi = if b < hi { b } else { hi };
-            size = if e > size { e } else { size };
         }
         let slack = WIDEN * size;
         // The first centre at or above lo - slack (the ceiling of a non-negative index by
         // truncation) and one past the last at or below hi + slack.
-        let first = (lo - slack - wall.x0) * inv_dx;
-        let last = (hi + slack - wall.x0) * inv_dx;
+        let (first, last) = (firsts[lane], lasts[lane]);
         if !(first <= last) || last < 0.0 {
             continue;
         }
@@ -151,27 +191,44 @@ pub fn fill_convex(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
 }
 
 /// Shadows whose bounding rectangle holds at most this many wall cell centres are filled by
-/// testing every one of them ([`fill_small`]) instead of by row runs: a plant's leaf from one
+/// testing every one of them ([`fill_small_lanes`]) instead of by row runs: a plant's leaf from one
 /// LCD sub-sample covers about 8 rows of 2 cells, where the runs' set-up and the exact tests
 /// that settle both ends of every row cost more than the whole rectangle's tests.
 const SMALL_RECT_CELLS: usize = 48;
 
+/// Rows whose run bounds [`fill_convex`] forms side by side (two AVX2 registers of f64).
+const ROW_LANES: usize = 8;
+
 /// Row runs up to this many cells are set cell by cell, longer ones by `fill`.
 const SHORT_RUN: usize = 16;
+
+/// Centres [`fill_small_lanes`] tests side by side.
+const LANES: usize = 4;
+
+/// Chunks of LANES centres a row of [`fill_small_lanes`]' rectangle can hold.
+const MAX_CHUNKS: usize = SMALL_RECT_CELLS.div_ceil(LANES);
 
 /// [`fill_convex`]'s exact test at every cell centre of `cols` x `rows` (the polygon `p`'s
 /// bounding rectangle, `s` the sign of its area), with each edge's factor that does not
 /// change along a row taken once per row: the same products in the same order as the test's,
-/// so the same cells, bit for bit.
-#[inline]
-fn fill_small(p: &[[f64; 2]], s: f64, wall: &Grid, cols: std::ops::Range<usize>, rows: std::ops::Range<usize>, mask: &mut [bool]) {
+/// so the same cells, bit for bit. LANES centres of a row are tested side by side (the
+/// rectangle's columns padded to a multiple of LANES; the padding's results are dropped).
+#[inline(always)]
+fn fill_small_lanes(p: &[[f64; 2]], s: f64, wall: &Grid, cols: std::ops::Range<usize>, rows: std::ops::Range<usize>, mask: &mut [bool]) {
     let n = p.len();
     // Edge k from p[k] to q: s ((q_u - p_u) (v - p_v) - (q_v - p_v) (u - p_u)) >= 0.
-    let mut du = [0.0; MAX_VERTICES];
-    let mut dv = [0.0; MAX_VERTICES];
+    let (mut du, mut dv, mut pu) = ([0.0; MAX_VERTICES], [0.0; MAX_VERTICES], [0.0; MAX_VERTICES]);
     for k in 0..n {
         let q = p[if k + 1 == n { 0 } else { k + 1 }];
-        (du[k], dv[k]) = (q[0] - p[k][0], q[1] - p[k][1]);
+        (du[k], dv[k], pu[k]) = (q[0] - p[k][0], q[1] - p[k][1], p[k][0]);
+    }
+    // The columns' centres, a chunk of LANES each (at most SMALL_RECT_CELLS of them).
+    let chunks = cols.len().div_ceil(LANES).min(MAX_CHUNKS);
+    let mut centres = [[0.0; LANES]; MAX_CHUNKS];
+    for (c, u) in centres.iter_mut().enumerate().take(chunks) {
+        for (l, u) in u.iter_mut().enumerate() {
+            *u = wall.x0 + (cols.start + c * LANES + l) as i64 as f64 * wall.dx;
+        }
     }
     let mut along = [0.0; MAX_VERTICES];
     for j in rows {
@@ -179,14 +236,19 @@ fn fill_small(p: &[[f64; 2]], s: f64, wall: &Grid, cols: std::ops::Range<usize>,
         for k in 0..n {
             along[k] = du[k] * (v - p[k][1]);
         }
-        let row = &mut mask[j * wall.nx..(j + 1) * wall.nx];
-        for i in cols.clone() {
-            let u = wall.x0 + i as i64 as f64 * wall.dx;
-            let mut inside = true;
+        let row = &mut mask[j * wall.nx + cols.start..j * wall.nx + cols.end];
+        for (c, u) in centres.iter().enumerate().take(chunks) {
+            // All ones per lane while every edge passes (a comparison's own mask in a register).
+            let mut inside = [-1i64; LANES];
             for k in 0..n {
-                inside &= s * (along[k] - dv[k] * (u - p[k][0])) >= 0.0;
+                let (a, d, x) = (along[k], dv[k], pu[k]);
+                for l in 0..LANES {
+                    inside[l] &= -((s * (a - d * (u[l] - x)) >= 0.0) as i64);
+                }
             }
-            row[i] |= inside;
+            for (cell, &hit) in row[c * LANES..].iter_mut().zip(&inside) {
+                *cell |= hit != 0;
+            }
         }
     }
 }
@@ -291,6 +353,10 @@ pub(crate) mod tests {
             }
             let mut fast = vec![false; w.len()];
             fill_convex(&p, &w, &mut fast);
+            // The loops as compiled without AVX2 (what a processor without it runs) agree.
+            let mut portable = vec![false; w.len()];
+            fill_convex_lanes(&p, &w, &mut portable);
+            assert!(portable == fast, "case {case}: the portable loops differ from the dispatched ones");
             let exact = tested_every_cell(&p, &w);
             let differ: Vec<(usize, usize, bool)> = (0..w.len()).filter(|&c| fast[c] != exact[c]).map(|c| (c % w.nx, c / w.nx, exact[c])).collect();
             assert!(differ.is_empty(), "case {case}: {p:?}: cells (column, row, exact) {differ:?}");
