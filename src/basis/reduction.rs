@@ -51,17 +51,22 @@ impl SceneSpan {
     /// not apply (not a single depth on the scene plane) or would not pay
     /// (r > WORTH_IT K).
     pub fn of(op: &Operator<'_>, variances: &[f64]) -> Option<SceneSpan> {
-        let basis = op.basis;
+        SceneSpan::of_basis(op.basis, &op.transport.scene, variances)
+    }
+
+    /// [`SceneSpan::of`] from the basis and the scene grid alone: the span does not depend on
+    /// the transport (a pose fit forms it once for every pose it scores).
+    pub fn of_basis(basis: &crate::prior::Basis, scene: &crate::rig::Grid, variances: &[f64]) -> Option<SceneSpan> {
         let k = variances.len();
-        if !basis.on_scene_plane() || k != op.cols() || k < 8 {
+        if !basis.on_scene_plane() || k != basis.n_real || k < 8 {
             return None;
         }
         let sd: Vec<f64> = variances.iter().map(|v| v.max(0.0).sqrt()).collect();
         // C C^T, the scene's prior covariance (its lower triangle: all the factor reads), read
         // off the spectrum; where that does not apply, formed from C (as C^T, every cell's).
-        let sigma = stationary_covariance(op, variances).unwrap_or_else(|| {
-            let cells: Vec<usize> = (0..op.transport.scene.len()).collect();
-            let ct = scaled_synthesis_at(op, &cells, &sd);
+        let sigma = stationary_covariance(basis, scene, variances).unwrap_or_else(|| {
+            let cells: Vec<usize> = (0..scene.len()).collect();
+            let ct = scaled_synthesis_at(basis, scene, &cells, &sd);
             let mut sigma = Mat::<f64>::zeros(ct.ncols(), ct.ncols());
             faer::linalg::matmul::triangular::matmul(sigma.as_mut(), BlockStructure::TriangularLower, faer::Accum::Replace, ct.transpose(), BlockStructure::Rectangular, ct.as_ref(), BlockStructure::Rectangular, 1.0, faer::Par::rayon(0));
             sigma
@@ -74,7 +79,7 @@ impl SceneSpan {
         // V = C_I^T L_1^-T (K x r), I the pivot cells and L_1 their r x r block of the factor:
         // V^T V = L_1^-1 C_I C_I^T L_1^-T = I, and C V = Sigma_(:, I) L_1^-T = L. Solved as
         // L_1 V^T = C_I on V's transposed view (V is formed column by column, a pivot cell each).
-        let mut v = scaled_synthesis_at(op, &cells[..r], &sd);
+        let mut v = scaled_synthesis_at(basis, scene, &cells[..r], &sd);
         faer::linalg::triangular_solve::solve_lower_triangular_in_place(l.as_ref().subrows(0, r), v.as_mut().transpose_mut(), faer::Par::rayon(0));
         let q = Mat::from_fn(k, r, |i, j| sd[i] * v[(i, j)]);
         let p = Mat::from_fn(k, r, |i, j| if sd[i] > 0.0 { v[(i, j)] / sd[i] } else { 0.0 });
@@ -137,9 +142,7 @@ impl SceneSpan {
 /// so entry (i, j) depends on the cells' offset alone and is read from a table of every offset
 /// (M^2 lookups, where the product is M^2 K / 2 multiply-adds). None where a frequency's cosine
 /// and sine have different variances (no longer a function of the offset).
-fn stationary_covariance(op: &Operator<'_>, variances: &[f64]) -> Option<Mat<f64>> {
-    let basis = op.basis;
-    let scene = op.transport.scene;
+fn stationary_covariance(basis: &crate::prior::Basis, scene: &crate::rig::Grid, variances: &[f64]) -> Option<Mat<f64>> {
     let [px, py] = basis.scene_pad;
     let (nx, ny) = (scene.nx, scene.ny);
     // Per frequency its variance, and the cos / sin of its phase at every offset along x
@@ -186,9 +189,8 @@ fn stationary_covariance(op: &Operator<'_>, variances: &[f64]) -> Option<Mat<f64
 /// the Fourier components' values at that cell times their prior standard deviations `sd`),
 /// for a basis on the scene plane (every wall phase 1): `Operator::view_matrix(0)`'s rows to
 /// rounding (the phase here from the signed frequency, there from its bin on the padded grid).
-fn scaled_synthesis_at(op: &Operator<'_>, cells: &[usize], sd: &[f64]) -> Mat<f64> {
-    let basis = op.basis;
-    let nx = op.transport.scene.nx;
+fn scaled_synthesis_at(basis: &crate::prior::Basis, scene: &crate::rig::Grid, cells: &[usize], sd: &[f64]) -> Mat<f64> {
+    let nx = scene.nx;
     let [px, py] = basis.scene_pad;
     let offsets = basis.column_offsets();
     let mut out = Mat::<f64>::zeros(basis.n_real, cells.len());
@@ -307,7 +309,7 @@ mod tests {
             c.col_mut(j).iter_mut().for_each(|x| *x *= v.sqrt());
         }
         let direct = &c * c.transpose();
-        let table = stationary_covariance(&op, &variances).expect("cosine and sine share a variance");
+        let table = stationary_covariance(&b, &t.scene, &variances).expect("cosine and sine share a variance");
         let m = t.scene.len();
         let scale = (0..m).map(|i| direct[(i, i)]).fold(0.0, f64::max);
         for j in 0..m {
@@ -318,7 +320,7 @@ mod tests {
         // The synthesis at chosen cells is C's rows there, transposed.
         let sd: Vec<f64> = variances.iter().map(|v| v.sqrt()).collect();
         let cells = [0, 5, 17, m - 1];
-        let at = scaled_synthesis_at(&op, &cells, &sd);
+        let at = scaled_synthesis_at(&b, &t.scene, &cells, &sd);
         for (j, &cell) in cells.iter().enumerate() {
             for i in 0..op.cols() {
                 assert!((at[(i, j)] - c[(cell, i)]).abs() <= 1e-12 * scale.sqrt(), "cell {cell}, column {i}");
@@ -327,7 +329,7 @@ mod tests {
         // A pair with unequal variances is no longer a function of the offset: refused.
         let mut uneven = variances.clone();
         uneven[2] *= 2.0;
-        assert!(stationary_covariance(&op, &uneven).is_none());
+        assert!(stationary_covariance(&b, &t.scene, &uneven).is_none());
     }
 
     #[test]
@@ -338,7 +340,7 @@ mod tests {
         let op = Operator::new(&t, &b);
         let mut variances = b.column_variances();
         variances[2] *= 2.0;
-        assert!(stationary_covariance(&op, &variances).is_none());
+        assert!(stationary_covariance(&b, &t.scene, &variances).is_none());
         let span = SceneSpan::of(&op, &variances).expect("a 2-D basis reduces");
         let i = span.q.transpose() * &span.p;
         for a in 0..span.rank() {

@@ -52,6 +52,7 @@ use std::time::Instant;
 use faer::Mat;
 use serde::Serialize;
 
+use crate::basis::reduction::SceneSpan;
 use crate::basis::Operator;
 use crate::error::{Error, Result};
 use crate::solve::background::BackgroundChoice;
@@ -177,6 +178,10 @@ pub struct PoseScorer {
     folds: WallFolds,
     nuisance: Option<Mat<f64>>,
     candidates: Vec<Option<usize>>,
+    /// A 2-D basis's scene span (`basis::reduction`): every pose's system is formed and scored
+    /// in its reduced unknowns (the rows from the transport by one product, no FFT). None for
+    /// a 4-D basis or where it would not pay.
+    span: Option<std::sync::Arc<SceneSpan>>,
     /// Background model and level scores are taken at.
     chosen: Cell<(Option<usize>, f64)>,
     cache: RefCell<HashMap<Vec<u64>, f64>>,
@@ -243,8 +248,9 @@ impl PoseScorer {
         let variances = basis.column_variances();
         let candidates = opts.background.candidates();
         let nuisance = candidates.iter().flatten().copied().max().map(|o| background::columns(&wall, o));
+        let span = SceneSpan::of_basis(&basis, &scene, &variances).map(std::sync::Arc::new);
         Ok(PoseScorer {
-            rig, observation, basis, variances, folds, nuisance, candidates, kind,
+            rig, observation, basis, variances, folds, nuisance, candidates, kind, span,
             chosen: Cell::new((None, 1.0)), cache: RefCell::new(HashMap::new()), seconds: RefCell::new(Vec::new()),
             wall_step: step,
         })
@@ -289,8 +295,8 @@ impl PoseScorer {
     fn system(&self, pose: &Pose, with_folds: bool) -> Result<Option<System>> {
         let Some(t) = self.transport_at(pose)? else { return Ok(None) };
         let op = Operator::new(&t, &self.basis);
-        let (normal, folds) = solve::normal_equations_with(&op, &self.observation, self.nuisance.as_ref(), with_folds.then_some(&self.folds), None)?;
-        Ok(Some(System { normal, folds, wall_folds: None, candidates: self.candidates.clone(), reduction: None }))
+        let (normal, folds) = solve::normal_equations_with(&op, &self.observation, self.nuisance.as_ref(), with_folds.then_some(&self.folds), self.span.as_deref())?;
+        Ok(Some(System { normal, folds, wall_folds: None, candidates: self.candidates.clone(), reduction: self.span.clone() }))
     }
 
     /// The transport of the rig moved by `pose`; None when the pose puts an occluder outside
@@ -349,7 +355,7 @@ impl PoseScorer {
         let (cand, lambda) = self.chosen.get();
         let value = match self.system(&Pose::from_params(params), self.kind == PoseScore::HeldOut)? {
             Some(sys) => match self.kind {
-                PoseScore::Map => solve::map_score(&sys.normal, &self.variances, cand, lambda),
+                PoseScore::Map => solve::map_score_of(&sys, &self.variances, cand, lambda),
                 PoseScore::HeldOut => solve::held_out_score(&sys, &self.variances, cand, lambda),
             }
             .unwrap_or(f64::INFINITY),
@@ -420,6 +426,34 @@ mod tests {
             let (a, b) = (s.center(i, j), g.center(2 * i, 2 * j));
             assert!((a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12, "{a:?} vs {b:?}");
             assert_eq!(o[0][k], (2 * j * 9 + 2 * i) as f64);
+        }
+    }
+
+    #[test]
+    fn a_two_d_scorer_scores_in_the_scene_span_as_in_the_fourier_coefficients() {
+        // One depth on the scene plane: the scorer forms every pose's system in the span.
+        let text = r#"{"units":"inches","distance":10,"wall":{"width":8,"height":6,"cells":[24,18]},
+            "scene":{"width":4,"height":3,"center":[0.5,0],"cells":[7,5]},"depth_range":[0,0],"visibility_supersample":2,
+            "occluders":[{"type":"sphere","center":[0.2,0.1,5],"radius":1}]}"#;
+        let rig = Rig::from_json(text, std::path::Path::new("t.json")).unwrap();
+        let t = transport::compute(&rig).unwrap();
+        let scene: Vec<f64> = (0..t.n_scene()).map(|k| 1.0 + ((k * 7) % 5) as f64).collect();
+        let observation = vec![(0..t.n_wall()).map(|n| t.observe_cell(n, &scene)).enumerate().map(|(n, v)| v + 0.01 * ((n * 13 % 7) as f64 - 3.0)).collect::<Vec<f64>>()];
+        let opts = PoseFitOptions { components: 60, ..PoseFitOptions::for_rig(&rig, false) };
+        for kind in [PoseScore::Map, PoseScore::HeldOut] {
+            let spanned = PoseScorer::new(&rig, &observation, &opts, 60, kind).unwrap();
+            assert!(spanned.span.as_ref().is_some_and(|sp| sp.rank() < sp.components()), "a 2-D basis reduces");
+            let mut fourier = PoseScorer::new(&rig, &observation, &opts, 60, kind).unwrap();
+            fourier.span = None;
+            let (a, b) = (spanned.choose_at(&Pose::default()).unwrap(), fourier.choose_at(&Pose::default()).unwrap());
+            assert!((a - b).abs() <= 1e-6 * b.abs(), "{kind:?} at the stated pose: {a} against {b}");
+            // The same background; the level to the refinement's rounding.
+            let ((oa, la), (ob, lb)) = (spanned.chosen(), fourier.chosen());
+            assert!(oa == ob && (la - lb).abs() <= 1e-5 * lb, "{kind:?}: {oa:?} at {la} against {ob:?} at {lb}");
+            for params in [[0.05, 0.0, 0.0], [0.0, -0.08, 0.3], [0.1, 0.05, -0.2]] {
+                let (a, b) = (spanned.score(&params).unwrap(), fourier.score(&params).unwrap());
+                assert!((a - b).abs() <= 1e-6 * b.abs(), "{kind:?} at {params:?}: {a} against {b}");
+            }
         }
     }
 }

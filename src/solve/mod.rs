@@ -70,6 +70,16 @@ pub fn map_score(normal: &Normal, variances: &[f64], cand: Option<usize>, lambda
     Some(crossval::score_of(&q, normal.n_obs))
 }
 
+/// [`map_score`] of a system, in the unknowns it is formed in (a 2-D scene's span, with the
+/// Fourier K's level unit: `System::unknowns`).
+pub fn map_score_of(sys: &System, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
+    let (unknowns, tau_columns) = sys.unknowns(variances);
+    let normal = &sys.normal;
+    let cols = unknowns.len() + cand.map_or(0, background::count);
+    let q = misfits_at(normal, cols, &unknowns, tau_columns, lambda_relative, &normal.bty, &normal.yty)?;
+    Some(crossval::score_of(&q, normal.n_obs))
+}
+
 /// A system to solve: the normal equations of B (K penalised columns, then `nuisance`
 /// unpenalised background columns) and, for cross-validation, each fold's (empty without).
 pub struct System {
