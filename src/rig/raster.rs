@@ -120,15 +120,16 @@ fn fill_convex_lanes(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
     let u_at = |i: i64| wall.x0 + i as f64 * wall.dx;
     // Each row's bounds, ROW_LANES rows side by side (the rows past the last are formed and
     // dropped): per row the same operations in the same order as one row at a time.
-    let (mut vs, mut los, mut his, mut sizes) = ([0.0; ROW_LANES], [0.0; ROW_LANES], [0.0; ROW_LANES], [0.0; ROW_LANES]);
-    let (mut firsts, mut lasts) = ([0.0; ROW_LANES], [0.0; ROW_LANES]);
+    let (mut vs, mut los, mut his) = ([0.0; ROW_LANES], [0.0; ROW_LANES], [0.0; ROW_LANES]);
+    let (mut slacks, mut firsts, mut lasts) = ([0.0; ROW_LANES], [0.0; ROW_LANES], [0.0; ROW_LANES]);
     for (r, j) in rows.clone().enumerate() {
         let lane = r % ROW_LANES;
         if lane == 0 {
             for (l, v) in vs.iter_mut().enumerate() {
                 *v = wall.y0 + (j + l) as i64 as f64 * wall.dy;
             }
-            (los, his, sizes) = ([rect[0]; ROW_LANES], [rect[1]; ROW_LANES], [base; ROW_LANES]);
+            (los, his) = ([rect[0]; ROW_LANES], [rect[1]; ROW_LANES]);
+            let mut sizes = [base; ROW_LANES];
             // (Compared by hand: the bounds are finite or infinite, never NaN, and `f64::max`'s
             // NaN handling cost a compare and a blend per edge and row.)
             for &(c0, c1, m) in lower {
@@ -145,18 +146,17 @@ fn fill_convex_lanes(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
                     sizes[l] = if e > sizes[l] { e } else { sizes[l] };
                 }
             }
+            // The first centre at or above lo - slack (the ceiling of a non-negative index by
+            // truncation, below) and one past the last at or below hi + slack.
             for l in 0..ROW_LANES {
-                let slack = WIDEN * sizes[l];
-                (firsts[l], lasts[l]) = ((los[l] - slack - wall.x0) * inv_dx, (his[l] + slack - wall.x0) * inv_dx);
+                slacks[l] = WIDEN * sizes[l];
+                (firsts[l], lasts[l]) = ((los[l] - slacks[l] - wall.x0) * inv_dx, (his[l] + slacks[l] - wall.x0) * inv_dx);
             }
         }
-        let (v, lo, hi, size) = (vs[lane], los[lane], his[lane], sizes[lane]);
+        let (v, lo, hi, slack) = (vs[lane], los[lane], his[lane], slacks[lane]);
         if flat.iter().any(|&(c0, c1)| c1 * (v - c0) < 0.0) {
             continue;
         }
-        let slack = WIDEN * size;
-        // The first centre at or above lo - slack (the ceiling of a non-negative index by
-        // truncation) and one past the last at or below hi + slack.
         let (first, last) = (firsts[lane], lasts[lane]);
         if !(first <= last) || last < 0.0 {
             continue;

@@ -65,18 +65,20 @@ pub fn misfits_at(normal: &Normal, cols: usize, variances: &[f64], tau_columns: 
 /// level (relative to trace(M)/K), as sum over channels of N ln(q_c / N): a score of the whole
 /// fit (lower is better). None when the system is not positive definite.
 pub fn map_score(normal: &Normal, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
-    let cols = variances.len() + cand.map_or(0, background::count);
-    let q = misfits_at(normal, cols, variances, variances.len(), lambda_relative, &normal.bty, &normal.yty)?;
-    Some(crossval::score_of(&q, normal.n_obs))
+    map_score_over(normal, variances, variances.len(), cand, lambda_relative)
 }
 
 /// [`map_score`] of a system, in the unknowns it is formed in (a 2-D scene's span, with the
 /// Fourier K's level unit: `System::unknowns`).
 pub fn map_score_of(sys: &System, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
     let (unknowns, tau_columns) = sys.unknowns(variances);
-    let normal = &sys.normal;
-    let cols = unknowns.len() + cand.map_or(0, background::count);
-    let q = misfits_at(normal, cols, &unknowns, tau_columns, lambda_relative, &normal.bty, &normal.yty)?;
+    map_score_over(&sys.normal, &unknowns, tau_columns, cand, lambda_relative)
+}
+
+/// [`map_score`] with the level's unit tau taken over `tau_columns` columns.
+fn map_score_over(normal: &Normal, variances: &[f64], tau_columns: usize, cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
+    let cols = variances.len() + cand.map_or(0, background::count);
+    let q = misfits_at(normal, cols, variances, tau_columns, lambda_relative, &normal.bty, &normal.yty)?;
     Some(crossval::score_of(&q, normal.n_obs))
 }
 
