@@ -14,8 +14,15 @@ use super::Grid;
 /// Where the ray from scene point `x` (at height `d`) through point `p` (height p[2] < d) meets the wall.
 #[inline]
 pub fn project_to_wall(x: [f64; 2], d: f64, p: [f64; 3]) -> [f64; 2] {
-    let s = d / (d - p[2]);
+    let s = magnification(d, p[2]);
     [x[0] + (p[0] - x[0]) * s, x[1] + (p[1] - x[1]) * s]
+}
+
+/// The central projection's magnification from a scene point (height d) onto the wall of a
+/// point at height z: the wall point is x + (p - x) d / (d - z).
+#[inline]
+pub fn magnification(d: f64, z: f64) -> f64 {
+    d / (d - z)
 }
 
 /// A triangle in rig coordinates (x, y, z).

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 pub use super::mesh::project_to_wall;
 use super::facets::ConvexPolygon;
 use super::mesh::{self, Triangle};
+use super::raster::MAX_VERTICES;
 use super::plant::{self, PlantSpec};
 use super::{box_corners, for_cells_in_rect, Grid};
 
@@ -291,6 +292,50 @@ impl Shape {
     }
 }
 
+/// A primitive made ready to cast shadows onto the wall from many scene points at one
+/// scene-to-wall distance d (a transport's sub-samples): a triangle's or convex facet's
+/// vertices with each one's central-projection magnification d / (d - z) formed once, where
+/// [`Shape::cast_shadow`] divides per vertex and scene point. The same products, so the same
+/// cells bit for bit; every other primitive casts as its `Shape` does.
+pub enum ShadowCaster<'a> {
+    /// Vertices (x, y, d / (d - z)) in order, the first `len` of them.
+    Polygon { vertices: [[f64; 3]; MAX_VERTICES], len: usize },
+    /// Cast by the shape itself, at this distance.
+    Shape(&'a Shape, f64),
+}
+
+impl<'a> ShadowCaster<'a> {
+    /// `shape` made ready for distance `d`.
+    pub fn new(shape: &'a Shape, d: f64) -> ShadowCaster<'a> {
+        let corners: &[[f64; 3]] = match shape {
+            Shape::Tri(t) => &t.0,
+            Shape::Convex(p) if p.0.len() <= MAX_VERTICES => &p.0,
+            _ => return ShadowCaster::Shape(shape, d),
+        };
+        let mut vertices = [[0.0; 3]; MAX_VERTICES];
+        for (v, p) in vertices.iter_mut().zip(corners) {
+            *v = [p[0], p[1], mesh::magnification(d, p[2])];
+        }
+        ShadowCaster::Polygon { vertices, len: corners.len() }
+    }
+
+    /// Marks the wall cells this primitive hides from scene point `x` (at the distance it was
+    /// made for), as [`Shape::cast_shadow`] does.
+    #[inline]
+    pub fn cast_shadow(&self, x: [f64; 2], wall: &Grid, mask: &mut [bool]) {
+        match self {
+            ShadowCaster::Polygon { vertices, len } => {
+                let mut projected = [[0.0; 2]; MAX_VERTICES];
+                for (q, v) in projected.iter_mut().zip(&vertices[..*len]) {
+                    *q = [x[0] + (v[0] - x[0]) * v[2], x[1] + (v[1] - x[1]) * v[2]];
+                }
+                super::raster::fill_convex(&projected[..*len], wall, mask);
+            }
+            ShadowCaster::Shape(shape, d) => shape.cast_shadow(x, *d, wall, mask),
+        }
+    }
+}
+
 /// Runs `test` on the wall cells inside the bounding box of the shadow of `corners` (a convex
 /// hull containing the primitive), marking those for which it returns true.
 fn for_cells_in_shadow_box(corners: &[[f64; 3]], x: [f64; 2], d: f64, wall: &Grid, mask: &mut [bool], test: impl Fn([f64; 2]) -> bool) {
@@ -391,6 +436,32 @@ mod tests {
                 // Brute sampling can miss grazing rays only: allow a handful on the boundary.
                 assert!(disagree <= 4, "{shape:?} from {x:?}: {disagree} cells disagree");
                 assert!(mask.iter().filter(|&&m| m).count() > 20);
+            }
+        }
+    }
+
+    #[test]
+    fn a_caster_marks_the_cells_its_shape_marks() {
+        // A triangle, a convex facet (a tilted pentagon), one with more vertices than a shadow
+        // polygon may have (cast as its fan) and a ball, from scene points on and off the
+        // axis: the masks equal, cell for cell.
+        let w = wall();
+        let d = 10.0;
+        let ring = |n: usize, r: f64| -> Vec<[f64; 3]> { (0..n).map(|k| { let a = std::f64::consts::TAU * k as f64 / n as f64; [0.3 + r * a.cos(), -0.2 + r * a.sin(), 4.0 + 0.3 * r * a.cos()] }).collect() };
+        let shapes = [
+            Shape::Tri(Triangle([[-1.0, -0.5, 3.0], [1.2, -0.3, 3.5], [0.1, 1.4, 6.0]])),
+            Shape::Convex(ConvexPolygon(ring(5, 0.9))),
+            Shape::Convex(ConvexPolygon(ring(MAX_VERTICES + 3, 1.1))),
+            Shape::Ball([0.5, -0.3, 4.0], 1.0),
+        ];
+        for shape in &shapes {
+            let caster = ShadowCaster::new(shape, d);
+            for x in [[0.0, 0.0], [2.0, -1.5], [-0.37, 0.91]] {
+                let (mut by_shape, mut by_caster) = (vec![false; w.len()], vec![false; w.len()]);
+                shape.cast_shadow(x, d, &w, &mut by_shape);
+                caster.cast_shadow(x, &w, &mut by_caster);
+                assert!(by_shape.iter().filter(|&&m| m).count() > 20, "{shape:?} from {x:?} casts a shadow");
+                assert!(by_shape == by_caster, "{shape:?} from {x:?}: the caster's cells differ");
             }
         }
     }

@@ -118,17 +118,23 @@ fn fill_convex_lanes(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
     // several); a centre is x0 + i dx as `Grid::center` computes it, bit for bit.
     let (col_lo, col_hi) = (cols.start as i64, cols.end as i64);
     let u_at = |i: i64| wall.x0 + i as f64 * wall.dx;
-    // Each row's bounds, ROW_LANES rows side by side (the rows past the last are formed and
-    // dropped): per row the same operations in the same order as one row at a time.
-    let (mut vs, mut los, mut his) = ([0.0; ROW_LANES], [0.0; ROW_LANES], [0.0; ROW_LANES]);
-    let (mut slacks, mut firsts, mut lasts) = ([0.0; ROW_LANES], [0.0; ROW_LANES], [0.0; ROW_LANES]);
+    // Each row's run, ROW_LANES rows side by side (the rows past the last are formed and
+    // dropped): per row the same operations in the same order as one row at a time. A run's
+    // ends are held as f64 (exact integers: the first centre at or above lo - slack and one past
+    // the last at or below hi + slack, clipped to the rectangle's columns), so that they too are
+    // formed in lanes; `ok` says the row has a run, `clear` that both its ends' centres clear
+    // every bound by the slack.
+    let (col_lo_f, col_hi_f) = (col_lo as f64, col_hi as f64);
+    let mut vs = [0.0; ROW_LANES];
+    let (mut starts, mut ends) = ([0.0; ROW_LANES], [0.0; ROW_LANES]);
+    let (mut oks, mut clears) = ([false; ROW_LANES], [false; ROW_LANES]);
     for (r, j) in rows.clone().enumerate() {
         let lane = r % ROW_LANES;
         if lane == 0 {
             for (l, v) in vs.iter_mut().enumerate() {
                 *v = wall.y0 + (j + l) as i64 as f64 * wall.dy;
             }
-            (los, his) = ([rect[0]; ROW_LANES], [rect[1]; ROW_LANES]);
+            let (mut los, mut his) = ([rect[0]; ROW_LANES], [rect[1]; ROW_LANES]);
             let mut sizes = [base; ROW_LANES];
             // (Compared by hand: the bounds are finite or infinite, never NaN, and `f64::max`'s
             // NaN handling cost a compare and a blend per edge and row.)
@@ -146,30 +152,37 @@ fn fill_convex_lanes(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
                     sizes[l] = if e > sizes[l] { e } else { sizes[l] };
                 }
             }
-            // The first centre at or above lo - slack (the ceiling of a non-negative index by
-            // truncation, below) and one past the last at or below hi + slack.
+            let mut flat_ok = [true; ROW_LANES];
+            for &(c0, c1) in flat {
+                for l in 0..ROW_LANES {
+                    flat_ok[l] &= !(c1 * (vs[l] - c0) < 0.0);
+                }
+            }
             for l in 0..ROW_LANES {
-                slacks[l] = WIDEN * sizes[l];
-                (firsts[l], lasts[l]) = ((los[l] - slacks[l] - wall.x0) * inv_dx, (his[l] + slacks[l] - wall.x0) * inv_dx);
+                let slack = WIDEN * sizes[l];
+                let (first, last) = ((los[l] - slack - wall.x0) * inv_dx, (his[l] + slack - wall.x0) * inv_dx);
+                // Clipped to [-1, col_hi + 1] first (the same run: every index below col_lo or
+                // above col_hi is clipped again below), then the ceiling and the floor + 1.
+                let f = if first > -1.0 { if first < col_hi_f + 1.0 { first } else { col_hi_f + 1.0 } } else { -1.0 };
+                let g = if last > -1.0 { if last < col_hi_f + 1.0 { last } else { col_hi_f + 1.0 } } else { -1.0 };
+                let (f, g) = (f.ceil(), g.floor() + 1.0);
+                let (i0, i1) = (if f > col_lo_f { f } else { col_lo_f }, if g < col_hi_f { g } else { col_hi_f });
+                starts[l] = i0;
+                ends[l] = i1;
+                oks[l] = flat_ok[l] & (first <= last) & (last >= 0.0) & (i0 < i1);
+                // Where both ends' centres clear every bound by the slack, the exact test passes
+                // there (the slack bounds the exact test's rounding as it bounds the bound's),
+                // and so on the whole run: nothing to settle. (u_at of the same integers.)
+                clears[l] = (wall.x0 + i0 * wall.dx >= los[l] + slack) & (wall.x0 + (i1 - 1.0) * wall.dx <= his[l] - slack);
             }
         }
-        let (v, lo, hi, slack) = (vs[lane], los[lane], his[lane], slacks[lane]);
-        if flat.iter().any(|&(c0, c1)| c1 * (v - c0) < 0.0) {
+        if !oks[lane] {
             continue;
         }
-        let (first, last) = (firsts[lane], lasts[lane]);
-        if !(first <= last) || last < 0.0 {
-            continue;
-        }
-        let start = if first > 0.0 { let t = first as i64; if (t as f64) < first { t.saturating_add(1) } else { t } } else { 0 };
-        let (mut i0, mut i1) = (start.max(col_lo), (last as i64).saturating_add(1).min(col_hi));
-        if i0 >= i1 {
-            continue;
-        }
-        // Where both ends' centres clear every bound by the slack, the exact test passes
-        // there (the slack bounds the exact test's rounding as it bounds the bound's), and so
-        // on the whole run: nothing to settle. Otherwise the exact test trims the ends.
-        if !(u_at(i0) >= lo + slack && u_at(i1 - 1) <= hi - slack) {
+        let v = vs[lane];
+        let (mut i0, mut i1) = (starts[lane] as i64, ends[lane] as i64);
+        // Otherwise the exact test trims the ends.
+        if !clears[lane] {
             while i0 < i1 && !inside([u_at(i0), v]) {
                 i0 += 1;
             }
@@ -209,41 +222,82 @@ const LANES: usize = 4;
 const MAX_CHUNKS: usize = SMALL_RECT_CELLS.div_ceil(LANES);
 
 /// [`fill_convex`]'s exact test at every cell centre of `cols` x `rows` (the polygon `p`'s
-/// bounding rectangle, `s` the sign of its area), with each edge's factor that does not
-/// change along a row taken once per row: the same products in the same order as the test's,
-/// so the same cells, bit for bit. LANES centres of a row are tested side by side (the
-/// rectangle's columns padded to a multiple of LANES; the padding's results are dropped).
+/// bounding rectangle, `s` the sign of its area), LANES centres side by side: along each row
+/// (the rectangle's columns padded to a multiple of LANES, each edge's factor that does not
+/// change along a row taken once per row), or, where fewer lanes are wasted so (a leaf's
+/// shadow of 8 rows of 2 cells), over the rectangle's cells in order, rows after rows. Either
+/// way the same products in the same order as the exact test's, so the same cells, bit for
+/// bit: with each edge's direction multiplied by s = +-1 beforehand, s (a - b) is (s a) - (s b)
+/// exactly (negation is exact and rounding to nearest is symmetric).
 #[inline(always)]
 fn fill_small_lanes(p: &[[f64; 2]], s: f64, wall: &Grid, cols: std::ops::Range<usize>, rows: std::ops::Range<usize>, mask: &mut [bool]) {
     let n = p.len();
-    // Edge k from p[k] to q: s ((q_u - p_u) (v - p_v) - (q_v - p_v) (u - p_u)) >= 0.
-    let (mut du, mut dv, mut pu) = ([0.0; MAX_VERTICES], [0.0; MAX_VERTICES], [0.0; MAX_VERTICES]);
+    // Edge k from p[k] to q: (s (q_u - p_u)) (v - p_v) - (s (q_v - p_v)) (u - p_u) >= 0.
+    let (mut du, mut dv, mut pu, mut pv) = ([0.0; MAX_VERTICES], [0.0; MAX_VERTICES], [0.0; MAX_VERTICES], [0.0; MAX_VERTICES]);
     for k in 0..n {
         let q = p[if k + 1 == n { 0 } else { k + 1 }];
-        (du[k], dv[k], pu[k]) = (q[0] - p[k][0], q[1] - p[k][1], p[k][0]);
+        (du[k], dv[k], pu[k], pv[k]) = (s * (q[0] - p[k][0]), s * (q[1] - p[k][1]), p[k][0], p[k][1]);
     }
-    // The columns' centres, a chunk of LANES each (at most SMALL_RECT_CELLS of them).
-    let chunks = cols.len().div_ceil(LANES).min(MAX_CHUNKS);
-    let mut centres = [[0.0; LANES]; MAX_CHUNKS];
-    for (c, u) in centres.iter_mut().enumerate().take(chunks) {
-        for (l, u) in u.iter_mut().enumerate() {
-            *u = wall.x0 + (cols.start + c * LANES + l) as i64 as f64 * wall.dx;
+    let (n_cols, n_rows) = (cols.len().min(SMALL_RECT_CELLS), rows.len());
+    // The columns' centres (at most SMALL_RECT_CELLS of them), padded to whole chunks.
+    let mut centres = [0.0; MAX_CHUNKS * LANES];
+    for (c, u) in centres.iter_mut().enumerate().take(n_cols.div_ceil(LANES) * LANES) {
+        *u = wall.x0 + (cols.start + c) as i64 as f64 * wall.dx;
+    }
+    // Vector operations per edge: along a row 4 per chunk (and the row's factor), over the
+    // cells in order 6 per chunk (each lane's own row).
+    let along_rows = n_rows * n_cols.div_ceil(LANES) * 4;
+    let over_cells = (n_rows * n_cols).div_ceil(LANES) * 6;
+    if over_cells < along_rows {
+        // Each cell's centre, the rectangle's cells in order (the padding's results dropped).
+        let (mut us, mut vs) = ([0.0; MAX_CHUNKS * LANES], [0.0; MAX_CHUNKS * LANES]);
+        let mut f = 0;
+        for j in rows.clone() {
+            let v = wall.y0 + j as i64 as f64 * wall.dy;
+            for &u in &centres[..n_cols] {
+                if f < us.len() {
+                    (us[f], vs[f]) = (u, v);
+                }
+                f += 1;
+            }
         }
+        let cells = f.min(us.len());
+        let mut hits = [0i64; MAX_CHUNKS * LANES];
+        for c in 0..cells.div_ceil(LANES) {
+            let (u, v) = (&us[c * LANES..c * LANES + LANES], &vs[c * LANES..c * LANES + LANES]);
+            let mut inside = [-1i64; LANES];
+            for k in 0..n {
+                let (a, d, x, y) = (du[k], dv[k], pu[k], pv[k]);
+                for l in 0..LANES {
+                    inside[l] &= -((a * (v[l] - y) - d * (u[l] - x) >= 0.0) as i64);
+                }
+            }
+            hits[c * LANES..c * LANES + LANES].copy_from_slice(&inside);
+        }
+        let mut hit = hits[..cells].iter();
+        for j in rows {
+            for (cell, &h) in mask[j * wall.nx + cols.start..j * wall.nx + cols.end].iter_mut().zip(hit.by_ref()) {
+                *cell |= h != 0;
+            }
+        }
+        return;
     }
+    let chunks = n_cols.div_ceil(LANES);
     let mut along = [0.0; MAX_VERTICES];
     for j in rows {
         let v = wall.y0 + j as i64 as f64 * wall.dy;
         for k in 0..n {
-            along[k] = du[k] * (v - p[k][1]);
+            along[k] = du[k] * (v - pv[k]);
         }
         let row = &mut mask[j * wall.nx + cols.start..j * wall.nx + cols.end];
-        for (c, u) in centres.iter().enumerate().take(chunks) {
+        for c in 0..chunks {
+            let u = &centres[c * LANES..c * LANES + LANES];
             // All ones per lane while every edge passes (a comparison's own mask in a register).
             let mut inside = [-1i64; LANES];
             for k in 0..n {
                 let (a, d, x) = (along[k], dv[k], pu[k]);
                 for l in 0..LANES {
-                    inside[l] &= -((s * (a - d * (u[l] - x)) >= 0.0) as i64);
+                    inside[l] &= -((a - d * (u[l] - x) >= 0.0) as i64);
                 }
             }
             for (cell, &hit) in row[c * LANES..].iter_mut().zip(&inside) {

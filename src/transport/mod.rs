@@ -6,7 +6,7 @@
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
-use crate::rig::occluder::Shape;
+use crate::rig::occluder::{ShadowCaster, Shape};
 use crate::rig::{Grid, Rig};
 
 /// The transport weights of a rig: wall-major, `weights[n * M + m]` for wall cell n = j * Nu + i and
@@ -224,6 +224,7 @@ pub fn compute_with_shapes(rig: &Rig, shapes: &[Shape]) -> Result<Transport> {
     // counted and cleared per sub-sample, not the whole wall.
     let bounds = occluder_bounds(shapes);
     let full = (s * s) as u16;
+    let casters: Vec<ShadowCaster> = shapes.iter().map(|sh| ShadowCaster::new(sh, rig.distance)).collect();
     let mut seen_scene_major = vec![0u16; m * n];
     seen_scene_major.par_chunks_mut(n).enumerate().for_each_init(
         || vec![false; n],
@@ -236,8 +237,8 @@ pub fn compute_with_shapes(rig: &Rig, shapes: &[Shape]) -> Result<Transport> {
             for a in 0..s {
                 for b in 0..s {
                     let x = scene.sub_sample(c, a, b, s);
-                    for sh in shapes {
-                        sh.cast_shadow(x, rig.distance, &wall, mask);
+                    for sh in &casters {
+                        sh.cast_shadow(x, &wall, mask);
                     }
                     let rows = shadowed_rows(bounds, x, rig.distance, &wall);
                     let cells = rows.start * wall.nx..rows.end * wall.nx;
