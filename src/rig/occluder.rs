@@ -296,7 +296,8 @@ impl Shape {
 /// scene-to-wall distance d (a transport's sub-samples): a triangle's or convex facet's
 /// vertices with each one's central-projection magnification d / (d - z) formed once, where
 /// [`Shape::cast_shadow`] divides per vertex and scene point. The same products, so the same
-/// cells bit for bit; every other primitive casts as its `Shape` does.
+/// cells bit for bit; every other primitive (and a facet of more than [`MAX_VERTICES`]
+/// vertices, cast as its fan of triangles) casts as its `Shape` does.
 pub enum ShadowCaster<'a> {
     /// Vertices (x, y, d / (d - z)) in order, the first `len` of them.
     Polygon { vertices: [[f64; 3]; MAX_VERTICES], len: usize },

@@ -161,8 +161,9 @@ fn fill_convex_lanes(p: &[[f64; 2]], wall: &Grid, mask: &mut [bool]) {
             for l in 0..ROW_LANES {
                 let slack = WIDEN * sizes[l];
                 let (first, last) = ((los[l] - slack - wall.x0) * inv_dx, (his[l] + slack - wall.x0) * inv_dx);
-                // Clipped to [-1, col_hi + 1] first (the same run: every index below col_lo or
-                // above col_hi is clipped again below), then the ceiling and the floor + 1.
+                // Clipped to [-1, col_hi + 1] first, then the ceiling and the floor + 1, then to
+                // the rectangle's columns: the same run (a start raised to col_lo, an end cut to
+                // col_hi; a start clipped to col_hi + 1 leaves the row without one).
                 let f = if first > -1.0 { if first < col_hi_f + 1.0 { first } else { col_hi_f + 1.0 } } else { -1.0 };
                 let g = if last > -1.0 { if last < col_hi_f + 1.0 { last } else { col_hi_f + 1.0 } } else { -1.0 };
                 let (f, g) = (f.ceil(), g.floor() + 1.0);
@@ -228,7 +229,8 @@ const MAX_CHUNKS: usize = SMALL_RECT_CELLS.div_ceil(LANES);
 /// shadow of 8 rows of 2 cells), over the rectangle's cells in order, rows after rows. Either
 /// way the same products in the same order as the exact test's, so the same cells, bit for
 /// bit: with each edge's direction multiplied by s = +-1 beforehand, s (a - b) is (s a) - (s b)
-/// exactly (negation is exact and rounding to nearest is symmetric).
+/// exactly (negation is exact and rounding to nearest is symmetric; only an exact zero's sign
+/// may differ, and both zeros pass the test).
 #[inline(always)]
 fn fill_small_lanes(p: &[[f64; 2]], s: f64, wall: &Grid, cols: std::ops::Range<usize>, rows: std::ops::Range<usize>, mask: &mut [bool]) {
     let n = p.len();
@@ -254,14 +256,13 @@ fn fill_small_lanes(p: &[[f64; 2]], s: f64, wall: &Grid, cols: std::ops::Range<u
         let mut f = 0;
         for j in rows.clone() {
             let v = wall.y0 + j as i64 as f64 * wall.dy;
+            // (At most SMALL_RECT_CELLS cells in all: the caller's rule.)
             for &u in &centres[..n_cols] {
-                if f < us.len() {
-                    (us[f], vs[f]) = (u, v);
-                }
+                (us[f], vs[f]) = (u, v);
                 f += 1;
             }
         }
-        let cells = f.min(us.len());
+        let cells = f;
         let mut hits = [0i64; MAX_CHUNKS * LANES];
         for c in 0..cells.div_ceil(LANES) {
             let (u, v) = (&us[c * LANES..c * LANES + LANES], &vs[c * LANES..c * LANES + LANES]);
