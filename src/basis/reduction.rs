@@ -51,12 +51,15 @@ impl SceneSpan {
     /// not apply (not a single depth on the scene plane) or would not pay
     /// (r > WORTH_IT K).
     pub fn of(op: &Operator<'_>, variances: &[f64]) -> Option<SceneSpan> {
-        SceneSpan::of_basis(op.basis, &op.transport.scene, variances)
+        SceneSpan::of_basis(op.basis, &op.transport.scene, variances, WORTH_IT)
     }
 
-    /// [`SceneSpan::of`] from the basis and the scene grid alone: the span does not depend on
-    /// the transport (a pose fit forms it once for every pose it scores).
-    pub fn of_basis(basis: &crate::prior::Basis, scene: &crate::rig::Grid, variances: &[f64]) -> Option<SceneSpan> {
+    /// [`SceneSpan::of`] from the basis and the scene grid alone (the span does not depend on
+    /// the transport: a pose fit forms it once for every pose it scores), kept where its rank r
+    /// is at most `worth_it` K (`WORTH_IT` where only the factorisations' size counts; 1 where
+    /// the rows' cost does too, which the span forms by one product instead of an FFT per wall
+    /// row, so that it pays even where it keeps every component).
+    pub fn of_basis(basis: &crate::prior::Basis, scene: &crate::rig::Grid, variances: &[f64], worth_it: f64) -> Option<SceneSpan> {
         let k = variances.len();
         if !basis.on_scene_plane() || k != basis.n_real || k < 8 {
             return None;
@@ -73,7 +76,7 @@ impl SceneSpan {
         });
         let (l, cells) = pivoted_factor(sigma)?;
         let (m, r) = (l.nrows(), l.ncols());
-        if r == 0 || r as f64 > WORTH_IT * k as f64 {
+        if r == 0 || r as f64 > worth_it * k as f64 {
             return None;
         }
         // V = C_I^T L_1^-T (K x r), I the pivot cells and L_1 their r x r block of the factor:

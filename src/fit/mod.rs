@@ -248,7 +248,10 @@ impl PoseScorer {
         let variances = basis.column_variances();
         let candidates = opts.background.candidates();
         let nuisance = candidates.iter().flatten().copied().max().map(|o| background::columns(&wall, o));
-        let span = SceneSpan::of_basis(&basis, &scene, &variances).map(std::sync::Arc::new);
+        // Every pose's rows are formed in it: worth it whatever its rank (the coarse search's
+        // K = 100 keeps all 100 on the real case's 1044 cells, whose FFTs were a fifth of that
+        // fit).
+        let span = SceneSpan::of_basis(&basis, &scene, &variances, 1.0).map(std::sync::Arc::new);
         Ok(PoseScorer {
             rig, observation, basis, variances, folds, nuisance, candidates, kind, span,
             chosen: Cell::new((None, 1.0)), cache: RefCell::new(HashMap::new()), seconds: RefCell::new(Vec::new()),
@@ -431,7 +434,8 @@ mod tests {
 
     #[test]
     fn a_two_d_scorer_scores_in_the_scene_span_as_in_the_fourier_coefficients() {
-        // One depth on the scene plane: the scorer forms every pose's system in the span.
+        // One depth on the scene plane: the scorer forms every pose's system in the span,
+        // whatever its rank.
         let text = r#"{"units":"inches","distance":10,"wall":{"width":8,"height":6,"cells":[24,18]},
             "scene":{"width":4,"height":3,"center":[0.5,0],"cells":[7,5]},"depth_range":[0,0],"visibility_supersample":2,
             "occluders":[{"type":"sphere","center":[0.2,0.1,5],"radius":1}]}"#;
@@ -440,10 +444,13 @@ mod tests {
         let scene: Vec<f64> = (0..t.n_scene()).map(|k| 1.0 + ((k * 7) % 5) as f64).collect();
         let observation = vec![(0..t.n_wall()).map(|n| t.observe_cell(n, &scene)).enumerate().map(|(n, v)| v + 0.01 * ((n * 13 % 7) as f64 - 3.0)).collect::<Vec<f64>>()];
         let opts = PoseFitOptions { components: 60, ..PoseFitOptions::for_rig(&rig, false) };
-        for kind in [PoseScore::Map, PoseScore::HeldOut] {
-            let spanned = PoseScorer::new(&rig, &observation, &opts, 60, kind).unwrap();
-            assert!(spanned.span.as_ref().is_some_and(|sp| sp.rank() < sp.components()), "a 2-D basis reduces");
-            let mut fourier = PoseScorer::new(&rig, &observation, &opts, 60, kind).unwrap();
+        // 60 components on 35 cells reduce; 12 keep every one (a change of basis alone, taken
+        // for its cheaper rows).
+        for (kind, k) in [(PoseScore::Map, 60), (PoseScore::HeldOut, 60), (PoseScore::HeldOut, 12)] {
+            let spanned = PoseScorer::new(&rig, &observation, &opts, k, kind).unwrap();
+            let kept = spanned.span.as_ref().map(|sp| (sp.rank(), sp.components()));
+            assert!(kept.is_some_and(|(r, kk)| if k == 60 { r < kk } else { r == kk }), "{kind:?}, K = {k}: span (r, K) {kept:?}");
+            let mut fourier = PoseScorer::new(&rig, &observation, &opts, k, kind).unwrap();
             fourier.span = None;
             let (a, b) = (spanned.choose_at(&Pose::default()).unwrap(), fourier.choose_at(&Pose::default()).unwrap());
             assert!((a - b).abs() <= 1e-6 * b.abs(), "{kind:?} at the stated pose: {a} against {b}");
