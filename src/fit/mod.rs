@@ -179,8 +179,8 @@ pub struct PoseScorer {
     nuisance: Option<Mat<f64>>,
     candidates: Vec<Option<usize>>,
     /// A 2-D basis's scene span (`basis::reduction`): every pose's system is formed and scored
-    /// in its reduced unknowns (the rows from the transport by one product, no FFT). None for
-    /// a 4-D basis or where it would not pay.
+    /// in its reduced unknowns (the rows from the transport by one product, no FFT), whatever
+    /// its rank. None for a 4-D basis (or one too small to reduce: `SceneSpan::of_basis`).
     span: Option<std::sync::Arc<SceneSpan>>,
     /// Background model and level scores are taken at.
     chosen: Cell<(Option<usize>, f64)>,

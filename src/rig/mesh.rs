@@ -14,8 +14,13 @@ use super::Grid;
 /// Where the ray from scene point `x` (at height `d`) through point `p` (height p[2] < d) meets the wall.
 #[inline]
 pub fn project_to_wall(x: [f64; 2], d: f64, p: [f64; 3]) -> [f64; 2] {
-    let s = magnification(d, p[2]);
-    [x[0] + (p[0] - x[0]) * s, x[1] + (p[1] - x[1]) * s]
+    project_magnified(x, [p[0], p[1]], magnification(d, p[2]))
+}
+
+/// [`project_to_wall`] of a point at lateral position `p` whose [`magnification`] `m` is known.
+#[inline]
+pub fn project_magnified(x: [f64; 2], p: [f64; 2], m: f64) -> [f64; 2] {
+    [x[0] + (p[0] - x[0]) * m, x[1] + (p[1] - x[1]) * m]
 }
 
 /// The central projection's magnification from a scene point (height d) onto the wall of a

@@ -328,7 +328,7 @@ impl<'a> ShadowCaster<'a> {
             ShadowCaster::Polygon { vertices, len } => {
                 let mut projected = [[0.0; 2]; MAX_VERTICES];
                 for (q, v) in projected.iter_mut().zip(&vertices[..*len]) {
-                    *q = [x[0] + (v[0] - x[0]) * v[2], x[1] + (v[1] - x[1]) * v[2]];
+                    *q = mesh::project_magnified(x, [v[0], v[1]], v[2]);
                 }
                 super::raster::fill_convex(&projected[..*len], wall, mask);
             }

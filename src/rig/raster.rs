@@ -222,6 +222,14 @@ const LANES: usize = 4;
 /// Chunks of LANES centres a row of [`fill_small_lanes`]' rectangle can hold.
 const MAX_CHUNKS: usize = SMALL_RECT_CELLS.div_ceil(LANES);
 
+/// Whether [`fill_small_lanes`] tests a rectangle of `n_cols` x `n_rows` cells over its cells in
+/// order rather than along each row: where that takes fewer vector operations per edge (along
+/// a row 4 per chunk of LANES columns, and the row's factor; over the cells 6 per chunk, each
+/// lane's own row).
+fn small_by_cells(n_cols: usize, n_rows: usize) -> bool {
+    (n_rows * n_cols).div_ceil(LANES) * 6 < n_rows * n_cols.div_ceil(LANES) * 4
+}
+
 /// [`fill_convex`]'s exact test at every cell centre of `cols` x `rows` (the polygon `p`'s
 /// bounding rectangle, `s` the sign of its area), LANES centres side by side: along each row
 /// (the rectangle's columns padded to a multiple of LANES, each edge's factor that does not
@@ -246,11 +254,7 @@ fn fill_small_lanes(p: &[[f64; 2]], s: f64, wall: &Grid, cols: std::ops::Range<u
     for (c, u) in centres.iter_mut().enumerate().take(n_cols.div_ceil(LANES) * LANES) {
         *u = wall.x0 + (cols.start + c) as i64 as f64 * wall.dx;
     }
-    // Vector operations per edge: along a row 4 per chunk (and the row's factor), over the
-    // cells in order 6 per chunk (each lane's own row).
-    let along_rows = n_rows * n_cols.div_ceil(LANES) * 4;
-    let over_cells = (n_rows * n_cols).div_ceil(LANES) * 6;
-    if over_cells < along_rows {
+    if small_by_cells(n_cols, n_rows) {
         // Each cell's centre, the rectangle's cells in order (the padding's results dropped).
         let (mut us, mut vs) = ([0.0; MAX_CHUNKS * LANES], [0.0; MAX_CHUNKS * LANES]);
         let mut f = 0;
@@ -366,7 +370,7 @@ pub(crate) mod tests {
             state ^= state << 17;
             (state >> 11) as f64 / (1u64 << 53) as f64
         };
-        let (mut small, mut runs) = (0, 0);
+        let (mut small, mut by_cells, mut runs) = (0, 0, 0);
         for case in 0..800 {
             let n = 3 + case % 14;
             // Every other one small (a leaf's shadow: SMALL_RECT_CELLS or fewer cells in its
@@ -401,9 +405,13 @@ pub(crate) mod tests {
                 continue;
             }
             let (lo, hi) = p.iter().fold(([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]), |(lo, hi), q| ([lo[0].min(q[0]), lo[1].min(q[1])], [hi[0].max(q[0]), hi[1].max(q[1])]));
-            match w.cols_within(lo[0], hi[0]).len() * w.rows_within(lo[1], hi[1]).len() {
+            let (n_cols, n_rows) = (w.cols_within(lo[0], hi[0]).len(), w.rows_within(lo[1], hi[1]).len());
+            match n_cols * n_rows {
                 0 => {}
-                cells if cells <= SMALL_RECT_CELLS => small += 1,
+                cells if cells <= SMALL_RECT_CELLS => {
+                    small += 1;
+                    by_cells += small_by_cells(n_cols, n_rows) as usize;
+                }
                 _ => runs += 1,
             }
             let mut fast = vec![false; w.len()];
@@ -417,6 +425,8 @@ pub(crate) mod tests {
             assert!(differ.is_empty(), "case {case}: {p:?}: cells (column, row, exact) {differ:?}");
         }
         assert!(small >= 150 && runs >= 300, "both ways of filling tried: {small} small, {runs} by runs");
+        // (48 and 296 of the 344 small ones.)
+        assert!(by_cells >= 20 && small - by_cells >= 100, "both ways of testing the small ones tried: {by_cells} over their cells, {} along rows", small - by_cells);
     }
 
     /// The convex hull of `pts` ([`super::convex_hull`] without tags).

@@ -186,12 +186,13 @@ pub fn area_visibility(shapes: &[Shape], distance: f64, wall: &Grid, scene: &Gri
     let c = scene.center(cell % scene.nx, cell / scene.nx);
     let mut seen = vec![0u32; wall.len()];
     let mut mask = vec![false; fine.len()];
+    let casters: Vec<ShadowCaster> = shapes.iter().map(|sh| ShadowCaster::new(sh, distance)).collect();
     for a in 0..s {
         for b in 0..s {
             let x = scene.sub_sample(c, a, b, s);
             mask.fill(false);
-            for sh in shapes {
-                sh.cast_shadow(x, distance, &fine, &mut mask);
+            for sh in &casters {
+                sh.cast_shadow(x, &fine, &mut mask);
             }
             for (j, fine_row) in mask.chunks_exact(fine.nx).enumerate() {
                 let row = &mut seen[j / w * wall.nx..(j / w + 1) * wall.nx];
