@@ -31,19 +31,33 @@ pub const RELATIVE_FLOOR: f64 = 1e-10;
 /// it saves less than half the cost of a factorisation).
 pub const WORTH_IT: f64 = 0.8;
 
+/// Columns of the span's factor taken at a time by `SceneSpan::fill_rows_at`.
+const SPAN_COLUMN_BLOCK: usize = 128;
+
 /// The scene span of a 2-D basis: f = Q z (K x r) maps the reduced unknowns to Fourier
 /// coefficients and B = B_z P^T (P: K x r) lifts anything formed in them back.
 pub struct SceneSpan {
     /// D^1/2 V: B_z = B Q.
     pub q: Mat<f64>,
-    /// D^-1/2 V: B = B_z P^T.
-    pub p: Mat<f64>,
+    /// The prior standard deviations D^1/2 (K), which turn Q into P (`SceneSpan::p`).
+    sd: Vec<f64>,
     /// S Q = C V (M x r; the pivoted factor's rows put back in cell order): the scene each
     /// reduced unknown stands for, so that a
     /// row of B_z is the transport's row W(., u) times it (no FFT).
     pub scene: Mat<f64>,
-    /// `scene` rounded to f32, for the rows (`fill_rows_at`).
-    scene32: Mat<f32>,
+    /// The map the rows are formed with (`fill_rows_at`), in f32.
+    rows_map: RowsMap,
+}
+
+/// `SceneSpan::scene` rounded to f32 for the rows, in the order that makes them cheaper.
+enum RowsMap {
+    /// In cell order (W's rows copied as they are, one dense product): where r <= M / 2 the
+    /// pivot order would save at most a quarter of the product, less than its gather costs
+    /// (the real case's coarse pose search, r = K = 100 of 1044 cells: 11.7 -> 12.1 s).
+    Cells(Mat<f32>),
+    /// The pivoted factor L itself (M x r, rows in pivot order: lower trapezoidal) and the
+    /// scene cell of each of its rows.
+    Pivoted { factor: Mat<f32>, pivots: Vec<usize> },
 }
 
 impl SceneSpan {
@@ -84,16 +98,22 @@ impl SceneSpan {
         // L_1 V^T = C_I on V's transposed view (V is formed column by column, a pivot cell each).
         let mut v = scaled_synthesis_at(basis, scene, &cells[..r], &sd);
         faer::linalg::triangular_solve::solve_lower_triangular_in_place(l.as_ref().subrows(0, r), v.as_mut().transpose_mut(), faer::Par::rayon(0));
-        let q = Mat::from_fn(k, r, |i, j| sd[i] * v[(i, j)]);
-        let p = Mat::from_fn(k, r, |i, j| if sd[i] > 0.0 { v[(i, j)] / sd[i] } else { 0.0 });
+        let mut q = Mat::<f64>::zeros(k, r);
+        for j in 0..r {
+            q.col_as_slice_mut(j).iter_mut().zip(v.col_as_slice(j)).zip(&sd).for_each(|((qi, vi), si)| *qi = si * vi);
+        }
         let mut scene = Mat::<f64>::zeros(m, r);
         for (i, &cell) in cells.iter().enumerate() {
             for j in 0..r.min(i + 1) {
                 scene[(cell, j)] = l[(i, j)];
             }
         }
-        let scene32 = Mat::from_fn(m, r, |i, j| scene[(i, j)] as f32);
-        Some(SceneSpan { q, p, scene, scene32 })
+        let rows_map = if 2 * r > m {
+            RowsMap::Pivoted { factor: Mat::from_fn(m, r, |i, j| l[(i, j)] as f32), pivots: cells }
+        } else {
+            RowsMap::Cells(Mat::from_fn(m, r, |i, j| scene[(i, j)] as f32))
+        };
+        Some(SceneSpan { q, sd, scene, rows_map })
     }
 
     /// Fills row i of `out` (r columns) with row `wall_rows[i]` of B_z = W S Q, formed in f32
@@ -101,20 +121,56 @@ impl SceneSpan {
     /// real 2-D case in f64, about half that in f32; its rounding, a few 1e-7 of each row's
     /// terms, moved that case's picture by 1.4e-6 of its peak and its level by 7e-6) and
     /// widened to f64 for the Grams, which stay f64.
+    ///
+    /// S Q is the pivoted factor L with its rows put back in cell order, so with W's columns
+    /// taken in pivot order the product is W L, and L is lower trapezoidal: its column j is
+    /// zero above row j. Taken SPAN_COLUMN_BLOCK columns at a time, each block's product
+    /// starts at the block's first row: about (2M - r) / 2M of the dense product's
+    /// multiply-adds (two thirds on the real case, M = 1044 cells, r = 746; its rows 0.174 ->
+    /// 0.144 s, minima of 7). Where r <= M / 2 the rows are formed in cell order (`RowsMap`).
     pub fn fill_rows_at(&self, op: &Operator<'_>, wall_rows: &[usize], mut out: faer::MatMut<'_, f64>) {
-        let (m, r) = (self.scene32.nrows(), self.rank());
-        // W^T with one wall row per column: each copied whole from the transport's row.
+        let (m, r) = (self.scene.nrows(), self.rank());
+        let par = faer::Par::rayon(0);
+        // W^T with one wall row per column (its entries in the map's order).
         let mut wt = Mat::<f32>::zeros(m, wall_rows.len());
-        for (i, &n) in wall_rows.iter().enumerate() {
-            wt.col_as_slice_mut(i).copy_from_slice(op.transport.row(n));
-        }
         let mut z = Mat::<f32>::zeros(wall_rows.len(), r);
-        faer::linalg::matmul::matmul(z.as_mut(), faer::Accum::Replace, wt.transpose(), self.scene32.as_ref(), 1.0, faer::Par::rayon(0));
+        match &self.rows_map {
+            RowsMap::Cells(map) => {
+                for (i, &n) in wall_rows.iter().enumerate() {
+                    wt.col_as_slice_mut(i).copy_from_slice(op.transport.row(n));
+                }
+                faer::linalg::matmul::matmul(z.as_mut(), faer::Accum::Replace, wt.transpose(), map.as_ref(), 1.0, par);
+            }
+            RowsMap::Pivoted { factor, pivots } => {
+                for (i, &n) in wall_rows.iter().enumerate() {
+                    let row = op.transport.row(n);
+                    wt.col_as_slice_mut(i).iter_mut().zip(pivots).for_each(|(w, &cell)| *w = row[cell]);
+                }
+                // Column block [j0, j0 + b) of L is zero above its row j0: one dense product
+                // each, of W's columns from j0 on.
+                for j0 in (0..r).step_by(SPAN_COLUMN_BLOCK) {
+                    let b = SPAN_COLUMN_BLOCK.min(r - j0);
+                    let (w, l) = (wt.as_ref().subrows(j0, m - j0).transpose(), factor.as_ref().submatrix(j0, j0, m - j0, b));
+                    faer::linalg::matmul::matmul(z.as_mut().subcols_mut(j0, b), faer::Accum::Replace, w, l, 1.0, par);
+                }
+            }
+        }
         for j in 0..r {
             for i in 0..wall_rows.len() {
                 out[(i, j)] = z[(i, j)] as f64;
             }
         }
+    }
+
+    /// P = D^-1/2 V (K x r): B = B_z P^T lifts what is formed in the reduced unknowns back
+    /// to the Fourier coefficients (formed on demand from Q: only a lift of the whole system
+    /// needs it). A component of zero prior variance gets a zero row.
+    pub fn p(&self) -> Mat<f64> {
+        let mut p = self.q.clone();
+        for j in 0..p.ncols() {
+            p.col_as_slice_mut(j).iter_mut().zip(&self.sd).for_each(|(x, s)| *x = if *s > 0.0 { *x / (s * s) } else { 0.0 });
+        }
+        p
     }
 
     /// Number of reduced unknowns r.
@@ -177,12 +233,13 @@ fn stationary_covariance(basis: &crate::prior::Basis, scene: &crate::rig::Grid, 
     let m = nx * ny;
     let mut sigma = Mat::<f64>::zeros(m, m);
     for b in 0..m {
-        let (ib, jb) = ((b % nx) as isize, (b / nx) as isize);
-        for a in b..m {
-            let (ia, ja) = ((a % nx) as isize, (a / nx) as isize);
-            // c(d) = c(-d): the y offset is made non-negative (ja >= jb here, as a >= b).
-            let (dx, dy) = (ia - ib, ja - jb);
-            sigma[(a, b)] = table[((dx + nx as isize - 1) as usize, dy as usize)];
+        let (ib, jb) = (b % nx, b / nx);
+        let col = &mut sigma.col_as_slice_mut(b)[b..];
+        // c(d) = c(-d): the y offset is made non-negative (ja >= jb here, as a >= b). Cell a =
+        // ia + nx ja runs from b: the rest of row jb, then every later row whole.
+        for (a, entry) in (b..m).zip(col.iter_mut()) {
+            let (ia, ja) = (a % nx, a / nx);
+            *entry = table.col_as_slice(ja - jb)[ia + nx - 1 - ib];
         }
     }
     Some(sigma)
@@ -192,20 +249,35 @@ fn stationary_covariance(basis: &crate::prior::Basis, scene: &crate::rig::Grid, 
 /// the Fourier components' values at that cell times their prior standard deviations `sd`),
 /// for a basis on the scene plane (every wall phase 1): `Operator::view_matrix(0)`'s rows to
 /// rounding (the phase here from the signed frequency, there from its bin on the padded grid).
+///
+/// The phase is separable, e^(i 2 pi (kx x / Px + ky y / Py)) = e_x(kx, x) e_y(ky, y): each
+/// axis's factors are tabulated once (a few thousand sines and cosines, where every cell's
+/// every frequency took 0.76 million on the real case) and each entry is their complex product.
 fn scaled_synthesis_at(basis: &crate::prior::Basis, scene: &crate::rig::Grid, cells: &[usize], sd: &[f64]) -> Mat<f64> {
-    let nx = scene.nx;
+    let (nx, ny) = (scene.nx, scene.ny);
     let [px, py] = basis.scene_pad;
     let offsets = basis.column_offsets();
+    // Per axis, the frequencies' range and the table of (cos, sin) at every (frequency, cell index).
+    let axis = |ks: &mut dyn Iterator<Item = i32>, n: usize, pad: usize| {
+        let (lo, hi) = ks.fold((0, 0), |(lo, hi), k| (lo.min(k), hi.max(k)));
+        let table: Vec<(f64, f64)> = (lo..=hi)
+            .flat_map(|k| (0..n).map(move |i| std::f64::consts::TAU * k as f64 * i as f64 / pad as f64))
+            .map(|t| (t.cos(), t.sin()))
+            .collect();
+        (lo, table)
+    };
+    let (lo_x, tx) = axis(&mut basis.freqs.iter().map(|f| f.kx), nx, px);
+    let (lo_y, ty) = axis(&mut basis.freqs.iter().map(|f| f.ky), ny, py);
     let mut out = Mat::<f64>::zeros(basis.n_real, cells.len());
     for (j, &cell) in cells.iter().enumerate() {
-        let (ix, iy) = ((cell % nx) as f64, (cell / nx) as f64);
+        let (ix, iy) = (cell % nx, cell / nx);
         let col = out.col_as_slice_mut(j);
         for (f, &o) in basis.freqs.iter().zip(&offsets) {
-            let theta = std::f64::consts::TAU * (f.kx as f64 * ix / px as f64 + f.ky as f64 * iy / py as f64);
-            let (sin, cos) = theta.sin_cos();
-            col[o] = cos * sd[o];
+            let (cx, sx) = tx[(f.kx - lo_x) as usize * nx + ix];
+            let (cy, sy) = ty[(f.ky - lo_y) as usize * ny + iy];
+            col[o] = (cx * cy - sx * sy) * sd[o];
             if f.with_sin {
-                col[o + 1] = sin * sd[o + 1];
+                col[o + 1] = (sx * cy + cx * sy) * sd[o + 1];
             }
         }
     }
@@ -278,22 +350,33 @@ mod tests {
         assert!(span.rank() <= t.scene.len() && span.rank() < span.components(), "r = {}", span.rank());
         let mut rows = Mat::<f64>::zeros(op.rows(), op.cols());
         op.fill_rows(0, rows.as_mut());
-        let lifted = (&rows * &span.q) * span.p.transpose();
+        let lifted = (&rows * &span.q) * span.p().transpose();
         let scale = (0..rows.nrows()).flat_map(|i| (0..rows.ncols()).map(move |j| (i, j))).map(|(i, j)| rows[(i, j)].abs()).fold(0.0, f64::max);
         let err = (0..rows.nrows()).flat_map(|i| (0..rows.ncols()).map(move |j| (i, j))).map(|(i, j)| (rows[(i, j)] - lifted[(i, j)]).abs()).fold(0.0, f64::max);
         assert!(err <= 1e-4 * scale, "B - B Q P^T: {err:.2e} of {scale:.2e}");
-        // The rows formed from the transport without an FFT are B Q.
-        let all: Vec<usize> = (0..op.rows()).collect();
-        let mut direct = Mat::<f64>::zeros(op.rows(), span.rank());
-        span.fill_rows_at(&op, &all, direct.as_mut());
-        let bq = &rows * &span.q;
-        let d = (0..bq.nrows()).flat_map(|i| (0..bq.ncols()).map(move |j| (i, j))).map(|(i, j)| (bq[(i, j)] - direct[(i, j)]).abs()).fold(0.0, f64::max);
-        // Formed in f32 (sums over 35 scene cells): within a few f32 roundings (6e-8) of the
-        // reduced rows' largest entry.
-        let scale_z = (0..bq.nrows()).flat_map(|i| (0..bq.ncols()).map(move |j| (i, j))).map(|(i, j)| bq[(i, j)].abs()).fold(0.0, f64::max);
-        assert!(d <= 1e-6 * scale_z, "W S Q - B Q: {d:.2e} of {scale_z:.2e}");
+        // The rows formed from the transport without an FFT are B Q: in pivot order here (r
+        // above half the 35 cells), in cell order for a span of 12 components.
+        assert!(matches!(span.rows_map, RowsMap::Pivoted { .. }), "r = {}", span.rank());
+        let (t12, b12) = sphere_rig([8.0, 6.0], [14, 12], "[0, 0]", 12);
+        let op12 = Operator::new(&t12, &b12);
+        let span12 = SceneSpan::of_basis(&b12, &t12.scene, &b12.column_variances(), 1.0).expect("a 2-D basis reduces");
+        assert!(matches!(span12.rows_map, RowsMap::Cells(_)), "r = {}", span12.rank());
+        for (op, span) in [(&op, &span), (&op12, &span12)] {
+            let mut rows = Mat::<f64>::zeros(op.rows(), op.cols());
+            op.fill_rows(0, rows.as_mut());
+            // Some rows, out of order (as a fold's are).
+            let some: Vec<usize> = (0..op.rows()).rev().step_by(3).collect();
+            let mut direct = Mat::<f64>::zeros(some.len(), span.rank());
+            span.fill_rows_at(op, &some, direct.as_mut());
+            let bq = &rows * &span.q;
+            let d = some.iter().enumerate().flat_map(|(i, &n)| (0..bq.ncols()).map(move |j| (i, n, j))).map(|(i, n, j)| (bq[(n, j)] - direct[(i, j)]).abs()).fold(0.0, f64::max);
+            // Formed in f32 (sums over 35 scene cells): within a few f32 roundings (6e-8) of
+            // the reduced rows' largest entry.
+            let scale_z = (0..bq.nrows()).flat_map(|i| (0..bq.ncols()).map(move |j| (i, j))).map(|(i, j)| bq[(i, j)].abs()).fold(0.0, f64::max);
+            assert!(d <= 1e-6 * scale_z, "r = {}: W S Q - B Q: {d:.2e} of {scale_z:.2e}", span.rank());
+        }
         // Q^T P = V^T V = I.
-        let i = span.q.transpose() * &span.p;
+        let i = span.q.transpose() * span.p();
         for a in 0..span.rank() {
             for b in 0..span.rank() {
                 assert!((i[(a, b)] - if a == b { 1.0 } else { 0.0 }).abs() < 1e-6, "({a}, {b}) {}", i[(a, b)]);
@@ -345,7 +428,7 @@ mod tests {
         variances[2] *= 2.0;
         assert!(stationary_covariance(&b, &t.scene, &variances).is_none());
         let span = SceneSpan::of(&op, &variances).expect("a 2-D basis reduces");
-        let i = span.q.transpose() * &span.p;
+        let i = span.q.transpose() * span.p();
         for a in 0..span.rank() {
             for c in 0..span.rank() {
                 assert!((i[(a, c)] - if a == c { 1.0 } else { 0.0 }).abs() < 1e-6, "({a}, {c}) {}", i[(a, c)]);

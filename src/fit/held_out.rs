@@ -49,7 +49,7 @@ impl<'a> HeldOut<'a> {
     /// The background model block cross-validation chooses for transport `t`, with its
     /// candidate's figures; `what` names the fit in the refusal of a zero transfer.
     pub fn choose_background(&self, t: &Transport, what: &str) -> Result<solve::crossval::CvCandidate> {
-        let (tried, chosen, _) = solve::choose_by_cross_validation(&self.system(t, self.candidates.clone())?, &self.variances)?
+        let (tried, chosen, _) = solve::choose_by_cross_validation(self.system(t, self.candidates.clone())?, &self.variances)?
             .ok_or_else(|| Error::Refused(format!("the transfer is zero (a fully opaque occluder?): there is no {what} to fit")))?;
         Ok(tried[chosen].clone())
     }
@@ -57,7 +57,7 @@ impl<'a> HeldOut<'a> {
     /// The held-out figures of transport `t` at background `order` (its own best level), None
     /// where the transfer is zero.
     pub fn score(&self, t: &Transport, order: Option<usize>) -> Result<Option<solve::crossval::CvCandidate>> {
-        Ok(solve::cross_validate(&self.system(t, vec![order])?, &self.variances, order)?.map(|(c, _)| c))
+        Ok(solve::cross_validate(self.system(t, vec![order])?, &self.variances, order)?.map(|(c, _)| c))
     }
 
     /// Real components each evaluation uses.

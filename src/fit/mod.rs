@@ -340,7 +340,7 @@ impl PoseScorer {
     /// are taken at) and returns the score there. Clears the score cache.
     pub fn choose_at(&self, pose: &Pose) -> Result<f64> {
         let sys = self.system(pose, true)?.ok_or_else(|| Error::Refused("the starting pose puts an occluder outside the space between the wall and the scene plane".into()))?;
-        let (tried, chosen, _) = solve::choose_by_cross_validation(&sys, &self.variances)?
+        let (tried, chosen, _) = solve::choose_by_cross_validation(sys, &self.variances)?
             .ok_or_else(|| Error::Refused("the transfer is zero at the starting pose (a fully opaque occluder?): there is no pose to fit".into()))?;
         self.chosen.set((tried[chosen].background_order, tried[chosen].lambda_relative));
         self.cache.borrow_mut().clear();
@@ -359,7 +359,7 @@ impl PoseScorer {
         let value = match self.system(&Pose::from_params(params), self.kind == PoseScore::HeldOut)? {
             Some(sys) => match self.kind {
                 PoseScore::Map => solve::map_score_of(&sys, &self.variances, cand, lambda),
-                PoseScore::HeldOut => solve::held_out_score(&sys, &self.variances, cand, lambda),
+                PoseScore::HeldOut => solve::held_out_score(sys, &self.variances, cand, lambda),
             }
             .unwrap_or(f64::INFINITY),
             None => f64::INFINITY,

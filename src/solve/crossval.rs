@@ -65,11 +65,15 @@ pub(crate) struct StdFold {
     yty: Vec<f64>,
 }
 
-/// Standardises the folds' normal equations with the whole system's column scales.
+/// Standardises the folds' normal equations with the whole system's column scales (in place:
+/// a fold is copied only where it has more columns than `sd`, which it is then cut to; the
+/// copies of nine 766 x 766 folds took 29 ms of the real 2-D case, most of it faulting fresh
+/// pages in).
 pub(crate) fn standardise_folds(folds: Vec<Normal>, sd: &[f64]) -> Vec<StdFold> {
     folds
         .into_iter()
         .map(|f| {
+            let f = if f.btb.ncols() == sd.len() { f } else { super::truncated(&f, sd.len()) };
             let (mut m, rhs, yty, _) = super::scaled(f, sd);
             for j in 0..m.ncols() {
                 for i in j + 1..m.nrows() {
@@ -84,7 +88,31 @@ pub(crate) fn standardise_folds(folds: Vec<Normal>, sd: &[f64]) -> Vec<StdFold> 
 /// The held-out squared error of every fold and channel (`[fold][channel]`) at lambda
 /// (absolute, standardised units); None when a training system is not positive definite.
 pub(crate) fn held_out_error(s: &Standardised, folds: &[StdFold], lambda: f64) -> Option<Vec<Vec<f64>>> {
-    held_out_errors_nested(s, folds, lambda, &[s.sd.len()]).pop().flatten()
+    held_out_errors_nested(s, folds, lambda, &[s.sd.len()], &TrainingBuffers::default()).pop().flatten()
+}
+
+/// The work buffers the folds' training systems are formed and factorised in, one per fold
+/// being worked on, kept from one level to the next: a fresh 766 x 766 buffer per fold and
+/// level cost the real 2-D case about 4 ms of page faults each time.
+#[derive(Default)]
+pub(crate) struct TrainingBuffers(std::sync::Mutex<Vec<Mat<f64>>>);
+
+impl TrainingBuffers {
+    /// A k x k buffer (its contents whatever the last user left).
+    fn take(&self, k: usize) -> Mat<f64> {
+        let kept = self.0.lock().ok().and_then(|mut v| v.pop());
+        match kept {
+            Some(m) if m.nrows() == k => m,
+            _ => Mat::zeros(k, k),
+        }
+    }
+
+    /// Gives a buffer back for the next fold.
+    fn give(&self, m: Mat<f64>) {
+        if let Ok(mut v) = self.0.lock() {
+            v.push(m);
+        }
+    }
 }
 
 /// The held-out squared errors (`[candidate][fold][channel]`) at lambda of nested candidate
@@ -97,7 +125,7 @@ pub(crate) fn held_out_error(s: &Standardised, folds: &[StdFold], lambda: f64) -
 /// The folds are independent: they are factorised side by side, one sequential factorisation
 /// per thread, each in its own buffer (a 771 x 771 factor took 2.7 ms so against 3.6-4.8 ms
 /// with both cores on one factorisation, session 16's machine; 6-7 ms so on session 20's).
-pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda: f64, sizes: &[usize]) -> Vec<Option<Vec<Vec<f64>>>> {
+pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda: f64, sizes: &[usize], buffers: &TrainingBuffers) -> Vec<Option<Vec<Vec<f64>>>> {
     use rayon::prelude::*;
     let k = sizes.iter().copied().max().unwrap_or(0).min(s.sd.len());
     let (m, rhs, pen, ridge) = (&s.m, &s.rhs, s.pen, NUISANCE_RIDGE * s.tau);
@@ -111,14 +139,13 @@ pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda
     // Per fold, every candidate's error (None where its training system failed).
     let per_fold: Vec<Vec<Option<Vec<f64>>>> = folds
         .par_iter()
-        .map_init(
-            || Mat::<f64>::zeros(k, k),
-            |a, f| {
-                training(a, f, k);
-                let shared = super::cholesky_factor_in_place_with(a.as_mut(), Par::Seq);
-                if shared && sizes.iter().all(|&kc| kc >= pen) {
-                    return nested_fold_errors(a.as_ref().submatrix(0, 0, k, k), rhs, f, pen, sizes);
-                }
+        .map(|f| {
+            let mut a = buffers.take(k);
+            training(&mut a, f, k);
+            let shared = super::cholesky_factor_in_place_with(a.as_mut(), Par::Seq);
+            let errors = if shared && sizes.iter().all(|&kc| kc >= pen) {
+                nested_fold_errors(a.as_ref().submatrix(0, 0, k, k), rhs, f, pen, sizes)
+            } else {
                 sizes
                     .iter()
                     .map(|&kc| {
@@ -126,7 +153,7 @@ pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda
                         if !shared {
                             // This candidate's own block (the shared factor is then overwritten,
                             // so the next candidate does the same).
-                            training(a, f, kc);
+                            training(&mut a, f, kc);
                             if !super::cholesky_factor_in_place_with(a.as_mut().submatrix_mut(0, 0, kc, kc), Par::Seq) {
                                 return None;
                             }
@@ -134,8 +161,10 @@ pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda
                         fold_error(a.as_ref().submatrix(0, 0, kc, kc), rhs, f)
                     })
                     .collect()
-            },
-        )
+            };
+            buffers.give(a);
+            errors
+        })
         .collect();
     (0..sizes.len()).map(|c| per_fold.iter().map(|fold| fold[c].clone()).collect()).collect()
 }
@@ -281,8 +310,9 @@ pub(crate) fn score_of(err: &[f64], n_obs: usize) -> f64 {
 /// The level block cross-validation chooses for one candidate model (background `cand`, None
 /// for none) of a system that carries folds, with the factorisations it took; None when the
 /// transfer is zero (nothing to cross-validate).
-pub fn cross_validate(sys: &System, variances: &[f64], cand: Option<usize>) -> Result<Option<(CvCandidate, usize)>> {
-    let Some((s, folds)) = standardised_with_folds(sys, variances, cand) else { return Ok(None) };
+pub fn cross_validate(mut sys: System, variances: &[f64], cand: Option<usize>) -> Result<Option<(CvCandidate, usize)>> {
+    let folds = std::mem::take(&mut sys.folds);
+    let Some((s, folds)) = standardised_with_folds(&sys, folds, variances, cand) else { return Ok(None) };
     let (mut tried, tries) = search_candidates(&s, &folds, &[cand], REFINE_WITHIN)?;
     Ok(tried.pop().map(|c| (c, tries)))
 }
@@ -310,6 +340,7 @@ pub(super) fn search_candidates(s: &Standardised, folds: &[StdFold], candidates:
     let sizes: Vec<usize> = candidates.iter().map(|c| s.pen + c.map_or(0, background::count)).collect();
     let mut evaluated: Evaluated = Vec::new();
     let mut tries = 0;
+    let buffers = TrainingBuffers::default();
     // Per candidate, its lowest score so far: (score, log10 lambda, fold errors).
     let mut best: Vec<Option<(f64, f64, Vec<Vec<f64>>)>> = vec![None; candidates.len()];
     let score_at = |ci: usize, x: f64, best: &mut Option<(f64, f64, Vec<Vec<f64>>)>, evaluated: &mut Evaluated, tries: &mut usize| {
@@ -317,7 +348,7 @@ pub(super) fn search_candidates(s: &Standardised, folds: &[StdFold], candidates:
             Some(i) => i,
             None => {
                 *tries += folds.len();
-                evaluated.push((x, held_out_errors_nested(s, folds, 10f64.powf(x) * s.tau, &sizes)));
+                evaluated.push((x, held_out_errors_nested(s, folds, 10f64.powf(x) * s.tau, &sizes, &buffers)));
                 evaluated.len() - 1
             }
         };
@@ -376,16 +407,17 @@ pub(super) fn search_candidates(s: &Standardised, folds: &[StdFold], candidates:
     Ok((tried, tries))
 }
 
-/// The whole system and its folds restricted to candidate `cand`'s columns and standardised
-/// with the whole system's scales; None when the transfer is zero.
-pub(super) fn standardised_with_folds(sys: &System, variances: &[f64], cand: Option<usize>) -> Option<(Standardised, Vec<StdFold>)> {
+/// The whole system and its `folds` (taken out of it: standardised in place) restricted to
+/// candidate `cand`'s columns and standardised with the whole system's scales; None when the
+/// transfer is zero.
+pub(super) fn standardised_with_folds(sys: &System, folds: Vec<Normal>, variances: &[f64], cand: Option<usize>) -> Option<(Standardised, Vec<StdFold>)> {
     let (variances, tau_columns) = sys.unknowns(variances);
     let cols = variances.len() + cand.map_or(0, background::count);
     let s = standardise_over(truncated(&sys.normal, cols), &variances, tau_columns);
     if !(s.tau > 0.0 && s.tau.is_finite()) {
         return None;
     }
-    let folds = standardise_folds(sys.folds.iter().map(|f| truncated(f, cols)).collect(), &s.sd);
+    let folds = standardise_folds(folds, &s.sd);
     Some((s, folds))
 }
 
@@ -393,8 +425,9 @@ pub(super) fn standardised_with_folds(sys: &System, variances: &[f64], cand: Opt
 /// candidate model at one level (relative to trace(M)/K): what a model-selection search over
 /// something besides the level (the occluder's pose) compares. None when a training system is
 /// not positive definite or the transfer is zero.
-pub fn held_out_score(sys: &System, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
-    let (s, folds) = standardised_with_folds(sys, variances, cand)?;
+pub fn held_out_score(mut sys: System, variances: &[f64], cand: Option<usize>, lambda_relative: f64) -> Option<f64> {
+    let folds = std::mem::take(&mut sys.folds);
+    let (s, folds) = standardised_with_folds(&sys, folds, variances, cand)?;
     let errors = held_out_error(&s, &folds, lambda_relative * s.tau)?;
     Some(score_of(&total_error(&errors), s.n_obs))
 }
@@ -403,10 +436,17 @@ pub fn held_out_score(sys: &System, variances: &[f64], cand: Option<usize>, lamb
 /// the one-standard-error rule chooses, and the factorisations it took; None when the transfer
 /// is zero. The candidates are nested (none, then backgrounds of rising degree, whose columns
 /// extend each other), so they share their factorisations (`search_candidates`).
-pub fn choose_by_cross_validation(sys: &System, variances: &[f64]) -> Result<Option<(Vec<CvCandidate>, usize, usize)>> {
+pub fn choose_by_cross_validation(mut sys: System, variances: &[f64]) -> Result<Option<(Vec<CvCandidate>, usize, usize)>> {
+    let folds = std::mem::take(&mut sys.folds);
+    choose_with_folds(&sys, folds, variances)
+}
+
+/// [`choose_by_cross_validation`] of `sys` with its `folds` taken out of it (the solve goes on
+/// with the rest of the system).
+pub(super) fn choose_with_folds(sys: &System, folds: Vec<Normal>, variances: &[f64]) -> Result<Option<(Vec<CvCandidate>, usize, usize)>> {
     // No candidate listed: the system as it is, without a background.
     let candidates: &[Option<usize>] = if sys.candidates.is_empty() { &[None] } else { &sys.candidates };
-    let Some((s, folds)) = standardised_with_folds(sys, variances, candidates.iter().flatten().copied().max()) else { return Ok(None) };
+    let Some((s, folds)) = standardised_with_folds(sys, folds, variances, candidates.iter().flatten().copied().max()) else { return Ok(None) };
     let (tried, tries) = search_candidates(&s, &folds, candidates, REFINE_WITHIN)?;
     let chosen = parsimonious(&tried);
     Ok(Some((tried, chosen, tries)))

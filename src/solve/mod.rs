@@ -112,14 +112,15 @@ impl System {
         let e = z.btb.nrows() - r;
         let full = Mat::from_fn(r + e, r + e, |i, j| if i >= j { z.btb[(i, j)] } else { z.btb[(j, i)] });
         let mut btb = Mat::<f64>::zeros(k + e, k + e);
-        let pm = &sp.p * full.as_ref().submatrix(0, 0, r, r);
-        faer::linalg::matmul::triangular::matmul(btb.as_mut().submatrix_mut(0, 0, k, k), BlockStructure::TriangularLower, Accum::Replace, pm.as_ref(), BlockStructure::Rectangular, sp.p.transpose(), BlockStructure::Rectangular, 1.0, Par::rayon(0));
-        let cross = full.as_ref().submatrix(r, 0, e, r) * sp.p.transpose();
+        let p = sp.p();
+        let pm = &p * full.as_ref().submatrix(0, 0, r, r);
+        faer::linalg::matmul::triangular::matmul(btb.as_mut().submatrix_mut(0, 0, k, k), BlockStructure::TriangularLower, Accum::Replace, pm.as_ref(), BlockStructure::Rectangular, p.transpose(), BlockStructure::Rectangular, 1.0, Par::rayon(0));
+        let cross = full.as_ref().submatrix(r, 0, e, r) * p.transpose();
         btb.as_mut().submatrix_mut(k, 0, e, k).copy_from(&cross);
         btb.as_mut().submatrix_mut(k, k, e, e).copy_from(full.as_ref().submatrix(r, r, e, e));
         let c = z.bty.ncols();
         let mut bty = Mat::<f64>::zeros(k + e, c);
-        bty.as_mut().subrows_mut(0, k).copy_from(&sp.p * z.bty.as_ref().subrows(0, r));
+        bty.as_mut().subrows_mut(0, k).copy_from(&p * z.bty.as_ref().subrows(0, r));
         bty.as_mut().subrows_mut(k, e).copy_from(z.bty.as_ref().subrows(r, e));
         Normal { btb, bty, yty: z.yty.clone(), n_obs: z.n_obs }
     }
@@ -464,7 +465,7 @@ fn truncated(n: &Normal, cols: usize) -> Normal {
 /// Solves a system, choosing the noise level (and, among the system's candidates, the
 /// background's order) by block cross-validation when the noise is `Auto` or
 /// `CrossValidation` and the system carries folds; as `solve` otherwise.
-pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<Solution> {
+pub fn solve_system(mut sys: System, variances: &[f64], noise: NoiseSpec) -> Result<Solution> {
     let k = variances.len();
     let use_cv = matches!(noise, NoiseSpec::Auto | NoiseSpec::CrossValidation) && !sys.folds.is_empty();
     if !use_cv {
@@ -487,7 +488,10 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
         }
         return Ok(sol);
     }
-    let Some((tried, chosen, tries)) = choose_by_cross_validation(&sys, variances)? else {
+    // The folds are standardised in place (not copied): the solve goes on without them.
+    let folds = std::mem::take(&mut sys.folds);
+    let n_folds = folds.len();
+    let Some((tried, chosen, tries)) = crossval::choose_with_folds(&sys, folds, variances)? else {
         return solve(sys.fourier_normal(), variances, NoiseSpec::Evidence);
     };
     let c = &tried[chosen];
@@ -509,11 +513,11 @@ pub fn solve_system(sys: System, variances: &[f64], noise: NoiseSpec) -> Result<
     let wf = sys.wall_folds.as_ref();
     sol.noise_mode = format!(
         "auto (block cross-validation: {} folds of {} x {} wall blocks; background {})",
-        sys.folds.len(), wf.map_or(0, |f| f.blocks[0]), wf.map_or(0, |f| f.blocks[1]),
+        n_folds, wf.map_or(0, |f| f.blocks[0]), wf.map_or(0, |f| f.blocks[1]),
         c.background_order.map_or("none".to_string(), |o| format!("of degree {o}"))
     );
     sol.factorisations += tries;
-    sol.cross_validation = Some(CvReport { folds: sys.folds.len(), blocks: wf.map_or([0, 0], |f| f.blocks), candidates: tried, chosen, unknowns: sys.reduction.as_ref().map_or(k, |sp| sp.rank()) });
+    sol.cross_validation = Some(CvReport { folds: n_folds, blocks: wf.map_or([0, 0], |f| f.blocks), candidates: tried, chosen, unknowns: sys.reduction.as_ref().map_or(k, |sp| sp.rank()) });
     Ok(sol)
 }
 

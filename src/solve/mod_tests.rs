@@ -144,7 +144,7 @@ fn cross_validation_refines_only_the_candidates_that_could_be_chosen() {
     let candidates = [None, Some(0)];
     for (offsets, pruned) in [([5.0, -3.0, 1.0], true), ([0.0; 3], false)] {
         let sys = offset_system(offsets, candidates.to_vec());
-        let (s, folds) = crossval::standardised_with_folds(&sys, &d, Some(0)).unwrap();
+        let (s, folds) = crossval::standardised_with_folds(&sys, sys.folds.clone(), &d, Some(0)).unwrap();
         let (every, every_tries) = crossval::search_candidates(&s, &folds, &candidates, f64::INFINITY).unwrap();
         let (some, some_tries) = crossval::search_candidates(&s, &folds, &candidates, crossval::REFINE_WITHIN).unwrap();
         let (a, b) = (crossval::parsimonious(&every), crossval::parsimonious(&some));
