@@ -125,10 +125,16 @@ impl SceneSpan {
     /// S Q is the pivoted factor L with its rows put back in cell order, so with W's columns
     /// taken in pivot order the product is W L, and L is lower trapezoidal: its column j is
     /// zero above row j. Taken SPAN_COLUMN_BLOCK columns at a time, each block's product
-    /// starts at the block's first row: about (2M - r) / 2M of the dense product's
-    /// multiply-adds (two thirds on the real case, M = 1044 cells, r = 746; its rows 0.174 ->
-    /// 0.144 s, minima of 7). Where r <= M / 2 the rows are formed in cell order (`RowsMap`).
-    pub fn fill_rows_at(&self, op: &Operator<'_>, wall_rows: &[usize], mut out: faer::MatMut<'_, f64>) {
+    /// starts at the block's first row: (2M - r) / 2M of the dense product's multiply-adds
+    /// and half a block's triangle more per block (0.70 on the real case, M = 1044 cells,
+    /// r = 746; its rows 0.46-0.53 -> 0.31-0.35 s, minima of 15 interleaved, loaded machine).
+    /// Where r <= M / 2 the rows are formed in cell order (`RowsMap`).
+    pub fn fill_rows_at(&self, op: &Operator<'_>, wall_rows: &[usize], out: faer::MatMut<'_, f64>) {
+        self.fill_rows_in_blocks(op, wall_rows, out, SPAN_COLUMN_BLOCK);
+    }
+
+    /// [`SceneSpan::fill_rows_at`] with the pivoted product taken `block` columns of L at a time.
+    fn fill_rows_in_blocks(&self, op: &Operator<'_>, wall_rows: &[usize], mut out: faer::MatMut<'_, f64>, block: usize) {
         let (m, r) = (self.scene.nrows(), self.rank());
         let par = faer::Par::rayon(0);
         // W^T with one wall row per column (its entries in the map's order).
@@ -148,8 +154,8 @@ impl SceneSpan {
                 }
                 // Column block [j0, j0 + b) of L is zero above its row j0: one dense product
                 // each, of W's columns from j0 on.
-                for j0 in (0..r).step_by(SPAN_COLUMN_BLOCK) {
-                    let b = SPAN_COLUMN_BLOCK.min(r - j0);
+                for j0 in (0..r).step_by(block.max(1)) {
+                    let b = block.max(1).min(r - j0);
                     let (w, l) = (wt.as_ref().subrows(j0, m - j0).transpose(), factor.as_ref().submatrix(j0, j0, m - j0, b));
                     faer::linalg::matmul::matmul(z.as_mut().subcols_mut(j0, b), faer::Accum::Replace, w, l, 1.0, par);
                 }
@@ -168,7 +174,7 @@ impl SceneSpan {
     pub fn p(&self) -> Mat<f64> {
         let mut p = self.q.clone();
         for j in 0..p.ncols() {
-            p.col_as_slice_mut(j).iter_mut().zip(&self.sd).for_each(|(x, s)| *x = if *s > 0.0 { *x / (s * s) } else { 0.0 });
+            p.col_as_slice_mut(j).iter_mut().zip(&self.sd).for_each(|(x, s)| *x = if *s > 0.0 { *x / s / s } else { 0.0 });
         }
         p
     }
@@ -366,14 +372,18 @@ mod tests {
             op.fill_rows(0, rows.as_mut());
             // Some rows, out of order (as a fold's are).
             let some: Vec<usize> = (0..op.rows()).rev().step_by(3).collect();
-            let mut direct = Mat::<f64>::zeros(some.len(), span.rank());
-            span.fill_rows_at(op, &some, direct.as_mut());
             let bq = &rows * &span.q;
-            let d = some.iter().enumerate().flat_map(|(i, &n)| (0..bq.ncols()).map(move |j| (i, n, j))).map(|(i, n, j)| (bq[(n, j)] - direct[(i, j)]).abs()).fold(0.0, f64::max);
-            // Formed in f32 (sums over 35 scene cells): within a few f32 roundings (6e-8) of
-            // the reduced rows' largest entry.
             let scale_z = (0..bq.nrows()).flat_map(|i| (0..bq.ncols()).map(move |j| (i, j))).map(|(i, j)| bq[(i, j)].abs()).fold(0.0, f64::max);
-            assert!(d <= 1e-6 * scale_z, "r = {}: W S Q - B Q: {d:.2e} of {scale_z:.2e}", span.rank());
+            // The pivoted product by the default block (one, at this r) and by blocks of 4 and
+            // 7 columns (several, the last one short).
+            for block in [SPAN_COLUMN_BLOCK, 4, 7] {
+                let mut direct = Mat::<f64>::zeros(some.len(), span.rank());
+                span.fill_rows_in_blocks(op, &some, direct.as_mut(), block);
+                let d = some.iter().enumerate().flat_map(|(i, &n)| (0..bq.ncols()).map(move |j| (i, n, j))).map(|(i, n, j)| (bq[(n, j)] - direct[(i, j)]).abs()).fold(0.0, f64::max);
+                // Formed in f32 (sums over 35 scene cells): within a few f32 roundings (6e-8)
+                // of the reduced rows' largest entry.
+                assert!(d <= 1e-6 * scale_z, "r = {}, blocks of {block}: W S Q - B Q: {d:.2e} of {scale_z:.2e}", span.rank());
+            }
         }
         // Q^T P = V^T V = I.
         let i = span.q.transpose() * span.p();

@@ -67,7 +67,7 @@ pub(crate) struct StdFold {
 
 /// Standardises the folds' normal equations with the whole system's column scales (in place:
 /// a fold is copied only where it has more columns than `sd`, which it is then cut to; the
-/// copies of nine 766 x 766 folds took 29 ms of the real 2-D case, most of it faulting fresh
+/// copies of nine 756 x 756 folds took 29 ms of the real 2-D case, most of it faulting fresh
 /// pages in).
 pub(crate) fn standardise_folds(folds: Vec<Normal>, sd: &[f64]) -> Vec<StdFold> {
     folds
@@ -88,31 +88,7 @@ pub(crate) fn standardise_folds(folds: Vec<Normal>, sd: &[f64]) -> Vec<StdFold> 
 /// The held-out squared error of every fold and channel (`[fold][channel]`) at lambda
 /// (absolute, standardised units); None when a training system is not positive definite.
 pub(crate) fn held_out_error(s: &Standardised, folds: &[StdFold], lambda: f64) -> Option<Vec<Vec<f64>>> {
-    held_out_errors_nested(s, folds, lambda, &[s.sd.len()], &TrainingBuffers::default()).pop().flatten()
-}
-
-/// The work buffers the folds' training systems are formed and factorised in, one per fold
-/// being worked on, kept from one level to the next: a fresh 766 x 766 buffer per fold and
-/// level cost the real 2-D case about 4 ms of page faults each time.
-#[derive(Default)]
-pub(crate) struct TrainingBuffers(std::sync::Mutex<Vec<Mat<f64>>>);
-
-impl TrainingBuffers {
-    /// A k x k buffer (its contents whatever the last user left).
-    fn take(&self, k: usize) -> Mat<f64> {
-        let kept = self.0.lock().ok().and_then(|mut v| v.pop());
-        match kept {
-            Some(m) if m.nrows() == k => m,
-            _ => Mat::zeros(k, k),
-        }
-    }
-
-    /// Gives a buffer back for the next fold.
-    fn give(&self, m: Mat<f64>) {
-        if let Ok(mut v) = self.0.lock() {
-            v.push(m);
-        }
-    }
+    held_out_errors_nested(s, folds, lambda, &[s.sd.len()]).pop().flatten()
 }
 
 /// The held-out squared errors (`[candidate][fold][channel]`) at lambda of nested candidate
@@ -125,7 +101,7 @@ impl TrainingBuffers {
 /// The folds are independent: they are factorised side by side, one sequential factorisation
 /// per thread, each in its own buffer (a 771 x 771 factor took 2.7 ms so against 3.6-4.8 ms
 /// with both cores on one factorisation, session 16's machine; 6-7 ms so on session 20's).
-pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda: f64, sizes: &[usize], buffers: &TrainingBuffers) -> Vec<Option<Vec<Vec<f64>>>> {
+pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda: f64, sizes: &[usize]) -> Vec<Option<Vec<Vec<f64>>>> {
     use rayon::prelude::*;
     let k = sizes.iter().copied().max().unwrap_or(0).min(s.sd.len());
     let (m, rhs, pen, ridge) = (&s.m, &s.rhs, s.pen, NUISANCE_RIDGE * s.tau);
@@ -139,13 +115,14 @@ pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda
     // Per fold, every candidate's error (None where its training system failed).
     let per_fold: Vec<Vec<Option<Vec<f64>>>> = folds
         .par_iter()
-        .map(|f| {
-            let mut a = buffers.take(k);
-            training(&mut a, f, k);
-            let shared = super::cholesky_factor_in_place_with(a.as_mut(), Par::Seq);
-            let errors = if shared && sizes.iter().all(|&kc| kc >= pen) {
-                nested_fold_errors(a.as_ref().submatrix(0, 0, k, k), rhs, f, pen, sizes)
-            } else {
+        .map_init(
+            || Mat::<f64>::zeros(k, k),
+            |a, f| {
+                training(a, f, k);
+                let shared = super::cholesky_factor_in_place_with(a.as_mut(), Par::Seq);
+                if shared && sizes.iter().all(|&kc| kc >= pen) {
+                    return nested_fold_errors(a.as_ref().submatrix(0, 0, k, k), rhs, f, pen, sizes);
+                }
                 sizes
                     .iter()
                     .map(|&kc| {
@@ -153,7 +130,7 @@ pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda
                         if !shared {
                             // This candidate's own block (the shared factor is then overwritten,
                             // so the next candidate does the same).
-                            training(&mut a, f, kc);
+                            training(a, f, kc);
                             if !super::cholesky_factor_in_place_with(a.as_mut().submatrix_mut(0, 0, kc, kc), Par::Seq) {
                                 return None;
                             }
@@ -161,10 +138,8 @@ pub(crate) fn held_out_errors_nested(s: &Standardised, folds: &[StdFold], lambda
                         fold_error(a.as_ref().submatrix(0, 0, kc, kc), rhs, f)
                     })
                     .collect()
-            };
-            buffers.give(a);
-            errors
-        })
+            },
+        )
         .collect();
     (0..sizes.len()).map(|c| per_fold.iter().map(|fold| fold[c].clone()).collect()).collect()
 }
@@ -340,7 +315,6 @@ pub(super) fn search_candidates(s: &Standardised, folds: &[StdFold], candidates:
     let sizes: Vec<usize> = candidates.iter().map(|c| s.pen + c.map_or(0, background::count)).collect();
     let mut evaluated: Evaluated = Vec::new();
     let mut tries = 0;
-    let buffers = TrainingBuffers::default();
     // Per candidate, its lowest score so far: (score, log10 lambda, fold errors).
     let mut best: Vec<Option<(f64, f64, Vec<Vec<f64>>)>> = vec![None; candidates.len()];
     let score_at = |ci: usize, x: f64, best: &mut Option<(f64, f64, Vec<Vec<f64>>)>, evaluated: &mut Evaluated, tries: &mut usize| {
@@ -348,7 +322,7 @@ pub(super) fn search_candidates(s: &Standardised, folds: &[StdFold], candidates:
             Some(i) => i,
             None => {
                 *tries += folds.len();
-                evaluated.push((x, held_out_errors_nested(s, folds, 10f64.powf(x) * s.tau, &sizes, &buffers)));
+                evaluated.push((x, held_out_errors_nested(s, folds, 10f64.powf(x) * s.tau, &sizes)));
                 evaluated.len() - 1
             }
         };
