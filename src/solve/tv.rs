@@ -8,14 +8,16 @@
 //! montage's grid of views, which through the manifold prior's coupling shape every other view),
 //! with S_v g >= 0. ADMM splits z = D S g (gradients) and w = S g (non-negativity): the g-update
 //! solves (H + rho A^T A) g = H g0 + rho A^T (c - u), A = [D S; S], with one Cholesky factor for
-//! every iteration, level and channel; z and w are closed-form (shrinkage, clamping). Stopping:
+//! every iteration, level and channel; z and w are closed-form (shrinkage, clamping), from
+//! over-relaxed targets. Where the views are few enough, an iteration never forms g: it maps
+//! the targets to the views through P = A (H + rho A^T A)^{-1} A^T (`ViewUpdate`). Stopping:
 //! primal and dual residuals relative to their scales below the tolerance, or the iteration cap.
 //!
 //! The weight mu_c of every channel is chosen by the discrepancy principle: the largest mu
 //! whose fit leaves the residual |y - B f|^2 at N s_c^2, the noise (with model error) the
 //! Gaussian solve found; a search over log mu, warm-started.
 
-use faer::{Accum, Mat, MatRef, Par};
+use faer::{Mat, MatRef, Par};
 use serde::Serialize;
 
 use super::posterior::{cholesky_factor, cholesky_solve_in_place, StandardisedSystem};
@@ -164,12 +166,6 @@ impl ViewMaps {
         out
     }
 
-    /// A^T (D^T q + w): the adjoint of the stacked map [D A; A].
-    fn adjoint(&self, q: MatRef<'_, f64>, w: MatRef<'_, f64>) -> Mat<f64> {
-        let inner = &self.dt(q) + w;
-        self.a.transpose() * &inner
-    }
-
     /// Isotropic total variation of A g per channel.
     fn total_variation(&self, dx: MatRef<'_, f64>) -> Vec<f64> {
         let (m, v) = (self.m, self.a.nrows() / self.m.max(1));
@@ -200,29 +196,21 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], vie
     let (t, ch) = (sys.m.nrows(), g0.ncols());
     let maps = ViewMaps::new(views, sd, t, nx, ny);
     let h = sys.h();
-    // G = A^T A + (D A)^T (D A), and rho balancing H against it.
-    let mut gram = maps.a.transpose() * &maps.a;
-    {
-        let da = maps.d(maps.a.as_ref());
-        faer::linalg::matmul::matmul(gram.as_mut(), Accum::Add, da.transpose(), da.as_ref(), 1.0, Par::rayon(0));
-    }
+    // G = A^T A + (D A)^T (D A) = A^T (A + D^T D A), and rho balancing H against it.
+    let gram = {
+        let mut e = maps.dt(maps.d(maps.a.as_ref()).as_ref());
+        e += &maps.a;
+        maps.a.transpose() * &e
+    };
     let trace_h: f64 = (0..t).map(|i| h[(i, i)]).sum();
     let trace_g: f64 = (0..t).map(|i| gram[(i, i)]).sum();
     if !(trace_g > 0.0) {
         return Err(Error::numerical("tv", "the views do not depend on the coefficients"));
     }
-    let factor_at = |rho: f64| -> Result<Mat<f64>> {
-        let mut p = h.clone();
-        for j in 0..t {
-            for i in j..t {
-                p[(i, j)] += rho * gram[(i, j)];
-            }
-        }
-        cholesky_factor(&p).ok_or_else(|| Error::numerical("tv", "H + rho A^T A is not positive definite"))
-    };
-    let mut rho = trace_h / trace_g;
-    let mut l = factor_at(rho)?;
     let hg0 = super::posterior::symmetric_product(&h, g0.as_ref());
+    let mut rho = trace_h / trace_g;
+    let projected = projects(maps.a.nrows(), t);
+    let mut split = Splitting::new(&h, &gram, &maps, &hg0, rho, projected)?;
     let x0 = &maps.a * g0;
     let dx0 = maps.d(x0.as_ref());
     let tv0 = maps.total_variation(dx0.as_ref());
@@ -238,7 +226,7 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], vie
     // The last ADMM solve's figures (with no weight searched, the non-negative solve's).
     let (mut converged, mut final_residuals): (bool, [f64; 2]);
     loop {
-        let (its, ok, res) = admm(&maps, &l, &hg0, rho, &vec![0.0; ch], &mut st, opts);
+        let (its, ok, res) = admm(&maps, &split, &hg0, &vec![0.0; ch], &mut st, opts);
         iterations += its;
         (converged, final_residuals) = (ok, res);
         let ratio = res[0] / res[1].max(1e-300);
@@ -250,10 +238,11 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], vie
         st.uz *= faer::Scale(rho / new_rho);
         st.uw *= faer::Scale(rho / new_rho);
         rho = new_rho;
-        l = factor_at(rho)?;
+        split = Splitting::new(&h, &gram, &maps, &hg0, rho, projected)?;
         refactorised += 1;
     }
     drop(gram);
+    drop(h);
     let baseline = sys.misfit(st.g.as_ref());
     // The discrepancy principle on top of what non-negativity costs: the residual may grow to
     // N s_c^2, the noise (with model error) the Gaussian solve found, plus that cost.
@@ -267,7 +256,7 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], vie
     let st_nonneg = st.g.clone();
     for _ in 0..opts.max_levels {
         levels += 1;
-        let (its, ok, res) = admm(&maps, &l, &hg0, rho, &mu, &mut st, opts);
+        let (its, ok, res) = admm(&maps, &split, &hg0, &mu, &mut st, opts);
         iterations += its;
         converged = ok;
         final_residuals = res;
@@ -314,57 +303,146 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], vie
     Ok((g, TvReport { view_cells, weight, residual, target, gaussian_residual, total_variation: [tv0, tv1], negative_share_gaussian, levels, iterations, converged, final_residuals, rho, seconds: t0.elapsed().as_secs_f64() }))
 }
 
-/// Iterations between checks of the ADMM's residuals (each check costs two more passes over A).
+/// Iterations between checks of the ADMM's residuals (each check costs a pass over A).
 const CHECK_EVERY: usize = 5;
 
-/// ADMM at weights `mu` (per channel) from the state `st`, to the tolerance or the cap.
-/// Returns the iterations, whether it converged and the final relative residuals.
-fn admm(maps: &ViewMaps, l: &Mat<f64>, hg0: &Mat<f64>, rho: f64, mu: &[f64], st: &mut State, opts: TvOptions) -> (usize, bool, [f64; 2]) {
+/// The over-relaxation of the ADMM's splitting targets (Boyd et al. 2011, 3.4.3: 1.5-1.8 is
+/// their range; 1.8 took 520 against 825 iterations on the small bench's two squares).
+const RELAXATION: f64 = 1.8;
+
+/// How an ADMM iteration maps the splitting's targets r = D^T (z - uz) + (w - uw) (V M x C) to
+/// the views x = A g of its g-update g = K^{-1} (H g0 + rho A^T r), K = H + rho A_s^T A_s.
+enum ViewUpdate {
+    /// Through g: A^T r, two triangular solves with K's factor, A g.
+    Lifted,
+    /// x = x0 + rho P r with P = A K^{-1} A^T (V M x V M) and x0 = A K^{-1} H g0. rho P is a
+    /// contraction (K >= rho A^T A), so f32 keeps 6e-8 of it per entry: one pass over V M x V M
+    /// f32 values per iteration instead of two over A's V M x T and two over K's factor.
+    Projected { p: Mat<f32>, x0: Mat<f64> },
+}
+
+/// Whether the ADMM projects (`ViewUpdate::Projected`): where P in f32 holds no more bytes than
+/// A in f64 (V M <= 2 T), so that it is also fewer bytes an iteration than A twice and K's factor.
+fn projects(view_values: usize, unknowns: usize) -> bool {
+    view_values <= 2 * unknowns
+}
+
+/// The ADMM's linear step at one penalty rho: K's Cholesky factor and the views' update.
+struct Splitting {
+    rho: f64,
+    l: Mat<f64>,
+    update: ViewUpdate,
+}
+
+impl Splitting {
+    /// Factorises K = H + rho G (`gram` G = A_s^T A_s) and, where `projected`, forms P.
+    fn new(h: &Mat<f64>, gram: &Mat<f64>, maps: &ViewMaps, hg0: &Mat<f64>, rho: f64, projected: bool) -> Result<Splitting> {
+        let t = h.nrows();
+        let mut k = h.clone();
+        for j in 0..t {
+            for i in j..t {
+                k[(i, j)] += rho * gram[(i, j)];
+            }
+        }
+        let l = cholesky_factor(&k).ok_or_else(|| Error::numerical("tv", "H + rho A^T A is not positive definite"))?;
+        drop(k);
+        let vm = maps.a.nrows();
+        let update = if projected {
+            // P = X^T X with X = L^{-1} A^T.
+            let mut x = maps.a.transpose().to_owned();
+            faer::linalg::triangular_solve::solve_lower_triangular_in_place(l.as_ref(), x.as_mut(), Par::rayon(0));
+            let p64 = x.transpose() * &x;
+            drop(x);
+            let p = Mat::<f32>::from_fn(vm, vm, |i, j| p64[(i, j)] as f32);
+            let mut gh = hg0.clone();
+            cholesky_solve_in_place(l.as_ref(), gh.as_mut());
+            ViewUpdate::Projected { p, x0: &maps.a * &gh }
+        } else {
+            ViewUpdate::Lifted
+        };
+        Ok(Splitting { rho, l, update })
+    }
+
+    /// The g-update's coefficients g = K^{-1} (H g0 + rho A^T r) (T x C).
+    fn coefficients(&self, maps: &ViewMaps, hg0: &Mat<f64>, r: MatRef<'_, f64>) -> Mat<f64> {
+        let mut g = maps.a.transpose() * r;
+        g *= faer::Scale(self.rho);
+        g += hg0;
+        cholesky_solve_in_place(self.l.as_ref(), g.as_mut());
+        g
+    }
+
+    /// The g-update's views x = A g (V M x C).
+    fn views(&self, maps: &ViewMaps, hg0: &Mat<f64>, r: MatRef<'_, f64>) -> Mat<f64> {
+        match &self.update {
+            ViewUpdate::Lifted => &maps.a * &self.coefficients(maps, hg0, r),
+            ViewUpdate::Projected { p, x0 } => {
+                let r32 = Mat::<f32>::from_fn(r.nrows(), r.ncols(), |i, c| r[(i, c)] as f32);
+                let pr = p * &r32;
+                Mat::from_fn(r.nrows(), r.ncols(), |i, c| x0[(i, c)] + self.rho * pr[(i, c)] as f64)
+            }
+        }
+    }
+}
+
+/// ADMM at weights `mu` (per channel) from the state `st`, to the tolerance or the cap, over-relaxed.
+/// Returns the iterations, whether it converged and the final relative residuals; `st.g` is the
+/// last g-update's coefficients.
+fn admm(maps: &ViewMaps, split: &Splitting, hg0: &Mat<f64>, mu: &[f64], st: &mut State, opts: TvOptions) -> (usize, bool, [f64; 2]) {
     let (m, views) = (maps.m, maps.a.nrows() / maps.m.max(1));
-    let ch = mu.len();
+    let (ch, rho) = (mu.len(), split.rho);
     let mut last = [f64::INFINITY; 2];
+    let mut r = Mat::<f64>::zeros(maps.a.nrows(), ch);
+    let mut done = (opts.max_iterations, false);
     for it in 1..=opts.max_iterations {
-        // g-update: (H + rho A^T A) g = H g0 + rho A^T (c - u).
-        let mut rhs = maps.adjoint((&st.z - &st.uz).as_ref(), (&st.w - &st.uw).as_ref());
-        rhs *= faer::Scale(rho);
-        rhs += hg0;
-        cholesky_solve_in_place(l.as_ref(), rhs.as_mut());
-        st.g = rhs;
-        let x = &maps.a * &st.g;
+        // g-update: (H + rho A_s^T A_s) g = H g0 + rho A_s^T (c - u), seen through its views.
+        r = &maps.dt((&st.z - &st.uz).as_ref()) + &(&st.w - &st.uw);
+        let x = split.views(maps, hg0, r.as_ref());
         let dx = maps.d(x.as_ref());
         let check = it % CHECK_EVERY == 0 || it == opts.max_iterations;
         let old = check.then(|| (st.z.clone(), st.w.clone()));
-        // z: isotropic shrinkage of (dx + uz) by mu / rho per pixel; w: clamped at zero.
+        // z: isotropic shrinkage of (relaxed dx + uz) by mu / rho per pixel; w: clamped at zero;
+        // the relaxed targets alpha A_s g + (1 - alpha) c are formed in place of z and w.
+        let a = RELAXATION;
         for c in 0..ch {
             let thr = mu[c] / rho;
             for b in 0..views {
                 for p in 0..m {
                     let (ix, iy) = (2 * b * m + p, 2 * b * m + m + p);
-                    let (vx, vy) = (dx[(ix, c)] + st.uz[(ix, c)], dx[(iy, c)] + st.uz[(iy, c)]);
+                    let (hx, hy) = (a * dx[(ix, c)] + (1.0 - a) * st.z[(ix, c)], a * dx[(iy, c)] + (1.0 - a) * st.z[(iy, c)]);
+                    let (vx, vy) = (hx + st.uz[(ix, c)], hy + st.uz[(iy, c)]);
                     let mag = vx.hypot(vy);
                     let scale = if mag > thr { 1.0 - thr / mag } else { 0.0 };
                     st.z[(ix, c)] = vx * scale;
                     st.z[(iy, c)] = vy * scale;
+                    // u += relaxed - z.
+                    st.uz[(ix, c)] = vx - st.z[(ix, c)];
+                    st.uz[(iy, c)] = vy - st.z[(iy, c)];
                 }
             }
             for i in 0..x.nrows() {
-                st.w[(i, c)] = (x[(i, c)] + st.uw[(i, c)]).max(0.0);
+                let v = a * x[(i, c)] + (1.0 - a) * st.w[(i, c)] + st.uw[(i, c)];
+                st.w[(i, c)] = v.max(0.0);
+                st.uw[(i, c)] = v - st.w[(i, c)];
             }
         }
-        st.uz += &dx - &st.z;
-        st.uw += &x - &st.w;
         // Residuals (Boyd et al. 2011, section 3.3), relative; every CHECK_EVERY iterations.
         let Some((z_old, w_old)) = old else { continue };
         let primal = (norm((&dx - &st.z).as_ref()).powi(2) + norm((&x - &st.w).as_ref()).powi(2)).sqrt();
         let scale_p = (norm(dx.as_ref()).powi(2) + norm(x.as_ref()).powi(2)).sqrt().max((norm(st.z.as_ref()).powi(2) + norm(st.w.as_ref()).powi(2)).sqrt()).max(1e-300);
-        let dual = maps.adjoint((&st.z - &z_old).as_ref(), (&st.w - &w_old).as_ref());
-        let scale_d = maps.adjoint(st.uz.as_ref(), st.uw.as_ref());
-        last = [primal / scale_p, norm(dual.as_ref()) / norm(scale_d.as_ref()).max(1e-300)];
+        // The dual residual rho A_s^T (c - c_old) and its scale rho A_s^T u, one pass over A.
+        let mut both = Mat::<f64>::zeros(maps.a.nrows(), 2 * ch);
+        both.as_mut().subcols_mut(0, ch).copy_from(&maps.dt((&st.z - &z_old).as_ref()) + &(&st.w - &w_old));
+        both.as_mut().subcols_mut(ch, ch).copy_from(&maps.dt(st.uz.as_ref()) + &st.uw);
+        let back = maps.a.transpose() * &both;
+        last = [primal / scale_p, norm(back.as_ref().subcols(0, ch)) / norm(back.as_ref().subcols(ch, ch)).max(1e-300)];
         if last[0] <= opts.tolerance && last[1] <= opts.tolerance {
-            return (it, true, last);
+            done = (it, true);
+            break;
         }
     }
-    (opts.max_iterations, false, last)
+    st.g = split.coefficients(maps, hg0, r.as_ref());
+    (done.0, done.1, last)
 }
 
 #[cfg(test)]
@@ -383,6 +461,49 @@ mod tests {
         let a: f64 = dx.iter().zip(&q).map(|(a, b)| a * b).sum();
         let b: f64 = x.iter().zip(&dtq).map(|(a, b)| a * b).sum();
         assert!((a - b).abs() < 1e-12, "{a} vs {b}");
+    }
+
+    /// Both view updates run the same ADMM: from one state, at one weight, forty iterations
+    /// through g (A^T, K's factor, A) and through P in f32 end at the same coefficients (to the
+    /// f32 rounding of P, 6e-8 of it, amplified by no more than the iterations: 1e-5 of g).
+    #[test]
+    fn the_projected_update_runs_the_lifted_one() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+        let (nx, ny, k, n, ch) = (5, 4, 14, 60, 2);
+        let m = nx * ny;
+        let b = Mat::from_fn(n, k, |_, _| normal());
+        let y = Mat::from_fn(n, ch, |_, _| normal() + 1.0);
+        let msys = b.transpose() * &b;
+        let rhs = b.transpose() * &y;
+        let yty = (0..ch).map(|c| (0..n).map(|i| y[(i, c)].powi(2)).sum()).collect();
+        let sys = StandardisedSystem { m: msys, rhs, yty, n_obs: n, ridge: vec![0.5; k], sd: vec![1.0; k] };
+        let h = sys.h();
+        let mut g0 = sys.rhs.clone();
+        cholesky_solve_in_place(cholesky_factor(&h).unwrap().as_ref(), g0.as_mut());
+        let views: Vec<Mat<f64>> = (0..2).map(|_| Mat::from_fn(m, k, |_, _| normal())).collect();
+        let maps = ViewMaps::new(&views, &vec![1.0; k], k, nx, ny);
+        assert!(!projects(maps.a.nrows(), k), "the rule would lift this one: {} view values, {k} unknowns", maps.a.nrows());
+        let gram = { let mut e = maps.dt(maps.d(maps.a.as_ref()).as_ref()); e += &maps.a; maps.a.transpose() * &e };
+        let hg0 = super::super::posterior::symmetric_product(&h, g0.as_ref());
+        let opts = TvOptions { tolerance: 0.0, max_iterations: 40, max_levels: 0 };
+        let x0 = &maps.a * &g0;
+        let start = || State { z: maps.d(x0.as_ref()), w: Mat::from_fn(x0.nrows(), ch, |i, c| x0[(i, c)].max(0.0)), uz: Mat::zeros(2 * x0.nrows(), ch), uw: Mat::zeros(x0.nrows(), ch), g: g0.clone() };
+        let runs: Vec<Mat<f64>> = [false, true].map(|projected| {
+            let split = Splitting::new(&h, &gram, &maps, &hg0, 0.3, projected).unwrap();
+            assert_eq!(matches!(split.update, ViewUpdate::Projected { .. }), projected);
+            let mut st = start();
+            let (its, _, _) = admm(&maps, &split, &hg0, &[0.4, 0.2], &mut st, opts);
+            assert_eq!(its, 40);
+            st.g
+        }).into();
+        let scale = (0..k).flat_map(|i| (0..ch).map(move |c| (i, c))).map(|(i, c)| runs[0][(i, c)].abs()).fold(0.0, f64::max);
+        let worst = (0..k).flat_map(|i| (0..ch).map(move |c| (i, c))).map(|(i, c)| (runs[0][(i, c)] - runs[1][(i, c)]).abs()).fold(0.0, f64::max);
+        let moved = (0..k).flat_map(|i| (0..ch).map(move |c| (i, c))).map(|(i, c)| (runs[0][(i, c)] - g0[(i, c)]).abs()).fold(0.0, f64::max);
+        assert!(worst <= 1e-5 * scale, "lifted and projected differ by {worst:.2e} (g up to {scale:.3})");
+        assert!(moved > 1e-2 * scale, "the ADMM moved g from g0 by {moved:.2e} only: the test compares nothing");
     }
 
     /// The gradient is forward differences with zero at the far edges.
