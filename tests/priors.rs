@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{assert_clean_error, bin, run, run_ok, tmp};
+use common::{bin, run_ok, tmp};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -48,7 +48,8 @@ fn error_bars_of_a_light_field_predict_its_psnr() {
 
 /// `--prior tv` in 2-D: the weight is chosen per channel, the residual stays at the
 /// discrepancy target, the scene is non-negative and no worse than the Gaussian MAP's; on the
-/// iterative path it is refused in one line.
+/// iterative path too (the leading block refined around the conjugate-gradient MAP: measured
+/// 13.65 against 13.11 dB on these views of the 4-D truth, dense 14.22).
 #[test]
 fn total_variation_prior_keeps_the_scene_non_negative_within_the_discrepancy() {
     let dir = tmp("tv");
@@ -76,9 +77,18 @@ fn total_variation_prior_keeps_the_scene_non_negative_within_the_discrepancy() {
     let data = 10 + u16::from_le_bytes([bytes[8], bytes[9]]) as usize;
     let min = bytes[data..].chunks(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).fold(f32::INFINITY, f32::min);
     assert!(min >= -1e-3, "TV's scene is non-negative: min {min}");
-    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--prior", "tv", "--solver", "cg", "--out"]).arg(dir.join("cg")));
-    assert_clean_error(&o, &["--prior tv", "--solver dense"]);
-    assert!(!dir.join("cg").exists(), "nothing left behind");
+    let (cg, cg_tv) = (dir.join("cg"), dir.join("cg-tv"));
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).arg("--ground-truth").arg(&truth).args(common).args(["--solver", "cg", "--out"]).arg(&cg));
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).arg("--ground-truth").arg(&truth).args(common).args(["--solver", "cg", "--prior", "tv", "--out"]).arg(&cg_tv));
+    let (rc, rct) = (report(&cg), report(&cg_tv));
+    let tv = &rct["tv"];
+    eprintln!("2-D, conjugate gradients: Gaussian {:.2} dB, TV {:.2} dB; {tv}", rc["psnr_db"], rct["psnr_db"]);
+    assert!(tv["converged"].as_bool().unwrap(), "{tv}");
+    for c in 0..3 {
+        let (w, res, target) = (tv["weight"][c].as_f64().unwrap(), tv["residual"][c].as_f64().unwrap(), tv["target"][c].as_f64().unwrap());
+        assert!(w > 0.0 && res <= target * (1.0 + 1e-9) && res > 0.9 * target, "channel {c}: {tv}");
+    }
+    assert!(rct["psnr_db"].as_f64().unwrap() > rc["psnr_db"].as_f64().unwrap() + 0.25, "TV {} against Gaussian {}", rct["psnr_db"], rc["psnr_db"]);
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -86,7 +96,8 @@ fn total_variation_prior_keeps_the_scene_non_negative_within_the_discrepancy() {
 /// weight to choose, beats the Gaussian MAP on the small rig's two squares at 20 dB (measured at
 /// K = 1200: 19.89 against 18.73 dB on the montage's views; at the default K = 2000 19.95 against
 /// 18.71, where `--prior tv`'s discrepancy weight gave 17.96, and over every third view of the
-/// whole light field +1.0 dB, the least +0.28).
+/// whole light field +1.0 dB, the least +0.28). On the iterative path with a leading block of
+/// 600 of the 1200 refined (the rest held at the conjugate-gradient MAP): 19.36 against 18.70 dB.
 #[test]
 fn non_negativity_alone_lifts_the_light_field_above_the_gaussian_map() {
     let dir = tmp("nonneg");
@@ -104,7 +115,14 @@ fn non_negativity_alone_lifts_the_light_field_above_the_gaussian_map() {
     assert!(tv["converged"].as_bool().unwrap() && tv["levels"] == 1, "{tv}");
     assert!(tv["weight"].as_array().unwrap().iter().all(|w| w.as_f64() == Some(0.0)), "{tv}");
     assert!(pn > pg + 0.5, "non-negative {pn} against Gaussian {pg}");
-    let o = run(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).args(["--prior", "nonneg", "--solver", "cg", "--out"]).arg(dir.join("cg")));
-    assert_clean_error(&o, &["--prior nonneg", "--solver dense"]);
+    let (cg, cg_n) = (dir.join("cg"), dir.join("cg-nonneg"));
+    let lead = ["--solver", "cg", "--cg-leading", "600"];
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).arg("--ground-truth").arg(&truth).args(common).args(lead).arg("--out").arg(&cg));
+    run_ok(bin().args(["reconstruct", "--rig"]).arg(&rig).arg("--observation").arg(&obs).arg("--ground-truth").arg(&truth).args(common).args(lead).args(["--prior", "nonneg", "--out"]).arg(&cg_n));
+    let (pc, pcn) = (report(&cg)["psnr_db"].as_f64().unwrap(), report(&cg_n)["psnr_db"].as_f64().unwrap());
+    let tv = &report(&cg_n)["tv"];
+    eprintln!("4-D, conjugate gradients, leading 600 of 1200: Gaussian {pc:.2} dB, non-negative {pcn:.2} dB; {tv}");
+    assert!(tv["converged"].as_bool().unwrap() && tv["levels"] == 1, "{tv}");
+    assert!(pcn > pc + 0.4, "non-negative {pcn} against Gaussian {pc} (conjugate gradients)");
     std::fs::remove_dir_all(&dir).ok();
 }

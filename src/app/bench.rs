@@ -94,6 +94,15 @@ impl Scale {
             Scale::Four | Scale::Eight => 0,
         }
     }
+
+    /// K also solved on the iterative path with `--prior nonneg` and `--prior tv` (the leading
+    /// block refined around the CG MAP; at the tightest tolerance): issue 15's paper-scale TV.
+    fn cg_tv_k(self) -> Option<usize> {
+        match self {
+            Scale::Paper => Some(10000),
+            _ => None,
+        }
+    }
 }
 
 /// One configuration of the sweep.
@@ -103,7 +112,8 @@ pub struct RunConfig {
     pub scale: Scale,
     /// Real unknowns K.
     pub components: usize,
-    /// "dense", "cg", "nonneg" or "tv" (dense with `--prior nonneg` or `--prior tv`).
+    /// "dense", "cg", "nonneg" or "tv" (dense with `--prior nonneg` or `--prior tv`), "cg-nonneg"
+    /// or "cg-tv" (conjugate gradients with those priors on the leading block).
     pub solver: String,
     /// CG tolerance (cg only).
     pub tolerance: Option<f64>,
@@ -172,9 +182,10 @@ pub const SEQUENCE_FRAMES: usize = 8;
 /// synthesis makes every view but keeps only those (its time is that of all of them).
 pub fn run_one(cfg: &RunConfig, export: Option<&Path>) -> Result<RunRecord> {
     let rig = cfg.scale.rig()?;
-    let solver = if cfg.solver == "cg" { SolverChoice::Iterative } else { SolverChoice::Dense };
-    // "dense" and "cg" are the Gaussian prior's solvers; "nonneg" and "tv" name their priors.
-    let prior = PriorChoice::from_flag(&cfg.solver).unwrap_or(PriorChoice::Gaussian);
+    let solver = if cfg.solver == "cg" || cfg.solver.starts_with("cg-") { SolverChoice::Iterative } else { SolverChoice::Dense };
+    // "dense" and "cg" are the Gaussian prior's solvers; "nonneg" and "tv" name their priors
+    // (dense), "cg-nonneg" and "cg-tv" the same priors on the iterative path.
+    let prior = PriorChoice::from_flag(cfg.solver.trim_start_matches("cg-")).unwrap_or(PriorChoice::Gaussian);
     if let Err(e) = pipeline::check_memory_streaming(&rig, cfg.components, solver) {
         return Ok(RunRecord::refused(cfg, e.to_string()));
     }
@@ -393,6 +404,11 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
             let resolve = Some(&k) == ks.iter().max() && t == tols[tols.len() - 1];
             configs.push(RunConfig { scale: args.scale, components: k, solver: "cg".into(), tolerance: Some(t), seed: 1, resolve });
         }
+        if Some(k) == args.scale.cg_tv_k() && !tols.is_empty() {
+            for prior in ["cg-nonneg", "cg-tv"] {
+                configs.push(RunConfig { scale: args.scale, components: k, solver: prior.into(), tolerance: Some(tols[tols.len() - 1]), seed: 1, resolve: false });
+            }
+        }
     }
     p(&format!("{} configurations x {repeats} on {} ({})", configs.len(), args.scale.name(), machine()));
     let (mut all, mut medians) = (Vec::new(), Vec::new());
@@ -417,6 +433,12 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
         for prior in ["nonneg", "tv"] {
             if let (Some(d), Some(c)) = (dense, medians.iter().find(|r| r.config.components == k && r.config.solver == prior && r.refused.is_none())) {
                 summary.push(format!("K = {k}: {prior} takes {:.1}x dense's time ({:.2} s vs {:.2} s), PSNR {:+.2} dB ({:.2} vs {:.2})", c.seconds.total / d.seconds.total, c.seconds.total, d.seconds.total, c.psnr_db - d.psnr_db, c.psnr_db, d.psnr_db));
+            }
+        }
+        let cg_tight = medians.iter().filter(|r| r.config.components == k && r.config.solver == "cg" && r.refused.is_none()).min_by(|a, b| a.config.tolerance.unwrap_or(1.0).total_cmp(&b.config.tolerance.unwrap_or(1.0)));
+        for prior in ["cg-nonneg", "cg-tv"] {
+            if let (Some(g), Some(c)) = (cg_tight, medians.iter().find(|r| r.config.components == k && r.config.solver == prior && r.refused.is_none())) {
+                summary.push(format!("K = {k}: {prior} takes {:.1}x {}'s time ({:.2} s vs {:.2} s), PSNR {:+.2} dB ({:.2} vs {:.2})", c.seconds.total / g.seconds.total, label(g), c.seconds.total, g.seconds.total, c.psnr_db - g.psnr_db, c.psnr_db, g.psnr_db));
             }
         }
         for cg in medians.iter().filter(|r| r.config.components == k && r.config.solver == "cg" && r.refused.is_none()) {

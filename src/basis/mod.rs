@@ -17,6 +17,7 @@ use crate::prior::Basis;
 use crate::transport::Transport;
 
 pub mod factored;
+pub mod leading_views;
 pub mod projected;
 pub mod reduction;
 mod synthesis;

@@ -64,21 +64,32 @@ impl Operator<'_> {
     /// M x K matrix S_n with view = S_n f (one row per scene cell, row-major). What the posterior
     /// covariance of a view (S_n C S_n^T) and an edge-preserving prior on views are built from.
     pub fn view_matrix(&self, n: usize) -> faer::Mat<f64> {
+        self.view_matrix_leading(n, self.cols())
+    }
+
+    /// The first `cols` columns of `view_matrix(n)` (M x cols): the view's map of the leading
+    /// coefficients alone.
+    pub fn view_matrix_leading(&self, n: usize, cols: usize) -> faer::Mat<f64> {
         let s = self.transport.scene;
         let [px, py] = self.basis.scene_pad;
         let (pu, pv) = self.phases_at(n);
-        let mut out = faer::Mat::<f64>::zeros(s.len(), self.cols());
+        let cols = cols.min(self.cols());
+        let mut out = faer::Mat::<f64>::zeros(s.len(), cols);
         for (k, f) in self.basis.freqs.iter().enumerate() {
+            let o = self.offsets[k];
+            if o >= cols {
+                continue;
+            }
+            let with_sin = f.with_sin && o + 1 < cols;
             let phase = super::wall_phase(pu, pv, &self.phase_u, &self.phase_v, k);
             let (bx, by) = ((self.bins[k] % px) as f64, (self.bins[k] / px) as f64);
-            let o = self.offsets[k];
             for j in 0..s.ny {
                 for i in 0..s.nx {
                     let theta = std::f64::consts::TAU * (bx * i as f64 / px as f64 + by * j as f64 / py as f64);
                     // c = a - i b: Re(c p e^{i theta}) = a Re(p e^{i theta}) + b Im(p e^{i theta}).
                     let z = phase * Complex64::from_polar(1.0, theta);
                     out[(j * s.nx + i, o)] = z.re;
-                    if f.with_sin {
+                    if with_sin {
                         out[(j * s.nx + i, o + 1)] = z.im;
                     }
                 }

@@ -3,9 +3,13 @@
 
 use serde::Serialize;
 
+use faer::Mat;
+
+use crate::basis::leading_views::LeadingViews;
 use crate::basis::Operator;
 use crate::error::{Error, Result};
 use crate::solve::tv::{self, TvOptions};
+use crate::solve::posterior::StandardisedSystem;
 use crate::solve::Solution;
 use crate::views;
 
@@ -14,15 +18,16 @@ use crate::views;
 pub enum PriorChoice {
     /// The paper's Gaussian prior (dimensionality-gap manifold x 1/f^gamma texture): linear, fast.
     Gaussian,
-    /// The Gaussian prior plus total variation of views and non-negativity (dense path).
+    /// The Gaussian prior plus total variation of views and non-negativity.
     Tv,
     /// The Gaussian prior with the views kept non-negative (radiance is), no TV term: the
-    /// Gaussian MAP constrained to the physical cone, with no weight to choose (dense path).
+    /// Gaussian MAP constrained to the physical cone, with no weight to choose.
     NonNegative,
 }
 
 impl PriorChoice {
-    /// Whether the prior refines the Gaussian MAP by ADMM (and so needs the dense path's system).
+    /// Whether the prior refines the Gaussian MAP by ADMM (the dense path's whole system, or the
+    /// iterative path's leading block).
     pub fn is_constrained(self) -> bool {
         self != PriorChoice::Gaussian
     }
@@ -46,18 +51,12 @@ impl PriorChoice {
 /// `NonNegative`): TV and non-negativity act on the scene in 2-D (`single_depth`) and on the
 /// montage's views in 4-D. The coefficients and the background are replaced, `solution.tv` says
 /// how the weight was chosen (zero for `NonNegative`); the posterior (error bars) stays the
-/// Gaussian one.
+/// Gaussian one. The dense path's system (the posterior's) is refined whole.
 pub fn apply_tv(op: &Operator<'_>, solution: &mut Solution, single_depth: bool, prior: PriorChoice) -> Result<()> {
     let Some((post, (sys, g0))) = solution.posterior.as_deref().and_then(|p| p.system.as_ref().map(|s| (p, s))) else {
         return Err(Error::Refused(format!("--prior {} needs the dense solver's system (this run took conjugate gradients); use --solver dense or a smaller --components", prior.flag())));
     };
-    // Non-negativity alone: the ADMM's first solve (weight zero), no weight search.
-    let opts = match prior {
-        PriorChoice::NonNegative => TvOptions { max_levels: 0, ..TvOptions::default() },
-        _ => TvOptions::default(),
-    };
-    let wall = op.transport.wall;
-    let cells = if single_depth { views::view_cells(&wall, 1) } else { views::view_cells(&wall, super::MONTAGE_VIEWS) };
+    let cells = tv_cells(op, single_depth);
     // The views' maps of the posterior's coordinates: in a 2-D scene's span its `scene`.
     let views: Vec<_>;
     let maps = match post.span() {
@@ -68,7 +67,10 @@ pub fn apply_tv(op: &Operator<'_>, solution: &mut Solution, single_depth: bool, 
         }
     };
     let scene = op.transport.scene;
-    let (g, report) = tv::solve_tv(sys, g0, maps, cells, scene.nx, scene.ny, post.prior_sd(), &solution.noise_sigma, opts)?;
+    // Fourier coordinates: the iterations' products by scene FFTs.
+    let fast = post.span().is_none().then(|| LeadingViews::new(op, &cells, op.cols()));
+    let set = tv::ViewSet { maps, cells, nx: scene.nx, ny: scene.ny, offset: None, fast: fast.as_ref() };
+    let (g, report) = tv::solve_tv(sys, g0, set, post.prior_sd(), &solution.noise_sigma, options(prior))?;
     let k = post.prior_sd().len();
     for (c, coef) in solution.coef.iter_mut().enumerate() {
         let x: Vec<f64> = (0..k).map(|i| sys.sd[i] * g[(i, c)]).collect();
@@ -79,9 +81,63 @@ pub fn apply_tv(op: &Operator<'_>, solution: &mut Solution, single_depth: bool, 
             *v = sys.sd[k + j] * g[(k + j, c)];
         }
     }
+    finish(solution, report, prior);
+    Ok(())
+}
+
+/// `apply_tv` on the iterative path: the leading block's unknowns refined around the
+/// conjugate-gradient MAP, the others held at it. `lead` is the leading block's system around
+/// that MAP (`solve::Recycled::leading_system`), whose Gaussian part is the exact posterior
+/// precision of those unknowns; TV and non-negativity act on the whole views (the held
+/// components' part is the views' offset). The caller refits a projected background.
+pub fn apply_tv_leading(op: &Operator<'_>, solution: &mut Solution, lead: &StandardisedSystem, single_depth: bool, prior: PriorChoice) -> Result<()> {
+    let (l, ch) = (lead.m.nrows(), solution.coef.len());
+    let cells = tv_cells(op, single_depth);
+    let scene = op.transport.scene;
+    // The views of the whole MAP (the offset; the refinement starts at zero change).
+    let complex: Vec<_> = solution.coef.iter().map(|c| op.complex_coefficients(c)).collect();
+    let m = scene.len();
+    let mut offset = Mat::<f64>::zeros(cells.len() * m, ch);
+    let (mut buf, mut scratch, mut view) = (Vec::new(), Vec::new(), vec![0.0; m]);
+    for (b, &n) in cells.iter().enumerate() {
+        for (c, coef) in complex.iter().enumerate() {
+            op.view_into(n, coef, &mut buf, &mut scratch, &mut view);
+            for (p, v) in view.iter().enumerate() {
+                offset[(b * m + p, c)] = *v;
+            }
+        }
+    }
+    let maps: Vec<Mat<f64>> = cells.iter().map(|&n| op.view_matrix_leading(n, l)).collect();
+    let fast = LeadingViews::new(op, &cells, l);
+    let set = tv::ViewSet { maps: &maps, cells, nx: scene.nx, ny: scene.ny, offset: Some(offset), fast: Some(&fast) };
+    let (d, report) = tv::solve_tv(lead, &Mat::zeros(l, ch), set, &lead.sd, &solution.noise_sigma, options(prior))?;
+    for (c, coef) in solution.coef.iter_mut().enumerate() {
+        for i in 0..l {
+            coef[i] += lead.sd[i] * d[(i, c)];
+        }
+    }
+    finish(solution, report, prior);
+    Ok(())
+}
+
+/// The ADMM's options for `prior`: non-negativity alone is its first solve (weight zero), no
+/// weight search.
+fn options(prior: PriorChoice) -> TvOptions {
+    match prior {
+        PriorChoice::NonNegative => TvOptions { max_levels: 0, ..TvOptions::default() },
+        _ => TvOptions::default(),
+    }
+}
+
+/// The views TV acts on: the centre one in 2-D (the scene), the montage's in 4-D.
+fn tv_cells(op: &Operator<'_>, single_depth: bool) -> Vec<usize> {
+    views::view_cells(&op.transport.wall, if single_depth { 1 } else { super::MONTAGE_VIEWS })
+}
+
+/// The report and the warning of an ADMM that stopped at its cap.
+fn finish(solution: &mut Solution, report: tv::TvReport, prior: PriorChoice) {
     if !report.converged {
-        solution.warnings.push(format!("--prior {}: ADMM stopped after its iteration cap at relative residuals {:.1e} / {:.1e} (tolerance {:.0e})", prior.flag(), report.final_residuals[0], report.final_residuals[1], opts.tolerance));
+        solution.warnings.push(format!("--prior {}: ADMM stopped after its iteration cap at relative residuals {:.1e} / {:.1e} (tolerance {:.0e})", prior.flag(), report.final_residuals[0], report.final_residuals[1], options(prior).tolerance));
     }
     solution.tv = Some(report);
-    Ok(())
 }

@@ -28,6 +28,7 @@ use faer::Mat;
 use crate::error::Result;
 use crate::prior::Basis;
 use crate::solve::background::{UNCHOSEN_BACKGROUNDS, UNCHOSEN_BACKGROUND_DEGREE};
+use crate::solve::posterior::StandardisedSystem;
 use crate::solve::{self, NoiseSpec, Solution, WallFolds};
 
 /// Most leading components the iterative path cross-validates on (see the module's note).
@@ -175,6 +176,24 @@ impl IterativeProblem {
         let (mut solution, recycled) = prepared.solve(&self.b.project(observation), self.noise(prepared, noise), cg)?;
         self.annotate(&mut solution, observation);
         Ok((solution, recycled))
+    }
+
+    /// The leading block's system around `solution`'s MAP (`Recycled::leading_system`, the
+    /// observation projected as B's rows see it): what `--prior nonneg|tv` refines on this
+    /// path. None where the posterior holds no leading precision.
+    pub fn leading_system(&self, recycled: &solve::Recycled<'_, '_>, solution: &Solution, observation: &[Vec<f64>]) -> Option<StandardisedSystem> {
+        let post = solution.posterior.as_ref()?;
+        let h = post.leading_precision()?;
+        let sd = post.prior_sd();
+        let g = Mat::from_fn(sd.len(), solution.coef.len(), |i, c| if sd[i] > 0.0 { solution.coef[c][i] / sd[i] } else { 0.0 });
+        Some(recycled.leading_system(&g, &self.b.project(observation), &h))
+    }
+
+    /// The background fitted again to `solution`'s coefficients (after `--prior` changed them).
+    pub fn refit_background(&self, solution: &mut Solution, observation: &[Vec<f64>]) {
+        if self.b.has_background() {
+            solution.background = self.b.background(observation, &solution.coef);
+        }
     }
 
     /// The noise level to solve at: the cross-validated one (absolute, as `prepared`'s tau

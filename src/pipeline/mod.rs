@@ -406,9 +406,6 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
         if path == SolverPath::Dense { "forming B^T B" } else { "building the factored B (f32 scene spectra) for conjugate gradients" },
         transport.n_wall()
     ));
-    if opts.prior.is_constrained() && path == SolverPath::Iterative {
-        return Err(Error::Refused(format!("--prior {} needs the dense solver, and K = {} on {} wall cells takes conjugate gradients; use --solver dense or a smaller --components", opts.prior.flag(), basis.n_real, transport.n_wall())));
-    }
     let op = Operator::new(transport, &basis);
     let variances = basis.column_variances();
     let (mut solution, t_basis, mut t_solve) = match path {
@@ -431,12 +428,18 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             progress(&format!("solve: conjugate gradients{} ({:.2} s so far)", if problem.choice.is_some() { " at the cross-validated level" } else { ", the noise level on the leading components" }, t_basis));
             let t1 = Instant::now();
             let prepared = problem.prepared(&variances, opts.cg.leading);
-            let (solution, _) = problem.solve(&prepared, observation, opts.noise, opts.cg)?;
+            let (mut solution, recycled) = problem.solve(&prepared, observation, opts.noise, opts.cg)?;
+            if opts.prior.is_constrained() {
+                progress(constrained_stage(opts.prior));
+                let lead = problem.leading_system(&recycled, &solution, observation).ok_or_else(|| Error::Refused(format!("--prior {}: this conjugate-gradient solve kept no leading block to refine; use --solver dense", opts.prior.flag())))?;
+                edge_prior::apply_tv_leading(&op, &mut solution, &lead, basis.single_depth, opts.prior)?;
+                problem.refit_background(&mut solution, observation);
+            }
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }
     };
-    if opts.prior.is_constrained() {
-        progress(if opts.prior == edge_prior::PriorChoice::Tv { "solve: total variation with non-negativity (ADMM), weight by the discrepancy principle" } else { "solve: the Gaussian MAP kept non-negative (ADMM)" });
+    if opts.prior.is_constrained() && path == SolverPath::Dense {
+        progress(constrained_stage(opts.prior));
         let t1 = Instant::now();
         edge_prior::apply_tv(&op, &mut solution, basis.single_depth, opts.prior)?;
         t_solve += t1.elapsed().as_secs_f64();
@@ -447,6 +450,15 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
     warnings.extend(solution.warnings.iter().cloned());
     let timings = Timings { basis: t_basis, solve: t_solve, ..Timings::default() };
     Ok(Solved { basis, solution, timings, warnings, noise_fit })
+}
+
+/// The progress line of `--prior nonneg|tv`'s stage.
+fn constrained_stage(prior: edge_prior::PriorChoice) -> &'static str {
+    if prior == edge_prior::PriorChoice::Tv {
+        "solve: total variation with non-negativity (ADMM), weight by the discrepancy principle"
+    } else {
+        "solve: the Gaussian MAP kept non-negative (ADMM)"
+    }
 }
 
 #[cfg(test)]
@@ -471,3 +483,4 @@ mod tests {
         assert_eq!(SolverChoice::Auto.path(&wall, scene.len(), &deep, 0), SolverPath::Iterative);
     }
 }
+

@@ -190,6 +190,14 @@ impl<'a> CgSystem<'a> {
         bx
     }
 
+    /// D^1/2 B^T (y - B f) per channel (K x C) at standardised unknowns g, from `rhs`
+    /// (`rhs(channels)`): the data term's gradient, lambda g plus CG's residual at the MAP.
+    pub fn data_gradient(&self, rhs: &Mat<f64>, g: &Mat<f64>) -> Mat<f64> {
+        let mut r = rhs - &self.apply(g);
+        r += faer::Scale(self.lambda) * g;
+        r
+    }
+
     /// (D^1/2 B^T B D^1/2 + lambda I) p.
     fn apply(&self, p: &Mat<f64>) -> Mat<f64> {
         let x = Mat::<f32>::from_fn(p.nrows(), p.ncols(), |i, c| (self.sd[i] * p[(i, c)]) as f32);

@@ -5,7 +5,7 @@
 use faer::Mat;
 
 use super::cg::{adjoint_of, CgOptions, CgSystem, Directions};
-use super::posterior::{LeadingBlock, Posterior};
+use super::posterior::{LeadingBlock, Posterior, StandardisedSystem};
 use super::{solve, NoiseSpec, Solution, ITERATIVE};
 use crate::basis::Products;
 use crate::error::{Error, Result};
@@ -184,6 +184,22 @@ impl Recycled<'_, '_> {
         let (x0, r0) = self.system.galerkin(&self.directions, &rhs);
         let (g, outcome) = self.system.solve_from(&rhs, x0, r0, opts, None);
         Ok(self.solution(&g, channels, outcome, opts, "re-solve at the calibration's lambda".into(), 0, Vec::new()))
+    }
+
+    /// The system of the leading `h_lead.nrows()` unknowns around the MAP `g` (standardised,
+    /// K x C) of `channels` (as B's rows see them), the others held at g: in the leading
+    /// block's change d, |y - B f|^2 = yty - 2 d^T r + d^T M d with yty the MAP's misfit, r the
+    /// data term's gradient's leading rows and M their Gram; `h_lead` is the posterior's
+    /// leading precision M + lambda I (lower triangle). What an edge-preserving prior refines on
+    /// the iterative path (`pipeline::edge_prior`).
+    pub fn leading_system(&self, g: &Mat<f64>, channels: &[Vec<f64>], h_lead: &Mat<f64>) -> StandardisedSystem {
+        let (l, lambda) = (h_lead.nrows(), self.system.lambda());
+        let gradient = self.system.data_gradient(&self.system.rhs(channels), g);
+        // `misfit` adds lambda |g|^2 (the profiled noise's numerator): the data term alone here.
+        let yty = self.system.misfit(g, channels).iter().enumerate().map(|(c, q)| q - lambda * (0..g.nrows()).map(|i| g[(i, c)].powi(2)).sum::<f64>()).collect();
+        let m = Mat::from_fn(l, l, |i, j| if i > j { h_lead[(i, j)] } else if i == j { h_lead[(i, i)] - lambda } else { 0.0 });
+        let sd = self.prepared.variances[..l].iter().map(|v| v.sqrt()).collect();
+        StandardisedSystem { m, rhs: gradient.subrows(0, l).to_owned(), yty, n_obs: self.prepared.b.rows(), ridge: vec![lambda; l], sd }
     }
 
     /// Lambda (absolute) of this system.

@@ -180,6 +180,16 @@ impl Posterior {
         Posterior { sd, exact, lead: Some(lead), factor: OnceLock::new(), rest_variance, noise_sigma, system: None, span: None }
     }
 
+    /// The leading block's precision M + lambda I (standardised, lower triangle) of an
+    /// iterative solve's posterior; None on the dense path or where its leading solve kept no
+    /// system of its own size.
+    pub fn leading_precision(&self) -> Option<Mat<f64>> {
+        match self.lead.as_ref()? {
+            LeadingBlock::Precision(h) => Some(h.clone()),
+            LeadingBlock::Solved(p) => p.system.as_ref().map(|(s, _)| s.h()).filter(|h| h.nrows() == self.exact),
+        }
+    }
+
     /// Whether every correlation is kept (the whole system factorised).
     pub fn is_exact(&self) -> bool {
         self.rest_variance.is_empty()

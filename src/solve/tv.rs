@@ -21,6 +21,7 @@ use faer::{Mat, MatRef, Par};
 use serde::Serialize;
 
 use super::posterior::{cholesky_factor, cholesky_solve_in_place, StandardisedSystem};
+use crate::basis::leading_views::LeadingViews;
 use crate::error::{Error, Result};
 
 /// The ADMM's stopping rule.
@@ -71,9 +72,30 @@ pub struct TvReport {
     pub seconds: f64,
 }
 
-/// The linear map of the TV term: A (views, V M x T); D (the gradients) is applied on the fly.
-struct ViewMaps {
+/// The views the TV term acts on, as maps of the unknowns it refines.
+pub struct ViewSet<'a> {
+    /// Each view's matrix of the real coefficients (M x K, K the penalised unknowns refined).
+    pub maps: &'a [Mat<f64>],
+    /// The views' wall cells (for the report).
+    pub cells: Vec<usize>,
+    /// The scene grid (nx x ny = M).
+    pub nx: usize,
+    pub ny: usize,
+    /// The views of the unknowns held fixed (V M x C), added to every view; None: zero.
+    pub offset: Option<Mat<f64>>,
+    /// The same map applied by scene FFTs (`maps` is then read only to form the Gram): the
+    /// iterations' products with A and A^T.
+    pub fast: Option<&'a LeadingViews<'a, 'a>>,
+}
+
+/// The linear map of the TV term: x = A g + offset (views, V M x T); D (the gradients) is
+/// applied on the fly.
+struct ViewMaps<'v> {
     a: Mat<f64>,
+    /// A by scene FFTs, with the columns' scales (`ViewSet::fast`).
+    fast: Option<(&'v LeadingViews<'v, 'v>, Vec<f64>)>,
+    /// The offset o and its share of the g-update's targets, (I + D^T D) o.
+    offset: Option<(Mat<f64>, Mat<f64>)>,
     /// Values per view (M), the scene grid.
     m: usize,
     nx: usize,
@@ -111,10 +133,10 @@ fn gradient_into(x: &[f64], nx: usize, ny: usize, out: &mut [f64]) {
     }
 }
 
-impl ViewMaps {
+impl<'v> ViewMaps<'v> {
     /// From the views' matrices of the real coefficients (M x K each), scaled to standardised
     /// columns (sd), with zero columns for the nuisance ones (T in all).
-    fn new(views: &[Mat<f64>], sd: &[f64], t: usize, nx: usize, ny: usize) -> ViewMaps {
+    fn new(views: &[Mat<f64>], sd: &[f64], t: usize, nx: usize, ny: usize, offset: Option<Mat<f64>>, fast: Option<&'v LeadingViews<'v, 'v>>) -> ViewMaps<'v> {
         let m = nx * ny;
         let v = views.len();
         let mut a = Mat::<f64>::zeros(v * m, t);
@@ -125,7 +147,37 @@ impl ViewMaps {
                 }
             }
         }
-        ViewMaps { a, m, nx, ny }
+        let mut maps = ViewMaps { a, fast: fast.map(|f| (f, sd.to_vec())), offset: None, m, nx, ny };
+        maps.offset = offset.map(|o| {
+            let mut target = maps.dt(maps.d(o.as_ref()).as_ref());
+            target += &o;
+            (o, target)
+        });
+        maps
+    }
+
+    /// The views x = A g + offset (V M x C) of standardised unknowns g (T x C).
+    fn views(&self, g: MatRef<'_, f64>) -> Mat<f64> {
+        let mut x = match &self.fast {
+            Some((f, sd)) => f.apply(g.subrows(0, f.cols()), sd),
+            None => &self.a * g,
+        };
+        if let Some((o, _)) = &self.offset {
+            x += o;
+        }
+        x
+    }
+
+    /// A^T x (T x C) of views x (V M x C).
+    fn adjoint(&self, x: MatRef<'_, f64>) -> Mat<f64> {
+        match &self.fast {
+            Some((f, sd)) => {
+                let mut g = Mat::<f64>::zeros(self.a.ncols(), x.ncols());
+                g.as_mut().subrows_mut(0, f.cols()).copy_from(f.adjoint(x, sd));
+                g
+            }
+            None => self.a.transpose() * x,
+        }
     }
 
     /// D x of views x (V M x C): every view's gradients (2 V M x C).
@@ -191,10 +243,11 @@ struct State {
 /// the prior standard deviations of the K penalised columns, `noise_sigma` the Gaussian solve's
 /// per channel. Returns the standardised solution (T x C) and the report.
 #[allow(clippy::too_many_arguments)]
-pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], view_cells: Vec<usize>, nx: usize, ny: usize, sd: &[f64], noise_sigma: &[f64], opts: TvOptions) -> Result<(Mat<f64>, TvReport)> {
+pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: ViewSet<'_>, sd: &[f64], noise_sigma: &[f64], opts: TvOptions) -> Result<(Mat<f64>, TvReport)> {
     let t0 = std::time::Instant::now();
     let (t, ch) = (sys.m.nrows(), g0.ncols());
-    let maps = ViewMaps::new(views, sd, t, nx, ny);
+    let ViewSet { maps: views, cells: view_cells, nx, ny, offset, fast } = views;
+    let maps = ViewMaps::new(views, sd, t, nx, ny, offset, fast);
     let h = sys.h();
     // G = A^T A + (D A)^T (D A) = A^T (A + D^T D A), and rho balancing H against it.
     let gram = {
@@ -209,9 +262,9 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], vie
     }
     let hg0 = super::posterior::symmetric_product(&h, g0.as_ref());
     let mut rho = trace_h / trace_g;
-    let projected = projects(maps.a.nrows(), t);
+    let projected = projects(maps.a.nrows(), t, maps.fast.is_some());
     let mut split = Splitting::new(&h, &gram, &maps, &hg0, rho, projected)?;
-    let x0 = &maps.a * g0;
+    let x0 = maps.views(g0.as_ref());
     let dx0 = maps.d(x0.as_ref());
     let tv0 = maps.total_variation(dx0.as_ref());
     let negatives = (0..ch).map(|c| (0..x0.nrows()).filter(|&i| x0[(i, c)] < 0.0).count()).sum::<usize>();
@@ -299,7 +352,7 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: &[Mat<f64>], vie
             }
         }
     }
-    let tv1 = maps.total_variation(maps.d((&maps.a * &g).as_ref()).as_ref());
+    let tv1 = maps.total_variation(maps.d(maps.views(g.as_ref()).as_ref()).as_ref());
     Ok((g, TvReport { view_cells, weight, residual, target, gaussian_residual, total_variation: [tv0, tv1], negative_share_gaussian, levels, iterations, converged, final_residuals, rho, seconds: t0.elapsed().as_secs_f64() }))
 }
 
@@ -310,21 +363,28 @@ const CHECK_EVERY: usize = 5;
 /// their range; 1.8 took 520 against 825 iterations on the small bench's two squares).
 const RELAXATION: f64 = 1.8;
 
-/// How an ADMM iteration maps the splitting's targets r = D^T (z - uz) + (w - uw) (V M x C) to
+/// How an ADMM iteration maps the splitting's targets r = D^T (z - uz) + (w - uw), less
+/// (I + D^T D) o where the views have an offset o (V M x C), to
 /// the views x = A g of its g-update g = K^{-1} (H g0 + rho A^T r), K = H + rho A_s^T A_s.
 enum ViewUpdate {
     /// Through g: A^T r, two triangular solves with K's factor, A g.
     Lifted,
-    /// x = x0 + rho P r with P = A K^{-1} A^T (V M x V M) and x0 = A K^{-1} H g0. rho P is a
+    /// x = x0 + rho P r with P = A K^{-1} A^T (V M x V M) and x0 = A K^{-1} H g0 + offset. rho P is a
     /// contraction (K >= rho A^T A), so f32 keeps 6e-8 of it per entry: one pass over V M x V M
     /// f32 values per iteration instead of two over A's V M x T and two over K's factor.
     Projected { p: Mat<f32>, x0: Mat<f64> },
 }
 
-/// Whether the ADMM projects (`ViewUpdate::Projected`): where P in f32 holds no more bytes than
-/// A in f64 (V M <= 2 T), so that it is also fewer bytes an iteration than A twice and K's factor.
-fn projects(view_values: usize, unknowns: usize) -> bool {
-    view_values <= 2 * unknowns
+/// Whether the ADMM projects (`ViewUpdate::Projected`): the fewer bytes read an iteration. With
+/// dense products the lifted update reads A twice and K's factor, the projected one P in f32:
+/// it projects where P holds no more bytes than A (V M <= 2 T). With FFT products (`fast`) the
+/// lifted update reads only K's factor (8 T^2 bytes) against P's 4 (V M)^2.
+fn projects(view_values: usize, unknowns: usize, fast: bool) -> bool {
+    if fast {
+        view_values * view_values < 2 * unknowns * unknowns
+    } else {
+        view_values <= 2 * unknowns
+    }
 }
 
 /// The ADMM's linear step at one penalty rho: K's Cholesky factor and the views' update.
@@ -356,7 +416,7 @@ impl Splitting {
             let p = Mat::<f32>::from_fn(vm, vm, |i, j| p64[(i, j)] as f32);
             let mut gh = hg0.clone();
             cholesky_solve_in_place(l.as_ref(), gh.as_mut());
-            ViewUpdate::Projected { p, x0: &maps.a * &gh }
+            ViewUpdate::Projected { p, x0: maps.views(gh.as_ref()) }
         } else {
             ViewUpdate::Lifted
         };
@@ -365,7 +425,7 @@ impl Splitting {
 
     /// The g-update's coefficients g = K^{-1} (H g0 + rho A^T r) (T x C).
     fn coefficients(&self, maps: &ViewMaps, hg0: &Mat<f64>, r: MatRef<'_, f64>) -> Mat<f64> {
-        let mut g = maps.a.transpose() * r;
+        let mut g = maps.adjoint(r);
         g *= faer::Scale(self.rho);
         g += hg0;
         cholesky_solve_in_place(self.l.as_ref(), g.as_mut());
@@ -375,7 +435,7 @@ impl Splitting {
     /// The g-update's views x = A g (V M x C).
     fn views(&self, maps: &ViewMaps, hg0: &Mat<f64>, r: MatRef<'_, f64>) -> Mat<f64> {
         match &self.update {
-            ViewUpdate::Lifted => &maps.a * &self.coefficients(maps, hg0, r),
+            ViewUpdate::Lifted => maps.views(self.coefficients(maps, hg0, r).as_ref()),
             ViewUpdate::Projected { p, x0 } => {
                 let r32 = Mat::<f32>::from_fn(r.nrows(), r.ncols(), |i, c| r[(i, c)] as f32);
                 let pr = p * &r32;
@@ -396,7 +456,11 @@ fn admm(maps: &ViewMaps, split: &Splitting, hg0: &Mat<f64>, mu: &[f64], st: &mut
     let mut done = (opts.max_iterations, false);
     for it in 1..=opts.max_iterations {
         // g-update: (H + rho A_s^T A_s) g = H g0 + rho A_s^T (c - u), seen through its views.
+        // With an offset o the constraints read A_s g + o_s = c: the targets less o_s, through A_s^T.
         r = &maps.dt((&st.z - &st.uz).as_ref()) + &(&st.w - &st.uw);
+        if let Some((_, target)) = &maps.offset {
+            r -= target;
+        }
         let x = split.views(maps, hg0, r.as_ref());
         let dx = maps.d(x.as_ref());
         let check = it % CHECK_EVERY == 0 || it == opts.max_iterations;
@@ -434,7 +498,7 @@ fn admm(maps: &ViewMaps, split: &Splitting, hg0: &Mat<f64>, mu: &[f64], st: &mut
         let mut both = Mat::<f64>::zeros(maps.a.nrows(), 2 * ch);
         both.as_mut().subcols_mut(0, ch).copy_from(&maps.dt((&st.z - &z_old).as_ref()) + &(&st.w - &w_old));
         both.as_mut().subcols_mut(ch, ch).copy_from(&maps.dt(st.uz.as_ref()) + &st.uw);
-        let back = maps.a.transpose() * &both;
+        let back = maps.adjoint(both.as_ref());
         last = [primal / scale_p, norm(back.as_ref().subcols(0, ch)) / norm(back.as_ref().subcols(ch, ch)).max(1e-300)];
         if last[0] <= opts.tolerance && last[1] <= opts.tolerance {
             done = (it, true);
@@ -484,8 +548,8 @@ mod tests {
         let mut g0 = sys.rhs.clone();
         cholesky_solve_in_place(cholesky_factor(&h).unwrap().as_ref(), g0.as_mut());
         let views: Vec<Mat<f64>> = (0..2).map(|_| Mat::from_fn(m, k, |_, _| normal())).collect();
-        let maps = ViewMaps::new(&views, &vec![1.0; k], k, nx, ny);
-        assert!(!projects(maps.a.nrows(), k), "the rule would lift this one: {} view values, {k} unknowns", maps.a.nrows());
+        let maps = ViewMaps::new(&views, &vec![1.0; k], k, nx, ny, None, None);
+        assert!(!projects(maps.a.nrows(), k, false), "the rule would lift this one: {} view values, {k} unknowns", maps.a.nrows());
         let gram = { let mut e = maps.dt(maps.d(maps.a.as_ref()).as_ref()); e += &maps.a; maps.a.transpose() * &e };
         let hg0 = super::super::posterior::symmetric_product(&h, g0.as_ref());
         let opts = TvOptions { tolerance: 0.0, max_iterations: 40, max_levels: 0 };
@@ -504,6 +568,47 @@ mod tests {
         let moved = (0..k).flat_map(|i| (0..ch).map(move |c| (i, c))).map(|(i, c)| (runs[0][(i, c)] - g0[(i, c)]).abs()).fold(0.0, f64::max);
         assert!(worst <= 1e-5 * scale, "lifted and projected differ by {worst:.2e} (g up to {scale:.3})");
         assert!(moved > 1e-2 * scale, "the ADMM moved g from g0 by {moved:.2e} only: the test compares nothing");
+    }
+
+    /// The refinement of the unknowns' change around the MAP, with the MAP's views as the
+    /// offset (how the iterative path refines its leading block), is the refinement of the whole:
+    /// the same views to the ADMM's tolerance.
+    #[test]
+    fn refining_the_change_around_the_map_refines_the_whole() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        // 30 unknowns: the projected update (20 view values); 8: the lifted one.
+        for k in [30, 8] {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut normal = || -> f64 { StandardNormal.sample(&mut rng) };
+        let (nx, ny, n, ch) = (5, 4, 80, 1);
+        let m = nx * ny;
+        assert_eq!(projects(m, k, false), k == 30);
+        let b = Mat::from_fn(n, k, |_, _| normal());
+        let y = Mat::from_fn(n, ch, |_, _| 0.5 * normal() + 0.2);
+        let msys = b.transpose() * &b;
+        let rhs = b.transpose() * &y;
+        let yty: Vec<f64> = (0..ch).map(|c| (0..n).map(|i| y[(i, c)].powi(2)).sum()).collect();
+        let whole = StandardisedSystem { m: msys.clone(), rhs: rhs.clone(), yty, n_obs: n, ridge: vec![2.0; k], sd: vec![1.0; k] };
+        let mut g0 = rhs.clone();
+        cholesky_solve_in_place(cholesky_factor(&whole.h()).unwrap().as_ref(), g0.as_mut());
+        // The first column a constant (the mean), so that positive views are interior points.
+        let views: Vec<Mat<f64>> = (0..1).map(|_| Mat::from_fn(m, k, |_, j| if j == 0 { 1.0 } else { normal() })).collect();
+        let opts = TvOptions { tolerance: 1e-6, max_iterations: 3000, max_levels: 0 };
+        let sd = vec![1.0; k];
+        let set = |offset| ViewSet { maps: &views, cells: vec![0], nx, ny, offset, fast: None };
+        let (g_whole, rep_whole) = solve_tv(&whole, &g0, set(None), &sd, &[0.5], opts).unwrap();
+        let around = StandardisedSystem { m: msys.clone(), rhs: &rhs - &msys * &g0, yty: whole.misfit(g0.as_ref()), n_obs: n, ridge: vec![2.0; k], sd: vec![1.0; k] };
+        let offset = &views[0] * &g0;
+        let (d, rep_around) = solve_tv(&around, &Mat::zeros(k, ch), set(Some(offset.clone())), &sd, &[0.5], opts).unwrap();
+        assert!(rep_whole.converged && rep_around.converged, "{rep_whole:?} {rep_around:?}");
+        assert!(rep_whole.negative_share_gaussian > 0.1, "the test needs negative views to clamp: {rep_whole:?}");
+        let (x_whole, x_around) = (&views[0] * &g_whole, &views[0] * &d + &offset);
+        let worst = (0..m).map(|p| (x_whole[(p, 0)] - x_around[(p, 0)]).abs()).fold(0.0, f64::max);
+        let scale = (0..m).map(|p| x_whole[(p, 0)].abs()).fold(0.0, f64::max);
+        assert!(worst < 1e-3 * scale, "views {worst:.3e} apart (up to {scale:.3})");
+        assert!((rep_whole.residual[0] - rep_around.residual[0]).abs() < 1e-6 * rep_whole.residual[0], "{rep_whole:?} {rep_around:?}");
+        }
     }
 
     /// The gradient is forward differences with zero at the far edges.
@@ -538,7 +643,7 @@ mod tests {
         let sys = StandardisedSystem { m: msys, rhs, yty, n_obs: m, ridge, sd: vec![1.0; m] };
         let g0 = Mat::from_fn(m, 1, |i, _| y[i] / (1.0 + lam));
         let view = Mat::<f64>::identity(m, m);
-        let (g, rep) = solve_tv(&sys, &g0, &[view], vec![0], nx, ny, &vec![1.0; m], &[s], TvOptions::default()).unwrap();
+        let (g, rep) = solve_tv(&sys, &g0, ViewSet { maps: &[view], cells: vec![0], nx, ny, offset: None, fast: None }, &vec![1.0; m], &[s], TvOptions::default()).unwrap();
         let err = |v: &dyn Fn(usize) -> f64| (0..m).map(|i| (v(i) - truth[i]).powi(2)).sum::<f64>();
         let (e0, e1) = (err(&|i| g0[(i, 0)]), err(&|i| g[(i, 0)]));
         assert!(e1 < 0.5 * e0, "TV squared error {e1:.3} against the Gaussian MAP's {e0:.3}");
@@ -564,7 +669,7 @@ mod tests {
         let negatives = (0..m).filter(|&i| g0[(i, 0)] < 0.0).count();
         assert!(negatives > m / 10, "the test needs negative values to clamp: {negatives}");
         let opts = TvOptions { max_levels: 0, ..TvOptions::default() };
-        let (g, rep) = solve_tv(&sys, &g0, &[Mat::<f64>::identity(m, m)], vec![0], nx, ny, &vec![1.0; m], &[0.3], opts).unwrap();
+        let (g, rep) = solve_tv(&sys, &g0, ViewSet { maps: &[Mat::<f64>::identity(m, m)], cells: vec![0], nx, ny, offset: None, fast: None }, &vec![1.0; m], &[0.3], opts).unwrap();
         let worst = (0..m).map(|i| (g[(i, 0)] - g0[(i, 0)].max(0.0)).abs()).fold(0.0, f64::max);
         assert!(worst < 1e-2, "largest difference from max(g0, 0): {worst}");
         assert!(rep.weight == vec![0.0] && rep.levels == 1 && rep.converged, "{rep:?}");

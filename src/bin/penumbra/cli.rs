@@ -324,8 +324,9 @@ pub(crate) enum Command {
         #[arg(long = "fit-occluder", conflicts_with = "session")]
         fit_occluder: bool,
         /// Prior: "gaussian" (the paper's: linear, fast), "nonneg" (the same with the views kept
-        /// non-negative, as radiance is; nothing to tune; dense solver) or "tv" (plus total
-        /// variation of the views, weight by the discrepancy principle; dense solver).
+        /// non-negative, as radiance is; nothing to tune) or "tv" (plus total variation of the
+        /// views, weight by the discrepancy principle). With conjugate gradients those two refine
+        /// the leading block (--cg-leading) around the CG solution.
         #[arg(long, default_value = "gaussian", value_parser = ["gaussian", "nonneg", "tv"])]
         prior: String,
         /// Leave out the posterior's error bars (stddev.npy, its picture and report.json's
