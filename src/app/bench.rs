@@ -115,7 +115,7 @@ pub struct RunConfig {
     /// "dense", "cg", "nonneg" or "tv" (dense with `--prior nonneg` or `--prior tv`), "cg-nonneg"
     /// or "cg-tv" (conjugate gradients with those priors on the leading block).
     pub solver: String,
-    /// CG tolerance (cg only).
+    /// CG tolerance (cg, cg-nonneg and cg-tv).
     pub tolerance: Option<f64>,
     /// Noise seed of the capture.
     pub seed: u64,
@@ -435,9 +435,11 @@ pub fn run(args: &BenchArgs) -> Result<PathBuf> {
                 summary.push(format!("K = {k}: {prior} takes {:.1}x dense's time ({:.2} s vs {:.2} s), PSNR {:+.2} dB ({:.2} vs {:.2})", c.seconds.total / d.seconds.total, c.seconds.total, d.seconds.total, c.psnr_db - d.psnr_db, c.psnr_db, d.psnr_db));
             }
         }
-        let cg_tight = medians.iter().filter(|r| r.config.components == k && r.config.solver == "cg" && r.refused.is_none()).min_by(|a, b| a.config.tolerance.unwrap_or(1.0).total_cmp(&b.config.tolerance.unwrap_or(1.0)));
         for prior in ["cg-nonneg", "cg-tv"] {
-            if let (Some(g), Some(c)) = (cg_tight, medians.iter().find(|r| r.config.components == k && r.config.solver == prior && r.refused.is_none())) {
+            let constrained = medians.iter().find(|r| r.config.components == k && r.config.solver == prior && r.refused.is_none());
+            // Against CG at the same K and tolerance, the Gaussian MAP it refines.
+            let gaussian = constrained.and_then(|c| medians.iter().find(|r| r.config.components == k && r.config.solver == "cg" && r.config.tolerance == c.config.tolerance && r.refused.is_none()));
+            if let (Some(g), Some(c)) = (gaussian, constrained) {
                 summary.push(format!("K = {k}: {prior} takes {:.1}x {}'s time ({:.2} s vs {:.2} s), PSNR {:+.2} dB ({:.2} vs {:.2})", c.seconds.total / g.seconds.total, label(g), c.seconds.total, g.seconds.total, c.psnr_db - g.psnr_db, c.psnr_db, g.psnr_db));
             }
         }

@@ -53,7 +53,10 @@ impl SolveArgs {
         let depth_range = check_depth_range(self.depth_range.unwrap_or(rig.depth_range))?;
         // A bad --views is refused here, before any file is read or anything is computed.
         self.views.cells_on(&rig.wall_grid()).map_err(|m| Error::invalid("<command line>", "--views", m))?;
-        crate::pipeline::check_memory_written(rig, self.components, self.solver, self.error_bars)?;
+        let path = crate::pipeline::check_memory_written(rig, self.components, self.solver, self.error_bars)?;
+        if self.prior.is_constrained() {
+            crate::pipeline::check_constrained_memory(rig, self.components, path, self.cg.leading, self.error_bars, self.prior)?;
+        }
         Ok(ReconstructOptions { solver: self.solver, cg: self.cg, background: self.background, noise_model: self.noise_model, error_bars: self.error_bars, prior: self.prior, ..ReconstructOptions::new(self.components, depth_range, self.noise, self.gamma) })
     }
 }

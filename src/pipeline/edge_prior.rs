@@ -1,5 +1,6 @@
 //! `--prior tv` and `--prior nonneg`: the Gaussian MAP refined by total variation of views with
-//! non-negativity, or by non-negativity alone (`solve::tv`), on the system the dense solve leaves.
+//! non-negativity, or by non-negativity alone (`solve::tv`): on the dense solve's whole system, or
+//! on the iterative path's leading block around its MAP.
 
 use serde::Serialize;
 
@@ -9,7 +10,7 @@ use crate::basis::leading_views::LeadingViews;
 use crate::basis::Operator;
 use crate::error::{Error, Result};
 use crate::solve::tv::{self, TvOptions};
-use crate::solve::posterior::StandardisedSystem;
+use crate::solve::posterior::{cholesky_factor, cholesky_solve_in_place, StandardisedSystem};
 use crate::solve::Solution;
 use crate::views;
 
@@ -54,7 +55,7 @@ impl PriorChoice {
 /// Gaussian one. The dense path's system (the posterior's) is refined whole.
 pub fn apply_tv(op: &Operator<'_>, solution: &mut Solution, single_depth: bool, prior: PriorChoice) -> Result<()> {
     let Some((post, (sys, g0))) = solution.posterior.as_deref().and_then(|p| p.system.as_ref().map(|s| (p, s))) else {
-        return Err(Error::Refused(format!("--prior {} needs the dense solver's system (this run took conjugate gradients); use --solver dense or a smaller --components", prior.flag())));
+        return Err(Error::Refused(format!("--prior {}: this solve kept no system to refine (the transfer is zero: the prior mean alone); check the rig's occluder and the observation", prior.flag())));
     };
     let cells = tv_cells(op, single_depth);
     // The views' maps of the posterior's coordinates: in a 2-D scene's span its `scene`.
@@ -110,7 +111,13 @@ pub fn apply_tv_leading(op: &Operator<'_>, solution: &mut Solution, lead: &Stand
     let maps: Vec<Mat<f64>> = cells.iter().map(|&n| op.view_matrix_leading(n, l)).collect();
     let fast = LeadingViews::new(op, &cells, l);
     let set = tv::ViewSet { maps: &maps, cells, nx: scene.nx, ny: scene.ny, offset: Some(offset), fast: Some(&fast) };
-    let (d, report) = tv::solve_tv(lead, &Mat::zeros(l, ch), set, &lead.sd, &solution.noise_sigma, options(prior))?;
+    // The Gaussian part's own minimiser in the change: H d0 = rhs - lambda g, CG's residual in
+    // the block's rows (zero where CG met its tolerance exactly).
+    let mut d0 = Mat::from_fn(l, ch, |i, c| lead.rhs[(i, c)] - lead.ridge[i] * if lead.sd[i] > 0.0 { solution.coef[c][i] / lead.sd[i] } else { 0.0 });
+    let factor = cholesky_factor(&lead.h()).ok_or_else(|| Error::numerical("tv", "the leading block's precision is not positive definite"))?;
+    cholesky_solve_in_place(factor.as_ref(), d0.as_mut());
+    drop(factor);
+    let (d, report) = tv::solve_tv(lead, &d0, set, &lead.sd, &solution.noise_sigma, options(prior))?;
     for (c, coef) in solution.coef.iter_mut().enumerate() {
         for i in 0..l {
             coef[i] += lead.sd[i] * d[(i, c)];

@@ -279,6 +279,47 @@ pub fn check_memory_streaming(rig: &crate::rig::Rig, components: usize, solver: 
     check_memory_with(rig, components, solver, fixed_bytes_streaming(rig.wall_grid().len(), rig.scene_grid().len()), None)
 }
 
+/// Bytes `--prior nonneg|tv` holds beside the solve (`edge_prior`) for the T unknowns it
+/// refines (the dense path's whole system; the iterative path's leading block, `leading` as
+/// `--cg-leading` asks, 0 for the default) on V views of M scene cells: the views' matrices,
+/// their dense map A, D A and A + D^T D A while the Gram forms (5 V M T f64), about seven T x T
+/// f64 (the posterior's block, H, the Gram, K, its factor and their copies) and, where the ADMM
+/// may project, P (f32, and f64 while it forms). On the iterative path T is the block a stiff
+/// system grows to (`solve::grown_leading`), the most it can be. At the paper's scale with the
+/// block not grown (V M = 8100, T = 3000) 1.5 GB; measured, the peak RSS rose by 1.07 GB.
+pub fn constrained_bytes(path: SolverPath, scene_cells: usize, basis: &Basis, leading: usize) -> u128 {
+    let views = if basis.single_depth { 1 } else { MONTAGE_VIEWS * MONTAGE_VIEWS } as u128;
+    let vm = views * scene_cells as u128;
+    let t = constrained_unknowns(path, scene_cells, basis, leading) as u128;
+    let projected = if vm <= 2 * t { 12 * vm * vm } else { 0 };
+    8 * (5 * vm * t + 7 * t * t) + projected
+}
+
+/// The unknowns `--prior nonneg|tv` refines at most (`constrained_bytes`).
+fn constrained_unknowns(path: SolverPath, scene_cells: usize, basis: &Basis, leading: usize) -> usize {
+    match path {
+        SolverPath::Dense => searched_unknowns(basis, scene_cells) + background::count(background::MAX_ORDER),
+        SolverPath::Iterative => solve::grown_leading(solve::leading_size(leading, basis.n_real), basis.n_real),
+    }
+}
+
+/// Refuses up front a `--prior nonneg|tv` run (`prior`) whose ADMM would not fit beside its
+/// solve on `path` (what `check_memory_written` chose).
+pub fn check_constrained_memory(rig: &crate::rig::Rig, components: usize, path: SolverPath, leading: usize, error_bars: bool, prior: edge_prior::PriorChoice) -> Result<()> {
+    let (wall, m) = (rig.wall_grid(), rig.scene_grid().len());
+    let basis = expected_basis(rig, components);
+    let extra = constrained_bytes(path, m, &basis, leading);
+    let need = fixed_bytes_written(&wall, m, error_bars) + solver_bytes(path, &wall, m, &basis) + extra;
+    let have = memory_budget_bytes() as u128;
+    if need > have {
+        return Err(Error::Refused(format!(
+            "--prior {} would need about {:.1} GB beside the solve ({:.1} GB in all) but {:.1} GB is available; use --prior gaussian, a smaller --components{} or a coarser grid",
+            prior.flag(), extra as f64 / 1e9, need as f64 / 1e9, have as f64 / 1e9, if path == SolverPath::Iterative { " or --cg-leading" } else { "" }
+        )));
+    }
+    Ok(())
+}
+
 /// The memory check; `advice` replaces the solver's own (for commands without solver options).
 fn check_memory_with(rig: &crate::rig::Rig, components: usize, solver: SolverChoice, fixed: u128, advice: Option<&str>) -> Result<SolverPath> {
     let (wall, scene_cells) = (rig.wall_grid(), rig.scene_grid().len());
@@ -431,7 +472,7 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             let (mut solution, recycled) = problem.solve(&prepared, observation, opts.noise, opts.cg)?;
             if opts.prior.is_constrained() {
                 progress(constrained_stage(opts.prior));
-                let lead = problem.leading_system(&recycled, &solution, observation).ok_or_else(|| Error::Refused(format!("--prior {}: this conjugate-gradient solve kept no leading block to refine; use --solver dense", opts.prior.flag())))?;
+                let lead = problem.leading_system(&recycled, &solution, observation).ok_or_else(|| Error::Refused(format!("--prior {}: this conjugate-gradient solve kept no leading block to refine (the transfer is zero: the prior mean alone); check the rig's occluder and the observation", opts.prior.flag())))?;
                 edge_prior::apply_tv_leading(&op, &mut solution, &lead, basis.single_depth, opts.prior)?;
                 problem.refit_background(&mut solution, observation);
             }
@@ -465,6 +506,24 @@ fn constrained_stage(prior: edge_prior::PriorChoice) -> &'static str {
 mod tests {
     use super::*;
     use crate::rig::PlaneSpec;
+
+    /// `--prior nonneg|tv`'s estimate: at the paper's scale on the iterative path (K = 10^4, its
+    /// leading 3000, a block that did not grow: `--cg-leading 3000` caps the growth at 6000, so
+    /// the estimate is for 6000) it is at least the 1.07 GB the peak RSS rose by (session 32:
+    /// 0.62 -> 1.69 GB) and, for the 3000 alone, within a factor 1.5 of it; it grows with the views.
+    #[test]
+    fn the_constrained_priors_memory_is_estimated() {
+        let rig = crate::app::bench::Scale::Paper.rig().unwrap();
+        let (m, basis) = (rig.scene_grid().len(), expected_basis(&rig, 10000));
+        assert_eq!(constrained_unknowns(SolverPath::Iterative, m, &basis, 0), 6000);
+        let paper = constrained_bytes(SolverPath::Iterative, m, &basis, 0) as f64;
+        let (vm, t) = (9.0 * m as f64, 3000.0);
+        let block_3000 = 8.0 * (5.0 * vm * t + 7.0 * t * t);
+        assert!((1.07e9..1.6e9).contains(&block_3000) && paper > block_3000, "{block_3000:e} {paper:e}");
+        let flat = Basis { single_depth: true, ..basis.clone() };
+        let one_view = constrained_bytes(SolverPath::Iterative, m, &flat, 0) as f64;
+        assert!(one_view < paper / 2.0, "{one_view:e} against {paper:e}");
+    }
 
     #[test]
     fn a_two_d_scene_takes_the_dense_path_at_a_k_the_fourier_system_could_not_afford() {

@@ -191,7 +191,8 @@ impl Recycled<'_, '_> {
     /// block's change d, |y - B f|^2 = yty - 2 d^T r + d^T M d with yty the MAP's misfit, r the
     /// data term's gradient's leading rows and M their Gram; `h_lead` is the posterior's
     /// leading precision M + lambda I (lower triangle). What an edge-preserving prior refines on
-    /// the iterative path (`pipeline::edge_prior`).
+    /// the iterative path (`pipeline::edge_prior`). Three passes over B (B^T y, the normal
+    /// product, the forward one).
     pub fn leading_system(&self, g: &Mat<f64>, channels: &[Vec<f64>], h_lead: &Mat<f64>) -> StandardisedSystem {
         let (l, lambda) = (h_lead.nrows(), self.system.lambda());
         let gradient = self.system.data_gradient(&self.system.rhs(channels), g);
@@ -269,6 +270,42 @@ mod tests {
     use crate::basis::factored::FactoredB;
     use crate::basis::Operator;
     use crate::prior::{select, PriorParams};
+
+    /// The leading block's system around the CG MAP is the misfit of the whole with the other
+    /// unknowns held: for a change d of the leading 200 of 600, yty - 2 d^T r + d^T M d is
+    /// |y - B (g + [d; 0])|^2 to the f32 products' rounding, with the posterior's block from the
+    /// noise-level search (`Solved`) and from a fixed level (`Precision`) alike.
+    #[test]
+    fn the_leading_system_is_the_misfit_with_the_rest_held() {
+        let rig = crate::app::demo::demo_rig().unwrap();
+        let t = crate::transport::compute(&rig).unwrap();
+        let scene = crate::app::demo::demo_scene().unwrap();
+        let y = crate::sim::with_noise(crate::sim::observe_scene(&t, &scene, 1), 20.0, 7).noisy;
+        let basis = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), 600);
+        let op = Operator::new(&t, &basis);
+        let b = FactoredB::build(&op);
+        let prepared = Prepared::new(&b, &basis.column_variances(), 200);
+        for noise in [NoiseSpec::Auto, NoiseSpec::Lambda(1e-2)] {
+            let (sol, recycled) = prepared.solve(&y, noise, CgOptions::default()).unwrap();
+            let post = sol.posterior.as_ref().unwrap();
+            let h = post.leading_precision().expect("a leading block");
+            assert_eq!(h.nrows(), 200);
+            let sd = post.prior_sd();
+            let (k, ch) = (sd.len(), y.len());
+            let g = Mat::from_fn(k, ch, |i, c| sol.coef[c][i] / sd[i]);
+            let lead = recycled.leading_system(&g, &y, &h);
+            let lambda = recycled.lambda();
+            let data = |g: &Mat<f64>| -> Vec<f64> { recycled.system.misfit(g, &y).iter().enumerate().map(|(c, q)| q - lambda * (0..k).map(|i| g[(i, c)].powi(2)).sum::<f64>()).collect() };
+            let d = Mat::from_fn(200, ch, |i, c| if (i * 7 + c * 3) % 3 == 0 { -2.0 * g[(i, c)] } else { 2.0 * g[(i, c)] });
+            let moved = Mat::from_fn(k, ch, |i, c| g[(i, c)] + if i < 200 { d[(i, c)] } else { 0.0 });
+            let (predicted, actual, at_map) = (lead.misfit(d.as_ref()), data(&moved), data(&g));
+            for c in 0..ch {
+                assert!((lead.yty[c] - at_map[c]).abs() <= 1e-9 * at_map[c], "{noise:?}: {} vs {}", lead.yty[c], at_map[c]);
+                assert!(actual[c] > 1.1 * at_map[c], "{noise:?}: the change moves the misfit: {} against {}", actual[c], at_map[c]);
+                assert!((predicted[c] - actual[c]).abs() < 1e-3 * actual[c], "{noise:?} channel {c}: predicted {} against {}", predicted[c], actual[c]);
+            }
+        }
+    }
 
     /// A clean (40 dB) capture on the paper's rig with K = 3000 is stiff on the first leading
     /// block (2000): its lambda is chosen again on all 3000 components, which then precondition

@@ -20,7 +20,8 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 /// The standardised system at the chosen level: what the posterior, and an edge-preserving MAP
-/// built on the Gaussian one, are computed from (dense path only).
+/// built on the Gaussian one, are computed from (the dense path's whole system; on the
+/// iterative path the leading block's, `Recycled::leading_system`).
 #[derive(Clone)]
 pub struct StandardisedSystem {
     /// M = D^1/2 B^T B D^1/2 (T x T, lower triangle), T = K penalised + E nuisance columns.

@@ -326,7 +326,8 @@ pub(crate) enum Command {
         /// Prior: "gaussian" (the paper's: linear, fast), "nonneg" (the same with the views kept
         /// non-negative, as radiance is; nothing to tune) or "tv" (plus total variation of the
         /// views, weight by the discrepancy principle). With conjugate gradients those two refine
-        /// the leading block (--cg-leading) around the CG solution.
+        /// the leading block CG solves exactly (--cg-leading, or the larger one a stiff system
+        /// grows to) around the CG solution.
         #[arg(long, default_value = "gaussian", value_parser = ["gaussian", "nonneg", "tv"])]
         prior: String,
         /// Leave out the posterior's error bars (stddev.npy, its picture and report.json's
