@@ -95,7 +95,7 @@ pub fn apply_tv_leading(op: &Operator<'_>, solution: &mut Solution, lead: &Stand
     let (l, ch) = (lead.m.nrows(), solution.coef.len());
     let cells = tv_cells(op, single_depth);
     let scene = op.transport.scene;
-    // The views of the whole MAP (the offset; the refinement starts at zero change).
+    // The views of the whole MAP: the offset the block's change d adds to.
     let complex: Vec<_> = solution.coef.iter().map(|c| op.complex_coefficients(c)).collect();
     let m = scene.len();
     let mut offset = Mat::<f64>::zeros(cells.len() * m, ch);
