@@ -119,6 +119,75 @@ impl<'o, 'a> LeadingViews<'o, 'a> {
     }
 }
 
+impl LeadingViews<'_, '_> {
+    /// G = sum over the views of S^T (I + D^T D) S (cols x cols): the Gram of the views and of
+    /// their forward differences along x and y (zero at the far edges, as `solve::tv` takes
+    /// them), in closed form. A view column is Re or Im of z_k(p) = phi_k e^{i theta_k(p)}, and
+    /// D z_k = (e^{i omega_k} - 1) z_k on the window one cell shorter, so every entry is a sum
+    /// over the scene window of products of two such waves: with a = w_k e^{i theta_k},
+    /// b = w_l e^{i theta_l}, sum a b = w_k w_l E(b_k + b_l) and sum a conj(b) =
+    /// w_k conj(w_l) E(b_k - b_l), E the window's 1-D geometric sums along x times along y
+    /// (a table per axis and window). L^2 (V + 6) complex products instead of the dense maps'
+    /// V M L^2 / 2 multiply-adds (paper scale, L = 3000: 7.3e10).
+    pub fn gram_with_differences(&self) -> Mat<f64> {
+        let (s, [px, py]) = (self.op.transport.scene, self.op.basis.scene_pad);
+        // sum over i < n of e^{2 pi i d i / p}, for d = 0..p.
+        let table = |n: usize, p: usize| -> Vec<Complex64> { (0..p).map(|d| (0..n).map(|i| Complex64::from_polar(1.0, std::f64::consts::TAU * (d * i % p) as f64 / p as f64)).sum()).collect() };
+        let (ex, ex1) = (table(s.nx, px), table(s.nx.saturating_sub(1), px));
+        let (ey, ey1) = (table(s.ny, py), table(s.ny.saturating_sub(1), py));
+        let bins: Vec<(usize, usize)> = self.freqs.iter().map(|&(k, _, _)| (self.op.bins[k] % px, self.op.bins[k] / px)).collect();
+        let step = |d: usize, p: usize| Complex64::from_polar(1.0, std::f64::consts::TAU * d as f64 / p as f64) - 1.0;
+        let (bx, by): (Vec<Complex64>, Vec<Complex64>) = bins.iter().map(|&(x, y)| (step(x, px), step(y, py))).unzip();
+        let views = self.cells.len();
+        let nf = self.freqs.len();
+        // Per pair of listed frequencies (f, g >= f): the four entries (cc, cs, sc, ss).
+        let rows: Vec<Vec<[f64; 4]>> = (0..nf)
+            .into_par_iter()
+            .map(|f| {
+                (f..nf)
+                    .map(|g| {
+                        let (mut plus, mut minus) = (Complex64::default(), Complex64::default());
+                        for b in 0..views {
+                            let (pf, pg) = (self.phases[b][f], self.phases[b][g]);
+                            plus += pf * pg;
+                            minus += pf * pg.conj();
+                        }
+                        let ((xf, yf), (xg, yg)) = (bins[f], bins[g]);
+                        let (sx, sy) = ((xf + xg) % px, (yf + yg) % py);
+                        let (dx, dy) = ((xf + px - xg) % px, (yf + py - yg) % py);
+                        let p = plus * (ex[sx] * ey[sy] + bx[f] * bx[g] * ex1[sx] * ey[sy] + by[f] * by[g] * ex[sx] * ey1[sy]);
+                        let q = minus * (ex[dx] * ey[dy] + bx[f] * bx[g].conj() * ex1[dx] * ey[dy] + by[f] * by[g].conj() * ex[dx] * ey1[dy]);
+                        // Re a Re b, Re a Im b, Im a Re b, Im a Im b.
+                        [(p + q).re / 2.0, (p - q).im / 2.0, (p + q).im / 2.0, (q - p).re / 2.0]
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut gram = Mat::<f64>::zeros(self.cols, self.cols);
+        for (f, row) in rows.iter().enumerate() {
+            let (_, cf, sf) = self.freqs[f];
+            for (j, e) in row.iter().enumerate() {
+                let (_, cg, sg) = self.freqs[f + j];
+                let mut set = |r: usize, c: usize, v: f64| {
+                    gram[(r, c)] = v;
+                    gram[(c, r)] = v;
+                };
+                set(cf, cg, e[0]);
+                if let Some(sg) = sg {
+                    set(cf, sg, e[1]);
+                }
+                if let Some(sf) = sf {
+                    set(sf, cg, e[2]);
+                    if let Some(sg) = sg {
+                        set(sf, sg, e[3]);
+                    }
+                }
+            }
+        }
+        gram
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -164,5 +233,40 @@ mod tests {
         let peak = (0..x.nrows()).map(|i| x[(i, 0)].abs()).fold(0.0, f64::max);
         assert!(peak > 1.0, "the views are not trivial: {peak}");
         assert!(worst[0] < 1e-9 * peak && worst[1] < 1e-9 * peak * (cells.len() * m) as f64, "apply {:.2e}, adjoint {:.2e}", worst[0], worst[1]);
+    }
+
+    /// The closed-form Gram of the views and their differences is the dense maps' S^T S +
+    /// (D S)^T (D S), with a leading count that splits a cosine from its sine.
+    #[test]
+    fn the_closed_form_gram_is_the_dense_one() {
+        let rig = crate::app::demo::demo_rig().unwrap();
+        let t = crate::transport::compute(&rig).unwrap();
+        let basis = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), 300);
+        let op = Operator::new(&t, &basis);
+        let cells = crate::views::view_cells(&t.wall, 3);
+        let cols = (100..200).find(|&c| op.basis.freqs.iter().enumerate().any(|(k, f)| f.with_sin && op.offsets[k] + 1 == c)).unwrap();
+        let gram = LeadingViews::new(&op, &cells, cols).gram_with_differences();
+        let (nx, ny) = (t.scene.nx, t.scene.ny);
+        let mut dense = Mat::<f64>::zeros(cols, cols);
+        for &n in &cells {
+            let s = op.view_matrix_leading(n, cols);
+            // S, then its x and y forward differences (zero at the far edges), stacked.
+            let stacked = Mat::from_fn(3 * nx * ny, cols, |r, c| {
+                let (part, p) = (r / (nx * ny), r % (nx * ny));
+                let (i, j) = (p % nx, p / nx);
+                match part {
+                    0 => s[(p, c)],
+                    1 if i + 1 < nx => s[(p + 1, c)] - s[(p, c)],
+                    2 if j + 1 < ny => s[(p + nx, c)] - s[(p, c)],
+                    _ => 0.0,
+                }
+            });
+            dense += stacked.transpose() * &stacked;
+        }
+        let peak = (0..cols).map(|i| dense[(i, i)]).fold(0.0, f64::max);
+        let worst = (0..cols).flat_map(|i| (0..cols).map(move |j| (i, j))).map(|(i, j)| (gram[(i, j)] - dense[(i, j)]).abs()).fold(0.0, f64::max);
+        let off = (0..cols).flat_map(|i| (0..cols).map(move |j| (i, j))).filter(|(i, j)| i != j).map(|(i, j)| dense[(i, j)].abs()).fold(0.0, f64::max);
+        assert!(peak > 10.0 && off > 1e-3 * peak, "the Gram is not trivial: peak {peak}, largest off-diagonal {off}");
+        assert!(worst < 1e-10 * peak, "closed form against dense: {worst:.2e} of a peak {peak:.2e}");
     }
 }

@@ -58,18 +58,20 @@ pub fn apply_tv(op: &Operator<'_>, solution: &mut Solution, single_depth: bool, 
         return Err(Error::Refused(format!("--prior {}: this solve kept no system to refine (the transfer is zero: the prior mean alone); check the rig's occluder and the observation", prior.flag())));
     };
     let cells = tv_cells(op, single_depth);
-    // The views' maps of the posterior's coordinates: in a 2-D scene's span its `scene`.
-    let views: Vec<_>;
-    let maps = match post.span() {
-        Some(sp) => std::slice::from_ref(&sp.scene),
-        None => {
-            views = cells.iter().map(|&n| op.view_matrix(n)).collect();
-            &views[..]
-        }
-    };
     let scene = op.transport.scene;
     // Fourier coordinates: the iterations' products by scene FFTs.
     let fast = post.span().is_none().then(|| LeadingViews::new(op, &cells, op.cols()));
+    // The views' maps of the posterior's coordinates: in a 2-D scene's span its `scene`; in
+    // Fourier coordinates only where the ADMM reads them.
+    let views: Vec<_>;
+    let maps = match post.span() {
+        Some(sp) => std::slice::from_ref(&sp.scene),
+        None if tv::needs_view_matrices(cells.len() * scene.len(), sys.m.nrows(), true) => {
+            views = cells.iter().map(|&n| op.view_matrix(n)).collect();
+            &views[..]
+        }
+        None => &[],
+    };
     let set = tv::ViewSet { maps, cells, nx: scene.nx, ny: scene.ny, offset: None, fast: fast.as_ref() };
     let (g, report) = tv::solve_tv(sys, g0, set, post.prior_sd(), &solution.noise_sigma, options(prior))?;
     let k = post.prior_sd().len();
@@ -96,19 +98,11 @@ pub fn apply_tv_leading(op: &Operator<'_>, solution: &mut Solution, lead: &Stand
     let cells = tv_cells(op, single_depth);
     let scene = op.transport.scene;
     // The views of the whole MAP: the offset the block's change d adds to.
-    let complex: Vec<_> = solution.coef.iter().map(|c| op.complex_coefficients(c)).collect();
-    let m = scene.len();
-    let mut offset = Mat::<f64>::zeros(cells.len() * m, ch);
-    let (mut buf, mut scratch, mut view) = (Vec::new(), Vec::new(), vec![0.0; m]);
-    for (b, &n) in cells.iter().enumerate() {
-        for (c, coef) in complex.iter().enumerate() {
-            op.view_into(n, coef, &mut buf, &mut scratch, &mut view);
-            for (p, v) in view.iter().enumerate() {
-                offset[(b * m + p, c)] = *v;
-            }
-        }
-    }
-    let maps: Vec<Mat<f64>> = cells.iter().map(|&n| op.view_matrix_leading(n, l)).collect();
+    let k = op.cols();
+    let coef = Mat::from_fn(k, ch, |i, c| solution.coef[c][i]);
+    let offset = LeadingViews::new(op, &cells, k).apply(coef.as_ref(), &vec![1.0; k]);
+    drop(coef);
+    let maps: Vec<Mat<f64>> = if tv::needs_view_matrices(cells.len() * scene.len(), l, true) { cells.iter().map(|&n| op.view_matrix_leading(n, l)).collect() } else { Vec::new() };
     let fast = LeadingViews::new(op, &cells, l);
     let set = tv::ViewSet { maps: &maps, cells, nx: scene.nx, ny: scene.ny, offset: Some(offset), fast: Some(&fast) };
     // The Gaussian part's own minimiser in the change: H d0 = rhs - lambda g, CG's residual in

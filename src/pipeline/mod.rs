@@ -281,18 +281,22 @@ pub fn check_memory_streaming(rig: &crate::rig::Rig, components: usize, solver: 
 
 /// Bytes `--prior nonneg|tv` holds beside the solve (`edge_prior`) for the T unknowns it
 /// refines (the dense path's whole system; the iterative path's leading block, `leading` as
-/// `--cg-leading` asks, 0 for the default) on V views of M scene cells: the views' matrices,
-/// their dense map A, D A and A + D^T D A while the Gram forms (5 V M T f64), about seven T x T
-/// f64 (the posterior's block, H, the Gram, K, its factor and their copies) and, where the ADMM
-/// may project, P (f32, and f64 while it forms). On the iterative path T is the block a stiff
-/// system grows to (`solve::grown_leading`), the most it can be. At the paper's scale with the
-/// block not grown (V M = 8100, T = 3000) 1.5 GB; measured, the peak RSS rose by 1.07 GB.
+/// `--cg-leading` asks, 0 for the default) on V views of M scene cells: about seven T x T f64
+/// (the posterior's block, H, the Gram, K, its factor and their copies); where the ADMM reads
+/// the views' dense maps (a 2-D scene's span, or where it projects: `solve::tv::needs_view_matrices`)
+/// those, A, D A and A + D^T D A (5 V M T f64); where it projects, P (f32, and f64 while it
+/// forms). In Fourier coordinates the Gram comes in closed form and the products by FFTs, so no
+/// V M x T matrix is formed. On the iterative path T is the block a stiff system grows to
+/// (`solve::grown_leading`), the most it can be.
 pub fn constrained_bytes(path: SolverPath, scene_cells: usize, basis: &Basis, leading: usize) -> u128 {
-    let views = if basis.single_depth { 1 } else { MONTAGE_VIEWS * MONTAGE_VIEWS } as u128;
-    let vm = views * scene_cells as u128;
-    let t = constrained_unknowns(path, scene_cells, basis, leading) as u128;
-    let projected = if vm <= 2 * t { 12 * vm * vm } else { 0 };
-    8 * (5 * vm * t + 7 * t * t) + projected
+    let views = if basis.single_depth { 1 } else { MONTAGE_VIEWS * MONTAGE_VIEWS };
+    let vm = views * scene_cells;
+    let t = constrained_unknowns(path, scene_cells, basis, leading);
+    // A 2-D scene may be solved in its span, whose views have no FFT products.
+    let fast = !basis.single_depth;
+    let dense = if crate::solve::tv::needs_view_matrices(vm, t, fast) { 5 * vm as u128 * t as u128 } else { 0 };
+    let projected = if crate::solve::tv::projects(vm, t, fast) { 12 * (vm as u128).pow(2) } else { 0 };
+    8 * (dense + 7 * (t as u128).pow(2)) + projected
 }
 
 /// The unknowns `--prior nonneg|tv` refines at most (`constrained_bytes`).
@@ -509,8 +513,9 @@ mod tests {
 
     /// `--prior nonneg|tv`'s estimate: at the paper's scale on the iterative path (K = 10^4, its
     /// leading 3000, a block that did not grow: `--cg-leading 3000` caps the growth at 6000, so
-    /// the estimate is for 6000) it is at least the 1.07 GB the peak RSS rose by (session 32:
-    /// 0.62 -> 1.69 GB) and, for the 3000 alone, within a factor 1.5 of it; it grows with the views.
+    /// the estimate is for 6000) it is at least the 0.47 GB the peak RSS rose by (session 33:
+    /// 0.62 -> 1.09 GB, the Gram in closed form, no dense view maps) and, for the 3000 alone,
+    /// within a factor 1.6 of it; it grows with the views.
     #[test]
     fn the_constrained_priors_memory_is_estimated() {
         let rig = crate::app::bench::Scale::Paper.rig().unwrap();
@@ -518,9 +523,12 @@ mod tests {
         // K = 9999 (a cosine and sine come as a pair): 2999 leading, grown to twice that.
         assert_eq!(constrained_unknowns(SolverPath::Iterative, m, &basis, 0), 2 * solve::leading_for(basis.n_real));
         let paper = constrained_bytes(SolverPath::Iterative, m, &basis, 0) as f64;
-        let (vm, t) = (9.0 * m as f64, 3000.0);
-        let block_3000 = 8.0 * (5.0 * vm * t + 7.0 * t * t);
-        assert!((1.07e9..1.6e9).contains(&block_3000) && paper > block_3000, "{block_3000:e} {paper:e}");
+        let (vm, t) = (9 * m, 3000);
+        assert!(!crate::solve::tv::needs_view_matrices(vm, t, true), "the paper's views are read by FFTs alone");
+        let block_3000 = 8.0 * 7.0 * (t as f64).powi(2);
+        assert!((0.47e9..0.47e9 * 1.6).contains(&block_3000) && paper > block_3000, "{block_3000:e} {paper:e}");
+        // The grown block (5998) projects, so its estimate holds P and the dense maps.
+        assert!(crate::solve::tv::projects(vm, 5998, true) && paper > 8.0 * 5.0 * (vm * 5998) as f64 + 12.0 * (vm as f64).powi(2), "{paper:e}");
         let flat = Basis { single_depth: true, ..basis.clone() };
         let one_view = constrained_bytes(SolverPath::Iterative, m, &flat, 0) as f64;
         assert!(one_view < paper / 2.0, "{one_view:e} against {paper:e}");

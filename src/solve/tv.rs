@@ -75,7 +75,9 @@ pub struct TvReport {
 
 /// The views the TV term acts on, as maps of the unknowns it refines.
 pub struct ViewSet<'a> {
-    /// Each view's matrix of the real coefficients (M x K, K the penalised unknowns refined).
+    /// Each view's matrix of the real coefficients (M x K, K the penalised unknowns refined);
+    /// may be empty where `fast` is given and `needs_view_matrices` says the ADMM does not read
+    /// them.
     pub maps: &'a [Mat<f64>],
     /// The views' wall cells (for the report).
     pub cells: Vec<usize>,
@@ -84,15 +86,19 @@ pub struct ViewSet<'a> {
     pub ny: usize,
     /// The views of the unknowns held fixed (V M x C), added to every view; None: zero.
     pub offset: Option<Mat<f64>>,
-    /// The same map applied by scene FFTs (`maps` is then read only to form the Gram): the
-    /// iterations' products with A and A^T.
+    /// The same map applied by scene FFTs: the iterations' products with A and A^T, and the
+    /// Gram in closed form (`LeadingViews::gram_with_differences`).
     pub fast: Option<&'a LeadingViews<'a, 'a>>,
 }
 
 /// The linear map of the TV term: x = A g + offset (views, V M x T); D (the gradients) is
 /// applied on the fly.
 struct ViewMaps<'v> {
-    a: Mat<f64>,
+    /// A (V M x T), standardised; None where the FFT products serve and nothing projects.
+    a: Option<Mat<f64>>,
+    /// V M, the view values, and T, the unknowns.
+    rows: usize,
+    cols: usize,
     /// A by scene FFTs, with the columns' scales (`ViewSet::fast`).
     fast: Option<(&'v LeadingViews<'v, 'v>, Vec<f64>)>,
     /// The offset o and its share of the g-update's targets, (I + D^T D) o.
@@ -137,31 +143,74 @@ fn gradient_into(x: &[f64], nx: usize, ny: usize, out: &mut [f64]) {
 impl<'v> ViewMaps<'v> {
     /// From the views' matrices of the real coefficients (M x K each), scaled to standardised
     /// columns (sd), with zero columns for the nuisance ones (T in all).
-    fn new(views: &[Mat<f64>], sd: &[f64], t: usize, nx: usize, ny: usize, offset: Option<Mat<f64>>, fast: Option<&'v LeadingViews<'v, 'v>>) -> ViewMaps<'v> {
+    /// `views` is read only where A is (`needs_view_matrices`); `count` is the number of views.
+    #[allow(clippy::too_many_arguments)]
+    fn new(views: &[Mat<f64>], count: usize, sd: &[f64], t: usize, nx: usize, ny: usize, offset: Option<Mat<f64>>, fast: Option<&'v LeadingViews<'v, 'v>>) -> Result<ViewMaps<'v>> {
         let m = nx * ny;
-        let v = views.len();
-        let mut a = Mat::<f64>::zeros(v * m, t);
-        for (b, s) in views.iter().enumerate() {
-            for c in 0..sd.len() {
-                for r in 0..m {
-                    a[(b * m + r, c)] = s[(r, c)] * sd[c];
+        let rows = count * m;
+        let a = if needs_view_matrices(rows, t, fast.is_some()) {
+            if views.len() != count {
+                return Err(Error::numerical("tv", "the views' matrices were not formed where the ADMM reads them"));
+            }
+            let mut a = Mat::<f64>::zeros(rows, t);
+            for (b, s) in views.iter().enumerate() {
+                for c in 0..sd.len() {
+                    for r in 0..m {
+                        a[(b * m + r, c)] = s[(r, c)] * sd[c];
+                    }
                 }
             }
-        }
-        let mut maps = ViewMaps { a, fast: fast.map(|f| (f, sd.to_vec())), offset: None, m, nx, ny };
+            Some(a)
+        } else {
+            None
+        };
+        let mut maps = ViewMaps { a, rows, cols: t, fast: fast.map(|f| (f, sd.to_vec())), offset: None, m, nx, ny };
         maps.offset = offset.map(|o| {
             let mut target = maps.dt(maps.d(o.as_ref()).as_ref());
             target += &o;
             (o, target)
         });
-        maps
+        Ok(maps)
+    }
+
+    /// A, where it is held (see `a`).
+    fn dense(&self) -> &Mat<f64> {
+        self.a.as_ref().expect("ViewMaps::new holds A wherever it is read")
+    }
+
+    /// G = A^T A + (D A)^T (D A) = A^T (A + D^T D A) (T x T): in closed form through the FFT
+    /// products' waves, else from A.
+    fn gram(&self) -> Mat<f64> {
+        match &self.fast {
+            Some((f, sd)) => {
+                let mut g = f.gram_with_differences();
+                let k = g.nrows().min(sd.len());
+                if k == self.cols && g.nrows() == k {
+                    // Standardised in place (no second T x T).
+                    for j in 0..k {
+                        for i in 0..k {
+                            g[(i, j)] *= sd[i] * sd[j];
+                        }
+                    }
+                    g
+                } else {
+                    Mat::from_fn(self.cols, self.cols, |i, j| if i < k && j < k { sd[i] * g[(i, j)] * sd[j] } else { 0.0 })
+                }
+            }
+            None => {
+                let a = self.dense();
+                let mut e = self.dt(self.d(a.as_ref()).as_ref());
+                e += a;
+                a.transpose() * &e
+            }
+        }
     }
 
     /// The views x = A g + offset (V M x C) of standardised unknowns g (T x C).
     fn views(&self, g: MatRef<'_, f64>) -> Mat<f64> {
         let mut x = match &self.fast {
             Some((f, sd)) => f.apply(g.subrows(0, f.cols()), sd),
-            None => &self.a * g,
+            None => self.dense() * g,
         };
         if let Some((o, _)) = &self.offset {
             x += o;
@@ -173,17 +222,17 @@ impl<'v> ViewMaps<'v> {
     fn adjoint(&self, x: MatRef<'_, f64>) -> Mat<f64> {
         match &self.fast {
             Some((f, sd)) => {
-                let mut g = Mat::<f64>::zeros(self.a.ncols(), x.ncols());
+                let mut g = Mat::<f64>::zeros(self.cols, x.ncols());
                 g.as_mut().subrows_mut(0, f.cols()).copy_from(f.adjoint(x, sd));
                 g
             }
-            None => self.a.transpose() * x,
+            None => self.dense().transpose() * x,
         }
     }
 
     /// D x of views x (V M x C): every view's gradients (2 V M x C).
     fn d(&self, x: MatRef<'_, f64>) -> Mat<f64> {
-        let (m, v) = (self.m, self.a.nrows() / self.m.max(1));
+        let (m, v) = (self.m, self.rows / self.m.max(1));
         let mut out = Mat::<f64>::zeros(2 * v * m, x.ncols());
         let (mut col, mut grad) = (vec![0.0; m], vec![0.0; 2 * m]);
         for c in 0..x.ncols() {
@@ -202,7 +251,7 @@ impl<'v> ViewMaps<'v> {
 
     /// D^T q (q: 2 V M x C).
     fn dt(&self, q: MatRef<'_, f64>) -> Mat<f64> {
-        let (m, v) = (self.m, self.a.nrows() / self.m.max(1));
+        let (m, v) = (self.m, self.rows / self.m.max(1));
         let mut out = Mat::<f64>::zeros(v * m, q.ncols());
         let (mut col, mut adj) = (vec![0.0; 2 * m], vec![0.0; m]);
         for c in 0..q.ncols() {
@@ -221,7 +270,7 @@ impl<'v> ViewMaps<'v> {
 
     /// Isotropic total variation of A g per channel.
     fn total_variation(&self, dx: MatRef<'_, f64>) -> Vec<f64> {
-        let (m, v) = (self.m, self.a.nrows() / self.m.max(1));
+        let (m, v) = (self.m, self.rows / self.m.max(1));
         (0..dx.ncols()).map(|c| (0..v).map(|b| (0..m).map(|p| dx[(2 * b * m + p, c)].hypot(dx[(2 * b * m + m + p, c)])).sum::<f64>()).sum()).collect()
     }
 }
@@ -248,14 +297,11 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: ViewSet<'_>, sd:
     let t0 = std::time::Instant::now();
     let (t, ch) = (sys.m.nrows(), g0.ncols());
     let ViewSet { maps: views, cells: view_cells, nx, ny, offset, fast } = views;
-    let maps = ViewMaps::new(views, sd, t, nx, ny, offset, fast);
+    let count = fast.map_or(views.len(), |f| f.rows() / (nx * ny).max(1));
+    let maps = ViewMaps::new(views, count, sd, t, nx, ny, offset, fast)?;
     let h = sys.h();
-    // G = A^T A + (D A)^T (D A) = A^T (A + D^T D A), and rho balancing H against it.
-    let gram = {
-        let mut e = maps.dt(maps.d(maps.a.as_ref()).as_ref());
-        e += &maps.a;
-        maps.a.transpose() * &e
-    };
+    // G = A^T A + (D A)^T (D A), and rho balancing H against it.
+    let gram = maps.gram();
     let trace_h: f64 = (0..t).map(|i| h[(i, i)]).sum();
     let trace_g: f64 = (0..t).map(|i| gram[(i, i)]).sum();
     if !(trace_g > 0.0) {
@@ -263,7 +309,7 @@ pub fn solve_tv(sys: &StandardisedSystem, g0: &Mat<f64>, views: ViewSet<'_>, sd:
     }
     let hg0 = super::posterior::symmetric_product(&h, g0.as_ref());
     let mut rho = trace_h / trace_g;
-    let projected = projects(maps.a.nrows(), t, maps.fast.is_some());
+    let projected = projects(maps.rows, t, maps.fast.is_some());
     let mut split = Splitting::new(&h, &gram, &maps, &hg0, rho, projected)?;
     let x0 = maps.views(g0.as_ref());
     let dx0 = maps.d(x0.as_ref());
@@ -380,12 +426,19 @@ enum ViewUpdate {
 /// dense products the lifted update reads A twice and K's factor, the projected one P in f32:
 /// it projects where P holds no more bytes than A (V M <= 2 T). With FFT products (`fast`) the
 /// lifted update reads only K's factor (8 T^2 bytes) against P's 4 (V M)^2.
-fn projects(view_values: usize, unknowns: usize, fast: bool) -> bool {
+pub(crate) fn projects(view_values: usize, unknowns: usize, fast: bool) -> bool {
     if fast {
         view_values * view_values < 2 * unknowns * unknowns
     } else {
         view_values <= 2 * unknowns
     }
+}
+
+/// Whether the ADMM reads the views' dense matrices (`ViewSet::maps`) for `view_values` (V M)
+/// values of `unknowns` (T): without FFT products, or where it projects. Elsewhere the caller
+/// need not form them.
+pub fn needs_view_matrices(view_values: usize, unknowns: usize, fast: bool) -> bool {
+    !fast || projects(view_values, unknowns, fast)
 }
 
 /// The ADMM's linear step at one penalty rho: K's Cholesky factor and the views' update.
@@ -407,10 +460,10 @@ impl Splitting {
         }
         let l = cholesky_factor(&k).ok_or_else(|| Error::numerical("tv", "H + rho A^T A is not positive definite"))?;
         drop(k);
-        let vm = maps.a.nrows();
+        let vm = maps.rows;
         let update = if projected {
             // P = X^T X with X = L^{-1} A^T.
-            let mut x = maps.a.transpose().to_owned();
+            let mut x = maps.dense().transpose().to_owned();
             faer::linalg::triangular_solve::solve_lower_triangular_in_place(l.as_ref(), x.as_mut(), Par::rayon(0));
             let p64 = x.transpose() * &x;
             drop(x);
@@ -450,10 +503,10 @@ impl Splitting {
 /// Returns the iterations, whether it converged and the final relative residuals; `st.g` is the
 /// last g-update's coefficients.
 fn admm(maps: &ViewMaps, split: &Splitting, hg0: &Mat<f64>, mu: &[f64], st: &mut State, opts: TvOptions) -> (usize, bool, [f64; 2]) {
-    let (m, views) = (maps.m, maps.a.nrows() / maps.m.max(1));
+    let (m, views) = (maps.m, maps.rows / maps.m.max(1));
     let (ch, rho) = (mu.len(), split.rho);
     let mut last = [f64::INFINITY; 2];
-    let mut r = Mat::<f64>::zeros(maps.a.nrows(), ch);
+    let mut r = Mat::<f64>::zeros(maps.rows, ch);
     let mut done = (opts.max_iterations, false);
     for it in 1..=opts.max_iterations {
         // g-update: (H + rho A_s^T A_s) g = H g0 + rho A_s^T (c - u), seen through its views.
@@ -496,7 +549,7 @@ fn admm(maps: &ViewMaps, split: &Splitting, hg0: &Mat<f64>, mu: &[f64], st: &mut
         let primal = (norm((&dx - &st.z).as_ref()).powi(2) + norm((&x - &st.w).as_ref()).powi(2)).sqrt();
         let scale_p = (norm(dx.as_ref()).powi(2) + norm(x.as_ref()).powi(2)).sqrt().max((norm(st.z.as_ref()).powi(2) + norm(st.w.as_ref()).powi(2)).sqrt()).max(1e-300);
         // The dual residual rho A_s^T (c - c_old) and its scale rho A_s^T u, one pass over A.
-        let mut both = Mat::<f64>::zeros(maps.a.nrows(), 2 * ch);
+        let mut both = Mat::<f64>::zeros(maps.rows, 2 * ch);
         both.as_mut().subcols_mut(0, ch).copy_from(&maps.dt((&st.z - &z_old).as_ref()) + &(&st.w - &w_old));
         both.as_mut().subcols_mut(ch, ch).copy_from(&maps.dt(st.uz.as_ref()) + &st.uw);
         let back = maps.adjoint(both.as_ref());

@@ -36,12 +36,12 @@ fn the_projected_update_runs_the_lifted_one() {
     let mut g0 = sys.rhs.clone();
     cholesky_solve_in_place(cholesky_factor(&h).unwrap().as_ref(), g0.as_mut());
     let views: Vec<Mat<f64>> = (0..2).map(|_| Mat::from_fn(m, k, |_, _| normal())).collect();
-    let maps = ViewMaps::new(&views, &vec![1.0; k], k, nx, ny, None, None);
-    assert!(!projects(maps.a.nrows(), k, false), "the rule would lift this one: {} view values, {k} unknowns", maps.a.nrows());
-    let gram = { let mut e = maps.dt(maps.d(maps.a.as_ref()).as_ref()); e += &maps.a; maps.a.transpose() * &e };
+    let maps = ViewMaps::new(&views, views.len(), &vec![1.0; k], k, nx, ny, None, None).unwrap();
+    assert!(!projects(maps.rows, k, false), "the rule would lift this one: {} view values, {k} unknowns", maps.rows);
+    let gram = maps.gram();
     let hg0 = super::super::posterior::symmetric_product(&h, g0.as_ref());
     let opts = TvOptions { tolerance: 0.0, max_iterations: 40, max_levels: 0 };
-    let x0 = &maps.a * &g0;
+    let x0 = maps.dense() * &g0;
     let start = || State { z: maps.d(x0.as_ref()), w: Mat::from_fn(x0.nrows(), ch, |i, c| x0[(i, c)].max(0.0)), uz: Mat::zeros(2 * x0.nrows(), ch), uw: Mat::zeros(x0.nrows(), ch), g: g0.clone() };
     let runs: Vec<Mat<f64>> = [false, true].map(|projected| {
         let split = Splitting::new(&h, &gram, &maps, &hg0, 0.3, projected).unwrap();
