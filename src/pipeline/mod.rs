@@ -60,6 +60,20 @@ impl ReconstructOptions {
     pub fn new(components: usize, depth_range: [f64; 2], noise: NoiseSpec, gamma: f64) -> ReconstructOptions {
         ReconstructOptions { components, depth_range, noise, gamma, solver: SolverChoice::Auto, cg: CgOptions::default(), background: BackgroundChoice::Auto, noise_model: wall_model::NoiseModel::Auto, error_bars: false, prior: edge_prior::PriorChoice::Gaussian }
     }
+
+    /// The options a conjugate-gradient solve of K unknowns runs with: `--prior nonneg|tv`
+    /// without `--cg-leading` takes the block a stiff system grows to (`solve::grown_leading`:
+    /// 6000 at the paper's scale against the Gaussian prior's 3000), since the refinement moves
+    /// that block's unknowns alone. Paper rig, two squares at 20 dB, K = 10^4: `nonneg` 20.93 dB
+    /// on 3000 (the Gaussian MAP 20.72) and 22.31 dB on 6000 (its Gaussian MAP 20.76), `tv`
+    /// 19.62 and 21.15 dB; 21 and 52 s, 23 and 58 s (docs/performance.md, session 33).
+    pub fn for_iterative(&self, k: usize) -> ReconstructOptions {
+        let mut opts = self.clone();
+        if opts.cg.leading == 0 && opts.prior.is_constrained() {
+            opts.cg.leading = solve::grown_leading(solve::leading_for(k), k);
+        }
+        opts
+    }
 }
 
 /// Multiply-adds the cross-validated choice may spend (folds x levels x candidates x K^3 / 3)
@@ -468,6 +482,7 @@ pub fn solve_observation(transport: &Transport, observation: &[Vec<f64>], opts: 
             (solution, t_basis, t1.elapsed().as_secs_f64())
         }
         SolverPath::Iterative => {
+            let opts = &opts.for_iterative(basis.n_real);
             let problem = iterative::prepare(&op, &basis, observation, opts, row_scale.as_deref(), &mut warnings, progress)?;
             let t_basis = t0.elapsed().as_secs_f64();
             progress(&format!("solve: conjugate gradients{} ({:.2} s so far)", if problem.choice.is_some() { " at the cross-validated level" } else { ", the noise level on the leading components" }, t_basis));
@@ -511,11 +526,10 @@ mod tests {
     use super::*;
     use crate::rig::PlaneSpec;
 
-    /// `--prior nonneg|tv`'s estimate: at the paper's scale on the iterative path (K = 10^4, its
-    /// leading 3000, a block that did not grow: `--cg-leading 3000` caps the growth at 6000, so
-    /// the estimate is for 6000) it is at least the 0.47 GB the peak RSS rose by (session 33:
-    /// 0.62 -> 1.09 GB, the Gram in closed form, no dense view maps) and, for the 3000 alone,
-    /// within a factor 1.6 of it; it grows with the views.
+    /// `--prior nonneg|tv`'s estimate: at the paper's scale on the iterative path (K = 10^4, the
+    /// block of 5998 a stiff system grows to, which these priors refine by default) it is at
+    /// least the 0.47 GB the peak RSS rose by with `--cg-leading 3000` (session 33: 0.62 -> 1.09
+    /// GB, the Gram in closed form, no dense view maps), and for 3000 within a factor 1.6 of it.
     #[test]
     fn the_constrained_priors_memory_is_estimated() {
         let rig = crate::app::bench::Scale::Paper.rig().unwrap();
@@ -527,11 +541,12 @@ mod tests {
         assert!(!crate::solve::tv::needs_view_matrices(vm, t, true), "the paper's views are read by FFTs alone");
         let block_3000 = 8.0 * 7.0 * (t as f64).powi(2);
         assert!((0.47e9..0.47e9 * 1.6).contains(&block_3000) && paper > block_3000, "{block_3000:e} {paper:e}");
-        // The grown block (5998) projects, so its estimate holds P and the dense maps.
-        assert!(crate::solve::tv::projects(vm, 5998, true) && paper > 8.0 * 5.0 * (vm * 5998) as f64 + 12.0 * (vm as f64).powi(2), "{paper:e}");
+        // The grown block (5998) does not project either: the estimate is its seven T x T.
+        assert!(!crate::solve::tv::needs_view_matrices(vm, 5998, true) && paper == 8.0 * 7.0 * 5998f64.powi(2), "{paper:e}");
+        // A 2-D scene's span has no FFT products: its dense map is counted, and its P (M <= 2 T).
         let flat = Basis { single_depth: true, ..basis.clone() };
         let one_view = constrained_bytes(SolverPath::Iterative, m, &flat, 0) as f64;
-        assert!(one_view < paper / 2.0, "{one_view:e} against {paper:e}");
+        assert_eq!(one_view - paper, 8.0 * 5.0 * (m * 5998) as f64 + 12.0 * (m as f64).powi(2), "{one_view:e} against {paper:e}");
     }
 
     #[test]

@@ -425,13 +425,13 @@ enum ViewUpdate {
 /// Whether the ADMM projects (`ViewUpdate::Projected`): the fewer bytes read an iteration. With
 /// dense products the lifted update reads A twice and K's factor, the projected one P in f32:
 /// it projects where P holds no more bytes than A (V M <= 2 T). With FFT products (`fast`) the
-/// lifted update reads only K's factor (8 T^2 bytes) against P's 4 (V M)^2.
+/// lifted update reads only K's factor (16 T^2 bytes an iteration, both triangular solves), and
+/// it never projects: where P (4 (V M)^2 bytes) would be read faster, forming it costs
+/// T V M (T + V M) multiply-adds per penalty, more than the reads it saves (paper rig, the grown
+/// block T = 6000 with V M = 8100: 6.9e11 a penalty; its `--prior nonneg` ADMM took 62 s
+/// projected against 28 s lifted).
 pub(crate) fn projects(view_values: usize, unknowns: usize, fast: bool) -> bool {
-    if fast {
-        view_values * view_values < 2 * unknowns * unknowns
-    } else {
-        view_values <= 2 * unknowns
-    }
+    !fast && view_values <= 2 * unknowns
 }
 
 /// Whether the ADMM reads the views' dense matrices (`ViewSet::maps`) for `view_values` (V M)
