@@ -193,17 +193,27 @@ mod tests {
     use super::*;
     use crate::prior::{select, PriorParams};
 
+    /// The demo rig's transport and 300 components.
+    fn demo_parts() -> (crate::transport::Transport, crate::prior::Basis) {
+        let rig = crate::app::demo::demo_rig().unwrap();
+        let t = crate::transport::compute(&rig).unwrap();
+        let basis = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), 300);
+        (t, basis)
+    }
+
+    /// A leading count between 100 and 200 that leaves some frequency's sine out.
+    fn count_splitting_a_pair(op: &Operator<'_>) -> usize {
+        (100..200).find(|&c| op.basis.freqs.iter().enumerate().any(|(k, f)| f.with_sin && op.offsets[k] + 1 == c)).unwrap()
+    }
+
     /// The FFT products are the dense view matrices' (`view_matrix_leading`) and their
     /// transpose, with a leading count that splits a cosine from its sine.
     #[test]
     fn leading_views_are_the_view_matrices() {
-        let rig = crate::app::demo::demo_rig().unwrap();
-        let t = crate::transport::compute(&rig).unwrap();
-        let basis = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), 300);
+        let (t, basis) = demo_parts();
         let op = Operator::new(&t, &basis);
         let cells = crate::views::view_cells(&t.wall, 2);
-        // A count that leaves some frequency's sine out.
-        let cols = (100..200).find(|&c| op.basis.freqs.iter().enumerate().any(|(k, f)| f.with_sin && op.offsets[k] + 1 == c)).unwrap();
+        let cols = count_splitting_a_pair(&op);
         let lv = LeadingViews::new(&op, &cells, cols);
         let dense: Vec<Mat<f64>> = cells.iter().map(|&n| op.view_matrix_leading(n, cols)).collect();
         assert_eq!(dense[0].ncols(), cols);
@@ -239,12 +249,10 @@ mod tests {
     /// (D S)^T (D S), with a leading count that splits a cosine from its sine.
     #[test]
     fn the_closed_form_gram_is_the_dense_one() {
-        let rig = crate::app::demo::demo_rig().unwrap();
-        let t = crate::transport::compute(&rig).unwrap();
-        let basis = select(&t.scene, &t.wall, &PriorParams::for_depths(rig.depth_range), 300);
+        let (t, basis) = demo_parts();
         let op = Operator::new(&t, &basis);
         let cells = crate::views::view_cells(&t.wall, 3);
-        let cols = (100..200).find(|&c| op.basis.freqs.iter().enumerate().any(|(k, f)| f.with_sin && op.offsets[k] + 1 == c)).unwrap();
+        let cols = count_splitting_a_pair(&op);
         let gram = LeadingViews::new(&op, &cells, cols).gram_with_differences();
         let (nx, ny) = (t.scene.nx, t.scene.ny);
         let mut dense = Mat::<f64>::zeros(cols, cols);

@@ -549,6 +549,24 @@ mod tests {
         assert_eq!(one_view - paper, 8.0 * 5.0 * (m * 5998) as f64 + 12.0 * (m as f64).powi(2), "{one_view:e} against {paper:e}");
     }
 
+    /// The constrained priors refine the grown block by default on the CG path (K = 10^4: 2999
+    /// leading, 5998 refined); an explicit `--cg-leading` and the Gaussian prior keep theirs.
+    #[test]
+    fn the_constrained_priors_take_the_grown_block_by_default() {
+        let base = ReconstructOptions::new(10000, [0.0, 0.5], NoiseSpec::Auto, 2.0);
+        let k = 9999;
+        assert_eq!(base.for_iterative(k).cg.leading, 0);
+        for prior in [edge_prior::PriorChoice::NonNegative, edge_prior::PriorChoice::Tv] {
+            let opts = ReconstructOptions { prior, ..base.clone() };
+            assert_eq!(opts.for_iterative(k).cg.leading, 5998);
+            assert_eq!(solve::leading_size(opts.for_iterative(k).cg.leading, k), 2 * solve::leading_size(0, k));
+            let asked = ReconstructOptions { cg: CgOptions { leading: 1500, ..opts.cg }, ..opts.clone() };
+            assert_eq!(asked.for_iterative(k).cg.leading, 1500);
+            // A small K is refined whole either way.
+            assert_eq!(solve::leading_size(opts.for_iterative(800).cg.leading, 800), 800);
+        }
+    }
+
     #[test]
     fn a_two_d_scene_takes_the_dense_path_at_a_k_the_fourier_system_could_not_afford() {
         // The real case's grids (wall 128 x 128, scene 32 x 32) at every component the padded
