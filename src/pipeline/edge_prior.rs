@@ -108,9 +108,16 @@ pub fn apply_tv_leading(op: &Operator<'_>, solution: &mut Solution, lead: &Stand
     // The Gaussian part's own minimiser in the change: H d0 = rhs - lambda g, CG's residual in
     // the block's rows (zero where CG met its tolerance exactly).
     let mut d0 = Mat::from_fn(l, ch, |i, c| lead.rhs[(i, c)] - lead.ridge[i] * if lead.sd[i] > 0.0 { solution.coef[c][i] / lead.sd[i] } else { 0.0 });
-    let factor = cholesky_factor(&lead.h()).ok_or_else(|| Error::numerical("tv", "the leading block's precision is not positive definite"))?;
+    // H's factor: the posterior's where it holds one of this block (its error bars read it too).
+    let own;
+    let factor = match solution.posterior.as_deref().and_then(|p| p.factor()).filter(|f| f.nrows() == l) {
+        Some(f) => f,
+        None => {
+            own = cholesky_factor(&lead.h()).ok_or_else(|| Error::numerical("tv", "the leading block's precision is not positive definite"))?;
+            &own
+        }
+    };
     cholesky_solve_in_place(factor.as_ref(), d0.as_mut());
-    drop(factor);
     let (d, report) = tv::solve_tv(lead, &d0, set, &lead.sd, &solution.noise_sigma, options(prior))?;
     for (c, coef) in solution.coef.iter_mut().enumerate() {
         for i in 0..l {
