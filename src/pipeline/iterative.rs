@@ -186,7 +186,7 @@ impl IterativeProblem {
         let h = post.leading_precision()?;
         let sd = post.prior_sd();
         let g = Mat::from_fn(sd.len(), solution.coef.len(), |i, c| if sd[i] > 0.0 { solution.coef[c][i] / sd[i] } else { 0.0 });
-        Some(recycled.leading_system(&g, &self.b.project(observation), &h))
+        Some(recycled.leading_system(&g, &self.b.project(observation), h))
     }
 
     /// The background fitted again to `solution`'s coefficients (after `--prior` changed them).

@@ -541,7 +541,8 @@ mod tests {
         assert!(!crate::solve::tv::needs_view_matrices(vm, t, true), "the paper's views are read by FFTs alone");
         let block_3000 = 8.0 * 7.0 * (t as f64).powi(2);
         assert!((0.47e9..0.47e9 * 1.6).contains(&block_3000) && paper > block_3000, "{block_3000:e} {paper:e}");
-        // The grown block (5998) does not project either: the estimate is its seven T x T.
+        // The grown block (5998) does not project (P's formation would cost more than it
+        // saves): the estimate is its seven T x T.
         assert!(!crate::solve::tv::needs_view_matrices(vm, 5998, true) && paper == 8.0 * 7.0 * 5998f64.powi(2), "{paper:e}");
         // A 2-D scene's span has no FFT products: its dense map is counted, and its P (M <= 2 T).
         let flat = Basis { single_depth: true, ..basis.clone() };
@@ -584,4 +585,3 @@ mod tests {
         assert_eq!(SolverChoice::Auto.path(&wall, scene.len(), &deep, 0), SolverPath::Iterative);
     }
 }
-

@@ -190,15 +190,19 @@ impl Recycled<'_, '_> {
     /// K x C) of `channels` (as B's rows see them), the others held at g: in the leading
     /// block's change d, |y - B f|^2 = yty - 2 d^T r + d^T M d with yty the MAP's misfit, r the
     /// data term's gradient's leading rows and M their Gram; `h_lead` is the posterior's
-    /// leading precision M + lambda I (lower triangle). What an edge-preserving prior refines on
-    /// the iterative path (`pipeline::edge_prior`). Three passes over B (B^T y, the normal
-    /// product, the forward one).
-    pub fn leading_system(&self, g: &Mat<f64>, channels: &[Vec<f64>], h_lead: &Mat<f64>) -> StandardisedSystem {
+    /// leading precision M + lambda I (lower triangle), turned into M in place. What an
+    /// edge-preserving prior refines on the iterative path (`pipeline::edge_prior`). Three
+    /// passes over B (B^T y, the normal product, the forward one).
+    pub fn leading_system(&self, g: &Mat<f64>, channels: &[Vec<f64>], h_lead: Mat<f64>) -> StandardisedSystem {
         let (l, lambda) = (h_lead.nrows(), self.system.lambda());
         let gradient = self.system.data_gradient(&self.system.rhs(channels), g);
         // `misfit` adds lambda |g|^2 (the profiled noise's numerator): the data term alone here.
         let yty = self.system.misfit(g, channels).iter().enumerate().map(|(c, q)| q - lambda * (0..g.nrows()).map(|i| g[(i, c)].powi(2)).sum::<f64>()).collect();
-        let m = Mat::from_fn(l, l, |i, j| if i > j { h_lead[(i, j)] } else if i == j { h_lead[(i, i)] - lambda } else { 0.0 });
+        let mut m = h_lead;
+        for j in 0..l {
+            m[(j, j)] -= lambda;
+            m.col_as_slice_mut(j)[..j].iter_mut().for_each(|v| *v = 0.0);
+        }
         let sd = self.prepared.variances[..l].iter().map(|v| v.sqrt()).collect();
         StandardisedSystem { m, rhs: gradient.subrows(0, l).to_owned(), yty, n_obs: self.prepared.b.rows(), ridge: vec![lambda; l], sd }
     }
@@ -293,7 +297,7 @@ mod tests {
             let sd = post.prior_sd();
             let (k, ch) = (sd.len(), y.len());
             let g = Mat::from_fn(k, ch, |i, c| sol.coef[c][i] / sd[i]);
-            let lead = recycled.leading_system(&g, &y, &h);
+            let lead = recycled.leading_system(&g, &y, h);
             let lambda = recycled.lambda();
             let data = |g: &Mat<f64>| -> Vec<f64> { recycled.system.misfit(g, &y).iter().enumerate().map(|(c, q)| q - lambda * (0..k).map(|i| g[(i, c)].powi(2)).sum::<f64>()).collect() };
             let d = Mat::from_fn(200, ch, |i, c| if (i * 7 + c * 3) % 3 == 0 { -2.0 * g[(i, c)] } else { 2.0 * g[(i, c)] });

@@ -422,16 +422,28 @@ enum ViewUpdate {
     Projected { p: Mat<f32>, x0: Mat<f64> },
 }
 
+/// Multiply-adds of P's formation (T V M (T + V M) per penalty) that the bytes an iteration's
+/// projected update saves may pay for (`projects`): about 300 iterations over about 2 penalties,
+/// a multiply-add of the formation (near this machine's peak, about 25 G/s in f64) weighed as
+/// 0.4 of a byte read (about 10 GB/s). Measured on both sides of it: the small rig, K = 2000,
+/// `tv` (T = 2000, V M = 1764: 1.3e10 against 375 x 5.2e7) 8.9 / 9.4 s projected against 10.1 /
+/// 11.7 s lifted; the paper rig's grown block (T = 6000, V M = 8100: 6.9e11 against 375 x 3.1e8)
+/// `nonneg`'s ADMM 62.0 s projected against 16.7 s lifted.
+const PROJECTION_PAYBACK: f64 = 375.0;
+
 /// Whether the ADMM projects (`ViewUpdate::Projected`): the fewer bytes read an iteration. With
 /// dense products the lifted update reads A twice and K's factor, the projected one P in f32:
 /// it projects where P holds no more bytes than A (V M <= 2 T). With FFT products (`fast`) the
-/// lifted update reads only K's factor (16 T^2 bytes an iteration, both triangular solves), and
-/// it never projects: where P (4 (V M)^2 bytes) would be read faster, forming it costs
-/// T V M (T + V M) multiply-adds per penalty, more than the reads it saves (paper rig, the grown
-/// block T = 6000 with V M = 8100: 6.9e11 a penalty; its `--prior nonneg` ADMM took 62 s
-/// projected against 28 s lifted).
+/// lifted update reads only K's factor (16 T^2 bytes an iteration, both triangular solves)
+/// against P's 4 (V M)^2, and forming P costs T V M (T + V M) multiply-adds per penalty: it
+/// projects where the bytes saved pay for that (`PROJECTION_PAYBACK`).
 pub(crate) fn projects(view_values: usize, unknowns: usize, fast: bool) -> bool {
-    !fast && view_values <= 2 * unknowns
+    if !fast {
+        return view_values <= 2 * unknowns;
+    }
+    let (vm, t) = (view_values as f64, unknowns as f64);
+    let saved = 16.0 * t * t - 4.0 * vm * vm;
+    saved > 0.0 && t * vm * (t + vm) <= PROJECTION_PAYBACK * saved
 }
 
 /// Whether the ADMM reads the views' dense matrices (`ViewSet::maps`) for `view_values` (V M)

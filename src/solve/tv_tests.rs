@@ -163,3 +163,14 @@ fn non_negativity_alone_is_the_map_clamped_where_the_metric_is_diagonal() {
     assert!(rep.weight == vec![0.0] && rep.levels == 1 && rep.converged, "{rep:?}");
     assert!(rep.residual[0] >= rep.gaussian_residual[0], "the constraint costs misfit: {rep:?}");
 }
+
+/// With FFT products the ADMM projects where P's formation pays for itself in bytes saved: the
+/// small rig's K = 2000 (measured faster projected) but not the paper rig's blocks of 3000
+/// (P would hold more bytes than K's factor) or 6000 (measured 62 s projected, 17 s lifted).
+#[test]
+fn the_projection_rule_weighs_p_s_formation() {
+    assert!(projects(1764, 2000, true));
+    assert!(!projects(8100, 3000, true) && !projects(8100, 5998, true));
+    // Dense products: P against A's bytes alone.
+    assert!(projects(8100, 5998, false) && !projects(8100, 3000, false));
+}
