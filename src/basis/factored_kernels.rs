@@ -51,8 +51,8 @@ impl FactoredB {
                 // SAFETY: the processor has AVX-512F (checked just above).
                 return unsafe { self.row_avx512::<CH>(tab, ws, which) };
             }
-            if std::is_x86_feature_detected!("avx2") {
-                // SAFETY: the processor has AVX2 (checked just above).
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                // SAFETY: the processor has AVX2 and FMA (checked just above).
                 return unsafe { self.row_avx2::<CH>(tab, ws, which) };
             }
         }
@@ -111,12 +111,14 @@ impl FactoredB {
         }
     }
 
-    /// `row_loops` in AVX2 intrinsics, operation for operation (no fused multiply-adds, the
-    /// same 16 partial sums per channel in the same order), so its results are bit-identical to
-    /// the loops': the compiler's own vectorisation of them kept the adjoint's accumulators in
-    /// memory (measured at the paper's scale, 3 columns: 0.085 against 0.020 s an adjoint).
+    /// `row_loops` in AVX2 and FMA intrinsics: the compiler's own vectorisation of the loops kept
+    /// the adjoint's accumulators in memory (measured at the paper's scale, 3 columns: 0.085
+    /// against 0.020 s an adjoint). Fused multiply-adds, and the adjoint's sums reduced across
+    /// lanes in vector registers, take a product at 4x (K = 10^5, 3 columns) from 1.50 to 1.28 s
+    /// (medians of 4 alternated in one process); the results differ from the loops' by f32
+    /// rounding, within what `products_match_the_dense_matrix` allows.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     unsafe fn row_avx2<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
         use std::arch::x86_64::*;
         const V: usize = 8;
@@ -130,12 +132,12 @@ impl FactoredB {
             let [gr, gi, pr, pi] = tab.pair(b, a, nlp);
             // SAFETY: every slice above holds nlp values, a multiple of LANES = 2 V, and ws.row
             // CH * nlp (asserted), so each 8-lane load and store at o + V h is in bounds; the
-            // processor has AVX2 (the caller checked).
+            // processor has AVX2 and FMA (the caller checked).
             unsafe {
                 let m_at = |o: usize| {
                     let (vgr, vgi) = (_mm256_loadu_ps(gr.as_ptr().add(o)), _mm256_loadu_ps(gi.as_ptr().add(o)));
                     let (vpr, vpi) = (_mm256_loadu_ps(pr.as_ptr().add(o)), _mm256_loadu_ps(pi.as_ptr().add(o)));
-                    (_mm256_sub_ps(_mm256_mul_ps(vgr, vpr), _mm256_mul_ps(vgi, vpi)), _mm256_add_ps(_mm256_mul_ps(vgr, vpi), _mm256_mul_ps(vgi, vpr)))
+                    (_mm256_fmsub_ps(vgr, vpr, _mm256_mul_ps(vgi, vpi)), _mm256_fmadd_ps(vgr, vpi, _mm256_mul_ps(vgi, vpr)))
                 };
                 if which == Pass::Forward {
                     let zr: [__m256; CH] = std::array::from_fn(|ch| _mm256_set1_ps(ws.z[p * CH + ch][0]));
@@ -144,11 +146,11 @@ impl FactoredB {
                         let (mr, mi) = m_at(o);
                         for ch in 0..CH {
                             let out = row.add(ch * nlp + o);
-                            _mm256_storeu_ps(out, _mm256_add_ps(_mm256_loadu_ps(out), _mm256_sub_ps(_mm256_mul_ps(mr, zr[ch]), _mm256_mul_ps(mi, zi[ch]))));
+                            _mm256_storeu_ps(out, _mm256_fnmadd_ps(mi, zi[ch], _mm256_fmadd_ps(mr, zr[ch], _mm256_loadu_ps(out))));
                         }
                     }
                 } else {
-                    // Lanes 0..8 and 8..16 of the loops' 16 partial sums.
+                    // Two sets of 8 partial sums per channel: 12 independent chains.
                     let mut ar = [[_mm256_setzero_ps(); 2]; CH];
                     let mut ai = [[_mm256_setzero_ps(); 2]; CH];
                     for o in (0..nlp).step_by(2 * V) {
@@ -156,16 +158,17 @@ impl FactoredB {
                             let (mr, mi) = m_at(o + h * V);
                             for ch in 0..CH {
                                 let r = _mm256_loadu_ps(row.add(ch * nlp + o + h * V));
-                                ar[ch][h] = _mm256_add_ps(ar[ch][h], _mm256_mul_ps(r, mr));
-                                ai[ch][h] = _mm256_add_ps(ai[ch][h], _mm256_mul_ps(r, mi));
+                                ar[ch][h] = _mm256_fmadd_ps(r, mr, ar[ch][h]);
+                                ai[ch][h] = _mm256_fmadd_ps(r, mi, ai[ch][h]);
                             }
                         }
                     }
+                    // The two halves, then across the lanes, in registers.
                     let sum = |v: [__m256; 2]| {
-                        let mut lanes = [0f32; 2 * V];
-                        _mm256_storeu_ps(lanes.as_mut_ptr(), v[0]);
-                        _mm256_storeu_ps(lanes.as_mut_ptr().add(V), v[1]);
-                        lanes.iter().sum::<f32>()
+                        let v = _mm256_add_ps(v[0], v[1]);
+                        let q = _mm_add_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps::<1>(v));
+                        let d = _mm_add_ps(q, _mm_movehl_ps(q, q));
+                        _mm_cvtss_f32(_mm_add_ss(d, _mm_shuffle_ps::<0b01>(d, d)))
                     };
                     for ch in 0..CH {
                         ws.s[p * CH + ch] = [sum(ar[ch]), sum(ai[ch])];
@@ -178,7 +181,7 @@ impl FactoredB {
     /// Forward: row(ch, i) = Re sum_p M_p(i) Z_p(ch), M_p(i) = G(b_p, i) e^{2 pi i f_p t_i} (f_p the pair's frequency along the line).
     /// Adjoint: S_p(ch) = sum_i row(ch, i) M_p(i). M_p is formed once per pair into `ws.m`.
     #[inline(always)]
-    fn row_loops<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
+    pub(super) fn row_loops<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
         let nlp = self.nlp;
         if which == Pass::Forward {
             ws.row.fill(0.0);

@@ -50,3 +50,31 @@ fn check_against_dense(f: &FactoredB, dense: &Mat<f64>, lines: Lines) {
     let exact = |i: usize, j: usize| (0..f.rows()).map(|n| dense[(n, i)] * dense[(n, j)]).sum::<f64>();
     assert!((0..lead).all(|i| (0..=i).all(|j| (gram[(i, j)] - exact(i, j)).abs() < 1e-5 * top)), "{lines:?}: leading Gram");
 }
+
+/// The kernels the processor dispatches to (AVX-512, or AVX2 with fused multiply-adds) agree
+/// with the portable loops line by line, forward and adjoint, to f32 rounding: on a machine
+/// without either both sides are the loops and the test is trivially true.
+#[test]
+fn the_dispatched_kernels_agree_with_the_loops() {
+    let (t, basis) = crate::basis::tests::sphere_rig([8.0, 6.0], [37, 11], "[0, 0.5]", 301);
+    let op = Operator::new(&t, &basis);
+    let f = FactoredB::build_along(&op, Lines::Rows);
+    let (np, nlp) = (f.pair_bin.len(), f.nlp);
+    let scratch = || kernels::RowScratch { zp: vec![[0.0; 2]; np * 3], z: (0..np * 3).map(|i| [((i * 7) % 13) as f32 / 13.0 - 0.5, ((i * 5) % 11) as f32 / 11.0 - 0.5]).collect(), s: vec![[0.0; 2]; np * 3], row: (0..3 * nlp).map(|i| ((i * 3) % 17) as f32 / 17.0 - 0.5).collect(), m: vec![0.0; 2 * nlp] };
+    let rel = |a: &[f32], b: &[f32]| {
+        let top = b.iter().fold(0f32, |m, v| m.max(v.abs()));
+        a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max) / top
+    };
+    for line in [0, f.n_lines / 2, f.n_lines - 1] {
+        let tab = f.tables(line);
+        let (mut fast, mut slow) = (scratch(), scratch());
+        f.dispatch_row::<3>(&tab, &mut fast, Pass::Forward);
+        f.row_loops::<3>(&tab, &mut slow, Pass::Forward);
+        assert!(rel(&fast.row, &slow.row) < 1e-5, "line {line}: forward");
+        let (mut fast, mut slow) = (scratch(), scratch());
+        f.dispatch_row::<3>(&tab, &mut fast, Pass::Adjoint);
+        f.row_loops::<3>(&tab, &mut slow, Pass::Adjoint);
+        let flat = |s: &kernels::RowScratch| s.s.iter().flatten().copied().collect::<Vec<f32>>();
+        assert!(rel(&flat(&fast), &flat(&slow)) < 1e-5, "line {line}: adjoint");
+    }
+}
