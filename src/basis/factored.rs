@@ -285,7 +285,7 @@ impl FactoredB {
         let (nx, nf, np) = (self.nl, self.offsets.len(), self.pair_bin.len());
         let want_w = which != Pass::Forward;
         let zeros = || if want_w { vec![[[0.0; 2]; CH]; nf] } else { Vec::new() };
-        let scratch = || RowScratch { zp: vec![[0.0; 2]; np * CH], z: vec![[0.0; 2]; np * CH], s: vec![[0.0; 2]; np * CH], row: vec![0.0; CH * self.nlp], m: vec![0.0; 2 * self.nlp] };
+        let scratch = || RowScratch { z: vec![[0.0; 2]; np * CH], s: vec![[0.0; 2]; np * CH], row: vec![0.0; CH * self.nlp], m: vec![0.0; 2 * self.nlp] };
         t.par_chunks_mut(nx * c)
             .enumerate()
             .fold(
@@ -316,18 +316,29 @@ impl FactoredB {
         let (nx, nlp) = (self.nl, self.nlp);
         let pc = &self.pc[j * self.n_fc..(j + 1) * self.n_fc];
         if which != Pass::Adjoint {
-            // Z_p = sum over the pair's frequencies of z_k e^{2 pi i f_v,k (v_j - v_0)}.
-            ws.zp.fill([0.0; 2]);
+            // Z_p = sum over the pair's frequencies of z_k e^{2 pi i f_v,k (v_j - v_0)}. The
+            // frequencies come in pair order (`by_pair`: every pair's a run, the pairs ascending
+            // from 0), so each sum stays in registers and is written once.
+            let mut acc = [[0.0f64; 2]; CH];
+            let mut current = 0usize;
+            let mut flush = |p: usize, acc: &[[f64; 2]; CH]| {
+                for ch in 0..CH {
+                    ws.z[p * CH + ch] = [acc[ch][0] as f32, acc[ch][1] as f32];
+                }
+            };
             for ((zk, &c), &p) in z.iter().zip(&self.sorted_fc).zip(&self.sorted_pair) {
                 let (ph, p) = (pc[c as usize], p as usize);
+                if p != current {
+                    flush(current, &acc);
+                    (acc, current) = ([[0.0; 2]; CH], p);
+                }
                 for ch in 0..CH {
-                    let acc = &mut ws.zp[p * CH + ch];
-                    acc[0] += zk[ch][0] * ph.re - zk[ch][1] * ph.im;
-                    acc[1] += zk[ch][0] * ph.im + zk[ch][1] * ph.re;
+                    acc[ch][0] += zk[ch][0] * ph.re - zk[ch][1] * ph.im;
+                    acc[ch][1] += zk[ch][0] * ph.im + zk[ch][1] * ph.re;
                 }
             }
-            for (dst, src) in ws.z.iter_mut().zip(&ws.zp) {
-                *dst = [src[0] as f32, src[1] as f32];
+            if !z.is_empty() {
+                flush(current, &acc);
             }
             self.dispatch_row::<CH>(&self.tables(j), ws, Pass::Forward);
             for i in 0..nx {
@@ -466,7 +477,7 @@ impl Products for FactoredB {
         let (power, squares) = (0..self.n_lines)
             .into_par_iter()
             .fold(
-                || (zeros(), RowScratch { zp: Vec::new(), z: Vec::new(), s: vec![[0.0; 2]; np], row: (0..nlp).map(|i| if i < nx { 1.0 } else { 0.0 }).collect(), m: vec![0.0; 2 * nlp] }),
+                || (zeros(), RowScratch { z: Vec::new(), s: vec![[0.0; 2]; np], row: (0..nlp).map(|i| if i < nx { 1.0 } else { 0.0 }).collect(), m: vec![0.0; 2 * nlp] }),
                 |((mut power, mut square), mut ws), j| {
                     let t = self.tables(j);
                     let (gr, gi) = squared(t.gr, t.gi);

@@ -35,7 +35,6 @@ pub(super) fn form_m([gr, gi, pr, pi]: [&[f32]; 4], mr: &mut [f32], mi: &mut [f3
 /// Per-line scratch of a pass: the folded coefficients and the accumulators of each pair, and
 /// the line's values (`row`) per channel.
 pub(super) struct RowScratch {
-    pub(super) zp: Vec<[f64; 2]>,
     pub(super) z: Vec<[f32; 2]>,
     pub(super) s: Vec<[f32; 2]>,
     pub(super) row: Vec<f32>,

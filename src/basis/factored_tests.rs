@@ -60,7 +60,7 @@ fn the_dispatched_kernels_agree_with_the_loops() {
     let op = Operator::new(&t, &basis);
     let f = FactoredB::build_along(&op, Lines::Rows);
     let (np, nlp) = (f.pair_bin.len(), f.nlp);
-    let scratch = || kernels::RowScratch { zp: vec![[0.0; 2]; np * 3], z: (0..np * 3).map(|i| [((i * 7) % 13) as f32 / 13.0 - 0.5, ((i * 5) % 11) as f32 / 11.0 - 0.5]).collect(), s: vec![[0.0; 2]; np * 3], row: (0..3 * nlp).map(|i| ((i * 3) % 17) as f32 / 17.0 - 0.5).collect(), m: vec![0.0; 2 * nlp] };
+    let scratch = || kernels::RowScratch { z: (0..np * 3).map(|i| [((i * 7) % 13) as f32 / 13.0 - 0.5, ((i * 5) % 11) as f32 / 11.0 - 0.5]).collect(), s: vec![[0.0; 2]; np * 3], row: (0..3 * nlp).map(|i| ((i * 3) % 17) as f32 / 17.0 - 0.5).collect(), m: vec![0.0; 2 * nlp] };
     let rel = |a: &[f32], b: &[f32]| {
         let top = b.iter().fold(0f32, |m, v| m.max(v.abs()));
         a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max) / top
