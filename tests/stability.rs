@@ -18,8 +18,9 @@ fn every_case_is_finite_and_behaves() {
         assert!(o.relative_residual < 1.0, "{}: residual {}", o.name, o.relative_residual);
         // The iterative path agrees with the dense one at the same lambda: the same views to
         // 0.05 dB, the same coefficients to 5% (20% where B^T B is near-singular and the prior
-        // alone pins the near-null directions; measured 2.8e-2 and 9.6e-2 at most; with the AVX2
-        // kernel's fused multiply-adds 3.0e-2 for the stiffest, noise-free-auto, and 1.9e-2).
+        // alone pins the near-null directions; measured 2.8e-2 and 9.6e-2 at most in session 17;
+        // session 34, the AVX2 kernel with fused multiply-adds: noise-free-auto 2.3e-2 -> 3.0e-2,
+        // duplicated 1.9e-2 both ways).
         let diff = o.iterative_difference.unwrap_or_else(|| panic!("{}: iterative path refused: {}", o.name, o.iterative_path));
         assert!(diff < if o.name == "duplicated" { 0.2 } else { 0.05 }, "{}: coefficients differ by {diff}", o.name);
         if let (Some(d), Some(c)) = (o.psnr_db, o.iterative_psnr_db) {

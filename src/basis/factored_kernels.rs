@@ -1,7 +1,7 @@
 //! The inner loops of the factored B's products along one line of the wall: for each pair,
 //! M_p = G(b_p, .) times the phases along the line, then the forward sum into the line's
-//! values or the adjoint's sums over the line, in 16-lane vectors (AVX-512 intrinsics, or
-//! loops the compiler vectorises for the other instruction sets).
+//! values or the adjoint's sums over the line, in 16-lane vectors (AVX-512 intrinsics, AVX2
+//! with FMA intrinsics, or portable loops the compiler vectorises on other processors).
 
 use super::{FactoredB, Pass, LANES};
 
@@ -62,7 +62,7 @@ impl FactoredB {
     /// accumulators in vector registers on its own (measured 4.6 s against 0.9 s per B^T B x at 4x).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx512f")]
-    unsafe fn row_avx512<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
+    pub(super) unsafe fn row_avx512<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
         use std::arch::x86_64::*;
         let nlp = self.nlp;
         assert!(ws.row.len() >= CH * nlp && (which != Pass::Forward || ws.z.len() >= self.pair_bin.len() * CH) && ws.s.len() >= self.pair_bin.len() * CH);
@@ -118,7 +118,7 @@ impl FactoredB {
     /// rounding, within what `products_match_the_dense_matrix` allows.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn row_avx2<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
+    pub(super) unsafe fn row_avx2<const CH: usize>(&self, tab: &RowTables<'_>, ws: &mut RowScratch, which: Pass) {
         use std::arch::x86_64::*;
         const V: usize = 8;
         let nlp = self.nlp;

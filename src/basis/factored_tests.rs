@@ -51,30 +51,52 @@ fn check_against_dense(f: &FactoredB, dense: &Mat<f64>, lines: Lines) {
     assert!((0..lead).all(|i| (0..=i).all(|j| (gram[(i, j)] - exact(i, j)).abs() < 1e-5 * top)), "{lines:?}: leading Gram");
 }
 
-/// The kernels the processor dispatches to (AVX-512, or AVX2 with fused multiply-adds) agree
-/// with the portable loops line by line, forward and adjoint, to f32 rounding: on a machine
-/// without either both sides are the loops and the test is trivially true.
+/// The vector kernels this processor can run (AVX-512, AVX2 with FMA) agree with the portable
+/// loops line by line, forward and adjoint, one and three channels, to f32 rounding; each is
+/// called directly, so a processor with AVX-512 tests its AVX2 kernel too (one with neither
+/// tests nothing here: the loops are then what every product runs, against the dense B above).
 #[test]
-fn the_dispatched_kernels_agree_with_the_loops() {
+fn the_vector_kernels_agree_with_the_loops() {
     let (t, basis) = crate::basis::tests::sphere_rig([8.0, 6.0], [37, 11], "[0, 0.5]", 301);
     let op = Operator::new(&t, &basis);
     let f = FactoredB::build_along(&op, Lines::Rows);
+    check_kernels::<1>(&f);
+    check_kernels::<3>(&f);
+}
+
+/// One channel count of `the_vector_kernels_agree_with_the_loops`.
+fn check_kernels<const CH: usize>(f: &FactoredB) {
+    type Kernel<const CH: usize> = fn(&FactoredB, &kernels::RowTables<'_>, &mut kernels::RowScratch, Pass);
+    let mut vector: Vec<(&str, Kernel<CH>)> = Vec::new();
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the processor has AVX-512F (checked just above).
+            vector.push(("avx512", |f, t, ws, w| unsafe { f.row_avx512::<CH>(t, ws, w) }));
+        }
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the processor has AVX2 and FMA (checked just above).
+            vector.push(("avx2", |f, t, ws, w| unsafe { f.row_avx2::<CH>(t, ws, w) }));
+        }
+    }
     let (np, nlp) = (f.pair_bin.len(), f.nlp);
-    let scratch = || kernels::RowScratch { z: (0..np * 3).map(|i| [((i * 7) % 13) as f32 / 13.0 - 0.5, ((i * 5) % 11) as f32 / 11.0 - 0.5]).collect(), s: vec![[0.0; 2]; np * 3], row: (0..3 * nlp).map(|i| ((i * 3) % 17) as f32 / 17.0 - 0.5).collect(), m: vec![0.0; 2 * nlp] };
+    let scratch = || kernels::RowScratch { z: (0..np * CH).map(|i| [((i * 7) % 13) as f32 / 13.0 - 0.5, ((i * 5) % 11) as f32 / 11.0 - 0.5]).collect(), s: vec![[0.0; 2]; np * CH], row: (0..CH * nlp).map(|i| ((i * 3) % 17) as f32 / 17.0 - 0.5).collect(), m: vec![0.0; 2 * nlp] };
     let rel = |a: &[f32], b: &[f32]| {
         let top = b.iter().fold(0f32, |m, v| m.max(v.abs()));
         a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0f32, f32::max) / top
     };
-    for line in [0, f.n_lines / 2, f.n_lines - 1] {
-        let tab = f.tables(line);
-        let (mut fast, mut slow) = (scratch(), scratch());
-        f.dispatch_row::<3>(&tab, &mut fast, Pass::Forward);
-        f.row_loops::<3>(&tab, &mut slow, Pass::Forward);
-        assert!(rel(&fast.row, &slow.row) < 1e-5, "line {line}: forward");
-        let (mut fast, mut slow) = (scratch(), scratch());
-        f.dispatch_row::<3>(&tab, &mut fast, Pass::Adjoint);
-        f.row_loops::<3>(&tab, &mut slow, Pass::Adjoint);
-        let flat = |s: &kernels::RowScratch| s.s.iter().flatten().copied().collect::<Vec<f32>>();
-        assert!(rel(&flat(&fast), &flat(&slow)) < 1e-5, "line {line}: adjoint");
+    let flat = |s: &kernels::RowScratch| s.s.iter().flatten().copied().collect::<Vec<f32>>();
+    for (name, kernel) in vector {
+        for line in [0, f.n_lines / 2, f.n_lines - 1] {
+            let tab = f.tables(line);
+            let (mut fast, mut slow) = (scratch(), scratch());
+            kernel(f, &tab, &mut fast, Pass::Forward);
+            f.row_loops::<CH>(&tab, &mut slow, Pass::Forward);
+            assert!(rel(&fast.row, &slow.row) < 1e-5, "{name}, {CH} channels, line {line}: forward");
+            let (mut fast, mut slow) = (scratch(), scratch());
+            kernel(f, &tab, &mut fast, Pass::Adjoint);
+            f.row_loops::<CH>(&tab, &mut slow, Pass::Adjoint);
+            assert!(rel(&flat(&fast), &flat(&slow)) < 1e-5, "{name}, {CH} channels, line {line}: adjoint");
+        }
     }
 }
